@@ -34,6 +34,7 @@ from typing import Any
 from dbbkit._blas import single_threaded_blas
 from dbbkit.batch.checks import stable
 from dbbkit.errors import DbbkitError, UsageError
+from dbbkit.log.registry import formats
 
 AnalysisFn = Callable[[list], dict]
 
@@ -166,12 +167,9 @@ def _init_worker(analysis: AnalysisFn | None) -> None:
     """Per-worker set-up: keep the analysis function, import readers and analysis once."""
     global _ANALYSIS
     _ANALYSIS = analysis
-    import dbbkit.log.formats  # noqa: F401
+    formats()
     if analysis is None or analysis is default_analysis:
-        try:
-            import dbbkit.dbb.analyze  # noqa: F401
-        except ImportError:
-            pass
+        import dbbkit.dbb.analyze  # noqa: F401  (warm the worker before its first task)
 
 
 def chunk_size(n_tasks: int, workers: int) -> int:

@@ -32,17 +32,36 @@ to DC gain exactly 1 (the printed digits give 1.000068).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
 
-from dbbkit.control.design import DdobFilter
 from dbbkit.control.lti import DiscreteTF, trim
 from dbbkit.errors import DesignError
 
-__all__ = ["butter_lpf", "ddob", "UNIT_CIRCLE_TOL"]
+__all__ = ["DdobFilter", "butter_lpf", "ddob", "UNIT_CIRCLE_TOL"]
 
 UNIT_CIRCLE_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class DdobFilter:
+    """Digital disturbance observer (paper Eqs. 16-18), realised without an algebraic loop
+    (NOTES.md 1.3): ``dhat = F1 v - F2 w``; ``F2`` has at least one sample of delay."""
+
+    f1_num: np.ndarray
+    f1_den: np.ndarray
+    f2_num: np.ndarray
+    f2_den: np.ndarray
+    lpf_num: np.ndarray
+    lpf_den: np.ndarray
+    cutoff_hz: float
+    q_num: np.ndarray | None = None
+    q_den: np.ndarray | None = None
+    b0: float | None = None
+    #: zeros of the nominal numerator outside the unit circle, handled by Eq. 18's all-pass
+    n_mirrored_zeros: int = 0
 
 
 def butter_lpf(cutoff_hz: float, sample_period_s: float, order: int = 3

@@ -30,62 +30,22 @@ Entry points: :func:`design`, :func:`paper_design`, :func:`design_to_json`,
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class ZpetcFilter:
-    """Zero-phase-error tracking feedforward (paper Eqs. 1-6).
-
-    ``coef[i]`` multiplies ``r[n + preview - i]``; ``sum(coef) == 1`` (unity DC gain of
-    the tracking loop) to floating-point rounding, ``|sum - 1| < 1e-13``.
-    """
-
-    coef: np.ndarray
-    preview: int
-    n_unacceptable_zeros: int = 0
-    #: exact rational form ``Z = z^preview num(z^-1)/den(z^-1)``; ``coef`` is its FIR expansion
-    num: np.ndarray | None = None
-    den: np.ndarray | None = None
-    #: zeros of the loop numerator (delay excluded) and the unacceptable subset
-    zeros: tuple[complex, ...] = ()
-    unacceptable: tuple[complex, ...] = ()
-    #: what the filter inverts: 'velocity-model' (Kp V integrator loop) or 'printed' (paper P)
-    source: str = ""
-
-
-@dataclass(frozen=True)
-class DdobFilter:
-    """Digital disturbance observer (paper Eqs. 16-18), realised without an algebraic loop
-    (NOTES.md 1.3): ``dhat = F1 v - F2 w``; ``F2`` has at least one sample of delay."""
-
-    f1_num: np.ndarray
-    f1_den: np.ndarray
-    f2_num: np.ndarray
-    f2_den: np.ndarray
-    lpf_num: np.ndarray
-    lpf_den: np.ndarray
-    cutoff_hz: float
-    q_num: np.ndarray | None = None
-    q_den: np.ndarray | None = None
-    b0: float | None = None
-    #: zeros of the nominal numerator outside the unit circle, handled by Eq. 18's all-pass
-    n_mirrored_zeros: int = 0
-
-
-@dataclass(frozen=True)
-class FrictionCompensator:
-    """Nonlinear friction compensation (NC) from a piecewise model, driven by the
-    reference velocity [rpm]; output in the model's torque unit."""
-
-    segments: tuple[Any, ...]
-    blend_rpm: float
-    standstill_rpm: float
-    torque_unit: str = "A"
+from dbbkit.control.ccc import cetf_margins
+from dbbkit.control.ddob import DdobFilter, ddob
+from dbbkit.control.friction_comp import (BLEND_RPM, STANDSTILL_RPM, FrictionCompensator,
+                                          friction_compensator)
+from dbbkit.control.lti import DiscreteTF, leading_zeros
+from dbbkit.control.zpetc import (MAX_ZERO_RADIUS, MINUS_ONE_DISTANCE, ZpetcFilter,
+                                  position_loop, zpetc)
+from dbbkit.errors import DesignError
+from dbbkit.ident.profile import FrictionSegment, builtin_profile, paper_models
 
 
 @dataclass(frozen=True)
@@ -112,13 +72,6 @@ class ControllerDesign:
     extra: Mapping[str, Any] = field(default_factory=dict)
 
 
-# =======================================================================================
-# assembly
-# =======================================================================================
-import math  # noqa: E402
-
-from dbbkit.errors import DesignError  # noqa: E402
-
 #: velocity constant the P gains are matched to when the profile gives no paper gain [1/s]
 DEFAULT_KV_PER_S = 30.5
 ZPETC_SOURCES = ("velocity-model", "printed")
@@ -127,7 +80,6 @@ DESIGN_VERSION = 1
 
 def _velocity_tf(profile, name: str):
     """The axis' velocity model as a DiscreteTF, checked (stable, delay consistent)."""
-    from dbbkit.control.lti import DiscreteTF, leading_zeros
     ax = profile.axes[name]
     vm = ax.velocity_model
     try:
@@ -227,13 +179,6 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
         Missing axis, unstable velocity model or loop, unrealisable DDOB, bad cut-off,
         unknown ZPETC source, destabilising CCC gain.
     """
-    from dbbkit.control.ccc import cetf_margins
-    from dbbkit.control.ddob import ddob
-    from dbbkit.control.friction_comp import BLEND_RPM, STANDSTILL_RPM, friction_compensator
-    from dbbkit.control.lti import DiscreteTF
-    from dbbkit.control.zpetc import (MAX_ZERO_RADIUS, MINUS_ONE_DISTANCE, position_loop,
-                                      zpetc)
-
     if zpetc_source not in ZPETC_SOURCES:
         raise DesignError(f"zpetc_source must be one of {', '.join(ZPETC_SOURCES)}, got "
                           f"{zpetc_source!r}", field="zpetc_source")
@@ -257,7 +202,6 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
                               path=None, field=f"axes.{a}")
     pm = None
     if zpetc_source == "printed":
-        from dbbkit.ident.profile import paper_models
         pm = paper_models()
         if profile.machine != "paper-vmc" or set(axes) != {"x", "y"}:
             raise DesignError("zpetc_source='printed' is the paper machine's printed Px/Py: "
@@ -334,7 +278,6 @@ def paper_design(**kw) -> "ControllerDesign":
 
     Its ZPETC filters are the printed Zx/Zy renormalised (``z^3 A/A(1)``, NOTES.md 1.5).
     """
-    from dbbkit.ident.profile import builtin_profile
     kw.setdefault("zpetc_source", "printed")
     return design(builtin_profile("paper-vmc"), **kw)
 
@@ -394,7 +337,6 @@ def design_from_json(data: Mapping[str, Any], *, path: str | None = None
     DesignError
         Missing or mistyped keys (the message names the key).
     """
-    from dbbkit.ident.profile import FrictionSegment
     key = ""
     try:
         key = "dbbkit_design"

@@ -20,17 +20,28 @@ Defaults: ``blend_rpm = 2``, ``standstill_rpm = 0.5`` (a 0.5 rpm reference veloc
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from dbbkit.control.design import FrictionCompensator
 from dbbkit.errors import DesignError
 from dbbkit.ident.profile import FrictionModel, FrictionSegment
 
-__all__ = ["friction_compensator", "compensation_torque", "BLEND_RPM", "STANDSTILL_RPM"]
+__all__ = ["FrictionCompensator", "friction_compensator", "compensation_torque", "BLEND_RPM", "STANDSTILL_RPM"]
 
 BLEND_RPM = 2.0
 STANDSTILL_RPM = 0.5
+
+
+@dataclass(frozen=True)
+class FrictionCompensator:
+    """Nonlinear friction compensation (NC) from a piecewise model, driven by the
+    reference velocity [rpm]; output in the model's torque unit."""
+
+    segments: tuple[FrictionSegment, ...]
+    blend_rpm: float
+    standstill_rpm: float
+    torque_unit: str = "A"
 
 
 def _smoothstep(s: np.ndarray) -> np.ndarray:

@@ -46,18 +46,40 @@ pitfall 3). The exact rational form is kept in ``ZpetcFilter.num/den``.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from dbbkit.control.design import ZpetcFilter
 from dbbkit.control.lti import DiscreteTF, trim
 from dbbkit.errors import DesignError
 
-__all__ = ["position_loop", "open_position_plant", "unacceptable_zeros", "zpetc",
+__all__ = ["ZpetcFilter", "position_loop", "open_position_plant", "unacceptable_zeros",
+           "zpetc",
            "zpetc_response", "MAX_ZERO_RADIUS", "MINUS_ONE_DISTANCE"]
 
 MAX_ZERO_RADIUS = 0.95
 MINUS_ONE_DISTANCE = 0.3
+
+
+@dataclass(frozen=True)
+class ZpetcFilter:
+    """Zero-phase-error tracking feedforward (paper Eqs. 1-6).
+
+    ``coef[i]`` multiplies ``r[n + preview - i]``; ``sum(coef) == 1`` (unity DC gain of
+    the tracking loop) to floating-point rounding, ``|sum - 1| < 1e-13``.
+    """
+
+    coef: np.ndarray
+    preview: int
+    n_unacceptable_zeros: int = 0
+    #: exact rational form ``Z = z^preview num(z^-1)/den(z^-1)``; ``coef`` is its FIR expansion
+    num: np.ndarray | None = None
+    den: np.ndarray | None = None
+    #: zeros of the loop numerator (delay excluded) and the unacceptable subset
+    zeros: tuple[complex, ...] = ()
+    unacceptable: tuple[complex, ...] = ()
+    #: what the filter inverts: 'velocity-model' (Kp V integrator loop) or 'printed' (paper P)
+    source: str = ""
 
 
 def mm_per_rpm_sample(lead_mm: float, sample_period_s: float) -> float:

@@ -1,6 +1,8 @@
 """The format registry and the one entry point, :func:`read_log` (ObsPy's ``read``).
 
-Each module in :mod:`dbbkit.log.formats` ends with ``register(LogFormat(...))``.
+The built-in formats are a static table, :data:`BUILTIN` (format name -> module, in
+sniffing order); each module of :mod:`dbbkit.log.formats` defines one ``FORMAT`` and never
+imports this registry.
 :func:`read_log` sniffs the file's content (not only its suffix) to choose the
 format, parses it, validates it (:mod:`dbbkit.log.validate`) and returns a
 :class:`~dbbkit.log.model.ServoLog`. Any unexpected exception raised by a
@@ -9,66 +11,71 @@ input never escapes as a traceback.
 """
 from __future__ import annotations
 
+import importlib
 import os
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from dbbkit._io import atomic_path
 from dbbkit.errors import DbbkitError, LogParseError, UnknownFormatError, UsageError
+from dbbkit.log.logformat import SNIFF_BYTES, LogFormat
 from dbbkit.log.model import ServoLog
+from dbbkit.log.validate import validate_log
 
-SNIFF_BYTES = 65536
+#: The built-in formats as (name, module) in sniffing order. Every sniffer tests a magic
+#: prefix no other format's files start with (binary magics first, then the text magics),
+#: so the order matters only for speed; ``mapped`` is never sniffed (it needs ``--map``).
+BUILTIN: tuple[tuple[str, str], ...] = (
+    ("mcap", "dbbkit.log.formats.mcapfmt"),          # b"\x89MCAP0\r\n"
+    ("parquet", "dbbkit.log.formats.parquet"),       # b"PAR1"
+    ("dbbkit-csv", "dbbkit.log.formats.dbbcsv"),     # "# dbbkit-log:"
+    ("polar", "dbbkit.log.formats.polar"),           # "# dbbkit-polar:"
+    ("pmc6000", "dbbkit.log.formats.pmc6000"),       # "[PMC6000 TRACE]"
+    ("mapped", "dbbkit.log.formats.mapped"),         # never sniffed (--map)
+)
 
-
-@dataclass(frozen=True)
-class LogFormat:
-    """One file format.
-
-    Attributes
-    ----------
-    name : str
-        Registry key (``'dbbkit-csv'``, ``'pmc6000'``, ``'mcap'``...).
-    suffixes : tuple of str
-        File suffixes, lower case with the dot; the first is the default for writing.
-    sniff : callable(head: bytes, path: Path) -> bool
-        True if ``head`` (the first :data:`SNIFF_BYTES` of the file) is this format.
-        Must not raise.
-    read : callable(path: Path, **options) -> ServoLog, or None if write-only
-    write : callable(log: ServoLog, path: Path, **options) -> None, or None if read-only
-        Writes to exactly ``path`` (the registry handles atomicity and ``force``).
-    description : str
-        One line for ``dbbkit info --formats`` and the docs' format table.
-    needs_map : bool
-        Read only through a column map (``--map``); never chosen by sniffing.
-    """
-
-    name: str
-    suffixes: tuple[str, ...]
-    sniff: Callable[[bytes, Path], bool]
-    read: Callable[..., ServoLog] | None
-    write: Callable[..., None] | None
-    description: str
-    needs_map: bool = False
-
-
+#: Every known format by name, in sniffing order: :data:`BUILTIN` (filled on first use by
+#: :func:`formats`), then those added with :func:`register`.
 FORMATS: dict[str, LogFormat] = {}
+_EXTRA: dict[str, LogFormat] = {}
 
 
 def register(fmt: LogFormat) -> LogFormat:
-    """Add ``fmt`` to :data:`FORMATS` (replacing one of the same name)."""
-    FORMATS[fmt.name] = fmt
+    """Add a format not in :data:`BUILTIN` (a plugin), sniffed after the built-in ones.
+
+    Parameters
+    ----------
+    fmt : LogFormat
+        The format; one of the same name is replaced.
+
+    Returns
+    -------
+    LogFormat
+        ``fmt``.
+    """
+    _EXTRA[fmt.name] = fmt
+    FORMATS.clear()
     return fmt
 
 
-def _load_plugins() -> None:
-    import dbbkit.log.formats  # noqa: F401  (registers every format)
-
-
 def formats() -> dict[str, LogFormat]:
-    """The registered formats, by name (loads the format modules on first use)."""
-    _load_plugins()
+    """The known formats, by name, in sniffing order.
+
+    Returns
+    -------
+    dict of str to LogFormat
+        The built-in formats (their modules imported on first use) then the registered
+        plugins.
+    """
+    if not FORMATS:
+        table: dict[str, LogFormat] = {}
+        for name, module in BUILTIN:
+            fmt = importlib.import_module(module).FORMAT
+            if fmt.name != name:
+                raise RuntimeError(f"{module}.FORMAT is named {fmt.name!r}, table says {name!r}")
+            table[name] = fmt
+        table.update(_EXTRA)
+        FORMATS.update(table)
     return FORMATS
 
 
@@ -172,7 +179,6 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
         raise LogParseError(f"cannot parse as {fmt.name}: {type(exc).__name__}: {exc}",
                             path=p) from exc
     if validate:
-        from dbbkit.log.validate import validate_log
         log = validate_log(log, allow_time_jumps=allow_time_jumps)
     return log
 

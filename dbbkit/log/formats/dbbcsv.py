@@ -23,8 +23,8 @@ import numpy as np
 
 from dbbkit.errors import LogParseError, LogValidationError
 from dbbkit.log.formats._text import rescan
+from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog, unit_of
-from dbbkit.log.registry import LogFormat, register
 
 MAGIC = "# dbbkit-log:"
 UNIT_PREFIX = "unit."
@@ -223,5 +223,6 @@ def write(log: ServoLog, path: Path) -> None:
             fh.write(buf.getvalue())
 
 
-register(LogFormat("dbbkit-csv", (".csv",), sniff, read, write,
-                   "dbbkit CSV: '# key: value' metadata, canonical header, one row per sample"))
+#: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
+FORMAT = LogFormat("dbbkit-csv", (".csv",), sniff, read, write,
+                   "dbbkit CSV: '# key: value' metadata, canonical header, one row per sample")

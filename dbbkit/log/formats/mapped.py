@@ -36,8 +36,8 @@ import numpy as np
 
 from dbbkit.errors import LogParseError, MapError
 from dbbkit.log.formats._spec import ColumnSpec
+from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog
-from dbbkit.log.registry import LogFormat, register
 
 FORMATS_ = ("csv", "tsv", "mat", "pmc6000")
 TOP_KEYS = {"format", "read", "time", "columns", "metadata", "units", "pmc", "description"}
@@ -355,6 +355,7 @@ def read(path: Path, map_path: Path | str) -> ServoLog:
     return _read_text(cmap, path, fmt)
 
 
-register(LogFormat("mapped", (".csv", ".tsv", ".mat"), lambda head, path: False, read, None,
+#: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
+FORMAT = LogFormat("mapped", (".csv", ".tsv", ".mat"), lambda head, path: False, read, None,
                    "mapped CSV/TSV/MATLAB .mat (or renamed PMC6000 layout) via a TOML map",
-                   needs_map=True))
+                   needs_map=True)

@@ -38,8 +38,8 @@ from typing import Any
 import numpy as np
 
 from dbbkit.errors import LogParseError, LogValidationError
+from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import AXES, CANONICAL_COLUMNS, Metadata, ServoLog
-from dbbkit.log.registry import LogFormat, register
 
 MAGIC = b"\x89MCAP0\r\n"
 BLOCK_TOPIC = "/dbbkit/blocks"
@@ -515,6 +515,7 @@ def read(path: Path) -> ServoLog:
                     source_path=str(path), header=meta_rec)
 
 
-register(LogFormat("mcap", (".mcap",), sniff, read, write,
-                   "MCAP: protobuf sample blocks + per-sample preview (Foxglove), lz4/zstd chunks"))
+#: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
+FORMAT = LogFormat("mcap", (".mcap",), sniff, read, write,
+                   "MCAP: protobuf sample blocks + per-sample preview (Foxglove), lz4/zstd chunks")
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from dbbkit.errors import LogParseError
+from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog
-from dbbkit.log.registry import LogFormat, register
 
 MAGIC = b"PAR1"
 KEY = b"dbbkit"
@@ -95,5 +95,6 @@ def write(log: ServoLog, path: Path, *, compression: str = "lz4") -> None:
     pq.write_table(table, path, compression=compression, use_dictionary=False)
 
 
-register(LogFormat("parquet", (".parquet", ".pq"), sniff, read, write,
-                   "Parquet: canonical float64 columns, metadata as JSON key-value metadata"))
+#: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
+FORMAT = LogFormat("parquet", (".parquet", ".pq"), sniff, read, write,
+                   "Parquet: canonical float64 columns, metadata as JSON key-value metadata")

@@ -36,8 +36,8 @@ import numpy as np
 from dbbkit.errors import LogParseError, LogValidationError
 from dbbkit.log.formats._spec import ColumnSpec
 from dbbkit.log.formats._text import rescan
+from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import AXES, METADATA_KEYS, Metadata, ServoLog
-from dbbkit.log.registry import LogFormat, register
 
 #: canonical metadata key -> header key
 DEFAULT_KEYS: Mapping[str, str] = MappingProxyType({
@@ -417,5 +417,6 @@ def _format_int_rows(mat: np.ndarray) -> str:
     return pd.DataFrame(mat).to_csv(sep=" ", header=False, index=False, lineterminator="\n")
 
 
-register(LogFormat("pmc6000", (".pmc", ".txt"), sniff, read, write,
-                   "PMC6000 trace: [PMC6000 TRACE] Key=Value header, [DATA], integer counts"))
+#: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
+FORMAT = LogFormat("pmc6000", (".pmc", ".txt"), sniff, read, write,
+                   "PMC6000 trace: [PMC6000 TRACE] Key=Value header, [DATA], integer counts")

@@ -32,8 +32,8 @@ import numpy as np
 from dbbkit.errors import LogParseError, LogValidationError
 from dbbkit.log.formats._text import rescan
 from dbbkit.log.formats.dbbcsv import _encode_value, _fast, _split_header
+from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import Metadata, ServoLog
-from dbbkit.log.registry import LogFormat, register
 
 MAGIC = "# dbbkit-polar:"
 COLUMNS = ("angle_deg", "radial_deviation_um")
@@ -127,5 +127,6 @@ def write(log: ServoLog, path: Path) -> None:
     path.write_text(buf.getvalue(), encoding="utf-8")
 
 
-register(LogFormat("polar", (".polar.csv",), sniff, read, write,
-                   "polar trace (ballbar): '# dbbkit-polar: 1', angle_deg, radial_deviation_um"))
+#: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
+FORMAT = LogFormat("polar", (".polar.csv",), sniff, read, write,
+                   "polar trace (ballbar): '# dbbkit-polar: 1', angle_deg, radial_deviation_um")
