@@ -644,3 +644,77 @@ def h1_estimate(u, y, *, sample_time_s: float, nperseg: int | None = None) -> H1
         h = suy / suu
         coh = np.abs(suy) ** 2 / (suu * syy)
     return H1Estimate(f, h, np.nan_to_num(coh), int(nperseg), int(nseg_total))
+
+
+@dataclass(frozen=True)
+class FrequencyBand:
+    """Pointwise 95 % band of a model's frequency response from its parameter covariance.
+
+    ``mag_db_lo/hi`` and ``phase_deg_lo/hi`` are the 2.5 and 97.5 percentiles over
+    ``n_draws`` Gaussian draws of the parameters; ``rel_halfwidth`` is half the width of
+    the magnitude band relative to the nominal magnitude.
+    """
+
+    f_hz: np.ndarray
+    mag_db_lo: np.ndarray
+    mag_db_hi: np.ndarray
+    phase_deg_lo: np.ndarray
+    phase_deg_hi: np.ndarray
+    rel_halfwidth: np.ndarray
+    n_draws: int
+
+
+def draw_parameters(num, den, nk: int, coef_cov, n_draws: int, *, seed: int = 0
+                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Gaussian draws ``(num, den)`` of an ARX model from its parameter covariance.
+
+    Parameters are ``[a_1..a_na, b_1..b_nb]`` (``den[1:]`` and ``num[nk:nk+nb]``, the
+    order of :attr:`ArxModel.coef_cov_`); draws whose denominator is unstable are redrawn
+    (at most ``10 n_draws`` tries; the truncation is negligible for a well-determined fit).
+    """
+    num = np.asarray(num, float)
+    den = np.asarray(den, float)
+    cov = np.asarray(coef_cov, float)
+    na = den.size - 1
+    nb = cov.shape[0] - na
+    theta0 = np.concatenate([den[1:], num[nk:nk + nb]])
+    rng = np.random.default_rng(seed)
+    # eigen-decomposition tolerates a covariance that is only semi-definite
+    w, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    root = vecs * np.sqrt(np.clip(w, 0.0, None))
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    tries = 0
+    while len(out) < n_draws and tries < 10 * n_draws:
+        tries += 1
+        th = theta0 + root @ rng.standard_normal(theta0.size)
+        d = np.concatenate([[1.0], th[:na]])
+        if na and np.max(np.abs(np.roots(d))) >= 1.0:
+            continue
+        nn = num.copy()
+        nn[nk:nk + nb] = th[na:]
+        out.append((nn, d))
+    return out
+
+
+def frequency_band(num, den, nk: int, coef_cov, f_hz, sample_time_s: float, *,
+                   n_draws: int = 400, seed: int = 0) -> FrequencyBand:
+    """95 % band of ``num/den`` at ``f_hz`` [Hz] by Monte Carlo over the parameter
+    covariance (Ljung 1999, Sect. 9.4: the covariance of the estimate carries over to
+    the frequency response; Monte Carlo avoids the linearisation)."""
+    f = np.atleast_1d(np.asarray(f_hz, float))
+    h0 = freqresp(num, den, f, sample_time_s)
+    draws = draw_parameters(num, den, nk, coef_cov, n_draws, seed=seed)
+    if not draws:
+        z = np.zeros(f.size)
+        m = 20 * np.log10(np.abs(h0))
+        p = np.degrees(np.unwrap(np.angle(h0)))
+        return FrequencyBand(f, m, m, p, p, z, 0)
+    hs = np.array([freqresp(n, d, f, sample_time_s) for n, d in draws])
+    mag = 20 * np.log10(np.abs(hs))
+    # phase relative to the nominal model, so that unwrapping never jumps between draws
+    dph = np.degrees(np.angle(hs / h0))
+    ph0 = np.degrees(np.unwrap(np.angle(h0)))
+    lo, hi = np.percentile(mag, [2.5, 97.5], axis=0)
+    plo, phi = np.percentile(dph, [2.5, 97.5], axis=0)
+    rel = 0.5 * (10 ** (hi / 20) - 10 ** (lo / 20)) / np.abs(h0)
+    return FrequencyBand(f, lo, hi, ph0 + plo, ph0 + phi, rel, len(draws))

@@ -331,6 +331,11 @@ def fit_piecewise(v_rpm, tau, *, bounds: Sequence[float] = PAPER_BOUNDS_RPM,
             f"(bounds {bounds} rpm) or lower the orders")
     theta = nsp @ z
     resid = y - a @ theta
+    dof = max(int(v.size) - int(nsp.shape[1]), 1)
+    # parameter covariance sigma^2 N (An' An)^-1 N' in the scaled variables, then in v
+    cov_theta = (float(resid @ resid) / dof) * (nsp @ np.linalg.pinv(an.T @ an) @ nsp.T)
+    unscale = np.concatenate([1.0 / scales[k] ** np.arange(used[k] + 1) for k in range(nseg)])
+    coef_cov = cov_theta * np.outer(unscale, unscale)
     segs = []
     fits = []
     for k in range(nseg):
@@ -346,7 +351,11 @@ def fit_piecewise(v_rpm, tau, *, bounds: Sequence[float] = PAPER_BOUNDS_RPM,
     kpar = int(nsp.shape[1])
     n = int(v.size)
     aic, aicc = _aic(rss, n, kpar)
-    model = FrictionModel(tuple(reversed(segs)), "rpm", torque_unit)  # paper order: v > hi first
+    # covariance in the stored (paper) segment order: v > hi first
+    order = np.concatenate([np.arange(offs[k], offs[k + 1]) for k in reversed(range(nseg))])
+    coef_cov = coef_cov[np.ix_(order, order)]
+    model = FrictionModel(tuple(reversed(segs)), "rpm", torque_unit,
+                          {"coef_cov": [[float(c) for c in row] for row in coef_cov]})
     return PiecewiseFit(model, tuple(fits), n, kpar, rss, float(np.sqrt(rss / n)), aic, aicc,
                         bool(continuous), tuple(notes))
 
@@ -411,8 +420,14 @@ def fit_coulomb_viscous(v_rpm, tau) -> SidedFit:
     for name, m, sgn in (("positive", pos, 1.0), ("negative", neg, -1.0)):
         a = np.column_stack([np.full(m.sum(), sgn), v[m]])
         (fc, b), *_ = np.linalg.lstsq(a, y[m], rcond=None)
-        params[name] = {"coulomb": float(fc), "viscous_per_rpm": float(b)}
-        rss += float(np.sum((y[m] - a @ [fc, b]) ** 2))
+        r = y[m] - a @ [fc, b]
+        # covariance of (Fc, b): sigma^2 (A'A)^-1, sigma^2 = RSS / (n - 2); with only two
+        # plateaus on a side the fit is exact and the covariance is unknown (NaN)
+        s2 = float(r @ r) / (m.sum() - 2) if m.sum() > 2 else float("nan")
+        cov = s2 * np.linalg.pinv(a.T @ a)
+        params[name] = {"coulomb": float(fc), "viscous_per_rpm": float(b),
+                        "cov": [[float(c) for c in row] for row in cov]}
+        rss += float(r @ r)
     n = int(pos.sum() + neg.sum())
     aic, aicc = _aic(rss, n, 4)
     return SidedFit("coulomb+viscous", params["positive"], params["negative"], 4, rss,

@@ -102,6 +102,8 @@ class ArxReport:
     h1: H1Estimate
     residuals: ResidualTest
     n_experiments: int
+    #: 95 % band of the model's frequency response (parameter covariance), on ``f_hz``
+    band: "arxmod.FrequencyBand | None" = None
 
 
 @dataclass(frozen=True)
@@ -287,6 +289,102 @@ def _friction_corrected(v: np.ndarray, fr: "FrictionReport", drive: DriveModel,
     return v + scipy.signal.lfilter(num, den, _friction_torque(fr, v))
 
 
+def simulate_velocity_rpm(num, den, vcmd_rpm: np.ndarray, *, friction=None,
+                          drive: DriveModel | None = None,
+                          sample_period_s: float = 1e-3) -> np.ndarray:
+    """Free-run velocity [rpm] of a velocity model from rest, optionally with friction.
+
+    Without ``friction``: ``vel = V vcmd`` (the model alone, friction inside ``V`` or
+    rejected by the drive). With ``friction`` (a callable ``tau(v_rpm)``) and ``drive``:
+    ``vel = V vcmd - G_d tau_f(vel)`` (NOTES.md 3.1 (12)), the plant the replay
+    simulates; ``G_d`` is strictly proper, so ``tau_f`` at sample n acts from n + 1 on.
+    """
+    import scipy.signal
+    u = np.asarray(vcmd_rpm, float)
+    yv = scipy.signal.lfilter(np.asarray(num, float), np.asarray(den, float), u)
+    if friction is None:
+        return yv
+    h0 = drive.h0_rpm_per_torque(sample_period_s)
+    g, p = drive.loop_gain, drive.lag_pole
+    b1, b2 = h0, -h0 * p
+    a1, a2 = -(1.0 + p), p + g * (1.0 - p)
+    # friction on a fine table (the recursion evaluates it once per sample)
+    vmax = float(np.max(np.abs(yv))) * 1.5 + 10.0
+    grid = np.linspace(-vmax, vmax, 40001)
+    table = np.asarray(friction(grid), float).tolist()
+    dv = grid[1] - grid[0]
+    lo = float(grid[0])
+    last = len(table) - 2
+    out = np.empty(u.size)
+    yvl = yv.tolist()
+    t1 = t2 = g1 = g2 = 0.0
+    for n in range(u.size):
+        gn = b1 * t1 + b2 * t2 - a1 * g1 - a2 * g2
+        v = yvl[n] - gn
+        out[n] = v
+        if v == 0.0:
+            tau = 0.0
+        else:
+            x = (v - lo) / dv
+            i = min(max(int(x), 0), last)
+            fr = x - i
+            tau = table[i] + fr * (table[i + 1] - table[i])
+        t2, t1 = t1, tau
+        g2, g1 = g1, gn
+    return out
+
+
+def validate_friction_correction(apparent: ArxModel, corrected: ArxModel, fr: "FrictionReport",
+                                 drive: DriveModel, runs, sample_period_s: float) -> dict:
+    """Keep the friction-feedback correction only if it explains the recording better.
+
+    Both candidate plants are simulated from rest over every identification log of the axis
+    (``runs``: pairs of velocity command and measured velocity, rpm): the uncorrected one,
+    ``vel = V_apparent vcmd`` (friction inside the identified loop or rejected by it), and
+    the corrected one, ``vel = V_corrected vcmd - G_d tau_f(vel)`` (a P-type velocity loop
+    with the friction inside it, :func:`simulate_velocity_rpm`). The errors are compared as
+    NRMSE ``||v_sim - v|| / ||v - mean v||`` over all logs together (a sweep's plateaus
+    show the Coulomb offset ``G_d(1) F_c`` that only a loop with friction inside has).
+
+    Returns
+    -------
+    dict
+        ``applied`` (bool), ``nrmse_uncorrected``, ``nrmse_corrected``, ``reason``.
+    """
+    ss = {"uncorrected": 0.0, "corrected": 0.0}
+    den = 0.0
+    fric = lambda v: _friction_torque(fr, v)  # noqa: E731
+    for u, v in runs:
+        v = np.asarray(v, float)
+        den += float(np.sum((v - np.mean(v)) ** 2))
+        s0 = simulate_velocity_rpm(apparent.num_, apparent.den_, u)
+        s1 = simulate_velocity_rpm(corrected.num_, corrected.den_, u, friction=fric,
+                                   drive=drive, sample_period_s=sample_period_s)
+        ss["uncorrected"] += float(np.sum((s0 - v) ** 2))
+        ss["corrected"] += float(np.sum((s1 - v) ** 2))
+    den = max(den, 1e-300)
+    e0, e1 = float(np.sqrt(ss["uncorrected"] / den)), float(np.sqrt(ss["corrected"] / den))
+    applied = e1 < e0
+    verdict = ("the corrected plant (friction fed back through the drive model) simulates "
+               if applied else "the uncorrected model simulates ")
+    reason = (verdict + f"the {len(runs)} identification log(s) better: velocity NRMSE "
+              f"{min(e0, e1):.4f} against {max(e0, e1):.4f} "
+              + ("(corrected vs uncorrected)" if applied else
+                 "(uncorrected vs corrected; the velocity loop does not behave like a P-type "
+                 "loop with the friction inside it)"))
+    return {"applied": bool(applied), "nrmse_uncorrected": e0, "nrmse_corrected": e1,
+            "reason": reason}
+
+
+def _arx_covariance(model: ArxModel) -> dict:
+    """The ARX parameter covariance for the profile: ``coef_cov`` of ``[a_1..a_na,
+    b_1..b_nb]`` (``den[1:]`` and ``num[nk:nk+nb]``), ``coef_cov_order``."""
+    cov = np.asarray(model.coef_cov_, float)
+    return {"coef_cov": [[float(c) for c in row] for row in cov],
+            "coef_cov_order": [f"a{i + 1}" for i in range(model.na)]
+            + [f"b{i + 1}" for i in range(model.nb)]}
+
+
 def _dc(model: ArxModel) -> float:
     return float(np.sum(model.num_) / np.sum(model.den_))
 
@@ -322,12 +420,13 @@ def _arx_axis(axis: str, exps: list[tuple[np.ndarray, np.ndarray, np.ndarray]], 
     hm = model.freqresp(f)
     t0, u0, y0 = exps[0]
     ysim = model.simulate(u0, y0)
+    band = arxmod.frequency_band(model.num_, model.den_, model.nk, model.coef_cov_, f, ts)
     return ArxReport(selection, model, model.na, model.nb, model.nk, reason,
                      model.fit_percent_prediction_, model.fit_percent_simulation_,
                      np.asarray(t0, float), y0, ysim, f, _db(hm),
                      np.degrees(np.unwrap(np.angle(hm))), _db(h1.h[keep]),
                      np.degrees(np.unwrap(np.angle(h1.h[keep]))), h1.coherence[keep], h1,
-                     model.residual_test(), len(exps))
+                     model.residual_test(), len(exps), band)
 
 
 def _friction_axis(axis: str, sweeps: list[ServoLog], ts: float, lead: float, *, bounds,
@@ -475,6 +574,7 @@ def identify(logs, *, machine: str | None = None, return_report: bool = False,
         ar = fit_arx([f[2] for f in full])
         apparent = None
         drive = None
+        correction = None
         if fr is not None:
             vel_list, cur_list = [], []
             for lg in arx_logs[a] + sweep_logs.get(a, []):
@@ -486,15 +586,27 @@ def identify(logs, *, machine: str | None = None, return_report: bool = False,
                                            sample_period_s=ts)
                 loop = fit_p_loop(ar.model.num_, ar.model.den_, sample_period_s=ts)
                 drive = drive_model(inertia, loop)
-                apparent = ar
+                apparent, apparent_drive = ar, drive
                 for _ in range(FRICTION_CORRECTION_PASSES):
                     ar = fit_arx([_friction_corrected(f[2], fr, drive, ts) for f in full])
                     loop = fit_p_loop(ar.model.num_, ar.model.den_, sample_period_s=ts)
                     drive = drive_model(inertia, loop)
-                ax_notes.append(
-                    f"axis {a}: velocity model corrected for the viscous friction feedback "
-                    f"(apparent ARX DC gain {_dc(apparent.model):.4f}, corrected "
-                    f"{_dc(ar.model):.4f})")
+                check = validate_friction_correction(
+                    apparent.model, ar.model, fr, drive,
+                    [(np.asarray(lg[f"{a}_vcmd"], float), _velocity(lg, a, lead))
+                     for lg in arx_logs[a] + sweep_logs.get(a, [])], ts)
+                correction = check
+                if check["applied"]:
+                    ax_notes.append(
+                        f"axis {a}: velocity model corrected for the viscous friction feedback "
+                        f"(apparent ARX DC gain {_dc(apparent.model):.4f}, corrected "
+                        f"{_dc(ar.model):.4f}): {check['reason']}")
+                else:
+                    ar, drive = apparent, apparent_drive
+                    loop = fit_p_loop(ar.model.num_, ar.model.den_, sample_period_s=ts)
+                    apparent = None
+                    ax_notes.append(f"axis {a}: velocity model NOT corrected for friction "
+                                    f"feedback: {check['reason']}")
                 if loop.max_error > 0.05:
                     ax_notes.append(f"axis {a}: the P-type drive loop explains the velocity "
                                     f"model only to {loop.max_error:.3f} below "
@@ -514,13 +626,18 @@ def identify(logs, *, machine: str | None = None, return_report: bool = False,
                             "order_selection": ar.reason,
                             "residuals_white": rt.white,
                             "residuals_independent_of_input": rt.independent,
-                            "friction_corrected": apparent is not None})
+                            "friction_corrected": apparent is not None,
+                            **({} if correction is None else
+                               {"friction_correction": correction}),
+                            **_arx_covariance(ar.model)})
         extra = {}
         if fr is not None:
             cv = fr.fit.coulomb_viscous
             extra["friction_coulomb_viscous"] = {"positive": cv.positive,
                                                  "negative": cv.negative,
-                                                 "rms_residual": cv.rms_residual}
+                                                 "rms_residual": cv.rms_residual,
+                                                 "cov_order": ["coulomb",
+                                                               "viscous_per_rpm"]}
         axes[a] = AxisProfile(vm, None if fr is None else fr.fit.model, drive, extra)
         reports[a] = AxisReport(a, ar, fr, drive, tuple(ax_notes), apparent)
     names = {lg.metadata.machine for lg in logs if lg.metadata.machine}
@@ -548,6 +665,15 @@ def format_identification(report: IdentificationReport) -> str:
                          f"(simulation), {x.fit_percent_prediction:.2f} % (one-step); "
                          f"DC gain {_dc(x.model):.4f}")
             lines.append(f"    order choice: {x.reason}")
+            if x.band is not None and x.band.n_draws:
+                b = x.band
+                pts = [fq for fq in (1.0, 10.0, 50.0, 100.0) if b.f_hz[0] <= fq <= b.f_hz[-1]]
+                txt = ", ".join(
+                    f"{fq:g} Hz +-{100 * float(np.interp(fq, b.f_hz, b.rel_halfwidth)):.2g} % / "
+                    f"+-{0.5 * float(np.interp(fq, b.f_hz, b.phase_deg_hi - b.phase_deg_lo)):.2g}"
+                    " deg" for fq in pts)
+                lines.append(f"    95 % band of the frequency response (parameter covariance, "
+                             f"{b.n_draws} draws): {txt}")
             lines.append(f"    {x.residuals.verdict}")
         f = ar.friction
         if f is not None:

@@ -71,9 +71,11 @@ def _arx_blocks(axis: str, arx: Any) -> list[Any]:
     h1 = 10 ** (np.asarray(arx.h1_mag_db) / 20) * np.exp(1j * np.radians(arx.h1_phase_deg))
     blocks.append(FigureBlock(plots.bode_with_h1(
         f, model, f_h1_hz=f, h1=h1, coherence=np.asarray(arx.coherence),
-        title=f"{axis.upper()} axis: velocity loop, model and H1"),
-        caption="Bode magnitude and phase of the ARX model beside the nonparametric H1 "
-                "estimate (Welch), with the coherence.", width="half"))
+        title=f"{axis.upper()} axis: velocity loop, model and H1",
+        band=getattr(arx, "band", None)),
+        caption="Bode magnitude and phase of the ARX model with its 95 % band (Gaussian "
+                "draws of the parameters from their covariance) beside the nonparametric H1 "
+                "estimate (Welch), with the coherence." + _band_text(arx), width="half"))
     r = arx.residuals
     blocks.append(FigureBlock(plots.correlation_test(
         np.asarray(r.lags), {"residual ACF": (np.asarray(r.acf), float(r.bound)),
@@ -82,6 +84,16 @@ def _arx_blocks(axis: str, arx: Any) -> list[Any]:
         caption=f"{r.verdict or ''} Ljung–Box p = {r.ljung_box_p:.3g}.".strip(),
         width="half"))
     return blocks
+
+
+def _band_text(arx: Any) -> str:
+    b = getattr(arx, "band", None)
+    if b is None or not getattr(b, "n_draws", 0):
+        return ""
+    f = np.asarray(b.f_hz)
+    parts = [f"{fq:g} Hz ±{100 * float(np.interp(fq, f, b.rel_halfwidth)):.2g} %"
+             for fq in (10.0, 100.0) if f[0] <= fq <= f[-1]]
+    return (" Band half-width: " + ", ".join(parts) + ".") if parts else ""
 
 
 def _report_sections(report: Any) -> list[Section]:

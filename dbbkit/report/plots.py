@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -298,8 +299,12 @@ def friction_fit(panels: Sequence[FrictionPanel], *, title: str, width_in: float
 def bode_with_h1(f_hz: np.ndarray, model: np.ndarray, *, title: str,
                  f_h1_hz: np.ndarray | None = None, h1: np.ndarray | None = None,
                  coherence: np.ndarray | None = None, width_in: float = 4.8,
-                 height_in: float = 4.4) -> str:
-    """Bode magnitude and phase of a model beside the nonparametric H1 estimate (+ coherence)."""
+                 height_in: float = 4.4, band: Any = None) -> str:
+    """Bode magnitude and phase of a model beside the nonparametric H1 estimate (+ coherence).
+
+    ``band`` (an object with ``f_hz``, ``mag_db_lo/hi``, ``phase_deg_lo/hi``, e.g.
+    :class:`dbbkit.ident.arx.FrequencyBand`) is shaded as the model's 95 % band.
+    """
     with style():
         rows = 3 if coherence is not None else 2
         ratios = [3, 2, 1.3][:rows]
@@ -317,6 +322,15 @@ def bode_with_h1(f_hz: np.ndarray, model: np.ndarray, *, title: str,
                           color="#f59e0b", label="H1 estimate (Welch)", zorder=3)
             ax_p.semilogx(fh[k], np.degrees(np.unwrap(np.angle(hh[k]))), "o", ms=2.0, mew=0,
                           color="#f59e0b", zorder=3)
+        if band is not None and getattr(band, "n_draws", 1):
+            fb = np.asarray(band.f_hz)
+            kb = fb > 0
+            ax_m.fill_between(fb[kb], np.asarray(band.mag_db_lo)[kb],
+                              np.asarray(band.mag_db_hi)[kb], color="#93c5fd", alpha=0.6,
+                              lw=0, label="model 95 % band", zorder=2)
+            ax_p.fill_between(fb[kb], np.asarray(band.phase_deg_lo)[kb],
+                              np.asarray(band.phase_deg_hi)[kb], color="#93c5fd", alpha=0.6,
+                              lw=0, zorder=2)
         ax_m.semilogx(f, 20 * np.log10(np.abs(m)), color="#2563eb", lw=1.3, label="ARX model")
         ax_p.semilogx(f, np.degrees(np.unwrap(np.angle(m))), color="#2563eb", lw=1.3)
         ax_m.set_ylabel("magnitude [dB]")

@@ -221,3 +221,114 @@ def test_sample_identification_logs():
             assert err < 0.02, (a, err)
         if ap.drive is not None:
             assert ap.drive.inertia_A_s2_per_rad == pytest.approx(8.6e-3, rel=0.02)
+
+
+# ---- the friction-feedback correction is validated against the recording -----------------
+def _stribeck_a(v):
+    av = np.abs(v)
+    return np.sign(v) * (0.74 + 0.3 * np.exp(-(av / 20.0) ** 2)) + 0.0019 * v
+
+
+@pytest.fixture(scope="module")
+def friction_rejecting():
+    """A drive whose velocity loop rejects friction: the plant's velocity is friction-free
+    (``vel = V vcmd``) while the current carries a Stribeck friction (the drive supplies it),
+    the case where the P-type correction is wrong."""
+    plant = machine.paper_vmc().without_friction()
+    out = []
+    for i, a in enumerate("xy"):
+        sw = sim.simulate(plant, test="sweep", axis=a, plant_options=NOISE, seed=i)
+        cols = dict(sw.columns)
+        cols[f"{a}_cur"] = cols[f"{a}_cur"] + _stribeck_a(cols[f"{a}_vel"])
+        out.append(sw.replace(columns=cols))
+        out.append(sim.simulate(plant, test="prbs", axis=a, plant_options=NOISE, seed=10 + i))
+    return identify(out, return_report=True)
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_friction_rejecting_loop_keeps_the_uncorrected_model(friction_rejecting, axis):
+    profile, report = friction_rejecting
+    vm = profile.axes[axis].velocity_model
+    check = vm.extra["friction_correction"]
+    assert vm.extra["friction_corrected"] is False and check["applied"] is False
+    assert check["nrmse_uncorrected"] < check["nrmse_corrected"]
+    assert any("NOT corrected" in n for n in report.axes[axis].notes)
+    v = paper_models()[f"V{axis}"]
+    mag, ph = _errors(vm.num, vm.den, v["num"], v["den"])
+    assert mag < 0.01 and ph < 1.0, (mag, ph)  # the uncorrected model is the true V here
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_p_type_loop_keeps_the_corrected_model(identified, axis):
+    profile, report = identified
+    check = profile.axes[axis].velocity_model.extra["friction_correction"]
+    assert check["applied"] is True
+    assert check["nrmse_corrected"] < 0.5 * check["nrmse_uncorrected"]
+    assert "simulates" in check["reason"]
+
+
+def test_simulate_velocity_with_friction_matches_the_kernel():
+    """The validation's plant simulation is the simulator's plant: the same velocity on an
+    open-loop sweep of the paper machine (exactly while sliding; the kernel adds exact
+    Karnopp stiction, which differs only around the reversals)."""
+    from dbbkit.ident.identify import simulate_velocity_rpm
+    from dbbkit.ident.profile import builtin_profile
+    lg = sim.simulate("paper-vmc", test="sweep", axis="x")
+    prof = builtin_profile("paper-vmc")
+    fr = machine.PAPER_PLANT_FRICTION["x"]
+    v = lg["x_vel"]
+    out = simulate_velocity_rpm(prof.axes["x"].velocity_model.num,
+                                prof.axes["x"].velocity_model.den, lg["x_vcmd"],
+                                friction=fr.torque, drive=prof.axes["x"].drive)
+    moving = np.abs(v) > 5
+    assert np.median(np.abs(out - v)[moving]) < 1e-6
+    assert np.sqrt(np.mean((out - v) ** 2)) / np.std(v) < 0.002
+
+
+# ---- parameter uncertainty ---------------------------------------------------------------
+def test_profile_stores_parameter_covariances(identified):
+    profile, report = identified
+    for a, ap in profile.axes.items():
+        vm = ap.velocity_model.extra
+        n = len(vm["coef_cov_order"])
+        cov = np.array(vm["coef_cov"])
+        assert cov.shape == (n, n) and n == vm["na"] + vm["nb"]
+        assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > -1e-18)
+        cv = ap.extra["friction_coulomb_viscous"]
+        for side in ("positive", "negative"):
+            c = np.array(cv[side]["cov"])
+            assert c.shape == (2, 2) and c[0, 0] > 0 and c[1, 1] > 0
+        k = sum(len(s.coef) for s in ap.friction.segments)
+        assert np.array(ap.friction.extra["coef_cov"]).shape == (k, k)
+        band = report.axes[a].arx.band
+        assert band.n_draws > 100 and band.f_hz.shape == report.axes[a].arx.f_hz.shape
+        assert np.all(band.mag_db_lo <= report.axes[a].arx.model_mag_db + 1e-9)
+        assert np.all(band.mag_db_hi >= report.axes[a].arx.model_mag_db - 1e-9)
+    again = MachineProfile.from_json(json.loads(json.dumps(profile.to_json())))
+    assert again.axes["x"].velocity_model.extra["coef_cov"] == \
+        profile.axes["x"].velocity_model.extra["coef_cov"]
+    assert "95 % band" in format_identification(report)
+
+
+def test_frequency_band_covers_refits_on_fresh_noise():
+    """The band is a confidence band: across independent noise realisations of one ARX
+    system (white equation error, where the LS covariance is exact), the estimated
+    response at 20 Hz falls inside the first fit's band about 95 % of the time, and the
+    band's spread matches the spread of the refits."""
+    from dbbkit.ident.arx import ArxModel, frequency_band
+    import scipy.signal
+    num, den = [0.0, 0.2, 0.1], [1.0, -0.7]
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(3000)
+    fits = []
+    for k in range(60):
+        y = scipy.signal.lfilter(num, den, u) + scipy.signal.lfilter(
+            [1.0], den, 0.05 * rng.standard_normal(u.size))
+        fits.append(ArxModel(na=1, nb=2, nk=1).fit(u, y, sample_time_s=1e-3))
+    f = np.array([20.0])
+    mags = np.array([20 * np.log10(np.abs(m.freqresp(f)[0])) for m in fits])
+    m0 = fits[0]
+    b = frequency_band(m0.num_, m0.den_, 1, m0.coef_cov_, f, 1e-3, n_draws=2000)
+    width = float(b.mag_db_hi[0] - b.mag_db_lo[0])
+    spread = float(np.percentile(mags, 97.5) - np.percentile(mags, 2.5))
+    assert 0.6 < width / spread < 1.6, (width, spread)
