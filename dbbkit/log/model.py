@@ -145,16 +145,70 @@ class Metadata:
         return Metadata.from_mapping(merged)
 
 
+class _SealedMemory:
+    """Owner of the memory behind a sealed signal array (see :func:`seal_array`).
+
+    It keeps the writable original private and shows it to numpy through an
+    ``__array_interface__`` flagged read-only, so numpy refuses
+    ``setflags(write=True)`` on every array that views this memory (views, slices and
+    reshapes included), and no public attribute leads back to a writable alias.
+    """
+
+    __slots__ = ("_keep", "__array_interface__")
+
+    def __init__(self, arr: np.ndarray) -> None:
+        self._keep = arr
+        self.__array_interface__ = {"shape": arr.shape, "typestr": arr.dtype.str,
+                                    "data": (arr.ctypes.data, True), "strides": arr.strides,
+                                    "version": 3}
+
+
+def is_sealed(arr: Any) -> bool:
+    """True when ``arr`` views memory sealed by :func:`seal_array` (numpy can never make
+    it writeable again)."""
+    if not isinstance(arr, np.ndarray) or arr.flags.writeable:
+        return False
+    base: Any = arr
+    while isinstance(base, np.ndarray):
+        base = base.base
+    return isinstance(base, _SealedMemory)
+
+
+def seal_array(arr: np.ndarray, name: str = "signal") -> np.ndarray:
+    """Hand a 1-D float64 array over to a :class:`ServoLog` without copying it.
+
+    Returns a read-only view of the same memory that numpy refuses to make writeable
+    (``setflags(write=True)`` raises on it and on every view of it). The caller gives the
+    array up: it must keep no other reference through which the memory could be written
+    (a reader's private buffer, the Arrow buffer of a table it drops). Arrays that are
+    not float64 or not contiguous are converted (one copy).
+
+    Raises
+    ------
+    LogValidationError
+        ``arr`` is not one-dimensional.
+    """
+    if is_sealed(arr) and arr.dtype == np.float64 and arr.ndim == 1:
+        return arr
+    a = np.asarray(arr)
+    if a.ndim != 1:
+        raise LogValidationError(f"signal '{name}' must be one-dimensional, got shape {a.shape}",
+                                 field=name)
+    if a.dtype != np.float64 or not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a, dtype=np.float64)
+    return np.asarray(_SealedMemory(a))
+
+
 def _freeze(arr: Any, name: str) -> np.ndarray:
-    if (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and arr.ndim == 1
-            and not arr.flags.writeable):
-        return arr  # already frozen (readers hand over read-only views): no copy
+    """A sealed float64 array of ``arr``: sealed input as is, anything else copied first
+    (the caller may still hold and write its array)."""
+    if is_sealed(arr) and arr.dtype == np.float64 and arr.ndim == 1:
+        return arr  # a reader handed over its own buffer (seal_array): no copy
     a = np.array(arr, dtype=np.float64, copy=True)
     if a.ndim != 1:
         raise LogValidationError(f"signal '{name}' must be one-dimensional, got shape {a.shape}",
                                  field=name)
-    a.setflags(write=False)
-    return a
+    return seal_array(a, name)
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,7 +219,11 @@ class ServoLog:
     ----------
     columns : mapping of str to array
         Canonical column name -> 1-D float64 array, all of the same length,
-        ``'t'`` included. Arrays are copied and made read-only.
+        ``'t'`` included. Arrays are copied and made read-only, except arrays a reader
+        handed over with :func:`seal_array`, which are held as they are (no copy).
+
+    Every signal is read-only for good: numpy refuses ``setflags(write=True)`` on it
+    and on any view of it, and no public path leads to a writable alias of its memory.
     metadata : Metadata
     units : mapping of str to str, optional
         Unit per column; defaults to the canonical units. ``a_cur`` may carry
@@ -326,4 +384,6 @@ class ServoLog:
 
 
 def _rebuild(columns, metadata, units, source_format, source_path, header, warnings):
+    # the unpickled arrays belong to nobody else: sealed without a copy
+    columns = {k: seal_array(v, k) for k, v in columns.items()}
     return ServoLog(columns, metadata, units, source_format, source_path, header, warnings)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from dbbkit import read_log, write_log
 from dbbkit.errors import DbbkitError, OutputError, UnknownFormatError, UsageError
-from dbbkit.log.model import ServoLog
+from dbbkit.log.model import ServoLog, is_sealed
 from dbbkit.log.registry import SNIFF_BYTES, formats, sniff_format
 from dbbkit.log.validate import validate_log
 from .conftest import assert_same_log, circle_log, metadata
@@ -71,6 +71,9 @@ def test_conformance_every_reader_returns_a_valid_servolog(samples, name):
     n = log.n_samples
     for col, arr in log.columns.items():
         assert arr.dtype == np.float64 and arr.shape == (n,) and not arr.flags.writeable, col
+        assert is_sealed(arr), col  # numpy can never make it writeable again
+        with pytest.raises(ValueError):
+            arr.setflags(write=True)
         assert log.units[col]
     assert validate_log(log) is not None
     assert log.source_format.startswith(name)

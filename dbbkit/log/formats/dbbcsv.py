@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from dbbkit.errors import LogParseError, LogValidationError
+from dbbkit.log.formats._arrow import sealed_column
 from dbbkit.log.formats._text import rescan
 from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog, unit_of
@@ -109,14 +110,11 @@ def _fast(source, names: list[str]) -> dict[str, np.ndarray] | None:
         table = table.remove_column(0)
         if col.null_count:
             return None
-        arr = col.chunk(0).to_numpy(zero_copy_only=False) if col.num_chunks == 1 \
-            else col.to_numpy()
+        arr = sealed_column(col, name)  # the Arrow buffer, or one copy of several chunks
         del col
         with np.errstate(all="ignore"):
             if not np.isfinite(arr.sum()) and not np.isfinite(arr).all():
                 return None
-        if arr.flags.writeable:  # our own copy: freeze it so ServoLog need not copy again
-            arr.setflags(write=False)
         out[name] = arr
     return out
 

@@ -37,7 +37,7 @@ import numpy as np
 from dbbkit.errors import LogParseError, MapError
 from dbbkit.log.formats._spec import ColumnSpec
 from dbbkit.log.logformat import LogFormat
-from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog
+from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog, seal_array
 
 FORMATS_ = ("csv", "tsv", "mat", "pmc6000")
 TOP_KEYS = {"format", "read", "time", "columns", "metadata", "units", "pmc", "description"}
@@ -200,6 +200,8 @@ def _build(cmap: ColumnMap, raw: Mapping[str, np.ndarray], n: int, path: Path,
         meta.setdefault("sample_period_s", cmap.period_s)
     meta.setdefault("source", path.name)
     metadata = Metadata.from_mapping(meta, path=str(cmap.path))
+    # every column is a fresh result of the scaling above: handed over, not copied
+    columns = {k: seal_array(v, k) for k, v in columns.items()}
     return ServoLog(columns=columns, metadata=metadata, units=cmap.units,
                     source_format=f"mapped-{fmt}", source_path=str(path), header=dict(header))
 

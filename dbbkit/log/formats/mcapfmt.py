@@ -39,7 +39,7 @@ import numpy as np
 
 from dbbkit.errors import LogParseError, LogValidationError
 from dbbkit.log.logformat import LogFormat
-from dbbkit.log.model import AXES, CANONICAL_COLUMNS, Metadata, ServoLog
+from dbbkit.log.model import AXES, CANONICAL_COLUMNS, Metadata, ServoLog, seal_array
 
 MAGIC = b"\x89MCAP0\r\n"
 BLOCK_TOPIC = "/dbbkit/blocks"
@@ -511,6 +511,8 @@ def read(path: Path) -> ServoLog:
              if k.startswith(PREFIX + "unit.")}
     md = {k: v for k, v in meta_rec.items() if not k.startswith(PREFIX)}
     metadata = Metadata.from_mapping(md, path=str(path))
+    # the arrays were filled here and nothing else holds them: handed over, not copied
+    columns = {name: seal_array(arr, name) for name, arr in columns.items()}
     return ServoLog(columns=columns, metadata=metadata, units=units, source_format="mcap",
                     source_path=str(path), header=meta_rec)
 

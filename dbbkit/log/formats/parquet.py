@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from dbbkit.errors import LogParseError
+from dbbkit.log.formats._arrow import sealed_column
 from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog
 
@@ -46,28 +47,29 @@ def read(path: Path) -> ServoLog:
         if not isinstance(info, dict) or not isinstance(info.get("metadata", {}), dict):
             raise LogParseError("Parquet key-value metadata 'dbbkit' must be a JSON object",
                                 path=path, field="dbbkit")
-    columns: dict[str, np.ndarray] = {}
     names = [n for n in schema.names if not n.startswith("__index_level_")]  # pandas index
     for name in names:
         if name not in CANONICAL_COLUMNS:
             raise LogParseError(f"unknown column '{name}' (canonical names: "
                                 f"{', '.join(CANONICAL_COLUMNS)})", path=path, field=name)
-    for name in names:  # one column at a time bounds the peak memory
-        try:
-            col = pf.read(columns=[name]).column(0)
-        except (pa.ArrowException, OSError, ValueError) as exc:
-            raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path,
-                                field=name) from None
+        typ = schema.field(name).type
+        if not pa.types.is_floating(typ) and not pa.types.is_integer(typ):
+            raise LogParseError(f"column must be numeric, got {typ}", path=path, field=name)
+    try:  # all columns at once: decoded in parallel threads
+        table = pf.read(columns=names, use_threads=True)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
+    columns: dict[str, np.ndarray] = {}
+    for _ in range(table.num_columns):
+        name = table.column_names[0]
+        col = table.column(0)
+        table = table.remove_column(0)  # a converted column frees its Arrow copy at once
         if col.null_count:
             raise LogParseError(f"column has {col.null_count} null value(s); dbbkit does not "
                                 f"fill gaps", path=path, field=name)
-        if not pa.types.is_floating(col.type) and not pa.types.is_integer(col.type):
-            raise LogParseError(f"column must be numeric, got {col.type}", path=path,
-                                field=name)
-        # a single chunk is viewed without a copy (the ServoLog makes the one copy)
-        arr = col.chunk(0).to_numpy(zero_copy_only=False) if col.num_chunks == 1 \
-            else col.to_numpy()
-        columns[name] = arr.astype(np.float64, copy=False)
+        # the signal is the Arrow buffer itself (sealed read-only view, no copy)
+        columns[name] = sealed_column(col, name)
+        del col
     metadata = Metadata.from_mapping(info.get("metadata", {}), path=str(path))
     units = info.get("units", {})
     if not isinstance(units, dict):

@@ -37,7 +37,7 @@ from dbbkit.errors import LogParseError, LogValidationError
 from dbbkit.log.formats._spec import ColumnSpec
 from dbbkit.log.formats._text import rescan
 from dbbkit.log.logformat import LogFormat
-from dbbkit.log.model import AXES, METADATA_KEYS, Metadata, ServoLog
+from dbbkit.log.model import AXES, METADATA_KEYS, Metadata, ServoLog, seal_array
 
 #: canonical metadata key -> header key
 DEFAULT_KEYS: Mapping[str, str] = MappingProxyType({
@@ -318,6 +318,8 @@ def read(path: Path, layout: PmcLayout | None = None) -> ServoLog:
             meta[k] = v
     meta.update(layout.metadata)
     metadata = Metadata.from_mapping(meta, path=str(path))
+    # every column is a fresh result of the scaling above: handed over, not copied
+    columns = {k: seal_array(v, k) for k, v in columns.items()}
     return ServoLog(columns=columns, metadata=metadata, source_format="pmc6000",
                     source_path=str(path), header=header)
 

@@ -146,3 +146,22 @@ def test_unchunked_mcap_is_read_through_the_generic_reader(tmp_path):
         w.add_metadata("dbbkit", mcapfmt._meta_strings(log, names))
         w.finish()
     assert_same_log(log, read_log(p))
+
+
+def test_read_peak_memory_is_the_arrays_once(tmp_path):
+    """The reader fills its own arrays and hands them over (no ServoLog copy): the peak
+    traced memory of a read stays near the raw array size, far below two copies."""
+    import gc
+    import tracemalloc
+    log = circle_log(200_000)
+    p = tmp_path / "big.mcap"
+    write_log(log, p)
+    raw = sum(a.nbytes for a in log.columns.values())
+    gc.collect()
+    tracemalloc.start()
+    back = read_log(p)
+    held, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert raw <= held <= 1.1 * raw
+    assert peak <= 1.5 * raw
+    assert_same_log(log, back)

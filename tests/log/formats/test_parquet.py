@@ -53,3 +53,45 @@ def test_truncated_parquet(tmp_path):
     p.write_bytes(p.read_bytes()[:-20])
     with pytest.raises(LogParseError, match="Parquet"):
         read_log(p)
+
+
+def test_read_holds_the_arrow_buffers_without_a_copy(tmp_path):
+    """The signals are the Arrow buffers the reader decoded (sealed views, no copy): the
+    Arrow memory pool holds about the raw array size while the log lives, numpy none."""
+    import gc
+    import tracemalloc
+
+    import pyarrow as pa
+    log = circle_log(200_000)
+    p = tmp_path / "big.parquet"
+    write_log(log, p)
+    raw = sum(a.nbytes for a in log.columns.values())
+    gc.collect()
+    before = pa.total_allocated_bytes()
+    tracemalloc.start()
+    back = read_log(p)
+    numpy_bytes = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    held = pa.total_allocated_bytes() - before
+    assert raw <= held <= 1.1 * raw
+    assert numpy_bytes < 0.05 * raw  # no private copies of the signals
+    assert_same_log(log, back)
+    for arr in back.columns.values():
+        with pytest.raises(ValueError):
+            arr.setflags(write=True)
+    del back, arr
+    gc.collect()
+    assert pa.total_allocated_bytes() - before < 0.05 * raw  # released with the log
+
+
+def test_read_imports_no_pandas(tmp_path):
+    """pyarrow's to_numpy imports pandas (~0.35 s); the reader views buffers instead."""
+    import subprocess
+    import sys
+    p = tmp_path / "s.parquet"
+    write_log(circle_log(100), p)
+    code = ("import sys; from dbbkit import read_log; read_log(sys.argv[1]); "
+            "print('pandas' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "False"
