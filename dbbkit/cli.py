@@ -31,10 +31,8 @@ def _emit_json(obj: object, dest: str, *, force: bool) -> None:
 
 # ---- info / convert ------------------------------------------------------------------
 def _cmd_info(args: argparse.Namespace) -> int:
-    from dbbkit.log.info import log_info, format_info
-    from dbbkit.log.registry import read_log
-    log = read_log(args.log, map=args.map, allow_time_jumps=args.allow_time_jumps)
-    info = log_info(log)
+    from dbbkit.log.info import file_info, format_info
+    info = file_info(args.log, map=args.map, allow_time_jumps=args.allow_time_jumps)
     if args.json:
         _emit_json(info, "-", force=True)
     else:

@@ -9,6 +9,40 @@ idiom).
 from __future__ import annotations
 
 from os import PathLike
+from typing import Any
+
+#: longest message an error keeps; a longer one is cut in the middle (a backstop:
+#: readers quote offending values through :func:`excerpt`)
+MAX_MESSAGE_CHARS = 1000
+
+
+def excerpt(value: Any, limit: int = 40, *, quote: bool = True) -> str:
+    """A short, printable excerpt of an offending value for an error message.
+
+    Parameters
+    ----------
+    value : object
+        The value (a str is used as is, anything else through ``str``).
+    limit : int
+        Most characters of the value that are kept; a longer value keeps its start and
+        end around ``...`` and states its full length.
+    quote : bool
+        Return the ``repr`` of the excerpt (quotes, control characters escaped).
+
+    Returns
+    -------
+    str
+        At most about ``limit + 40`` characters, on one line.
+    """
+    text = value if isinstance(value, str) else str(value)
+    n = len(text)
+    if n > limit:
+        head = max(1, limit * 2 // 3)
+        tail = max(1, limit - head - 3)
+        short = f"{text[:head]}...{text[-tail:]}"
+        shown = repr(short) if quote else short.replace("\n", " ")
+        return f"{shown} ({n} characters)"
+    return repr(text) if quote else text.replace("\n", " ")
 
 
 class DbbkitError(Exception):
@@ -28,6 +62,10 @@ class DbbkitError(Exception):
 
     def __init__(self, message: str, *, path: str | PathLike | None = None,
                  line: int | None = None, field: str | None = None):
+        if len(message) > MAX_MESSAGE_CHARS:
+            keep = MAX_MESSAGE_CHARS // 2
+            message = (f"{message[:keep]} [... {len(message) - 2 * keep} characters "
+                       f"omitted ...] {message[-keep:]}")
         super().__init__(message)
         self.message = message
         self.path = None if path is None else str(path)

@@ -31,6 +31,7 @@ BUILTIN: tuple[tuple[str, str], ...] = (
     ("dbbkit-csv", "dbbkit.log.formats.dbbcsv"),     # "# dbbkit-log:"
     ("polar", "dbbkit.log.formats.polar"),           # "# dbbkit-polar:"
     ("pmc6000", "dbbkit.log.formats.pmc6000"),       # "[PMC6000 TRACE]"
+    ("dspace", "dbbkit.log.formats.dspace"),         # MATLAB file: one struct with X, Y(k)
     ("mapped", "dbbkit.log.formats.mapped"),         # never sniffed (--map)
 )
 

@@ -15,11 +15,14 @@ from dbbkit.log.model import ServoLog, is_sealed
 from dbbkit.log.registry import SNIFF_BYTES, formats, sniff_format
 from dbbkit.log.validate import validate_log
 from .conftest import assert_same_log, circle_log, metadata
+from .formats.test_dspace import docs_example
+from .matlab_fixtures import write_dspace, write_dspace_v73
 
 ROOT = Path(__file__).resolve().parents[2]
 UMICH = ROOT / "tests" / "data" / "umich_experiment_01.csv"
 UMICH_MAP = ROOT / "dbbkit" / "maps" / "umich_mill.toml"
-SNIFFED = ["mcap", "parquet", "dbbkit-csv", "polar", "pmc6000"]
+SNIFFED = ["mcap", "parquet", "dbbkit-csv", "polar", "pmc6000"]   # writable ones
+READ_ONLY = ["dspace", "dspace-v7.3"]                                # sniffed, map to read
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +35,12 @@ def samples(tmp_path_factory) -> dict[str, Path]:
         p = d / f"sample_{name}{formats()[name].suffixes[0]}"
         write_log(log, p, format=name)
         out[name] = p
+    write_dspace(d / "capture.mat", n=300)
+    out["dspace"] = d / "capture.mat"
+    write_dspace_v73(d / "capture73.mat", n=300)
+    out["dspace-v7.3"] = d / "capture73.mat"
+    (d / "dspace.toml").write_text(docs_example())
+    out["dspace-map"] = d / "dspace.toml"
     import scipy.io
     scipy.io.savemat(d / "foreign.mat", {"t": log.t, "x": log["x_fb"]})
     out["foreign-mat"] = d / "foreign.mat"
@@ -42,30 +51,42 @@ def samples(tmp_path_factory) -> dict[str, Path]:
 
 
 def test_every_sniffable_format_is_registered():
-    assert set(SNIFFED) <= set(formats())
+    assert set(SNIFFED) | {"dspace"} <= set(formats())
     assert formats()["mapped"].needs_map
 
 
-@pytest.mark.parametrize("owner", SNIFFED + ["foreign-mat", "foreign-csv", "foreign-txt"])
+@pytest.mark.parametrize("owner", SNIFFED + READ_ONLY + ["foreign-mat", "foreign-csv",
+                                                         "foreign-txt"])
 def test_no_sniffer_claims_another_formats_files(samples, owner):
     path = samples[owner]
     head = path.read_bytes()[:SNIFF_BYTES]
     claims = [name for name, fmt in formats().items() if not fmt.needs_map
               and fmt.sniff(head, path)]
-    assert claims == ([owner] if owner in SNIFFED else [])
+    expected = owner.split("-v")[0] if owner in READ_ONLY else owner
+    assert claims == ([expected] if owner in SNIFFED + READ_ONLY else [])
 
 
-@pytest.mark.parametrize("name", SNIFFED)
+@pytest.mark.parametrize("name", SNIFFED + READ_ONLY)
 def test_sniffing_uses_content_not_suffix(samples, tmp_path, name):
     disguised = tmp_path / "renamed.bin"
     disguised.write_bytes(samples[name].read_bytes())
-    assert sniff_format(disguised).name == name
-    assert read_log(disguised).source_format == name
+    fmt = name.split("-v")[0]
+    assert sniff_format(disguised).name == fmt
+    if name in READ_ONLY:
+        assert read_log(disguised, map=samples["dspace-map"]).source_format == "mapped-dspace"
+    else:
+        assert read_log(disguised).source_format == name
 
 
-@pytest.mark.parametrize("name", SNIFFED + ["mapped"])
+@pytest.mark.parametrize("name", SNIFFED + ["mapped"] + READ_ONLY)
 def test_conformance_every_reader_returns_a_valid_servolog(samples, name):
-    log = read_log(UMICH, map=UMICH_MAP) if name == "mapped" else read_log(samples[name])
+    if name == "mapped":
+        log = read_log(UMICH, map=UMICH_MAP)
+    elif name in READ_ONLY:
+        log = read_log(samples[name], map=samples["dspace-map"])
+        name = "mapped-dspace"
+    else:
+        log = read_log(samples[name])
     assert isinstance(log, ServoLog)
     assert log.n_samples >= 2 and log.axes
     n = log.n_samples
@@ -81,7 +102,9 @@ def test_conformance_every_reader_returns_a_valid_servolog(samples, name):
 
 MAGICS = [b"", b"\x89MCAP0\r\n", b"PAR1", b"# dbbkit-log: 1\n", b"# dbbkit-polar: 1\n",
           b"[PMC6000 TRACE]\n", b"# dbbkit-log: 1\nt,x_cmd,x_fb\n",
-          b"[PMC6000 TRACE]\nTs_us=1000\nCountsPerMM=1\n[DATA]\nN X.CMD X.FB\n"]
+          b"[PMC6000 TRACE]\nTs_us=1000\nCountsPerMM=1\n[DATA]\nN X.CMD X.FB\n",
+          b"MATLAB 5.0 MAT-file".ljust(124) + b"\x00\x01IM",
+          b"MATLAB 7.3 MAT-file".ljust(124) + b"\x00\x02IM"]
 
 
 @settings(max_examples=150, deadline=None,
@@ -98,7 +121,8 @@ def test_arbitrary_bytes_raise_only_dbbkit_errors(tmp_path, prefix, body):
 
 @settings(max_examples=60, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(name=st.sampled_from(SNIFFED), cut=st.floats(0.0, 1.0), flip=st.integers(0, 10**6))
+@given(name=st.sampled_from(SNIFFED + READ_ONLY), cut=st.floats(0.0, 1.0),
+       flip=st.integers(0, 10**6))
 def test_damaged_real_files_raise_only_dbbkit_errors(samples, tmp_path, name, cut, flip):
     data = bytearray(samples[name].read_bytes())
     data = data[: max(1, int(len(data) * cut))]

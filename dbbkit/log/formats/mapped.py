@@ -39,7 +39,7 @@ from dbbkit.log.formats._spec import ColumnSpec
 from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog, seal_array
 
-FORMATS_ = ("csv", "tsv", "mat", "pmc6000")
+FORMATS_ = ("csv", "tsv", "mat", "pmc6000", "dspace")
 TOP_KEYS = {"format", "read", "time", "columns", "metadata", "units", "pmc", "description"}
 READ_KEYS = {"delimiter", "skip_rows", "encoding"}
 TIME_KEYS = {"column", "scale", "offset", "period_s", "start_s"}
@@ -94,7 +94,7 @@ class ColumnMap:
         elif "period_s" in time:
             self.period_s = self._number(time["period_s"], "time.period_s", positive=True)
             self.start_s = self._number(time.get("start_s", 0.0), "time.start_s")
-        elif self.format != "pmc6000":
+        elif self.format not in ("pmc6000", "dspace"):
             self._err("the map needs a time base: [time] column = \"...\" or period_s = ...",
                       "time")
         if not self.columns and self.format != "pmc6000":
@@ -310,6 +310,56 @@ def _read_mat(cmap: ColumnMap, path: Path) -> ServoLog:
     return _build(cmap, raw, n or 0, path, "mat", {"map": str(cmap.path)})
 
 
+def _read_dspace(cmap: ColumnMap, path: Path) -> ServoLog:
+    from dbbkit.log.formats.dspace import capture, find_signal
+    cap = capture(path)
+    raw: dict[str, np.ndarray] = {}
+    header = {"map": str(cmap.path), "dspace.variable": cap.variable}
+    names: dict[str, str] = {}
+    x_index = None
+    for key, source in _sources(cmap).items():
+        try:
+            sig = find_signal(cap, source)
+        except LookupError as exc:
+            raise MapError(f"{exc} [{path.name}]", path=cmap.path, field=key) from None
+        if x_index is not None and sig.x_index != x_index:
+            raise MapError(f"signal '{sig.name}' is sampled on time base X({sig.x_index}), the "
+                           f"others on X({x_index}); map signals of one raster", path=cmap.path,
+                           field=key)
+        x_index = sig.x_index
+        raw[key] = sig.data
+        label = key.split(".", 1)[1] if key.startswith("columns.") else "t"
+        header[f"dspace.{label}"] = sig.name
+        if sig.unit:
+            header[f"dspace.unit.{label}"] = sig.unit
+        names[key] = sig.name
+    t = cap.times[(x_index or 1) - 1]
+    n = t.size
+    for key, arr in raw.items():
+        if arr.size != n:
+            raise LogParseError(f"signal '{names[key]}' has {arr.size} samples, its "
+                                f"time base X.Data {n}", path=path, field=key)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            raise LogParseError(f"signal '{names[key]}': non-finite value at "
+                                f"sample {int(np.argmax(bad)) + 1}", path=path, field=key)
+    if cmap.time is None and cmap.period_s is None:
+        if not np.all(np.isfinite(t)):
+            raise LogParseError(f"non-finite time at sample {int(np.argmax(~np.isfinite(t))) + 1}",
+                                path=path, field=f"{cap.variable}.X.Data")
+        raw["time.column"] = t
+        cmap = _with_time(cmap)
+    return _build(cmap, raw, n, path, "dspace", header)
+
+
+def _with_time(cmap: ColumnMap) -> ColumnMap:
+    """A copy of ``cmap`` whose time base is the capture's own ``X.Data``."""
+    import copy
+    out = copy.copy(cmap)
+    out.time = ColumnSpec(source="X.Data")
+    return out
+
+
 def _read_pmc(cmap: ColumnMap, path: Path) -> ServoLog:
     from dbbkit.log.formats.pmc6000 import DEFAULT_KEYS, DEFAULT_SIGNALS, PmcLayout, read
     opts: dict[str, Any] = {}
@@ -354,6 +404,8 @@ def read(path: Path, map_path: Path | str) -> ServoLog:
         return _read_mat(cmap, path)
     if fmt == "pmc6000":
         return _read_pmc(cmap, path)
+    if fmt == "dspace":
+        return _read_dspace(cmap, path)
     return _read_text(cmap, path, fmt)
 
 
