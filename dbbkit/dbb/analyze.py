@@ -61,6 +61,7 @@ import numpy as np
 from dbbkit._io import json_safe, sha256_file
 from dbbkit import __version__
 from dbbkit.dbb import arc as arcmod
+from dbbkit.dbb import glitches
 from dbbkit.dbb import iso230_4 as iso
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
 from dbbkit.errors import AnalysisError
@@ -332,6 +333,20 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
         raise AnalysisError("the logs are in different planes; analyse them separately")
     plane = planes[0]
     notes: list[str] = []
+    for i, lg in enumerate(logs):
+        notes.extend(f"{names[i]}: {w}" for w in lg.warnings)
+    glitch_json = []
+    if len(plane) >= 2:
+        for i, lg in enumerate(logs):
+            fixed, g = glitches.repair_log(lg, plane)
+            if g:
+                logs[i] = fixed
+                glitch_json.append({"log": i, "path": names[i], "count": g.count,
+                                    "repeated": list(g.repeated), "skipped": list(g.skipped)})
+                notes.append(f"{names[i]}: {g.count} recorder glitch{'es' if g.count > 1 else ''} "
+                             f"in the command ({g.describe()}); the command was re-timed at "
+                             f"them before the analysis (repeated samples dropped, skipped "
+                             f"ones interpolated on the path)")
     kinds = []
     for lg in logs:
         test = lg.metadata.test
@@ -355,6 +370,14 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
         raise AnalysisError(f"several logs are analysed together only as the two directions of "
                             f"one circle test, and {bad} is not a circle; analyse it on its own")
     clock.lap("path")
+    out = _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,
+                   clock)
+    out.result["command_glitches"] = glitch_json
+    return out
+
+
+def _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,
+             clock) -> AnalysisDetails:
     if all(is_circle):
         try:
             return _analyze_circle(logs, names, plane, circles, notes, allow_partial_arc, clock)
@@ -515,8 +538,13 @@ def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) ->
     clock.lap("diagnosis")
     partial = any(a.partial for _, a in arcs.values())
     if partial:
-        notes.append("partial arc: the ISO 230-4 figures and the diagnosis describe the "
-                     "evaluated arc only; harmonic terms are less certain on a partial arc")
+        where = "; ".join(
+            f"{d}: {names[arcs[d][0]]} samples {arcs[d][1].start}-{arcs[d][1].stop - 1}, "
+            f"{arcs[d][1].sweep_deg:.1f} deg from {arcs[d][1].start_angle_deg:.1f} deg"
+            for d in directions)
+        notes.append(f"partial arc: every figure -- tracking error, contour error, ISO 230-4 "
+                     f"and diagnosis -- is taken over the evaluation window only ({where}); "
+                     f"harmonic terms are less certain on a partial arc")
     per_dir = lambda attr: {d: getattr(figs[d], attr) for d in directions}  # noqa: E731
     circle = {
         "radius_mm": ref.radius_mm,

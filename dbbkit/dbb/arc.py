@@ -12,7 +12,8 @@ cannot move the window:
 2. the path speed from a centred difference over ``2m`` samples, with ``m`` chosen
    so that the difference spans >= 0.25 mm of arc (command quantisation < 0.2 %);
 3. the nominal feed: metadata ``feed_mm_min`` when the commands reach it, else the
-   median speed of the fast samples; a sample is at constant feed when its speed is
+   plateau of the path speed (:func:`plateau_speed`: the most populated 1 % band,
+   so that long feed ramps inside the revolution do not pull it down); a sample is at constant feed when its speed is
    within ``feed_tolerance`` (default 1 %) of it; ``m`` samples are trimmed from
    each end of every constant-feed run (the smoothing width);
 4. per direction (sign of the angular speed: ccw positive) the longest constant-feed
@@ -96,6 +97,35 @@ def on_circle_tolerance_mm(radius_mm: float) -> float:
     return 2e-3 + 1e-5 * radius_mm
 
 
+def plateau_speed(speed: np.ndarray, tolerance: float = FEED_TOLERANCE) -> float:
+    """The plateau of a path-speed series: the most populated ``+-tolerance`` band.
+
+    The band ``[v (1 - tol), v (1 + tol)]`` holding the most samples is found on the
+    sorted speeds (a feed ramp crosses any such band quickly, the plateau sits in
+    one); the plateau is the median of the samples within ``tolerance`` of that
+    band's median (one refinement). Unlike the median of the fast samples, it is not
+    pulled down by long ramps or S-curves.
+
+    Parameters
+    ----------
+    speed : array
+        Path speeds of the moving samples (any unit; the result has the same unit).
+    tolerance : float
+        Relative half-width of the band (default 1 %, the constant-feed tolerance).
+    """
+    s = np.sort(np.asarray(speed, float)[np.asarray(speed, float) > 0])
+    if s.size == 0:
+        raise AnalysisError("no commanded motion: the path speed is zero everywhere")
+    # band [s_i, s_i (1 + tol) / (1 - tol)]: a +-tol band about its centre
+    j = np.searchsorted(s, s * (1 + tolerance) / (1 - tolerance), side="right")
+    counts = j - np.arange(s.size)
+    i = int(np.argmax(counts))
+    v = float(np.median(s[i:j[i]]))
+    lo = int(np.searchsorted(s, v * (1 - tolerance), side="left"))
+    hi = int(np.searchsorted(s, v * (1 + tolerance), side="right"))
+    return float(np.median(s[lo:hi])) if hi > lo else v
+
+
 def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.ndarray,
                          center_mm: tuple[float, float], radius_mm: float, *,
                          feed_mm_min: float | None = None, allow_partial: bool = False,
@@ -147,8 +177,7 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
     fast = speed[on & (speed > 0)]
     if fast.size == 0:
         raise AnalysisError(f"{where}no commanded motion along the nominal circle")
-    hi = float(np.percentile(fast, 95))
-    measured = float(np.median(fast[fast > 0.5 * hi]))
+    measured = plateau_speed(fast, feed_tolerance)
     nominal = measured
     if feed_mm_min is not None:
         at_meta = np.abs(speed - feed_mm_min) <= feed_tolerance * feed_mm_min
@@ -198,8 +227,8 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
                     f"allow_partial_arc=True (--allow-partial-arc) to evaluate a partial arc")
             s0, s1 = a, b
             partial = True
-            run_notes.append(f"partial arc: {np.degrees(sweep):.1f} deg evaluated instead of "
-                             f"360 deg (ISO 230-4 figures then describe the partial arc only)")
+            run_notes.append(f"partial arc: the whole constant-feed arc, {np.degrees(sweep):.1f} "
+                             f"deg, evaluated instead of 360 deg")
         if s1 - s0 < MIN_ARC_SAMPLES:
             raise AnalysisError(f"{where}too few samples: the {direction} evaluation arc holds "
                                 f"{s1 - s0} samples; at least {MIN_ARC_SAMPLES} are needed")

@@ -74,7 +74,8 @@ def iso_table(run: Run) -> Table:
                                 if iso_block.get(k)))
     if iso_block.get("partial_arc"):
         notes.append("Partial arc: less than a full revolution at constant feed was "
-                     "available; the numbers cover the arc found.")
+                     "available; every figure (tracking, contour, ISO 230-4, diagnosis) "
+                     "covers the constant-feed arc found.")
     notes.append("G about the least-squares (LSC) or minimum-zone centre; F about the "
                  "nominal centre; G(b), H and D about the LSC centres of both directions.")
     return Table(columns=["ISO 230-4 [µm]", *[d.upper() for d in dirs]], rows=rows,

@@ -159,3 +159,110 @@ def circle_pair(radius_mm: float = 50.0, feed_mm_min: float = 3000.0,
     seed = kw.pop("seed", 0)
     return [circle_log(radius_mm, feed_mm_min, "ccw", errors, seed=seed, **kw),
             circle_log(radius_mm, feed_mm_min, "cw", errors, seed=seed + 1, **kw)]
+
+
+# ---- one revolution with the feed ramps inside it (a real capture's layout) --------------
+class RampedRevolution:
+    """One commanded revolution whose cosine feed ramps (``ramp_s`` each) lie inside it.
+
+    Arc length ``s(t)``: standstill for ``settle_s``, ramp ``v = V (1 - cos(pi t / T)) / 2``,
+    constant ``V``, the mirror ramp down, standstill; ``s`` ends at ``2 pi R``. The
+    plateau (exactly ``V``) sweeps ``plateau_deg`` = 360 - ``V T / R`` rad in degrees.
+    """
+
+    def __init__(self, radius_mm: float, feed_mm_min: float, ramp_s: float = 2.0,
+                 direction: str = "ccw", start_deg: float = 0.0, settle_s: float = 0.2):
+        self.r, self.v, self.tr = radius_mm, feed_mm_min / 60.0, ramp_s
+        self.sign = 1.0 if direction == "ccw" else -1.0
+        self.start = np.radians(start_deg)
+        self.settle = settle_s
+        circ = 2 * np.pi * radius_mm
+        ramp_mm = self.v * ramp_s / 2
+        if 2 * ramp_mm >= circ:
+            raise ValueError("the ramps do not fit in one revolution")
+        self.t_const = (circ - 2 * ramp_mm) / self.v
+        self.t_end = 2 * settle_s + 2 * ramp_s + self.t_const
+        self.plateau_deg = float(np.degrees((circ - 2 * ramp_mm) / radius_mm))
+
+    def arc_mm(self, t):
+        T, V = self.tr, self.v
+        tt = np.clip(np.asarray(t, float) - self.settle, 0.0, 2 * T + self.t_const)
+        up = 0.5 * V * (tt - T / np.pi * np.sin(np.pi * tt / T))
+        const = 0.5 * V * T + V * (tt - T)
+        t3 = np.clip(tt - T - self.t_const, 0.0, T)
+        down = 0.5 * V * T + V * self.t_const + 0.5 * V * (t3 + T / np.pi * np.sin(np.pi * t3 / T))
+        return np.where(tt < T, up, np.where(tt < T + self.t_const, const, down))
+
+    def speed_mm_min(self, t):
+        T, V = self.tr, self.v
+        tt = np.asarray(t, float) - self.settle
+        t3 = tt - T - self.t_const
+        v = np.where(tt < T, 0.5 * V * (1 - np.cos(np.pi * tt / T)),
+                     np.where(t3 < 0, V, 0.5 * V * (1 + np.cos(np.pi * np.clip(t3, 0, T) / T))))
+        return np.where((tt < 0) | (t3 > T), 0.0, v) * 60.0
+
+    def angle(self, t):
+        return self.start + self.sign * self.arc_mm(t) / self.r
+
+    def xy(self, t):
+        a = self.angle(t)
+        return self.r * np.cos(a), self.r * np.sin(a)
+
+
+def coloured_noise(n: int, sigma: float, rng, *, pole: float = 0.97) -> np.ndarray:
+    """AR(1) noise ``e_k = pole e_(k-1) + w_k`` scaled to standard deviation ``sigma``."""
+    from scipy.signal import lfilter
+    w = rng.normal(0.0, 1.0, n + 2000)
+    e = lfilter([1.0], [1.0, -pole], w)[2000:]
+    return sigma * e / np.std(e)
+
+
+def ramped_revolution_log(radius_mm: float = 60.0, feed_mm_min: float = 2886.0, *,
+                          ramp_s: float = 2.0, direction: str = "ccw", start_deg: float = 30.0,
+                          radius_error_mm: float = 0.0, backlash_x_mm: float = 0.0,
+                          lag_s: float = 0.002, noise_mm: float = 0.0,
+                          repeats: tuple[int, ...] = (), skips: tuple[int, ...] = (),
+                          sample_period_s: float = 0.001, jitter_s: float = 0.0,
+                          seed: int = 0, metadata: dict | None = None):
+    """A one-revolution capture (:class:`RampedRevolution`) with known errors and glitches.
+
+    Feedback = the command ``lag_s`` earlier, its radius grown by ``radius_error_mm``,
+    x moved by ``-backlash_x_mm/2 sign(xdot)``, plus AR(1) coloured noise per axis.
+    The **recorded command** then gets the glitches: a sample index in ``repeats`` holds
+    the previous sample's command, and from there on the command is recorded one
+    sample late until the next index in ``skips``, which jumps two steps (a held sample
+    when the skip follows at once). ``jitter_s``: the true sample instants are
+    ``k T + U(-jitter, jitter)`` and ``t`` records them (the log's own time stamps).
+
+    Returns ``(log, cmd)``; the metadata holds no ``feed_mm_min`` unless given.
+    """
+    cmd = RampedRevolution(radius_mm, feed_mm_min, ramp_s, direction, start_deg)
+    n = int(np.floor(cmd.t_end / sample_period_s)) + 1
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * sample_period_s
+    if jitter_s:
+        t = t + rng.uniform(-jitter_s, jitter_s, n)
+    xc, yc = cmd.xy(t)
+    a_fb = cmd.angle(t - lag_s)
+    r_fb = radius_mm + radius_error_mm
+    x, y = r_fb * np.cos(a_fb), r_fb * np.sin(a_fb)
+    moving = cmd.speed_mm_min(t - lag_s) > 0
+    sx = np.where(moving, -cmd.sign * np.sign(np.sin(a_fb)), 0.0)
+    x = x - 0.5 * backlash_x_mm * sx
+    if noise_mm:
+        x = x + coloured_noise(n, noise_mm, rng)
+        y = y + coloured_noise(n, noise_mm, rng)
+    lag = np.zeros(n, dtype=int)
+    for i in repeats:
+        lag[i:] += 1
+    for i in skips:
+        lag[i:] -= 1
+    src = np.clip(np.arange(n) - lag, 0, n - 1)
+    xr, yr = xc[src], yc[src]
+    md = {"sample_period_s": sample_period_s, "test": "circle", "radius_mm": radius_mm,
+          "center_x_mm": 0.0, "center_y_mm": 0.0, "direction": direction,
+          "machine": "xy-stage", "feedback": "linear_scale"}
+    md.update(metadata or {})
+    log = ServoLog(columns={"t": t, "x_cmd": xr, "y_cmd": yr, "x_fb": x, "y_fb": y},
+                   metadata=Metadata.from_mapping(md))
+    return log, cmd

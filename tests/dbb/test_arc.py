@@ -55,3 +55,90 @@ def test_metadata_feed_not_reached_is_noted():
     (arc,) = arcs_of(log)
     assert arc.feed_mm_min == pytest.approx(3000.0, rel=1e-3)
     assert any("not reached" in note for note in arc.notes)
+
+
+# ---- real-capture layout: one revolution with the feed ramps inside it -------------------
+from dbbkit.dbb.analyze import analyze  # noqa: E402
+from dbbkit.dbb.arc import plateau_speed  # noqa: E402
+
+from .synth import ramped_revolution_log  # noqa: E402
+
+REPEATS = (2100, 4000, 5200)
+SKIPS = (2101, 4350, 5600)  # a held sample at 2100, a one-sample slip over 4000..4349, ...
+
+
+def constant_feed_truth_deg(log, cmd, tol=0.01):
+    """Angle swept by the exact command over the samples within ``tol`` of the plateau."""
+    at = np.abs(cmd.speed_mm_min(log.t) - cmd.v * 60) <= tol * cmd.v * 60
+    idx = np.nonzero(at)[0]
+    return float(np.degrees(abs(cmd.angle(log.t[idx[-1]]) - cmd.angle(log.t[idx[0]]))))
+
+
+@pytest.mark.parametrize("radius,feed", [(60.0, 2886.0), (310.0, 14610.0)])
+def test_one_revolution_capture_with_ramps_and_glitches(radius, feed):
+    """2 s ramps inside one revolution, 6 command glitches, coloured noise, known errors."""
+    kw = dict(radius_error_mm=0.005, backlash_x_mm=0.004, noise_mm=0.0003)
+    log, cmd = ramped_revolution_log(radius, feed, repeats=REPEATS, skips=SKIPS, **kw)
+    clean, _ = ramped_revolution_log(radius, feed, **kw)
+    assert log.metadata.feed_mm_min is None  # the nominal feed comes from the commands
+    with pytest.raises(AnalysisError, match="less than one revolution"):
+        analyze(log)
+    r = analyze(log, allow_partial_arc=True)
+    ev = r["iso230_4"]["evaluation"]["ccw"]
+    truth = constant_feed_truth_deg(log, cmd)
+    assert 265 < cmd.plateau_deg < 272 and truth > cmd.plateau_deg
+    assert ev["partial"] and ev["sweep_deg"] == pytest.approx(truth, abs=2.0)
+    # the whole constant-feed run is evaluated, not a piece between two glitches
+    assert ev["constant_feed_run_deg"] == pytest.approx(ev["sweep_deg"], abs=0.5)
+    assert r["circle"]["feed_mm_min"] == pytest.approx(feed, rel=0.01)
+    # glitches: count and sample indexes in the notes and in the JSON
+    (g,) = r["command_glitches"]
+    assert g["repeated"] == list(REPEATS) and g["skipped"] == list(SKIPS) and g["count"] == 6
+    note = next(n for n in r["notes"] if "glitch" in n)
+    assert "6 recorder glitches" in note and all(str(i) in note for i in REPEATS + SKIPS)
+    # the partial-arc note names the window of every figure
+    part = next(n for n in r["notes"] if n.startswith("partial arc: every figure"))
+    assert all(w in part for w in ("tracking", "contour", "ISO 230-4", "diagnosis",
+                                   f"samples {ev['start']}-{ev['stop'] - 1}"))
+    # no spike and no number moved by the glitches: same as the glitch-free capture
+    rc = analyze(clean, allow_partial_arc=True)
+    assert rc["iso230_4"]["evaluation"]["ccw"]["start"] == ev["start"]
+    assert r["contour_um"]["max"] == pytest.approx(rc["contour_um"]["max"], abs=1e-9)
+    for axis in ("x", "y"):
+        assert r["tracking_um"][axis]["max"] == pytest.approx(rc["tracking_um"][axis]["max"],
+                                                              abs=0.01)
+    sp, spc = r["diagnosis"]["reversal_spikes"], rc["diagnosis"]["reversal_spikes"]
+    assert [(s["angle_deg"], s["significant"]) for s in sp] == \
+        [(s["angle_deg"], s["significant"]) for s in spc]
+    assert [s["height_um"] for s in sp] == pytest.approx([s["height_um"] for s in spc],
+                                                         abs=0.01)
+    # the known injected errors are recovered on the partial arc
+    d = r["diagnosis"]
+    assert d["radius_change_um"]["ccw"] == pytest.approx(5.0, abs=0.7)
+    assert d["backlash_um"]["x"] == pytest.approx(4.0, abs=0.7)
+    assert abs(d["backlash_um"]["y"]) < 0.5
+
+
+def test_nominal_feed_is_the_plateau_when_ramps_dominate():
+    """Ramps longer than the plateau: the median of the fast samples reads low, the plateau
+    does not (the commands are the only feed information: no metadata)."""
+    log, cmd = ramped_revolution_log(60.0, 2886.0, ramp_s=6.0, start_deg=0.0)  # 84 deg plateau
+    v = np.abs(np.gradient(cmd.arc_mm(log.t), log.t)) * 60.0
+    fast = v[v > 0]
+    old = float(np.median(fast[fast > 0.5 * np.percentile(fast, 95)]))
+    assert old < 0.93 * 2886.0  # the estimator this replaces (7 % low)
+    assert plateau_speed(fast) == pytest.approx(2886.0, rel=1e-3)
+    r = analyze(log, allow_partial_arc=True)
+    ev = r["iso230_4"]["evaluation"]["ccw"]
+    assert r["circle"]["feed_mm_min"] == pytest.approx(2886.0, rel=0.01)
+    assert ev["sweep_deg"] == pytest.approx(constant_feed_truth_deg(log, cmd), abs=2.0)
+
+
+def test_plateau_speed_of_a_ramp_heavy_series():
+    v = 14610.0
+    speeds = np.concatenate([np.linspace(0.3 * v, 0.985 * v, 6000), np.full(3000, v),
+                             np.linspace(0.985 * v, 0.3 * v, 6000)])
+    speeds = speeds * (1 + 1e-4 * np.sin(np.arange(speeds.size)))
+    assert plateau_speed(speeds) == pytest.approx(v, rel=2e-4)
+    with pytest.raises(AnalysisError, match="no commanded motion"):
+        plateau_speed(np.zeros(10))
