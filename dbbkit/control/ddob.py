@@ -62,6 +62,8 @@ class DdobFilter:
     b0: float | None = None
     #: zeros of the nominal numerator outside the unit circle, handled by Eq. 18's all-pass
     n_mirrored_zeros: int = 0
+    #: order of the Butterworth low-pass (paper: 3)
+    order: int = 3
 
 
 def butter_lpf(cutoff_hz: float, sample_period_s: float, order: int = 3
@@ -85,7 +87,8 @@ def butter_lpf(cutoff_hz: float, sample_period_s: float, order: int = 3
 
 
 def ddob(v: DiscreteTF, *, cutoff_hz: float = 30.0, allpass: bool = True,
-         unit_circle_tol: float = UNIT_CIRCLE_TOL, axis: str = "") -> DdobFilter:
+         unit_circle_tol: float = UNIT_CIRCLE_TOL, axis: str = "", order: int = 3
+         ) -> DdobFilter:
     """DDOB of a nominal velocity model (paper Eqs. 16-18, module docstring).
 
     Parameters
@@ -93,7 +96,7 @@ def ddob(v: DiscreteTF, *, cutoff_hz: float = 30.0, allpass: bool = True,
     v : DiscreteTF
         Nominal velocity model ``N_n/D_n``; ``N_n`` must have at least one sample of delay.
     cutoff_hz : float
-        LPF cut-off (third-order Butterworth).
+        LPF cut-off (Butterworth of ``order``, paper: 3).
     allpass : bool
         Handle zeros outside the unit circle by Eq. 18 (default). With False such a zero
         is a DesignError.
@@ -101,6 +104,8 @@ def ddob(v: DiscreteTF, *, cutoff_hz: float = 30.0, allpass: bool = True,
         Zeros with ``| |q| - 1 | <= unit_circle_tol`` are rejected.
     axis : str
         Axis name for error messages.
+    order : int
+        Order of the Butterworth low-pass (1..8; paper: 3).
 
     Returns
     -------
@@ -109,7 +114,10 @@ def ddob(v: DiscreteTF, *, cutoff_hz: float = 30.0, allpass: bool = True,
     """
     where = f"axis {axis}: " if axis else ""
     v = v.normalized()
-    lpf_num, lpf_den = butter_lpf(cutoff_hz, v.ts)
+    if not (isinstance(order, (int, np.integer)) and 1 <= int(order) <= 8):
+        raise DesignError(f"{where}DDOB low-pass order must be an integer in 1..8, got "
+                          f"{order!r}", field="ddob_order")
+    lpf_num, lpf_den = butter_lpf(cutoff_hz, v.ts, int(order))
     d = v.delay
     if d < 1:
         raise DesignError(f"{where}the velocity model has no delay (num[0] != 0), so the DDOB "
@@ -149,4 +157,4 @@ def ddob(v: DiscreteTF, *, cutoff_hz: float = 30.0, allpass: bool = True,
     return DdobFilter(f1_num=f1.num, f1_den=f1.den, f2_num=f2.num, f2_den=f2.den,
                       lpf_num=lpf_num, lpf_den=lpf_den, cutoff_hz=float(cutoff_hz),
                       q_num=q_num, q_den=q_den, b0=b0,
-                      n_mirrored_zeros=int(outside.sum()))
+                      n_mirrored_zeros=int(outside.sum()), order=int(order))

@@ -136,7 +136,9 @@ def paper_kp_rpm_per_mm(axis_extra: Mapping[str, Any], lead_mm: float) -> float 
 
 
 def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
-           kv_per_s: float | None = None, zpetc_source: str = "velocity-model",
+           kv_per_s: float | Mapping[str, float] | None = None,
+           zpetc_source: str = "velocity-model", ddob_order: int = 3,
+           check_ccc: bool = True,
            axes: tuple[str, str] = ("x", "y"), vff_fraction: float = 1.0,
            blend_rpm: float | None = None, standstill_rpm: float | None = None,
            ddob_allpass: bool = True, max_zero_radius: float | None = None,
@@ -149,10 +151,15 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
         Identified (or built-in) machine; must have both axes of ``axes``.
     ddob_cutoff_hz : float
         DDOB low-pass cut-off (paper: 30 Hz).
+    ddob_order : int
+        Order of the DDOB's Butterworth low-pass (paper: 3).
+    check_ccc : bool
+        Compute the CETF margins and reject a destabilising CCC gain (default). The
+        tuner checks its own margins (:mod:`dbbkit.control.margins`) and skips this.
     ccc_gain : float
         CCC compensator C at position-error level (paper: 1.3; NOTES.md 1.6).
-    kv_per_s : float, optional
-        Velocity constant to match on every axis. None: the paper's Kp when the
+    kv_per_s : float or mapping axis -> float, optional
+        Velocity constant to match on every axis (or per axis). None: the paper's Kp when the
         profile carries it (``paper-vmc``: Kv = 30.23 / 30.80 1/s, the loops that the
         printed P and Z describe), else :data:`DEFAULT_KV_PER_S` on every axis.
     zpetc_source : {'velocity-model', 'printed'}
@@ -185,8 +192,11 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
     for nm, val in (("ccc_gain", ccc_gain), ("vff_fraction", vff_fraction)):
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val >= 0):
             raise DesignError(f"{nm} must be a finite number >= 0, got {val!r}", field=nm)
-    if kv_per_s is not None and not (math.isfinite(kv_per_s) and kv_per_s > 0):
-        raise DesignError(f"kv_per_s must be > 0 [1/s], got {kv_per_s!r}", field="kv_per_s")
+    kv_map = dict(kv_per_s) if isinstance(kv_per_s, Mapping) else None
+    for kv_val in (kv_map.values() if kv_map is not None else [kv_per_s]):
+        if kv_val is not None and not (isinstance(kv_val, (int, float)) and
+                                       math.isfinite(kv_val) and kv_val > 0):
+            raise DesignError(f"kv_per_s must be > 0 [1/s], got {kv_val!r}", field="kv_per_s")
     if zpetc_source == "printed" and kv_per_s is not None:
         raise DesignError("zpetc_source='printed' inverts the paper's loops, which hold only "
                           "with the paper's Kp: leave kv_per_s unset, or use "
@@ -218,8 +228,9 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
         v = _velocity_tf(profile, a)
         vdc = v.dc_gain()
         kp_paper = paper_kp_rpm_per_mm(ax.extra, lead)
-        if kv_per_s is not None:
-            kp, kp_rule = kp_for_kv(kv_per_s, vdc, lead), f"matched Kv = {kv_per_s:g} 1/s"
+        kv_a = kv_map.get(a) if kv_map is not None else kv_per_s
+        if kv_a is not None:
+            kp, kp_rule = kp_for_kv(kv_a, vdc, lead), f"matched Kv = {kv_a:g} 1/s"
         elif kp_paper is not None:
             kp, kp_rule = kp_paper, "paper Kp = 0.035 vu/um (NOTES.md 3.1 items 4, 6)"
         else:
@@ -240,7 +251,7 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
             zf = zpetc(inv, source=zpetc_source, **zkw)
         except DesignError as exc:
             raise DesignError(f"axis {a}: ZPETC: {exc.message}") from None
-        dd = ddob(v, cutoff_hz=ddob_cutoff_hz, allpass=ddob_allpass, axis=a)
+        dd = ddob(v, cutoff_hz=ddob_cutoff_hz, allpass=ddob_allpass, axis=a, order=ddob_order)
         fc = None
         if ax.friction is not None:
             fc = friction_compensator(
@@ -260,15 +271,17 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
         out[a] = AxisDesign(kp_rpm_per_mm=float(kp),
                             vff_gain=float(vff_fraction) * 60.0 / (lead * vdc),
                             zpetc=zf, ddob=dd, friction_comp=fc, extra=extra)
-    margins = cetf_margins(loops[axes[0]], loops[axes[1]], float(ccc_gain))
-    if margins["max_pole_radius"] >= 1.0:
+    margins = cetf_margins(loops[axes[0]], loops[axes[1]], float(ccc_gain)) if check_ccc \
+        else None
+    if margins is not None and margins["max_pole_radius"] >= 1.0:
         raise DesignError(f"CCC gain C = {ccc_gain:g} destabilises the contouring-error loop "
                           f"(CETF pole radius {margins['max_pole_radius']:.4f}); lower "
                           f"ccc_gain", field="ccc_gain")
     kvs = [out[a].extra["kv_per_s"] for a in axes]
-    top = {"zpetc_source": zpetc_source, "ccc_level": "position-error", "ccc_margins": margins,
-           "axes_order": list(axes),
+    top = {"zpetc_source": zpetc_source, "ccc_level": "position-error", "axes_order": list(axes),
            "kv_mismatch_percent": 100.0 * (max(kvs) - min(kvs)) / float(np.mean(kvs))}
+    if margins is not None:
+        top["ccc_margins"] = margins
     return ControllerDesign(machine=profile.machine, sample_period_s=ts, lead_mm=lead,
                             ccc_gain=float(ccc_gain), axes=out, extra=top)
 
@@ -312,7 +325,7 @@ def design_to_json(d: "ControllerDesign") -> dict[str, Any]:
                       "n_unacceptable_zeros": int(z.n_unacceptable_zeros),
                       "num": _arr(z.num), "den": _arr(z.den), "zeros": _cplx(z.zeros),
                       "unacceptable": _cplx(z.unacceptable), "source": z.source},
-            "ddob": {"cutoff_hz": q.cutoff_hz, "b0": q.b0,
+            "ddob": {"cutoff_hz": q.cutoff_hz, "order": int(q.order), "b0": q.b0,
                      "n_mirrored_zeros": int(q.n_mirrored_zeros),
                      "lpf": {"num": _arr(q.lpf_num), "den": _arr(q.lpf_den)},
                      "q": {"num": _arr(q.q_num), "den": _arr(q.q_den)},
@@ -368,7 +381,8 @@ def design_from_json(data: Mapping[str, Any], *, path: str | None = None
                 lpf_den=np.asarray(q["lpf"]["den"], float), cutoff_hz=float(q["cutoff_hz"]),
                 q_num=opt("q", "num"), q_den=opt("q", "den"),
                 b0=None if q.get("b0") is None else float(q["b0"]),
-                n_mirrored_zeros=int(q.get("n_mirrored_zeros", 0)))
+                n_mirrored_zeros=int(q.get("n_mirrored_zeros", 0)),
+                order=int(q.get("order", 3)))
             key = f"axes.{name}.friction_comp"
             fc = None
             if ax.get("friction_comp") is not None:
@@ -463,7 +477,7 @@ def format_design(d: "ControllerDesign") -> str:
             L.append(f"Z{name}(z^-1) = z^{z.preview} {_ratio(z.num, z.den)}")
             L.append(f"         first taps: {format_poly(z.coef[:6], start_power=z.preview)} ...")
         q = ax.ddob
-        L.append(f"DDOB (cut-off {q.cutoff_hz:g} Hz, b0 = {q.b0:.6g}, 1/b0 = {1 / q.b0:.6g}, "
+        L.append(f"DDOB (cut-off {q.cutoff_hz:g} Hz, order {q.order}, b0 = {q.b0:.6g}, 1/b0 = {1 / q.b0:.6g}, "
                  f"all-pass zeros {q.n_mirrored_zeros}):")
         L.append(f"LPF(z^-1) = {_ratio(q.lpf_num, q.lpf_den)}")
         if q.q_den is not None and q.b0:

@@ -1,0 +1,124 @@
+"""Fast objective replays, prediction intervals and the tuner, on the sample logs.
+
+Truth is the built-in ``paper-vmc`` (the simulator that wrote ``sample_logs/``): a design
+tuned on the profile identified from the sample identification logs and the recorded
+P+VFF circles is simulated on the true machine and on a perturbed one."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dbbkit.control.design import design
+from dbbkit.control.margins import design_margins
+from dbbkit.dbb.analyze import analyze
+from dbbkit.ident.identify import identify
+from dbbkit.log.registry import read_log
+from dbbkit.sim import tuning as tu
+from dbbkit.sim.machine import paper_vmc
+from dbbkit.sim.replay import metrics_of
+from dbbkit.sim.simulate import FULL, run_closed_loop
+
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
+FEEDS = (3000, 5000)   # a reduced budget: two feeds, a small population, a fixed seed
+
+
+@pytest.fixture(scope="module")
+def profile():
+    paths = sorted(SAMPLES.glob("prbs_*.pmc")) + sorted(SAMPLES.glob("sweep_*.pmc"))
+    assert len(paths) == 4, "sample_logs/ must hold the PRBS and sweep logs"
+    return identify([read_log(p) for p in paths])
+
+
+@pytest.fixture(scope="module")
+def logs():
+    return [read_log(SAMPLES / f"circle_R50_F{f}_CCW_P-VFF.pmc") for f in FEEDS]
+
+
+@pytest.fixture(scope="module")
+def tuned(profile, logs):
+    lines = []
+    res = tu.tune(logs, profile, maxiter=4, popsize=4, seed=0, n_draws=8,
+                  progress=lines.append, progress_every_s=0.0)
+    return res, lines
+
+
+def _on(plant, case):
+    return dataclasses.replace(plant, axes={a: dataclasses.replace(
+        p, encoder_resolution_mm=case.quantum_mm) for a, p in plant.axes.items()})
+
+
+def test_objective_metrics_equal_the_full_analysis(profile, logs):
+    case = tu.make_case(logs[0], profile)
+    des = design(profile, ddob_cutoff_hz=80)
+    fast = tu.objective_metrics(case, des)
+    sim = run_closed_loop(case.plant, des, FULL, case.reference,
+                          metadata={**case.metadata, "controller": FULL}, geometry=case.geometry)
+    full = metrics_of(analyze(sim))
+    for k in ("contour_max_um", "contour_rms_um", "tracking_x_max_um", "tracking_y_rms_um"):
+        assert fast[k] == pytest.approx(full[k], abs=1e-9)
+    assert fast["vcmd_x_max_rpm"] == pytest.approx(np.max(np.abs(sim["x_vcmd"])))
+    assert case.recorded_max["vcmd_x"] > 0 and case.noise_fb_mm["x"] == pytest.approx(
+        0.001 / 12 ** 0.5)
+
+
+def test_tuned_design_beats_the_paper_design_on_the_true_machine(tuned, logs):
+    res, lines = tuned
+    assert lines and "evaluated" in lines[-1] and "best" in lines[-1]
+    for case in res.cases:
+        true = _on(paper_vmc(), case)
+        t = tu.objective_metrics(case, res.design, plant=true)["contour_max_um"]
+        p = tu.objective_metrics(case, res.paper, plant=true)["contour_max_um"]
+        assert t <= 0.8 * p, (case.name, t, p)
+
+
+def test_predicted_intervals_cover_the_true_machine(tuned):
+    res, _ = tuned
+    for case, test in zip(res.cases, res.record["tests"]):
+        true = _on(paper_vmc(), case)
+        for kind, des in (("predicted", res.design), ("paper", res.paper)):
+            m = tu.objective_metrics(case, des, plant=true)
+            for key in ("contour_max_um", "tracking_x_max_um", "tracking_y_max_um"):
+                lo, hi = test[kind]["metrics_ci95"][key]
+                assert lo <= m[key] <= hi, (case.name, kind, key, lo, m[key], hi)
+
+
+def test_tuned_design_is_stable_with_margins_on_a_perturbed_machine(tuned, profile):
+    """One extra sample of delay and a 10 % gain error (either sign) on the true machine:
+    still stable, with margins, and the circle still tracks."""
+    res, _ = tuned
+    rec = res.record
+    assert all(rec["constraints"]["satisfied"].values())
+    for loop in ("axis_x", "axis_y", "ddob_x", "ddob_y", "ccc"):
+        for key, lim in (("gain_margin_db", 6.0), ("phase_margin_deg", 40.0)):
+            v = rec["margins"][loop][key]
+            assert v is None or v >= lim          # None: no crossover (unlimited margin)
+    for g in (1.1, 0.9):
+        axes = {}
+        for a, ap in profile.axes.items():
+            vm = ap.velocity_model
+            axes[a] = dataclasses.replace(ap, velocity_model=dataclasses.replace(
+                vm, num=(0.0,) + tuple(g * c for c in vm.num), delay=vm.delay + 1, extra={}))
+        ms = design_margins(dataclasses.replace(profile, axes=axes), res.design,
+                            model_band=False)
+        for name, m in ms.items():
+            assert m.stable and m.gain_margin_db > 3.0 and m.phase_margin_deg > 30.0, (g, name)
+        pv = paper_vmc()
+        pert = dataclasses.replace(pv, axes={a: dataclasses.replace(
+            p, velocity_num=(0.0,) + tuple(g * c for c in p.velocity_num))
+            for a, p in pv.axes.items()})
+        for case in res.cases:
+            m = tu.objective_metrics(case, res.design, plant=_on(pert, case))
+            assert m["contour_max_um"] < 10.0 and m["vcmd_x_max_rpm"] < 1000.0
+
+
+def test_tuning_record_has_the_documented_keys(tuned):
+    rec = tuned[0].record
+    for key in ("objective", "bounds", "constraints", "margins", "parameters", "tests",
+                "paper_parameters", "optimizer"):
+        assert key in rec
+    t = rec["tests"][0]
+    assert set(t["predicted"]["metrics_ci95"]) >= {"contour_max_um", "tracking_x_max_um"}
+    assert t["paper"]["metrics"]["contour_max_um"] > t["predicted"]["metrics"]["contour_max_um"]
+    assert rec["optimizer"]["evaluations"] > 20
+    assert tuned[0].design.extra["tuning"] is rec
