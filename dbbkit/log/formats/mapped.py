@@ -3,22 +3,29 @@ names and scales) read through a TOML column map (``--map``; docs/formats.md).
 
 A map::
 
-    format = "csv"                 # "csv" | "tsv" | "mat" | "pmc6000"; default from suffix
-    [read]                         # optional, text files only
-    delimiter = ","                # default "," (csv) or "\\t" (tsv)
-    skip_rows = 0                  # lines before the header row
+    format = "csv"     # "csv" | "tsv" | "mat" | "dspace" | "pmc6000"; default from suffix
+    [read]             # optional, text files only
+    delimiter = ","    # default "," (csv) or "\\t" (tsv); ";", "whitespace", any 1 char
+    decimal = "."      # or ","
+    comment = "#"      # lines starting with it are skipped (default: none)
+    skip_rows = 0      # lines before the header row (or the first data row)
+    header = true      # false: no header row; sources are { column = N }
     [time]
-    period_s = 0.1                 # fixed period: t = start_s + i * period_s ...
-    # column = "Time"; scale = 1e-3; offset = 0.0     ... or a time column (scaled to s)
-    [columns]                      # canonical name = source (+ scale, offset)
+    period_s = 0.1     # fixed period: t = start_s + i * period_s ...
+    # column = "Time"; scale = 1e-3; offset = 0.0     ... or a time source (scaled to s)
+    [columns]          # canonical name = source (+ scale, offset)
     x_cmd = { source = "X1_CommandPosition", scale = 1.0, offset = 0.0 }
     x_fb  = "X1_ActualPosition"    # shorthand: scale 1, offset 0
+    x_cur = { column = 7 }         # 1-based column (text), or column of a matrix (.mat)
     [metadata]                     # fixed metadata (DESIGN.md keys, or extra keys)
     machine = "umich-smart-mill"
     [units]                        # optional unit overrides, e.g. x_cur = "Nm"
 
-Every signal is ``canonical = raw * scale + offset``. For ``.mat`` files a source is a
-variable name or a dotted path into a struct (``trace.x.fb``). A ``[pmc]`` table
+Every signal is ``canonical = raw * scale + offset``; every source (the time included)
+is a name, ``{ source = ..., column = N, scale = ..., offset = ... }`` or a bare column
+number. For ``.mat`` files a source is a path (:mod:`dbbkit.log.formats._matfile`:
+``trace.Y(2).Data``, ``*.X.Data``), with ``column`` for a matrix column; for
+``dspace`` a signal name (:func:`dbbkit.log.formats.dspace.find_signal`). A ``[pmc]`` table
 (``pmc6000`` maps) renames sections, keys and column patterns (:class:`PmcLayout`).
 
 Errors in the map (malformed TOML, unknown keys, a source that the data file lacks)
@@ -34,16 +41,18 @@ from typing import Any
 
 import numpy as np
 
-from dbbkit.errors import LogParseError, MapError
+from dbbkit.errors import LogParseError, MapError, excerpt
+from dbbkit.log.formats import _matfile as mf
 from dbbkit.log.formats._spec import ColumnSpec
+from dbbkit.log.formats._text import TextLayout, data_line_number, first_rows
 from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog, seal_array
 
 FORMATS_ = ("csv", "tsv", "mat", "pmc6000", "dspace")
 TOP_KEYS = {"format", "read", "time", "columns", "metadata", "units", "pmc", "description"}
-READ_KEYS = {"delimiter", "skip_rows", "encoding"}
+READ_KEYS = {"delimiter", "skip_rows", "encoding", "header", "decimal", "comment"}
 TIME_KEYS = {"column", "scale", "offset", "period_s", "start_s"}
-COLUMN_KEYS = {"source", "scale", "offset"}
+COLUMN_KEYS = {"source", "column", "scale", "offset"}
 PMC_KEYS = {"section", "data_section", "index_column", "period_key", "period_unit_s", "signals",
             "keys"}
 
@@ -69,7 +78,7 @@ class ColumnMap:
                 self._err(f"unknown key (allowed: {', '.join(sorted(TOP_KEYS))})", key)
         fmt = data.get("format")
         if fmt is not None and fmt not in FORMATS_:
-            self._err(f"must be one of {', '.join(FORMATS_)}, got {fmt!r}", "format")
+            self._err(f"must be one of {', '.join(FORMATS_)}, got {excerpt(fmt)}", "format")
         self.format: str | None = fmt
         self.read = self._table(data, "read", READ_KEYS)
         self.metadata = dict(self._table(data, "metadata", None))
@@ -88,9 +97,18 @@ class ColumnMap:
         if "column" in time and "period_s" in time:
             self._err("give either 'column' or 'period_s', not both", "time")
         if "column" in time:
-            self.time = self._spec({k: v for k, v in time.items()
-                                    if k in ("scale", "offset")} | {"source": time["column"]},
-                                   "time.column")
+            spec = time["column"]
+            if isinstance(spec, dict):
+                for k in ("scale", "offset"):
+                    if k in spec and k in time:
+                        self._err(f"'{k}' is given twice (inside and beside 'column')",
+                                  f"time.{k}")
+                spec = {k: v for k, v in time.items() if k in ("scale", "offset")} | spec
+            else:
+                spec = {k: v for k, v in time.items() if k in ("scale", "offset")} | (
+                    {"column": spec} if isinstance(spec, int) and not isinstance(spec, bool)
+                    else {"source": spec})
+            self.time = self._spec(spec, "time.column")
         elif "period_s" in time:
             self.period_s = self._number(time["period_s"], "time.period_s", positive=True)
             self.start_s = self._number(time.get("start_s", 0.0), "time.start_s")
@@ -119,33 +137,46 @@ class ColumnMap:
     def _number(self, value: Any, key: str, *, positive: bool = False,
                 nonzero: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self._err(f"must be a number, got {value!r}", key)
+            self._err(f"must be a number, got {excerpt(value)}", key)
         v = float(value)
         if not np.isfinite(v) or (positive and v <= 0) or (nonzero and v == 0):
             self._err(f"must be a finite{' positive' if positive else ''}"
-                      f"{' non-zero' if nonzero else ''} number, got {value!r}", key)
+                      f"{' non-zero' if nonzero else ''} number, got {excerpt(value)}", key)
         return v
 
     def _spec(self, spec: Any, key: str) -> ColumnSpec:
         if isinstance(spec, str):
             spec = {"source": spec}
+        elif isinstance(spec, int) and not isinstance(spec, bool):
+            spec = {"column": spec}
         if not isinstance(spec, dict):
-            self._err("must be a source name or { source = \"...\", scale = ..., offset = ... }",
-                      key)
+            self._err("must be a source name, a column number, or { source = \"...\", "
+                      "column = N, scale = ..., offset = ... }", key)
         for k in spec:
             if k not in COLUMN_KEYS:
-                self._err(f"unknown key '{k}' (allowed: source, scale, offset)", key)
+                self._err(f"unknown key '{k}' (allowed: source, column, scale, offset)", key)
         source = spec.get("source")
-        if not isinstance(source, str) or not source:
-            self._err("needs a 'source' naming a column or variable", key)
+        column = spec.get("column")
+        if source is not None and (not isinstance(source, str) or not source):
+            self._err("'source' must be a non-empty string (a column, variable or signal "
+                      "name)", key)
+        if column is not None and (isinstance(column, bool) or not isinstance(column, int)
+                                   or column < 1):
+            self._err(f"'column' must be a column number >= 1 (1-based), got "
+                      f"{excerpt(column)}", f"{key}.column")
+        if source is None and column is None:
+            self._err("needs a 'source' naming a column or variable, or a 'column' number",
+                      key)
         scale = spec.get("scale")
         scale = None if scale is None else self._number(scale, f"{key}.scale", nonzero=True)
         offset = self._number(spec.get("offset", 0.0), f"{key}.offset")
-        return ColumnSpec(source=source, scale=scale, offset=offset)
+        return ColumnSpec(source=source, scale=scale, offset=offset, column=column)
 
-    def absent(self, key: str, source: str, data_path: Path, available: list[str]) -> MapError:
-        shown = ", ".join(available[:12]) + (" ..." if len(available) > 12 else "")
-        return MapError(f"source '{source}' is not in {data_path.name} (it has: {shown})",
+    def absent(self, key: str, spec: ColumnSpec, data_path: Path, available: list[str]
+               ) -> MapError:
+        shown = ", ".join(excerpt(a, 30, quote=False) for a in available[:12]) + (
+            " ..." if len(available) > 12 else "")
+        return MapError(f"source {spec.label} is not in {data_path.name} (it has: {shown})",
                         path=self.path, field=key)
 
 
@@ -206,106 +237,152 @@ def _build(cmap: ColumnMap, raw: Mapping[str, np.ndarray], n: int, path: Path,
                     source_format=f"mapped-{fmt}", source_path=str(path), header=dict(header))
 
 
-def _sources(cmap: ColumnMap) -> dict[str, str]:
-    out = {f"columns.{k}": s.source for k, s in cmap.columns.items()}
+def _sources(cmap: ColumnMap) -> dict[str, ColumnSpec]:
+    out = dict((f"columns.{k}", s) for k, s in cmap.columns.items())
     if cmap.time is not None:
-        out["time.column"] = cmap.time.source
+        out["time.column"] = cmap.time
     return out
+
+
+def text_layout(cmap: ColumnMap, fmt: str) -> TextLayout:
+    """The ``[read]`` table of a map as a :class:`~dbbkit.log.formats._text.TextLayout`.
+
+    Raises
+    ------
+    MapError
+        A bad value, naming the key.
+    """
+    r = cmap.read
+    delimiter = r.get("delimiter", "\t" if fmt == "tsv" else ",")
+    if not isinstance(delimiter, str) or not (len(delimiter) == 1 or delimiter == "whitespace"):
+        raise MapError(f"must be one character (\",\", \";\", \"\\t\", ...) or \"whitespace\", "
+                       f"got {excerpt(delimiter)}", path=cmap.path, field="read.delimiter")
+    if delimiter in (" ", "\n", "\r", '"'):
+        raise MapError(f"{excerpt(delimiter)} cannot separate fields; for blanks use "
+                       f"\"whitespace\"", path=cmap.path, field="read.delimiter")
+    decimal = r.get("decimal", ".")
+    if decimal not in (".", ","):
+        raise MapError(f"must be \".\" or \",\", got {excerpt(decimal)}", path=cmap.path,
+                       field="read.decimal")
+    if decimal == delimiter:
+        raise MapError("a decimal comma needs another delimiter (e.g. \";\")", path=cmap.path,
+                       field="read.decimal")
+    comment = r.get("comment")
+    if comment is not None and (not isinstance(comment, str) or len(comment) != 1
+                                or comment in (delimiter, decimal) or comment.isalnum()
+                                or comment.isspace()):
+        raise MapError(f"must be one character that is not a digit, letter, delimiter or "
+                       f"decimal mark (e.g. \"#\"), got {excerpt(comment)}", path=cmap.path,
+                       field="read.comment")
+    skip = r.get("skip_rows", 0)
+    if isinstance(skip, bool) or not isinstance(skip, int) or skip < 0:
+        raise MapError(f"must be an integer >= 0, got {excerpt(skip)}", path=cmap.path,
+                       field="read.skip_rows")
+    header = r.get("header", True)
+    if not isinstance(header, bool):
+        raise MapError(f"must be true or false, got {excerpt(header)}", path=cmap.path,
+                       field="read.header")
+    encoding = r.get("encoding", "utf-8")
+    if not isinstance(encoding, str):
+        raise MapError("must be a string", path=cmap.path, field="read.encoding")
+    return TextLayout(delimiter=delimiter, decimal=decimal, comment=comment, skip_rows=skip,
+                      header=header, encoding=encoding)
 
 
 def _read_text(cmap: ColumnMap, path: Path, fmt: str) -> ServoLog:
     import pandas as pd
-    delimiter = cmap.read.get("delimiter", "\t" if fmt == "tsv" else ",")
-    skip = cmap.read.get("skip_rows", 0)
-    if not isinstance(delimiter, str) or not delimiter:
-        raise MapError("must be a non-empty string", path=cmap.path, field="read.delimiter")
-    if isinstance(skip, bool) or not isinstance(skip, int) or skip < 0:
-        raise MapError("must be an integer >= 0", path=cmap.path, field="read.skip_rows")
-    encoding = cmap.read.get("encoding", "utf-8")
+    layout = text_layout(cmap, fmt)
     try:
-        text = path.read_bytes().decode(encoding)
+        text = path.read_bytes().decode(layout.encoding)
     except (UnicodeDecodeError, LookupError) as exc:
-        raise LogParseError(f"cannot decode as {encoding}: {exc}", path=path) from None
-    lines = text.split("\n", skip + 1)[:skip + 1]  # only the lines up to the header
-    if len(lines) <= skip or not lines[skip].strip():
-        raise LogParseError("file is empty (no header row)", path=path, line=skip + 1)
-    header_names = [c.strip().strip('"') for c in lines[skip].rstrip("\r").split(delimiter)]
+        raise LogParseError(f"cannot decode as {excerpt(layout.encoding, quote=False)}: "
+                            f"{excerpt(str(exc), 120, quote=False)}", path=path) from None
+    text = text.lstrip("\ufeff")
+    lines = text.split("\n")
+    first = first_rows(lines, layout)
+    if not first:
+        what = "no header row" if layout.header else "no data rows"
+        raise LogParseError(f"file is empty ({what} after {layout.skip_rows} skipped "
+                            f"line(s))", path=path, line=layout.skip_rows + 1)
+    top, top_line = first[0]
+    fields = layout.split(top_line)
+    names = fields if layout.header else [f"column {i + 1}" for i in range(len(fields))]
     sources = _sources(cmap)
-    for key, source in sources.items():
-        if source not in header_names:
-            raise cmap.absent(key, source, path, [h for h in header_names if h])
-    wanted = sorted(set(sources.values()), key=header_names.index)
+    index: dict[str, int] = {}
+    for key, spec in sources.items():
+        if spec.column is not None and spec.source is not None:
+            raise MapError("give 'source' (a header name) or 'column' (a number), not both, "
+                           "for a text file", path=cmap.path, field=key)
+        if spec.column is not None:
+            if spec.column > len(fields):
+                raise MapError(f"column {spec.column} is beyond the {len(fields)} columns of "
+                               f"{path.name} (line {top + 1})", path=cmap.path, field=key)
+            index[key] = spec.column - 1
+        elif not layout.header:
+            raise MapError(f"with [read] header = false a source is a column number: "
+                           f"{{ column = N }} (1-based), not {spec.label}", path=cmap.path,
+                           field=key)
+        elif spec.source in fields:
+            index[key] = fields.index(spec.source)
+        else:
+            raise cmap.absent(key, spec, path, [f for f in fields if f])
+    start = top + 1 if layout.header else top   # first line index of the data
+    wanted = sorted(set(index.values()))
+    sep = r"\s+" if layout.delimiter == "whitespace" else layout.delimiter
     try:
-        df = pd.read_csv(io.StringIO(text), sep=delimiter, skiprows=skip, header=0,
-                         usecols=wanted, dtype=str, keep_default_na=False, engine="c")
+        df = pd.read_csv(io.StringIO(text), sep=sep, skiprows=start, header=None,
+                         usecols=wanted, dtype=str, keep_default_na=False, engine="c",
+                         comment=layout.comment, skip_blank_lines=True)
+    except pd.errors.EmptyDataError:
+        df = pd.DataFrame({i: pd.Series([], dtype=str) for i in wanted})
     except Exception as exc:  # pandas ParserError carries "line N"
-        raise LogParseError(f"cannot parse {fmt.upper()}: {exc}", path=path) from None
+        raise LogParseError(f"cannot parse {fmt.upper()}: "
+                            f"{excerpt(str(exc).strip(), 160, quote=False)}",
+                            path=path) from None
     if len(df) == 0:
-        raise LogParseError("header only: no data rows", path=path, line=skip + 2)
+        raise LogParseError("header only: no data rows" if layout.header else "no data rows",
+                            path=path, line=start + 1)
     raw: dict[str, np.ndarray] = {}
-    for key, source in sources.items():
-        col = df[source]
-        vals = pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=np.float64)
-        bad = ~np.isfinite(vals)
+    for key, c in index.items():
+        col = df[c]
+        strs = col.astype(str).str.strip()
+        if layout.decimal == ",":
+            strs = strs.str.replace(",", ".", regex=False)
+        vals = pd.to_numeric(strs, errors="coerce").to_numpy(dtype=np.float64)
+        missing = col.isna().to_numpy() | (strs == "").to_numpy()
+        bad = ~np.isfinite(vals) | missing
         if bad.any():
             i = int(np.argmax(bad))
-            raise LogParseError(f"not a finite number: {col.iloc[i]!r} (dbbkit does not fill "
-                                f"gaps)", path=path, line=skip + 2 + i, field=source)
+            line = data_line_number(lines, layout, start, i)
+            what = "empty or missing value" if missing[i] else \
+                f"not a finite number: {excerpt(col.iloc[i])}"
+            raise LogParseError(f"{what} (dbbkit does not fill gaps)", path=path, line=line,
+                                field=names[c] if c < len(names) else f"column {c + 1}")
         raw[key] = vals
     return _build(cmap, raw, len(df), path, fmt, {"map": str(cmap.path)})
 
 
-def _mat_lookup(root: Mapping[str, Any], dotted: str) -> Any:
-    parts = dotted.split(".")
-    obj: Any = root.get(parts[0])
-    if obj is None:
-        return None
-    for part in parts[1:]:
-        if isinstance(obj, np.ndarray) and obj.dtype.names and part in obj.dtype.names:
-            obj = obj[part]
-            while isinstance(obj, np.ndarray) and obj.dtype == object and obj.size == 1:
-                obj = obj.item()
-        elif hasattr(obj, "_fieldnames") and part in obj._fieldnames:
-            obj = getattr(obj, part)
-        else:
-            return None
-    return obj
-
-
 def _read_mat(cmap: ColumnMap, path: Path) -> ServoLog:
-    import scipy.io
-    try:
-        root = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
-    except NotImplementedError:
-        raise LogParseError("MATLAB v7.3 (HDF5) files are not supported; save with "
-                            "save(..., '-v7')", path=path) from None
-    except Exception as exc:
-        raise LogParseError(f"not a readable MATLAB .mat file ({exc})", path=path) from None
-    names = [k for k in root if not k.startswith("__")]
+    tree = mf.load(path)
     raw: dict[str, np.ndarray] = {}
     n = None
-    for key, source in _sources(cmap).items():
-        obj = _mat_lookup(root, source)
-        if obj is None:
-            raise cmap.absent(key, source, path, names)
+    first = None
+    for key, spec in _sources(cmap).items():
+        where = spec.source or "*"
         try:
-            arr = np.asarray(obj, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise LogParseError(f"variable '{source}' is not numeric", path=path,
-                                field=source) from None
-        if arr.ndim > 1 and sorted(arr.shape)[:-1] == [1] * (arr.ndim - 1):
-            arr = arr.reshape(-1)
-        if arr.ndim != 1:
-            raise LogParseError(f"variable '{source}' must be a vector, got shape {arr.shape}",
-                                path=path, field=source)
+            node = mf.resolve(tree, where, path.name)
+            arr = mf.vector(node, where, spec.column)
+        except mf.PathError as exc:
+            raise MapError(f"source {spec.label}: {exc}", path=cmap.path, field=key) from None
         if n is not None and arr.size != n:
-            raise LogParseError(f"variable '{source}' has {arr.size} samples, others {n}",
-                                path=path, field=source)
-        n = arr.size
+            raise LogParseError(f"{spec.label} has {arr.size} samples, {first} {n}",
+                                path=path, field=where)
+        n, first = arr.size, spec.label
         bad = ~np.isfinite(arr)
         if bad.any():
-            raise LogParseError(f"non-finite value at sample {int(np.argmax(bad)) + 1}",
-                                path=path, field=source)
+            raise LogParseError(f"{spec.label}: non-finite value at sample "
+                                f"{int(np.argmax(bad)) + 1} (dbbkit does not fill gaps)",
+                                path=path, field=where)
         raw[key] = arr
     return _build(cmap, raw, n or 0, path, "mat", {"map": str(cmap.path)})
 
@@ -317,9 +394,13 @@ def _read_dspace(cmap: ColumnMap, path: Path) -> ServoLog:
     header = {"map": str(cmap.path), "dspace.variable": cap.variable}
     names: dict[str, str] = {}
     x_index = None
-    for key, source in _sources(cmap).items():
+    for key, spec in _sources(cmap).items():
+        if spec.column is not None or spec.source is None:
+            raise MapError("a dSPACE signal is named by 'source' (its block path or a unique "
+                           "part of it); 'column' is for matrices and text files",
+                           path=cmap.path, field=key)
         try:
-            sig = find_signal(cap, source)
+            sig = find_signal(cap, spec.source)
         except LookupError as exc:
             raise MapError(f"{exc} [{path.name}]", path=cmap.path, field=key) from None
         if x_index is not None and sig.x_index != x_index:
@@ -380,6 +461,11 @@ def _read_pmc(cmap: ColumnMap, path: Path) -> ServoLog:
             raise MapError(f"unknown key (allowed: {', '.join(default)})", path=cmap.path,
                            field=f"pmc.{key}.{bad[0]}")
         opts[key] = {**default, **table}
+    for key, spec in _sources(cmap).items():
+        if spec.column is not None or spec.source is None:
+            raise MapError("a PMC-style trace names its columns by header name ('source'); "
+                           "'column' numbers are for other text files", path=cmap.path,
+                           field=key)
     columns = dict(cmap.columns)
     if cmap.time is not None:
         columns["t"] = cmap.time

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dbbkit import read_log
 from dbbkit.errors import LogParseError, MapError
@@ -205,3 +207,167 @@ def test_shipped_map_by_name():
     assert "umich_mill" in shipped_maps()
     log = read_log(UMICH, map="umich_mill")
     assert log.metadata.machine == "umich-smart-mill" and log.n_samples == 1055
+
+
+# ---- text layouts: no header, other delimiters, decimal comma, comments, preambles ----
+def _tsv_headerless(n=400):
+    """t [ms], target, demand, actual, speed, current: a drive's headerless TSV."""
+    rng = np.random.default_rng(3)
+    t = np.arange(n, dtype=float)
+    target = np.round(5 * np.sin(t / 50), 6)
+    actual = np.round(target - 0.01, 6)
+    cols = [t, target, np.round(target + 1e-3, 6), actual, np.round(rng.normal(0, 500, n), 3),
+            np.round(rng.normal(0, 2, n), 4)]
+    return np.column_stack(cols)
+
+
+HEADERLESS_MAP = """format = "tsv"
+[read]
+header = false
+[time]
+column = { column = 1 }
+scale = 1e-3
+[columns]
+x_cmd = { column = 2 }
+x_fb = { column = 4 }
+x_vel = { column = 5, scale = 0.5 }
+x_cur = 6
+"""
+
+
+def test_headerless_tsv_by_column_numbers(tmp_path):
+    data = _tsv_headerless()
+    p = _write(tmp_path, "drive.tsv", "".join("\t".join(repr(float(v)) for v in row) + "\n"
+                                              for row in data))
+    log = read_log(p, map=_write(tmp_path, "m.toml", HEADERLESS_MAP))
+    assert np.array_equal(log.t, data[:, 0] * 1e-3)
+    assert np.array_equal(log["x_cmd"], data[:, 1]) and np.array_equal(log["x_fb"], data[:, 3])
+    assert np.array_equal(log["x_vel"], data[:, 4] * 0.5)
+    assert np.array_equal(log["x_cur"], data[:, 5])
+
+
+SEMICOLON = """Recorder export v2.1
+Datum;16.12.2026
+# channels: time, command, actual
+Zeit [s];Soll X;Ist X;Soll Y;Ist Y
+0,000;10,0;9,998;0,0;0,001
+# pause
+0,001;9,999;9,997;0,0628;0,0627
+
+0,002;9,998;9,996;0,1256;0,1255
+"""
+
+
+def test_semicolon_decimal_comma_preamble_and_comments(tmp_path):
+    p = _write(tmp_path, "export.csv", SEMICOLON)
+    m = _write(tmp_path, "m.toml", """
+[read]
+delimiter = ";"
+decimal = ","
+comment = "#"
+skip_rows = 2
+[time]
+column = "Zeit [s]"
+[columns]
+x_cmd = "Soll X"
+x_fb = "Ist X"
+y_cmd = { column = 4 }
+y_fb = "Ist Y"
+""")
+    log = read_log(p, map=m)
+    assert log.t.tolist() == [0.0, 0.001, 0.002]
+    assert log["x_fb"].tolist() == [9.998, 9.997, 9.996]
+    assert log["y_cmd"].tolist() == [0.0, 0.0628, 0.1256]
+    bad = _write(tmp_path, "bad.csv", SEMICOLON.replace("9,997", "9,9x7"))
+    with pytest.raises(LogParseError, match="'9.9x7'") as info:
+        read_log(bad, map=m)
+    assert info.value.line == 7 and info.value.field == "Ist X"   # comments counted
+
+
+def test_whitespace_delimiter_and_header_after_comments(tmp_path):
+    p = _write(tmp_path, "w.txt", "# trace\n#\n   t     xc    xf\n  0   1.0  1.5\n 1  2.0 2.5\n")
+    m = _write(tmp_path, "m.toml", '[read]\ndelimiter = "whitespace"\ncomment = "#"\n'
+               '[time]\ncolumn = "t"\n[columns]\nx_cmd = "xc"\nx_fb = { column = 3 }\n')
+    log = read_log(p, map=m)
+    assert log.t.tolist() == [0.0, 1.0] and log["x_fb"].tolist() == [1.5, 2.5]
+
+
+@pytest.mark.parametrize("read,columns,field,match", [
+    ("header = false", 'x_cmd = "PosX"\nx_fb = { column = 3 }', "columns.x_cmd",
+     "header = false a source is a column number"),
+    ("", "x_cmd = { column = 9 }\nx_fb = 3", "columns.x_cmd", "column 9 is beyond the 4"),
+    ("", 'x_cmd = { source = "PosX", column = 2 }\nx_fb = 3', "columns.x_cmd", "not both"),
+    ('delimiter = "::"', 'x_cmd = "PosX"\nx_fb = "ActX"', "read.delimiter", "one character"),
+    ('delimiter = ","\ndecimal = ","', 'x_cmd = "PosX"\nx_fb = "ActX"', "read.decimal",
+     "another delimiter"),
+    ('decimal = "-"', 'x_cmd = "PosX"\nx_fb = "ActX"', "read.decimal", "must be"),
+    ('comment = "ab"', 'x_cmd = "PosX"\nx_fb = "ActX"', "read.comment", "one character"),
+    ("header = 1", 'x_cmd = "PosX"\nx_fb = "ActX"', "read.header", "true or false"),
+    ("", 'x_cmd = { column = true }\nx_fb = "ActX"', "columns.x_cmd.column", ">= 1"),
+    ("", 'x_cmd = { scale = 2.0 }\nx_fb = "ActX"', "columns.x_cmd", "needs a 'source'"),
+])
+def test_layout_errors_name_the_map_key(tmp_path, read, columns, field, match):
+    data = _write(tmp_path, "d.tsv", DATA)
+    m = _write(tmp_path, "m.toml", f'format = "tsv"\n[read]\n{read}\n[time]\nperiod_s = 0.1\n'
+               f'[columns]\n{columns}\n')
+    with pytest.raises(MapError, match=match) as info:
+        read_log(data, map=m)
+    assert info.value.field == field and info.value.path == str(m)
+
+
+def test_time_forms_are_the_same_everywhere(tmp_path):
+    data = _write(tmp_path, "d.tsv", DATA)
+    base = 'format = "tsv"\n[columns]\nx_cmd = "PosX"\nx_fb = "ActX"\n[time]\n'
+    for time in ('column = "Time_ms"\nscale = 1e-3', "column = 1\nscale = 1e-3",
+                 "column = { column = 1 }\nscale = 1e-3",
+                 'column = { source = "Time_ms", scale = 1e-3 }'):
+        log = read_log(data, map=_write(tmp_path, "m.toml", base + time))
+        assert log.t.tolist() == [0.0, 0.001, 0.002], time
+    with pytest.raises(MapError, match="given twice") as info:
+        read_log(data, map=_write(tmp_path, "m.toml", base + 'column = { column = 1, scale = 1 }'
+                                  '\nscale = 1e-3'))
+    assert info.value.field == "time.scale"
+
+
+def test_short_row_names_its_line(tmp_path):
+    p = _write(tmp_path, "s.csv", "t,a,b\n0,1,2\n1,1\n2,1,2\n")
+    m = _write(tmp_path, "m.toml", '[time]\ncolumn = "t"\n[columns]\nx_cmd = "a"\nx_fb = "b"\n')
+    with pytest.raises(LogParseError, match="empty or missing value") as info:
+        read_log(p, map=m)
+    assert info.value.line == 3 and info.value.field == "b"
+
+
+values = st.floats(-1e6, 1e6, allow_nan=False).map(lambda v: float(f"{v:.6g}"))
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.lists(st.tuples(values, values, values), min_size=1, max_size=12),
+       delimiter=st.sampled_from([",", ";", "\t", "|", "whitespace"]),
+       decimal=st.sampled_from([".", ","]), header=st.booleans(),
+       preamble=st.lists(st.sampled_from(["Export", "Machine: M1", "x"]), max_size=3),
+       comments=st.lists(st.integers(0, 12), max_size=3), crlf=st.booleans())
+def test_any_layout_round_trips(tmp_path, rows, delimiter, decimal, header, preamble, comments,
+                                crlf):
+    if decimal == delimiter:
+        decimal = "."
+    sep = " " if delimiter == "whitespace" else delimiter
+    fmt = (lambda v: repr(v).replace(".", ",")) if decimal == "," else repr
+    body = [sep.join(fmt(v) for v in r) for r in rows]
+    for k in sorted(comments, reverse=True):
+        body.insert(min(k, len(body)), "# note")
+    head = (["time" + sep + "cmd" + sep + "fb"] if header else [])
+    nl = "\r\n" if crlf else "\n"
+    p = tmp_path / "r.txt"
+    p.write_bytes(nl.join(preamble + head + body + [""]).encode())
+    src = ['"time"', '"cmd"', '"fb"'] if header else ["1", "2", "3"]
+    m = tmp_path / "m.toml"
+    m.write_text(f'format = "csv"\n[read]\ndelimiter = "{delimiter}"\ndecimal = "{decimal}"\n'
+                 f'comment = "#"\nskip_rows = {len(preamble)}\nheader = {str(header).lower()}\n'
+                 f'[time]\nperiod_s = 0.001\n[columns]\nx_vel = {src[0]}\nx_cmd = {src[1]}\n'
+                 f'x_fb = {src[2]}\n'.replace('"\t"', '"\\t"'))
+    log = read_log(p, map=m, validate=False)
+    arr = np.array(rows, dtype=float)
+    assert log["x_vel"].tolist() == arr[:, 0].tolist()
+    assert log["x_cmd"].tolist() == arr[:, 1].tolist()
+    assert log["x_fb"].tolist() == arr[:, 2].tolist()
