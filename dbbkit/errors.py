@@ -79,7 +79,8 @@ class DbbkitError(Exception):
         elif self.line is not None:
             where.append(f"line {self.line}")
         if self.field is not None:
-            where.append(f"field '{self.field}'")
+            field = self.field if len(self.field) <= 80 else excerpt(self.field, 60, quote=False)
+            where.append(f"field '{field}'")
         prefix = ", ".join(where)
         return f"{prefix}: {self.message}" if prefix else self.message
 

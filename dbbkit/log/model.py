@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from dbbkit.errors import LogValidationError
+from dbbkit.errors import LogValidationError, excerpt
 
 AXES: tuple[str, ...] = ("x", "y", "z")
 SUFFIXES: tuple[str, ...] = ("cmd", "fb", "vcmd", "vel", "cur")
@@ -109,13 +109,13 @@ class Metadata:
                 try:
                     val: Any = float(raw)
                 except (TypeError, ValueError):
-                    raise LogValidationError(f"metadata '{key}' must be a number, got {raw!r}",
+                    raise LogValidationError(f"metadata '{key}' must be a number, got {excerpt(raw)}",
                                              path=path, field=key) from None
                 if not np.isfinite(val):
-                    raise LogValidationError(f"metadata '{key}' must be finite, got {raw!r}",
+                    raise LogValidationError(f"metadata '{key}' must be finite, got {excerpt(raw)}",
                                              path=path, field=key)
                 if positive and val <= 0:
-                    raise LogValidationError(f"metadata '{key}' must be > 0, got {raw!r}",
+                    raise LogValidationError(f"metadata '{key}' must be > 0, got {excerpt(raw)}",
                                              path=path, field=key)
             else:
                 val = str(raw).strip()
@@ -123,7 +123,7 @@ class Metadata:
                     val = val.lower()
                     if val not in allowed:
                         raise LogValidationError(
-                            f"metadata '{key}' must be one of {', '.join(allowed)}, got {raw!r}",
+                            f"metadata '{key}' must be one of {', '.join(allowed)}, got {excerpt(raw)}",
                             path=path, field=key)
             kwargs[key] = val
         return cls(**kwargs, extra=extra)

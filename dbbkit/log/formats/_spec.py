@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dbbkit.errors import excerpt
+
 
 @dataclass(frozen=True)
 class ColumnSpec:
@@ -32,7 +34,7 @@ class ColumnSpec:
     def label(self) -> str:
         """How messages name this source: ``'X1_Pos'``, ``'data' column 3``, ``column 3``."""
         if self.column is None:
-            return f"'{self.source}'"
+            return excerpt(self.source, 60)
         if self.source is None:
             return f"column {self.column}"
-        return f"'{self.source}' column {self.column}"
+        return f"{excerpt(self.source, 60)} column {self.column}"

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dbbkit.errors import LogParseError, LogValidationError
+from dbbkit.errors import LogParseError, LogValidationError, excerpt
 from dbbkit.log.formats._arrow import sealed_column
 from dbbkit.log.formats._text import rescan
 from dbbkit.log.logformat import LogFormat
@@ -78,7 +78,8 @@ def _split_header(data: bytes, path: Path) -> tuple[dict[str, str], int, str, in
             continue
         key, sep, value = body.partition(":")
         if not sep:
-            raise LogParseError(f"metadata comment must be '# key: value', got {line.strip()!r}",
+            raise LogParseError("metadata comment must be '# key: value', got "
+                                f"{excerpt(line.strip())}",
                                 path=path, line=lineno)
         meta[key.strip()] = _decode_value(value.strip())
     raise LogParseError("no header row after the metadata comments", path=path,
@@ -151,17 +152,18 @@ def read(path: Path) -> ServoLog:
     meta, hdr_line, header, body_at = _split_header(head, path)
     version = meta.pop("dbbkit-log", None)
     if version != "1":
-        raise LogParseError(f"unsupported dbbkit-log version {version!r} (this dbbkit reads 1)",
+        raise LogParseError(f"unsupported dbbkit-log version {excerpt(version)} "
+                            f"(this dbbkit reads 1)",
                             path=path, line=1, field="dbbkit-log")
     names = [c.strip() for c in header.split(",")]
     for name in names:
         if name not in CANONICAL_COLUMNS:
-            raise LogParseError(f"unknown column '{name}' in header (canonical names: "
+            raise LogParseError(f"unknown column {excerpt(name)} in header (canonical names: "
                                 f"{', '.join(CANONICAL_COLUMNS)})", path=path, line=hdr_line,
                                 field=name)
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
-        raise LogParseError(f"duplicate column '{dup}' in header", path=path, line=hdr_line,
+        raise LogParseError(f"duplicate column {excerpt(dup)} in header", path=path, line=hdr_line,
                             field=dup)
     with pa.OSFile(str(path), "rb") as fh:
         fh.seek(body_at)

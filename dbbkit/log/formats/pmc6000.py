@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from dbbkit.errors import LogParseError, LogValidationError
+from dbbkit.errors import LogParseError, LogValidationError, excerpt
 from dbbkit.log.formats._spec import ColumnSpec
 from dbbkit.log.formats._text import rescan
 from dbbkit.log.logformat import LogFormat
@@ -129,10 +129,10 @@ def _split_sections(text: str, layout: PmcLayout, path: Path
             break
         if not seen_section:
             raise LogParseError(f"expected the '[{layout.section}]' section first, got "
-                                f"{line[:40]!r}", path=path, line=lineno)
+                                f"{excerpt(line, 40)}", path=path, line=lineno)
         key, sep, value = line.partition("=")
         if not sep or not key.strip():
-            raise LogParseError(f"header line must be Key=Value, got {line[:60]!r}", path=path,
+            raise LogParseError(f"header line must be Key=Value, got {excerpt(line, 60)}", path=path,
                                 line=lineno)
         header[key.strip()] = value.strip()
     else:
@@ -170,10 +170,10 @@ def _hfloat(header: Mapping[str, str], key: str, path: Path, *, line: int | None
     try:
         v = float(raw)
     except ValueError:
-        raise LogParseError(f"header key '{key}' must be a number, got {raw!r}", path=path,
+        raise LogParseError(f"header key '{key}' must be a number, got {excerpt(raw)}", path=path,
                             field=key) from None
     if not np.isfinite(v) or v <= 0:
-        raise LogParseError(f"header key '{key}' must be a positive number, got {raw!r}",
+        raise LogParseError(f"header key '{key}' must be a positive number, got {excerpt(raw)}",
                             path=path, field=key)
     return v
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dbbkit.errors import LogParseError, LogValidationError
+from dbbkit.errors import LogParseError, LogValidationError, excerpt
 from dbbkit.log.formats._text import rescan
 from dbbkit.log.formats.dbbcsv import _encode_value, _fast, _split_header
 from dbbkit.log.logformat import LogFormat
@@ -49,12 +49,13 @@ def read(path: Path) -> ServoLog:
     meta, hdr_line, header, body_at = _split_header(data, path)
     version = meta.pop("dbbkit-polar", None)
     if version != "1":
-        raise LogParseError(f"unsupported dbbkit-polar version {version!r} (this dbbkit reads "
+        raise LogParseError(f"unsupported dbbkit-polar version {excerpt(version)} "
+                            f"(this dbbkit reads "
                             f"1)", path=path, line=1, field="dbbkit-polar")
     names = [c.strip() for c in header.split(",")]
     if sorted(names) != sorted(COLUMNS):
         raise LogParseError(f"header must name the columns {', '.join(COLUMNS)}, got "
-                            f"{header.strip()!r}", path=path, line=hdr_line)
+                            f"{excerpt(header.strip())}", path=path, line=hdr_line)
     body = memoryview(data)[body_at:]
     if not bytes(body).strip():
         raise LogParseError("header only: no data rows", path=path, line=hdr_line + 1)
