@@ -32,7 +32,17 @@ def _emit_json(obj: object, dest: str, *, force: bool) -> None:
 # ---- info / convert ------------------------------------------------------------------
 def _cmd_info(args: argparse.Namespace) -> int:
     from dbbkit.log.info import file_info, format_info
+    if args.suggest_map:
+        from dbbkit.log.survey import suggest_for
+        text, note = suggest_for(args.log)
+        sys.stdout.write(text)
+        print(note, file=sys.stderr)
+        return 0
     info = file_info(args.log, map=args.map, allow_time_jumps=args.allow_time_jumps)
+    if info.get("needs_map"):
+        print(f"dbbkit: {args.log} is not a log dbbkit reads without a map; "
+              f"'dbbkit info {args.log} --suggest-map > my.toml' writes a starter map",
+              file=sys.stderr)
     if args.json:
         _emit_json(info, "-", force=True)
     else:
@@ -214,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("info", _cmd_info, "signals, samples, period, metadata and warnings of a log")
     sp.add_argument("log")
     sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.add_argument("--suggest-map", action="store_true",
+                    help="print a starter TOML column map for a file that needs one (stdout)")
     reading(sp)
 
     sp = add("convert", _cmd_convert, "convert a log between formats (by output suffix)")

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from dbbkit.errors import excerpt
 from dbbkit.log.model import ServoLog
 from dbbkit.log.validate import timing
 
@@ -16,44 +17,31 @@ from dbbkit.log.validate import timing
 def file_info(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
               allow_time_jumps: bool = False) -> dict[str, Any]:
     """What ``dbbkit info`` shows: :func:`log_info` of the log read from ``path``, or,
-    for a file that needs a map to be a log (a dSPACE capture), what it holds
-    (:func:`capture_info`).
+    for a file that needs a map to be a log, what it holds: the signals of a dSPACE
+    capture (:func:`dbbkit.log.survey.capture_info`), the variables of a MATLAB file or
+    the columns of a delimited text file (:func:`dbbkit.log.survey.survey`). Such a
+    summary has ``needs_map`` True.
 
     Raises
     ------
     DbbkitError
         The file cannot be read.
     """
+    from dbbkit.errors import UnknownFormatError
     from dbbkit.log.registry import read_log, sniff_format
-    if map is None and sniff_format(path).name == "dspace":
-        return capture_info(path)
+    if map is None:
+        try:
+            fmt = sniff_format(path)
+        except UnknownFormatError as exc:
+            from dbbkit.log.survey import survey
+            try:
+                return survey(path)
+            except UnknownFormatError:
+                raise exc from None
+        if fmt.name == "dspace":
+            from dbbkit.log.survey import capture_info
+            return capture_info(path)
     return log_info(read_log(path, map=map, allow_time_jumps=allow_time_jumps))
-
-
-def capture_info(path: str | os.PathLike) -> dict[str, Any]:
-    """The signals of a dSPACE ControlDesk capture, JSON-ready.
-
-    Keys: ``path``, ``format`` (``"dspace"``), ``variable`` (the top-level struct),
-    ``samples``, ``sample_period_s`` (median step of ``X.Data``), ``duration_s``, ``needs_map``
-    (True) and ``signals``: a list of ``{"name", "unit", "samples", "min", "max",
-    "x_index"}`` in capture order (names are cleaned block paths).
-    """
-    from dbbkit.log.formats.dspace import capture
-    cap = capture(path)
-    t = cap.times[0]
-    steps = np.diff(t)
-    signals = []
-    for s in cap.signals:
-        finite = s.data[np.isfinite(s.data)]
-        signals.append({"name": s.name, "unit": s.unit, "samples": int(s.data.size),
-                        "min": float(finite.min()) if finite.size else None,
-                        "max": float(finite.max()) if finite.size else None,
-                        "x_index": s.x_index})
-    return {"path": str(path), "format": "dspace", "variable": cap.variable,
-            "samples": int(t.size),
-            "sample_period_s": float(np.median(steps)) if steps.size else None,
-            "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
-            "needs_map": True, "signals": signals}
 
 
 def log_info(log: ServoLog) -> dict[str, Any]:
@@ -76,9 +64,13 @@ def log_info(log: ServoLog) -> dict[str, Any]:
 
 
 def format_info(info: dict[str, Any]) -> str:
-    """Human-readable form of :func:`log_info` or :func:`capture_info`."""
+    """Human-readable form of :func:`file_info` (a log, or what a foreign file holds)."""
     if isinstance(info.get("signals"), list):
         return _format_contents(info)
+    if "variables" in info:
+        return _format_variables(info)
+    if "columns" in info:
+        return _format_columns(info)
     lines = [f"{info['path']}  ({info['format']})",
              f"  samples      {info['samples']}",
              f"  period       {info['sample_period_s'] * 1e3:.6g} ms",
@@ -119,5 +111,40 @@ def _format_contents(info: dict[str, Any]) -> str:
         lines.append(f"  {s['name']:<{width}}  {s['unit'] or '-':<6} {s['samples']:>8} "
                      f"{_num(s['min']):>12} {_num(s['max']):>12}")
     lines.append(f"  read {name} through a map with format = \"dspace\" naming these signals "
-                 f"(docs/formats.md, \"Reading real captures\")")
+                 f"(dbbkit info {name} --suggest-map prints a starter map)")
+    return "\n".join(lines)
+
+
+def _format_variables(info: dict[str, Any]) -> str:
+    lines = [f"{info['path']}  (MATLAB file, not a log: {len(info['variables'])} value(s))"]
+    width = max([len(v["path"]) for v in info["variables"]] + [4])
+    for v in info["variables"]:
+        first = ""
+        if "first" in v:
+            vals = ", ".join(f"{x:.6g}" for x in v["first"][:5])
+            first = f"  first: {vals}" + (" (row 1)" if len(v["shape"]) == 2
+                                          and min(v["shape"]) > 1 else "")
+        lines.append(f"  {v['path']:<{width}}  {v['what']}{first}")
+    return "\n".join(lines)
+
+
+def _format_columns(info: dict[str, Any]) -> str:
+    lay = info["layout"]
+    delim = {"\t": "tab", "whitespace": "whitespace"}.get(lay["delimiter"],
+                                                          repr(lay["delimiter"]))
+    bits = [f"delimiter {delim}", f"decimal {lay['decimal']!r}",
+            "header row" if lay["header"] else "no header"]
+    if lay["comment"]:
+        bits.append(f"comments {lay['comment']!r}")
+    if lay["skip_rows"]:
+        bits.append(f"{lay['skip_rows']} line(s) before the "
+                    f"{'header' if lay['header'] else 'data'}")
+    lines = [f"{info['path']}  (text, not a log: {len(info['columns'])} columns, "
+             f"{info['rows']} rows; {', '.join(bits)}; data from line "
+             f"{lay['first_data_line']})"]
+    for c in info["columns"]:
+        name = excerpt(c["name"], 30) if c["name"] is not None else "-"
+        vals = ", ".join(f"{x:.6g}" for x in c["first"][:5])
+        lines.append(f"  column {c['column']:<3} {name:<24} {vals}"
+                     f"{'  (increasing)' if c['increasing'] else ''}")
     return "\n".join(lines)

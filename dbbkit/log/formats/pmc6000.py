@@ -132,7 +132,8 @@ def _split_sections(text: str, layout: PmcLayout, path: Path
                                 f"{excerpt(line, 40)}", path=path, line=lineno)
         key, sep, value = line.partition("=")
         if not sep or not key.strip():
-            raise LogParseError(f"header line must be Key=Value, got {excerpt(line, 60)}", path=path,
+            raise LogParseError(f"header line must be Key=Value, got {excerpt(line, 60)}",
+                                path=path,
                                 line=lineno)
         header[key.strip()] = value.strip()
     else:

@@ -371,3 +371,46 @@ def test_any_layout_round_trips(tmp_path, rows, delimiter, decimal, header, prea
     assert log["x_vel"].tolist() == arr[:, 0].tolist()
     assert log["x_cmd"].tolist() == arr[:, 1].tolist()
     assert log["x_fb"].tolist() == arr[:, 2].tolist()
+
+
+# ---- the examples of docs/formats.md, "Reading real captures" -------------------------
+def _docs_example(name: str) -> str:
+    import re
+    text = (ROOT / "docs" / "formats.md").read_text()
+    m = re.search(rf"<!-- example: {name} -->\s*```toml\n(.*?)```", text, re.S)
+    assert m, f"docs/formats.md lost its '{name}' example"
+    return m.group(1)
+
+
+@pytest.mark.parametrize("stored", ["v5", "v5-transposed", "v7.3"])
+def test_docs_matrix_example(tmp_path, stored):
+    import scipy.io
+    from ..matlab_fixtures import write_v73
+    from .test_matfile import _matrix
+    data = _matrix()
+    p = tmp_path / "lab.mat"
+    if stored == "v7.3":
+        write_v73(p, {"data": data})
+    else:
+        scipy.io.savemat(p, {"data": data.T if stored == "v5-transposed" else data})
+    log = read_log(p, map=_write(tmp_path, "m.toml", _docs_example("matrix")))
+    assert np.array_equal(log.t, data[:, 0]) and np.array_equal(log["x_fb"], data[:, 2])
+    assert np.allclose(log["x_vel"], data[:, 3] * 9.549)
+    assert np.array_equal(log["x_cur"], data[:, 6])
+
+
+def test_docs_headerless_example(tmp_path):
+    data = _tsv_headerless()
+    p = _write(tmp_path, "drive.tsv", "".join("\t".join(repr(float(v)) for v in row) + "\n"
+                                              for row in data))
+    log = read_log(p, map=_write(tmp_path, "m.toml", _docs_example("headerless")))
+    assert np.array_equal(log.t, data[:, 0] * 1e-3)
+    assert np.array_equal(log["x_cmd"], data[:, 1]) and np.array_equal(log["x_fb"], data[:, 3])
+    assert np.array_equal(log["x_vel"], data[:, 4]) and np.array_equal(log["x_cur"], data[:, 5])
+
+
+def test_docs_semicolon_example(tmp_path):
+    p = _write(tmp_path, "export.csv", SEMICOLON)
+    log = read_log(p, map=_write(tmp_path, "m.toml", _docs_example("semicolon")))
+    assert log.t.tolist() == [0.0, 0.001, 0.002] and log["y_fb"].tolist() == [0.001, 0.0627,
+                                                                               0.1255]

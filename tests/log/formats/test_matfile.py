@@ -152,7 +152,8 @@ def test_v73_cells_chars_logical_and_empty(tmp_path):
         mf.resolve(tree, "c(1)", "c.mat")
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(arr=hnp.arrays(np.float64, hnp.array_shapes(min_dims=2, max_dims=2, max_side=6),
                       elements=st.floats(allow_nan=False, allow_infinity=False)),
        n=st.integers(1, 4))

@@ -13,6 +13,7 @@ from dbbkit.errors import DbbkitError, MAX_MESSAGE_CHARS, excerpt
 from dbbkit.log.formats._text import TextLayout, data_line_number, first_rows
 
 HUGE = "1" * 2_000_000
+CSV_HEAD = "# dbbkit-log: 1\n# sample_period_s: 0.001\nt,x_cmd,x_fb\n"
 LIMIT = 400
 
 
@@ -37,10 +38,10 @@ def _cases(tmp_path):
     and per place a value is quoted."""
     out = {}
     p = tmp_path / "d.csv"
-    p.write_text(f"# dbbkit-log: 1\n# sample_period_s: 0.001\nt,x_cmd,x_fb\n0,1,1\n0.001,{HUGE},1\n")
+    p.write_text(f"{CSV_HEAD}0,1,1\n0.001,{HUGE},1\n")
     out["dbbkit-csv data"] = (p, None)
     p = tmp_path / "dt.csv"
-    p.write_text(f"# dbbkit-log: 1\n# sample_period_s: 0.001\nt,x_cmd,x_fb\n0,1,1\n0.001,1{HUGE}x,1\n")
+    p.write_text(f"{CSV_HEAD}0,1,1\n0.001,1{HUGE}x,1\n")
     out["dbbkit-csv text"] = (p, None)
     p = tmp_path / "dm.csv"
     p.write_text(f"# dbbkit-log: 1\n# feed_mm_min: {HUGE}x\nt,x_cmd,x_fb\n0,1,1\n0.001,1,1\n")
@@ -53,7 +54,8 @@ def _cases(tmp_path):
                  f"0 1 1\n1 {HUGE} 1\n")
     out["pmc6000 data"] = (p, None)
     p = tmp_path / "h.pmc"
-    p.write_text(f"[PMC6000 TRACE]\nTs_us=1{HUGE}x\nCountsPerMM=1000\n[DATA]\nN X.CMD X.FB\n0 1 1\n")
+    p.write_text(f"[PMC6000 TRACE]\nTs_us=1{HUGE}x\nCountsPerMM=1000\n[DATA]\n"
+                 f"N X.CMD X.FB\n0 1 1\n")
     out["pmc6000 header"] = (p, None)
     p = tmp_path / "p.csv"
     p.write_text(f"# dbbkit-polar: 1\n# radius_mm: 50\n# sample_period_s: 0.001\n"
