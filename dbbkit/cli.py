@@ -170,7 +170,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from dbbkit.report.html import render_report
     out = render_report(args.inputs, args.output, force=args.force, command_line=_command_line(),
-                        title=args.title, map=args.map)
+                        title=args.title, map=args.map, allow_partial_arc=args.allow_partial_arc)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 
@@ -181,7 +181,8 @@ def _cmd_batch(args: argparse.Namespace) -> int:
                        update_baseline=args.update_baseline, tolerance=args.tolerance,
                        junit=args.junit, jobs=args.jobs, dask=args.dask, force=args.force,
                        reports=not args.no_reports, pairs=not args.no_pairs,
-                       progress=False if args.quiet else None)
+                       progress=False if args.quiet else None,
+                       allow_partial_arc=args.allow_partial_arc)
     print(format_batch(result))
     return result.exit_code
 
@@ -191,7 +192,8 @@ def _cmd_pipeline(args: argparse.Namespace) -> int:
     controllers = args.controllers.split(",") if args.controllers else None
     result = run_pipeline(args.dir, args.output, force=args.force, controllers=controllers,
                           recorded=args.recorded.split(","), command_line=_command_line(),
-                          jobs=args.jobs, progress=print)
+                          jobs=args.jobs, progress=print,
+                          allow_partial_arc=args.allow_partial_arc)
     print(f"open {result.report}")
     return 0
 
@@ -215,6 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
         sp = sub.add_parser(name, parents=[common], help=help, description=help)
         sp.set_defaults(func=func)
         return sp
+
+    def partial_arc(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--allow-partial-arc", action="store_true",
+                        help="evaluate circles with less than 360 deg at constant feed "
+                             "(the whole constant-feed arc, flagged)")
 
     def reading(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("--map", metavar="MAP.toml", help="column map for a foreign layout")
@@ -240,8 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--html", metavar="OUT", help="write an HTML report")
     sp.add_argument("--path", choices=("circle", "line", "polyline"),
                     help="commanded-path model (default: metadata 'test', else detected)")
-    sp.add_argument("--allow-partial-arc", action="store_true",
-                    help="evaluate circles with less than 360 deg at constant feed (flagged)")
+    partial_arc(sp)
     reading(sp)
 
     sp = add("identify", _cmd_identify, "ARX velocity and friction models -> machine profile")
@@ -314,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("-o", "--output", required=True, metavar="REPORT.html")
     sp.add_argument("--title", help="report title (default: from the machine name)")
     sp.add_argument("--map", metavar="MAP.toml", help="column map for logs of a foreign layout")
+    partial_arc(sp)
 
     sp = add("pipeline", _cmd_pipeline,
              "the main job: identify, design, replay and report a folder of logs")
@@ -325,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--recorded", default="P+VFF", metavar="LIST",
                     help="the machine's existing controller(s): path tests recorded with "
                          "them are replayed (default P+VFF)")
+    partial_arc(sp)
 
     sp = add("batch", _cmd_batch, "analyse a folder of logs, compare with a baseline")
     sp.add_argument("dir", metavar="DIR")
@@ -343,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--no-pairs", action="store_true",
                     help="do not analyse CCW/CW pairs of a circle together")
     sp.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    partial_arc(sp)
     sp.add_argument("-o", "--output", required=True, metavar="OUTDIR")
     return p
 

@@ -90,7 +90,8 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
                  force: bool = False, controllers: Sequence[str] | None = None,
                  recorded: Sequence[str] = RECORDED_CONTROLLERS,
                  command_line: str | None = None, jobs: int | None = None,
-                 progress: Callable[[str], None] | None = None) -> PipelineResult:
+                 progress: Callable[[str], None] | None = None,
+                 allow_partial_arc: bool = False) -> PipelineResult:
     """Identify, design, replay and report a folder of logs (module docstring).
 
     Parameters
@@ -112,6 +113,8 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         Worker processes for the replay (default: one per core).
     progress : callable, optional
         Called with one line per step.
+    allow_partial_arc : bool
+        Evaluate circles with less than 360 deg at constant feed in the report (flagged).
 
     Returns
     -------
@@ -169,7 +172,8 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     inputs = [Path(folder), paths["profile"], paths["design"]]
     if replay_dir is not None:
         inputs.append(replay_dir)
-    render_report(inputs, paths["report"], force=force, command_line=command_line)
+    render_report(inputs, paths["report"], force=force, command_line=command_line,
+                  allow_partial_arc=allow_partial_arc)
     say(f"wrote the report -> {paths['report']}")
     return PipelineResult(out, paths["report"], paths["profile"], paths["design"], replay_dir,
                           [lg.source_path or "" for lg in logs],

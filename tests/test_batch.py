@@ -543,3 +543,28 @@ def test_dask_absent_is_a_clear_error(folder, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)   # import fails as if not installed
     with pytest.raises(UsageError, match=re.escape("pip install 'dbbkit[dask]'")):
         run(folder, tmp_path / "o", dask="tcp://127.0.0.1:8786")
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_allow_partial_arc(tmp_path, ramped_capture, jobs):
+    """A one-revolution capture with ramps inside it: bad without the flag, analysed with it
+    (in worker processes too: the option travels with the analysis function)."""
+    src = ramped_capture.parent
+    res = run_batch(src, tmp_path / "o1", jobs=jobs, reports=False, progress=False)
+    assert res.exit_code == 2
+    res = run_batch(src, tmp_path / "o2", jobs=jobs, reports=False, progress=False,
+                    allow_partial_arc=True)
+    assert res.exit_code == 0
+    doc = json.loads((tmp_path / "o2" / "results.json").read_text())
+    (entry,) = doc["entries"]
+    assert entry["analysis"]["circle"]["partial_arc"] is True
+    assert 250 < entry["analysis"]["iso230_4"]["evaluation"]["ccw"]["sweep_deg"] < 270
+    with pytest.raises(UsageError, match="allow_partial_arc"):
+        run_batch(src, tmp_path / "o3", analysis=exact_analysis, allow_partial_arc=True)
+
+
+def test_cli_batch_allow_partial_arc(tmp_path, ramped_capture, capsys):
+    from dbbkit.cli import main
+    args = ["batch", str(ramped_capture.parent), "--jobs", "1", "-q", "--no-reports"]
+    assert main(args + ["-o", str(tmp_path / "o1")]) == 2
+    assert main(args + ["-o", str(tmp_path / "o2"), "--allow-partial-arc"]) == 0

@@ -106,3 +106,24 @@ def test_a_damaged_log_in_the_folder_is_named_not_skipped(tmp_path):
     (d / "broken.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 10)
     with pytest.raises(DbbkitError, match="broken.mcap"):
         run_pipeline(d, tmp_path / "out")
+
+
+def test_cli_pipeline_passes_allow_partial_arc(tmp_path, monkeypatch):
+    """``dbbkit pipeline --allow-partial-arc`` reaches run_pipeline and its report."""
+    import dbbkit.pipeline as pipeline_mod
+    seen = {}
+
+    def fake_run_pipeline(folder, outdir, **kw):
+        seen.update(kw)
+        raise DbbkitError("stop here", path=folder)
+    monkeypatch.setattr(pipeline_mod, "run_pipeline", fake_run_pipeline)
+    assert cli.main(["pipeline", str(tmp_path), "-o", str(tmp_path / "o"),
+                     "--allow-partial-arc"]) == 2
+    assert seen["allow_partial_arc"] is True
+    assert cli.main(["pipeline", str(tmp_path), "-o", str(tmp_path / "o")]) == 2
+    assert seen["allow_partial_arc"] is False
+    import inspect
+    from dbbkit.report.html import render_report
+    src = inspect.getsource(pipeline_mod)
+    assert "allow_partial_arc=allow_partial_arc" in src
+    assert "allow_partial_arc" in inspect.signature(render_report).parameters

@@ -43,10 +43,10 @@ _ANALYSIS: AnalysisFn | None = None
 DASK_CONNECT_TIMEOUT_S = 10.0
 
 
-def default_analysis(logs: list) -> dict:
+def default_analysis(logs: list, *, allow_partial_arc: bool = False) -> dict:
     """The real analysis: :func:`dbbkit.dbb.analyze.analyze` (imported lazily)."""
     from dbbkit.dbb.analyze import analyze
-    return analyze(logs)
+    return analyze(logs, allow_partial_arc=allow_partial_arc)
 
 
 def _error(stage: str, exc: BaseException, rel: str | None) -> dict[str, str]:

@@ -224,7 +224,8 @@ def run_batch(dir: str | os.PathLike, out: str | os.PathLike, *,
               junit: str | os.PathLike | None = None, jobs: int | None = None,
               dask: str | None = None, force: bool = False, reports: bool = True,
               pairs: bool = True, progress: bool | None = None,
-              analysis: AnalysisFn | None = None) -> BatchResult:
+              analysis: AnalysisFn | None = None, allow_partial_arc: bool = False
+              ) -> BatchResult:
     """Analyse every log under ``dir`` and compare with a baseline.
 
     Parameters
@@ -259,6 +260,9 @@ def run_batch(dir: str | os.PathLike, out: str | os.PathLike, *,
     analysis : callable, optional
         ``f(list[ServoLog]) -> dict`` in place of :func:`dbbkit.dbb.analyze.analyze`
         (must be picklable for processes and Dask: a module-level function).
+    allow_partial_arc : bool
+        Evaluate circles with less than 360 deg at constant feed (flagged) with the
+        default analysis (``dbbkit analyze --allow-partial-arc``).
 
     Returns
     -------
@@ -289,6 +293,13 @@ def run_batch(dir: str | os.PathLike, out: str | os.PathLike, *,
 
     if analysis is None:
         _require_analysis()
+        if allow_partial_arc:
+            import functools
+            from dbbkit.batch.execute import default_analysis
+            analysis = functools.partial(default_analysis, allow_partial_arc=True)
+    elif allow_partial_arc:
+        raise UsageError("allow_partial_arc applies to the default analysis; pass it to your "
+                         "own analysis function instead", field="allow_partial_arc")
     found = discover_logs(root, exclude=(outdir,))
     report_rels = [_report_rel(f.rel) for f in found.logs] if reports else []
     _prepare_outputs(outdir, junit=junit_path, baseline=bpath, update_baseline=update_baseline,

@@ -38,12 +38,15 @@ class Plan:
     circle_runs: list[Run] = field(default_factory=list)
     ident_logs: list[ServoLog] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    failed: list[tuple[str, str]] = field(default_factory=list)
 
 
-def _analyze(logs: Sequence[ServoLog]) -> tuple[dict[str, Any], Any]:
+def _analyze(logs: Sequence[ServoLog], allow_partial_arc: bool = False
+             ) -> tuple[dict[str, Any], Any]:
     """(result dict, :class:`~dbbkit.dbb.analyze.AnalysisDetails`) of one analysis."""
     from dbbkit.dbb.analyze import analyze_details
-    details = analyze_details(list(logs), paths=[lg.source_path for lg in logs])
+    details = analyze_details(list(logs), paths=[lg.source_path for lg in logs],
+                              allow_partial_arc=allow_partial_arc)
     return details.result, details
 
 
@@ -55,11 +58,13 @@ def _matches(entry: Mapping[str, Any], log: ServoLog, sha: str | None) -> bool:
 
 
 def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
-               executor: Any = None) -> Plan:
+               executor: Any = None, allow_partial_arc: bool = False) -> Plan:
     """Pair given analyses with their logs, analyse the rest (see the module docstring).
 
     Each group is analysed, and its circle page drawn, as one task of ``executor``
-    (:mod:`dbbkit.report.parallel`; default in this process).
+    (:mod:`dbbkit.report.parallel`; default in this process). ``allow_partial_arc``:
+    circles with less than 360 deg at constant feed are evaluated (flagged).
+    ``Plan.failed`` lists ``(log path, reason)`` of every log that could not be analysed.
     """
     plan = Plan()
     sha_of = {str(f.path): f.sha256 for f in inp.files if f.kind == "log"}
@@ -83,24 +88,26 @@ def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
     from dbbkit.report.parallel import Inline
     ex = executor if executor is not None else Inline()
     groups = _pairs(rest)
-    futures = [ex.submit(_process_group, list(g)) for g in groups]
+    futures = [ex.submit(_process_group, list(g), allow_partial_arc) for g in groups]
     for group, fut in zip(groups, futures):
         outcome = fut.result()
-        summary, circles, notes = outcome
+        summary, circles, notes, failed = outcome
         for r in summary + circles:  # workers return runs without their logs
             r.logs = [group[i] for i in r.log_indices] if r.log_indices is not None else r.logs
         plan.summary_runs.extend(summary)
         plan.circle_runs.extend(circles)
         plan.notes.extend(notes)
+        plan.failed.extend(failed)
     return plan
 
 
 
 
-def _process_group(group: list[ServoLog]) -> tuple[list[Run], list[Run], list[str]]:
+def _process_group(group: list[ServoLog], allow_partial_arc: bool = False
+                   ) -> tuple[list[Run], list[Run], list[str], list[tuple[str, str]]]:
     """Analyse one group (a log, or a circle in both directions) and build its circle page.
 
-    Returns (summary runs, circle runs, notes). The circle page (figures included) is
+    Returns (summary runs, circle runs, notes, (path, reason) of the logs not analysed). The circle page (figures included) is
     built here, so that a worker process sends back only the page and the result dicts:
     the runs carry ``log_indices`` into ``group`` instead of the logs, and no arrays.
     """
@@ -117,23 +124,31 @@ def _process_group(group: list[ServoLog]) -> tuple[list[Run], list[Run], list[st
         run.log_indices = idx
         return run
 
+    failed: list[tuple[str, str]] = []
+
+    def reason(exc: DbbkitError, lg: ServoLog) -> tuple[str, str]:
+        name = str(lg.source_path or "log")
+        msg = str(exc)
+        return name, msg[len(name) + 2:] if msg.startswith(f"{name}: ") else msg
+
     try:
-        result, details = _analyze(group)
+        result, details = _analyze(group, allow_partial_arc)
     except DbbkitError as exc:
         if len(group) == 1:
-            return [], [], [f"Not analysed: {exc}"]
+            return [], [], [f"Not analysed: {exc}"], [reason(exc, group[0])]
         notes.append(f"Bi-directional analysis failed, directions analysed separately: {exc}")
         for i, lg in enumerate(group):
             try:
-                r, d = _analyze([lg])
+                r, d = _analyze([lg], allow_partial_arc)
             except DbbkitError as exc1:
                 notes.append(f"Not analysed: {exc1}")
+                failed.append(reason(exc1, lg))
                 continue
             run = finish(Run(r, [lg], d), [i])
             summary.append(run)
             if run.is_circle:
                 circles.append(run)
-        return summary, circles, notes
+        return summary, circles, notes, failed
     run = Run(result, list(group), details)
     if len(group) == 1:
         summary.append(run)
@@ -143,12 +158,12 @@ def _process_group(group: list[ServoLog]) -> tuple[list[Run], list[Run], list[st
             summary.append(dr)
     else:  # no per-sample arrays to split by direction: analyse each log alone
         for i, lg in enumerate(group):
-            r, d = _analyze([lg])
+            r, d = _analyze([lg], allow_partial_arc)
             summary.append(finish(Run(r, [lg], d), [i]))
     finish(run, list(range(len(group))))
     if run.is_circle:
         circles.append(run)
-    return summary, circles, notes
+    return summary, circles, notes, failed
 
 
 def _pairs(logs: Sequence[ServoLog]) -> list[list[ServoLog]]:

@@ -213,10 +213,11 @@ def _machines(inp: Inputs, runs) -> list[str]:
 def build_report(inputs: Iterable[str | os.PathLike], *,
                  analyses: Sequence[Mapping[str, Any]] | None = None,
                  command_line: str | None = None, title: str | None = None,
-                 map: str | None = None, jobs: int | None = None) -> Report:
+                 map: str | None = None, jobs: int | None = None,
+                 allow_partial_arc: bool = False) -> Report:
     """Load the inputs, analyse what needs analysing, and assemble the :class:`Report`.
 
-    See :func:`render_report` for the parameters.
+    See :func:`render_report` for the parameters and the errors.
     """
     from dbbkit.report import parallel
     from dbbkit.report.analysis import IDENT_TESTS, build_runs
@@ -231,9 +232,13 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
         # submitted first so they overlap the analyses
         replay = _replay_sections(inp, ex)
         ident = identification_sections(inp, ident_logs, ex)
-        plan = build_runs(inp, analyses=list(analyses or []), executor=ex)
+        plan = build_runs(inp, analyses=list(analyses or []), executor=ex,
+                          allow_partial_arc=allow_partial_arc)
         replay = parallel.resolve(replay)
         ident = parallel.resolve(ident)
+    if plan.failed and not (plan.summary_runs or plan.circle_runs or ident_logs or inp.replays
+                            or inp.profiles or inp.designs):
+        _nothing_analysed(plan.failed, allow_partial_arc)
     ident = [s for x in ident for s in (x if isinstance(x, list) else [x])]
     machines = _machines(inp, plan.summary_runs)
     meta = [("machine", ", ".join(machines) or "—"),
@@ -269,6 +274,22 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
     return rep
 
 
+def _nothing_analysed(failed: Sequence[tuple[str, str]], allow_partial_arc: bool) -> None:
+    """Raise the one-line error of a report for which no input could be analysed."""
+    from dbbkit.errors import AnalysisError
+    shown = "; ".join(f"{path}: {_short(why)}" for path, why in failed[:3])
+    more = f"; and {len(failed) - 3} more" if len(failed) > 3 else ""
+    hint = ("" if allow_partial_arc or not any("revolution" in w for _, w in failed)
+            else " (--allow-partial-arc evaluates a partial arc)")
+    raise AnalysisError(f"no input could be analysed, no report written: {shown}{more}{hint}")
+
+
+def _short(text: str, limit: int = 160) -> str:
+    """The first clause of a reason (up to '; '), at most ``limit`` characters."""
+    text = " ".join(str(text).split()).split("; ")[0]
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _subtitle(inp: Inputs, plan) -> str:
     bits = []
     if plan.summary_runs:
@@ -293,7 +314,8 @@ def _replay_sections(inp: Inputs, executor) -> list:
 def render_report(inputs: Iterable[str | os.PathLike], output: str | os.PathLike, *,
                   analyses: Sequence[Mapping[str, Any]] | None = None, force: bool = False,
                   command_line: str | None = None, title: str | None = None,
-                  map: str | None = None, jobs: int | None = None) -> Path:
+                  map: str | None = None, jobs: int | None = None,
+                  allow_partial_arc: bool = False) -> Path:
     """Write one self-contained HTML report of the inputs.
 
     Parameters
@@ -318,6 +340,9 @@ def render_report(inputs: Iterable[str | os.PathLike], output: str | os.PathLike
     jobs : int, optional
         Processes for analysing the logs and drawing their pages (default: one per
         core; 1 = in this process). The report is the same either way.
+    allow_partial_arc : bool
+        Evaluate circles with less than 360 deg at constant feed (flagged), as
+        ``dbbkit analyze --allow-partial-arc``.
 
     Returns
     -------
@@ -328,8 +353,11 @@ def render_report(inputs: Iterable[str | os.PathLike], output: str | os.PathLike
     ------
     DbbkitError
         Unusable input, or an output that exists (without ``force``) or cannot be written.
+    AnalysisError
+        No input could be analysed (every log failed and there is nothing else to
+        show): the message names each file and its reason; nothing is written.
     """
     check_writable(output, force=force)  # fail before the (long) work
     rep = build_report(inputs, analyses=analyses, command_line=command_line, title=title,
-                       map=map, jobs=jobs)
+                       map=map, jobs=jobs, allow_partial_arc=allow_partial_arc)
     return rep.save(output, force=force)

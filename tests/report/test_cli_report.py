@@ -24,3 +24,32 @@ def test_cli_report_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "nope.mcap" in err and "no such file" in err
     assert not (tmp_path / "r.html").exists()
+
+
+def test_cli_report_nothing_analysed_is_exit_2(tmp_path, capsys, ramped_capture):
+    """A capture with less than one revolution at constant feed: no page of notes."""
+    out = tmp_path / "r.html"
+    assert main(["report", str(ramped_capture), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "no input could be analysed" in err and str(ramped_capture) in err
+    assert "less than one revolution" in err and "--allow-partial-arc" in err
+    assert not out.exists()
+
+
+def test_cli_report_allow_partial_arc(tmp_path, capsys, ramped_capture):
+    out = tmp_path / "r.html"
+    assert main(["report", str(ramped_capture), "-o", str(out), "--allow-partial-arc"]) == 0
+    html = out.read_text(encoding="utf-8")
+    assert "Not analysed" not in html
+    assert "Partial arc" in html and "every figure" in html
+
+
+def test_cli_report_some_analysed_still_writes(tmp_path, capsys, ramped_capture, make_circle):
+    """One good log beside the bad one: the report is written, the bad one is a note."""
+    from dbbkit.log.registry import write_log
+    good = ramped_capture.parent / "good.csv"
+    write_log(make_circle(n=7000), good)  # 401 deg
+    out = tmp_path / "r.html"
+    assert main(["report", str(ramped_capture.parent), "-o", str(out)]) == 0
+    assert "Not analysed" in out.read_text(encoding="utf-8")
