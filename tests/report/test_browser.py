@@ -30,7 +30,7 @@ pytestmark = [pytest.mark.browser,
 def test_report_renders_in_chromium(tmp_path, make_circle, ref_analysis, monkeypatch):
     sync_api = pytest.importorskip("playwright.sync_api")
     monkeypatch.setattr(report_analysis, "_analyze",
-                        lambda logs: (ref_analysis(logs, [lg.source_path for lg in logs]), None))
+                        lambda logs, *_: (ref_analysis(logs, [lg.source_path for lg in logs]), None))
     for feed in (1000, 5000):
         for ctrl, rerr in (("P+VFF", 4.0), ("P+ZPETC+DDOB+CCC+NC", 1.0)):
             for d in ("ccw", "cw"):

@@ -16,7 +16,7 @@ from dbbkit.report.records import Cell, Table
 def folder(tmp_path, make_circle, ref_analysis, monkeypatch):
     """Six circle logs (two controllers, two feeds, CCW; one CW) and the independent analysis."""
     monkeypatch.setattr(report_analysis, "_analyze",
-                        lambda logs: (ref_analysis(logs, [lg.source_path for lg in logs]), None))
+                        lambda logs, *_: (ref_analysis(logs, [lg.source_path for lg in logs]), None))
     d = tmp_path / "logs"
     d.mkdir()
     for feed in (1000, 3000):
@@ -73,7 +73,7 @@ def test_best_value_marked_per_row(folder, tmp_path):
 
 def test_metadata_is_escaped(tmp_path, make_circle, ref_analysis, monkeypatch):
     monkeypatch.setattr(report_analysis, "_analyze",
-                        lambda logs: (ref_analysis(logs, [lg.source_path for lg in logs]), None))
+                        lambda logs, *_: (ref_analysis(logs, [lg.source_path for lg in logs]), None))
     evil = "<script>alert('x')</script>"
     p = tmp_path / "evil.csv"
     write_log(make_circle(machine=evil, notes=evil, controller=evil, n=2000), p)
