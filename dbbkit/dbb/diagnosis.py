@@ -50,7 +50,9 @@ Steps
    wavelengths from 4 sample spacings (>= 0.5 mm) to R/2; a peak above 5x the
    median amplitude is significant and its terms join the final fit.
 4. **Vibration / stick-slip**: Hann-windowed amplitude spectrum of the final
-   residual against time [Hz], above 10x the revolution frequency (and >= 1 Hz).
+   residual against time [Hz], above 10x the revolution frequency (and >= 1 Hz);
+   on irregular time stamps the residual is first interpolated onto a uniform grid
+   of the median step (the log's own times, never an assumed period).
 5. **Contributions to G**: for each source, G (max - min of the radial deviation
    after removing the least-squares centre, i.e. the linearised G_lsc) predicted with
    that source's fitted signature removed; ranked by the percentage of G removed.
@@ -516,10 +518,17 @@ def _vibration_spectrum(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, 
     """Hann-windowed amplitude spectrum [µm] of the residual against frequency [Hz]."""
     from scipy.fft import next_fast_len, rfft, rfftfreq
 
-    n = res.size
-    if n < 16:
+    if res.size < 16:
         return np.zeros(0), np.zeros(0)
-    dt = float(np.median(np.diff(d.t_s)))
+    t = np.asarray(d.t_s, float)
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    if float(np.max(np.abs(steps - dt))) > 1e-3 * dt:
+        # the log's own time stamps are irregular (jitter): the FFT needs a uniform grid,
+        # so the residual is interpolated onto one with the median step, never assumed
+        # to have been sampled on it
+        res = np.interp(t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1), t, res)
+    n = res.size
     win = np.hanning(n)
     nfft = next_fast_len(n, real=True)  # zero padding to a fast length
     spec = rfft((res - res.mean()) * win, nfft)

@@ -107,7 +107,8 @@ def _report_sections(report: Any) -> list[Section]:
               if ax.friction is not None]
     if panels:
         sec.blocks.append(FigureBlock(plots.friction_fit(
-            panels, title="Friction: steady-state plateaus and fitted models (paper Fig. 8)"),
+            panels, title="Friction: steady-state plateaus and fitted models"
+                          + (" (paper Fig. 8)" if report.machine == "paper-vmc" else "")),
             caption="Mean motor current on each steady constant-velocity plateau (± its "
                     "standard deviation) with the fitted piecewise polynomial model and the "
                     "Coulomb + viscous (+ Stribeck) alternatives.", width="full"))

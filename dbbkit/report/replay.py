@@ -181,7 +181,7 @@ def table1(tables: Mapping[str, Any]) -> Table | None:
                  notes=notes)
 
 
-def _bars(tables: Mapping[str, Any]) -> list[FigureBlock]:
+def _bars(tables: Mapping[str, Any], machine: str | None = None) -> list[FigureBlock]:
     out = []
     for g in (tables or {}).get("contour_by_feed") or []:
         feeds = [f"F{float(f):g}" for f in g.get("feeds_mm_min") or []]
@@ -189,7 +189,8 @@ def _bars(tables: Mapping[str, Any]) -> list[FigureBlock]:
         if not feeds or not series:
             continue
         label = f"R{float(g.get('radius_mm') or 0):g} {str(g.get('direction') or '').upper()}"
-        fig_ref = f" (paper {g['paper_figures']})" if g.get("paper_figures") else ""
+        fig_ref = (f" (paper {g['paper_figures']})"
+                   if g.get("paper_figures") and machine == "paper-vmc" else "")
         for key, what in (("max_um", "Max"), ("rms_um", "RMS")):
             ser = {name: s.get(key) or [] for name, s in series.items()}
             word = what if what == "RMS" else what.lower()
@@ -300,7 +301,7 @@ def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
                                            "RMS contour error"))
         sec.blocks.append(improvement_table(entries, controllers, "contour_max_um",
                                             comp.get("conventions") or {}))
-        sec.blocks.extend(_bars(comp.get("tables") or {}))
+        sec.blocks.extend(_bars(comp.get("tables") or {}, prof.get("machine")))
         out.append(sec)
         for e in entries:
             rec = by_sha.get(e.get("sha256"))

@@ -18,6 +18,9 @@ from dbbkit.report import plots
 from dbbkit.report.records import Cell, FigureBlock, Paragraph, Section, Table, fmt_num
 from dbbkit.report.runs import SUMMARY_METRICS, Run, order_controllers
 
+#: The machine of the method paper: only its report names the paper's figures.
+PAPER_MACHINE = "paper-vmc"
+
 _TABLE_NOTE = ("Errors in µm. Best (lowest) value of each row highlighted ◆. G is the "
                "ISO 230-4 circular deviation about the least-squares centre (bi-directional "
                "G(b) when both directions were analysed together).")
@@ -118,6 +121,7 @@ def comparison_sections(runs: Sequence[Run]) -> list[Section]:
         "and controller configuration (columns).", kind="note"))
     charts = Section("Contour error by controller and feed rate")
     subs: list[Section] = []
+    paper_charts = False  # the paper's figures are named only for the paper's machine
     for (machine, test, radius), group in _group(runs).items():
         title = _title(machine, test, radius)
         sub = Section(title, level=3)
@@ -144,9 +148,12 @@ def comparison_sections(runs: Sequence[Run]) -> list[Section]:
                 charts.blocks.append(FigureBlock(
                     svg, caption=f"{what} contour error by feed rate [mm/min] and controller, "
                                  f"{title}, {d}.", width="half"))
+                paper_charts |= machine == PAPER_MACHINE
     out = [summary, *subs]
     if charts.blocks:
-        charts.blocks.insert(0, Paragraph("As in the paper's Figs. 15/16 (R50 circles) and "
-                                          "19/20 (R150 DBB tests).", kind="note"))
+        if paper_charts:
+            charts.blocks.insert(0, Paragraph(
+                f"The {PAPER_MACHINE} charts are laid out as the paper's Figs. 15/16 (R50 "
+                f"circles) and 19/20 (R150 DBB tests).", kind="note"))
         out.append(charts)
     return out

@@ -223,6 +223,7 @@ def ramped_revolution_log(radius_mm: float = 60.0, feed_mm_min: float = 2886.0, 
                           lag_s: float = 0.002, noise_mm: float = 0.0,
                           repeats: tuple[int, ...] = (), skips: tuple[int, ...] = (),
                           sample_period_s: float = 0.001, jitter_s: float = 0.0,
+                          drift: float = 0.0, vibration: tuple[float, float] = (0.0, 0.0),
                           seed: int = 0, metadata: dict | None = None):
     """A one-revolution capture (:class:`RampedRevolution`) with known errors and glitches.
 
@@ -232,19 +233,23 @@ def ramped_revolution_log(radius_mm: float = 60.0, feed_mm_min: float = 2886.0, 
     the previous sample's command, and from there on the command is recorded one
     sample late until the next index in ``skips``, which jumps two steps (a held sample
     when the skip follows at once). ``jitter_s``: the true sample instants are
-    ``k T + U(-jitter, jitter)`` and ``t`` records them (the log's own time stamps).
+    ``t_k + U(-jitter, jitter)`` and ``t`` records them (the log's own time stamps), with
+    the period drifting linearly from ``T (1 - drift)`` to ``T (1 + drift)`` over the log.
+    ``vibration = (amplitude_mm, frequency_hz)``: a radial vibration of the feedback at
+    the true instants.
 
     Returns ``(log, cmd)``; the metadata holds no ``feed_mm_min`` unless given.
     """
     cmd = RampedRevolution(radius_mm, feed_mm_min, ramp_s, direction, start_deg)
     n = int(np.floor(cmd.t_end / sample_period_s)) + 1
     rng = np.random.default_rng(seed)
-    t = np.arange(n) * sample_period_s
+    k = np.arange(n)
+    t = sample_period_s * (k + drift * (k * k / (n - 1) - k))  # period T (1 - d) .. T (1 + d)
     if jitter_s:
         t = t + rng.uniform(-jitter_s, jitter_s, n)
     xc, yc = cmd.xy(t)
     a_fb = cmd.angle(t - lag_s)
-    r_fb = radius_mm + radius_error_mm
+    r_fb = radius_mm + radius_error_mm + vibration[0] * np.sin(2 * np.pi * vibration[1] * t)
     x, y = r_fb * np.cos(a_fb), r_fb * np.sin(a_fb)
     moving = cmd.speed_mm_min(t - lag_s) > 0
     sx = np.where(moving, -cmd.sign * np.sign(np.sin(a_fb)), 0.0)

@@ -142,3 +142,36 @@ def test_plateau_speed_of_a_ramp_heavy_series():
     assert plateau_speed(speeds) == pytest.approx(v, rel=2e-4)
     with pytest.raises(AnalysisError, match="no commanded motion"):
         plateau_speed(np.zeros(10))
+
+
+# ---- irregular time stamps: the log's own times, never an assumed period ----------------
+def test_jittered_time_stamps_against_truth(tmp_path):
+    """Irregular sample instants (random jitter +-15 % and a period drifting 0.9 -> 1.1 ms):
+    the log's time stamps are right, the samples are not on a uniform grid. The arc, the
+    feed and the vibration frequency must come out as on a regular log; the reader's
+    jitter warning reaches the notes."""
+    from dbbkit.log.registry import read_log, write_log
+
+    from .synth import ramped_revolution_log
+    f_vib, a_vib = 37.0, 0.0015
+    log, cmd = ramped_revolution_log(60.0, 2886.0, radius_error_mm=0.005, noise_mm=0.0001,
+                                     jitter_s=0.00015, drift=0.1, vibration=(a_vib, f_vib),
+                                     metadata={"feed_mm_min": 2886.0})
+    steps = np.diff(log.t)
+    assert steps.min() < 0.8e-3 and steps.max() > 1.2e-3  # far from uniform
+    path = tmp_path / "jitter.csv"
+    write_log(log, path)
+    back = read_log(path)
+    assert any("jitter" in w for w in back.warnings)
+    r = analyze(back, allow_partial_arc=True)
+    assert any("jitter" in n for n in r["notes"])
+    ev = r["iso230_4"]["evaluation"]["ccw"]
+    at = np.abs(cmd.speed_mm_min(log.t) - 2886.0) <= 0.01 * 2886.0
+    idx = np.nonzero(at)[0]
+    truth = np.degrees(cmd.angle(log.t[idx[-1]]) - cmd.angle(log.t[idx[0]]))
+    assert ev["sweep_deg"] == pytest.approx(truth, abs=2.0)
+    assert ev["feed_mm_min"] == pytest.approx(2886.0, rel=2e-3)
+    vib = r["diagnosis"]["vibration"]
+    assert vib["frequency_hz"] == pytest.approx(f_vib, abs=0.3)
+    assert vib["amplitude_um"] == pytest.approx(a_vib * 1e3, rel=0.15)
+    assert r["diagnosis"]["radius_change_um"]["ccw"] == pytest.approx(5.0, abs=0.3)

@@ -70,3 +70,23 @@ def test_identification_section(tmp_path):
     assert "paper Fig. 8" in html
     assert "ARX free-run simulation against measurement" in html
     assert "H1 estimate" in html and "residual ACF" in html
+
+
+@pytest.mark.parametrize("machine", ["paper-vmc", "xy-stage"])
+def test_paper_figures_named_only_for_the_paper_machine(machine, make_circle, ref_analysis,
+                                                        replay_dir):
+    """The paper's Figs. 15/16 and 19/20 are named for the paper's machine, never for a
+    foreign one (its charts are not the paper's figures)."""
+    from dbbkit.report.replay import _bars
+    from dbbkit.report.runs import Run
+    from dbbkit.report.summary import comparison_sections
+    runs = []
+    for feed in (1000.0, 3000.0):
+        for ctrl in ("P+VFF", "P+ZPETC"):
+            lg = make_circle(feed=feed, controller=ctrl, machine=machine)
+            runs.append(Run(ref_analysis([lg]), [lg]))
+    text = " ".join(str(b) for s in comparison_sections(runs) for b in s.blocks)
+    assert ("Figs. 15/16" in text) == (machine == "paper-vmc")
+    tables = json.loads((replay_dir / "comparison.json").read_text())["tables"]
+    captions = " ".join(b.caption for b in _bars(tables, machine))
+    assert captions and ("(paper Figs. 15, 16)" in captions) == (machine == "paper-vmc")
