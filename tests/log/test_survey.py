@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.io
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dbbkit import read_log, write_log
@@ -178,3 +178,17 @@ def test_detect_layout_finds_what_was_written(rows, delimiter, decimal, header, 
         assert layout.decimal == decimal
     if delimiter in (";", "\t"):
         assert layout.delimiter == delimiter
+
+
+@settings(max_examples=80, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(prefix=st.sampled_from([b"", b"t,a\n", b"MATLAB 5.0 MAT-file", b"1;2\n3;4\n",
+                               b"# x\n1 2\n"]),
+       body=st.binary(max_size=300))
+def test_info_on_arbitrary_bytes_is_exit_0_or_2(tmp_path, capsys, prefix, body):
+    p = tmp_path / "junk.dat"
+    p.write_bytes(prefix + body)
+    assert main(["info", str(p)]) in (0, 2)
+    assert main(["info", str(p), "--suggest-map"]) in (0, 2)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err

@@ -152,6 +152,11 @@ def load(path: str | os.PathLike) -> dict[str, Any]:
     return tree
 
 
+def forget() -> None:
+    """Drop the cached tree (a reader calls it once the log is built)."""
+    _CACHE.clear()
+
+
 def _load_scipy(p: Path) -> dict[str, Any]:
     import scipy.io
     try:

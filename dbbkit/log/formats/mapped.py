@@ -384,6 +384,7 @@ def _read_mat(cmap: ColumnMap, path: Path) -> ServoLog:
                                 f"{int(np.argmax(bad)) + 1} (dbbkit does not fill gaps)",
                                 path=path, field=where)
         raw[key] = arr
+    mf.forget()
     return _build(cmap, raw, n or 0, path, "mat", {"map": str(cmap.path)})
 
 
@@ -430,6 +431,7 @@ def _read_dspace(cmap: ColumnMap, path: Path) -> ServoLog:
                                 path=path, field=f"{cap.variable}.X.Data")
         raw["time.column"] = t
         cmap = _with_time(cmap)
+    mf.forget()
     return _build(cmap, raw, n, path, "dspace", header)
 
 

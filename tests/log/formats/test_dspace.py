@@ -215,3 +215,44 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys, args, field):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"field '{field}'" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def _two_rasters(tmp_path) -> tuple[Path, np.ndarray, np.ndarray, dict]:
+    """A capture with two time bases: X is a 1x2 struct array, Y(k).XIndex picks one."""
+    import scipy.io
+    from ..matlab_fixtures import dspace_signals, dspace_struct
+    t, sigs = dspace_signals(100)
+    s = dspace_struct(t, sigs)
+    t2 = np.arange(50) * 2e-3
+    x = np.zeros((1, 2), dtype=[("Name", "O"), ("Data", "O"), ("Unit", "O")])
+    x[0, 0] = ("Time", t.reshape(1, -1), "s")
+    x[0, 1] = ("Time2", t2.reshape(1, -1), "s")
+    s["X"] = x
+    y = s["Y"]
+    y[0, 10]["Data"] = np.ones((1, 50))
+    y[0, 10]["XIndex"] = np.array([[2.0]])
+    y[0, 11]["XIndex"] = np.array([[3.0]])
+    p = tmp_path / "two.mat"
+    scipy.io.savemat(p, {"cap": s})
+    return p, t, t2, sigs
+
+
+def test_rasters_and_x_index(tmp_path, capsys):
+    p, t, t2, sigs = _two_rasters(tmp_path)
+    with pytest.raises(LogParseError, match="XIndex 3 is out of range") as info:
+        dspace.capture(p)
+    assert info.value.field == "cap.Y(12).XIndex"
+    import scipy.io
+    raw = scipy.io.loadmat(p)
+    raw["cap"][0, 0]["Y"][0, 11]["XIndex"] = np.array([[1.0]])
+    scipy.io.savemat(p, {"cap": raw["cap"]})
+    cap = dspace.capture(p)
+    assert [s.x_index for s in cap.signals][10:] == [2, 1] and len(cap.times) == 2
+    m = _map(tmp_path, 'x_cmd = "Watch"\nx_fb = "Watch/Pos"\n')
+    log = read_log(p, map=m, validate=False)
+    assert np.array_equal(log.t, t2)                       # the signal's own raster
+    m = _map(tmp_path, 'x_cmd = "xposr"\nx_fb = "Watch"\n')
+    assert main(["convert", str(p), str(tmp_path / "o.parquet"), "--map", str(m)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "field 'columns.x_fb'" in err[0] and "time base X(2)" in err[0]
+    assert not (tmp_path / "o.parquet").exists()

@@ -414,3 +414,33 @@ def test_docs_semicolon_example(tmp_path):
     log = read_log(p, map=_write(tmp_path, "m.toml", _docs_example("semicolon")))
     assert log.t.tolist() == [0.0, 0.001, 0.002] and log["y_fb"].tolist() == [0.001, 0.0627,
                                                                                0.1255]
+
+
+@pytest.mark.parametrize("read,columns,field", [
+    ("header = false", 'x_cmd = "PosX"\nx_fb = 3', "columns.x_cmd"),
+    ("", "x_cmd = 9\nx_fb = 3", "columns.x_cmd"),
+    ('delimiter = "::"', "x_cmd = 2\nx_fb = 3", "read.delimiter"),
+    ('decimal = ","\ndelimiter = ","', "x_cmd = 2\nx_fb = 3", "read.decimal"),
+    ("", "x_cmd = 2\nx_fb = { column = 3, source = \"ActX\" }", "columns.x_fb"),
+])
+def test_cli_layout_errors_one_line_exit_2_nothing_written(tmp_path, capsys, read, columns,
+                                                           field):
+    from dbbkit.cli import main
+    data = _write(tmp_path, "d.tsv", DATA)
+    m = _write(tmp_path, "m.toml", f'format = "tsv"\n[read]\n{read}\n[time]\nperiod_s = 0.1\n'
+               f'[columns]\n{columns}\n')
+    out = tmp_path / "o.parquet"
+    assert main(["convert", str(data), str(out), "--map", str(m)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(m) in err[0] and f"field '{field}'" in err[0]
+    assert "Traceback" not in err[0] and not out.exists()
+
+
+def test_cli_bad_value_names_data_file_line_and_column(tmp_path, capsys):
+    from dbbkit.cli import main
+    p = _write(tmp_path, "export.csv", SEMICOLON.replace("9,997", "9,9x7"))
+    m = _write(tmp_path, "m.toml", _docs_example("semicolon"))
+    out = tmp_path / "o.mcap"
+    assert main(["convert", str(p), str(out), "--map", str(m)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{p}:7, field 'Ist X'" in err[0] and not out.exists()
