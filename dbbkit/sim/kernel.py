@@ -70,7 +70,260 @@ def jit(fn):
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
 
 
+def _tag(k: int) -> tuple:
+    """A tuple of ``k`` zeros: its length is a compile-time constant of the kernel."""
+    return (0,) * int(k)
+
+
+def _row(x, d):
+    """``x[d]``, or None when ``x`` is None (typed at compile time under numba)."""
+    return None if x is None else x[d]
+
+
+def _at(x, a, n):
+    """``x[a, n]``, or 0.0 when ``x`` is None (typed at compile time under numba)."""
+    return 0.0 if x is None else x[a, n]
+
+
+if _numba is not None:
+    from numba.extending import overload as _overload
+
+    def _is_none(x):
+        return isinstance(x, (_numba.types.NoneType, _numba.types.Omitted))
+
+    @_overload(_at)
+    def _at_typed(x, a, n):
+        if _is_none(x):
+            return lambda x, a, n: 0.0
+        return lambda x, a, n: x[a, n]
+
+    @_overload(_row)
+    def _row_typed(x, d):
+        if _is_none(x):
+            return lambda x, d: None
+        return lambda x, d: x[d]
+
+
+
 @jit
+def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
+          f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
+          pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
+          fb, vcmd, vel_out, cur, pos):
+    """The loop of :func:`closed_loop`, specialised on its configuration and filter orders.
+
+    ``dims`` is a tuple of tuples whose lengths are the number of axes and the filter
+    lengths ``f1n, f1d, f2n, f2d, vn, vd, gn, gd`` (:func:`_tag`): numba compiles (and
+    caches on disk) one version per combination, with every filter loop of constant trip
+    count (unrolled). Optional inputs are ``None`` to switch a block off; numba removes
+    the dead branches at compile time, so no configuration is tested per sample:
+
+    * ``ff is None``: no feedforward (adds 0.0, as the generic kernel did);
+      ``kp is None``: open loop, ``w = ff`` (then ``ff`` is required);
+      a branch on ``x is None`` is removed only when ``x`` *is* None, so the code under
+      such a test uses no other optional input except through :func:`_at`;
+    * ``sin_t is None``: no CCC; ``f1n is None``: no DDOB;
+    * ``tk is None``: no known torque; ``backlash is None``: no backlash (table =
+      motor position); ``quantum is None``: no quantisation; ``nfb``, ``nvel``,
+      ``ncur`` ``None``: no noise on that signal.
+
+    Per-sample arrays are ``(A, N)`` (no masks). Ring buffers are ``(2 RING, A)`` and
+    every value is written twice (slots ``m`` and ``m + RING``), so ``x[n - k]`` is the
+    constant offset ``m + RING - k`` (no index wrapping). The arithmetic (every product,
+    sum and their order) is that of the generic loop, so results are bit-identical.
+    """
+    A = len(dims[0])
+    L1N = len(dims[1])
+    L1D = len(dims[2])
+    L2N = len(dims[3])
+    L2D = len(dims[4])
+    LVN = len(dims[5])
+    LVD = len(dims[6])
+    LGN = len(dims[7])
+    LGD = len(dims[8])
+    n_s = ref.shape[1]
+    r2 = 2 * RING
+    rw = np.zeros((r2, A))
+    rvw = np.zeros((r2, A))
+    rvt = np.zeros((r2, A))
+    rtau = np.zeros((r2, A))
+    rvm = np.zeros((r2, A))
+    ry1 = np.zeros((r2, A))
+    ry2 = np.zeros((r2, A))
+    xm = np.empty(A)
+    xt = np.empty(A)
+    vel = np.zeros(A)
+    fbn = np.empty(A)
+    u = np.empty(A)
+    h0 = np.empty(A)
+    hcp = np.empty(A)
+    hcn = np.empty(A)
+    inv_pos = np.empty(A)
+    inv_neg = np.empty(A)
+    inv_h0 = np.empty(A)
+    for a in range(A):
+        xm[a] = x0[a]
+        xt[a] = x0[a]
+        h0[a] = gn[a, 1]
+        hcp[a] = gn[a, 1] * fric[a, 0]
+        hcn[a] = gn[a, 1] * fric[a, 2]
+        inv_pos[a] = 1.0 / (1.0 + gn[a, 1] * fric[a, 1])
+        inv_neg[a] = 1.0 / (1.0 + gn[a, 1] * fric[a, 3])
+        inv_h0[a] = 1.0 / gn[a, 1]
+    for n in range(n_s):
+        m = n & _MASK
+        mr = m + RING
+        # ---- plant position and measurement ------------------------------------------
+        for a in range(A):
+            xm[a] = xm[a] + vel[a] * pos_gain
+            if backlash is None:
+                xt[a] = xm[a]
+                meas = xm[a]
+            else:
+                half = 0.5 * backlash[a]
+                d = xm[a] - xt[a]
+                if d > half:
+                    xt[a] = xm[a] - half
+                elif d < -half:
+                    xt[a] = xm[a] + half
+                meas = xt[a] if fb_table else xm[a]
+            if nfb is not None:
+                meas = meas + nfb[a, n]
+            if quantum is not None:
+                q = quantum[a]
+                if q > 0.0:
+                    meas = np.floor(meas / q + 0.5) * q
+            fbn[a] = meas
+            fb[a, n] = meas
+            pos[a, n] = xt[a]
+            vm = vel[a]
+            if nvel is not None:
+                vm = vm + nvel[a, n]
+            vel_out[a, n] = vm
+            rvm[m, a] = vm
+            rvm[mr, a] = vm
+        # ---- controller ---------------------------------------------------------------
+        if kp is None:          # open loop: w = ff
+            for a in range(A):
+                u[a] = _at(ff, a, n)
+        else:
+            for a in range(A):
+                u[a] = rz[a, n] - fbn[a]
+            if sin_t is not None:
+                ex = ref[0, n] - fbn[0]
+                ey = ref[1, n] - fbn[1]
+                cx = sin_t[n] - 0.5 * kappa[n] * ex
+                cy = cos_t[n] + 0.5 * kappa[n] * ey
+                eps = -ex * cx + ey * cy
+                u[0] += -ccc_gain * cx * eps
+                u[1] += ccc_gain * cy * eps
+            for a in range(A):
+                u[a] = kp[a] * u[a] + _at(ff, a, n)
+        # ---- DDOB and the velocity command ----------------------------------------------
+        for a in range(A):
+            if f1n is None:
+                w = u[a]
+            else:
+                y2 = 0.0
+                for k in range(L2D - 1, 0, -1):
+                    y2 -= f2d[a, k] * ry2[mr - k, a]
+                for k in range(L2N - 1, 0, -1):
+                    y2 += f2n[a, k] * rw[mr - k, a]
+                y1 = 0.0
+                for k in range(L1D - 1, 0, -1):
+                    y1 -= f1d[a, k] * ry1[mr - k, a]
+                for k in range(L1N - 1, -1, -1):
+                    y1 += f1n[a, k] * rvm[mr - k, a]
+                ry1[m, a] = y1
+                ry1[mr, a] = y1
+                ry2[m, a] = y2
+                ry2[mr, a] = y2
+                w = u[a] - (y1 - y2)
+            rw[m, a] = w
+            rw[mr, a] = w
+            vcmd[a, n] = w
+        # ---- plant: velocity at n + 1 -----------------------------------------------------
+        m1 = (n + 1) & _MASK
+        mr1 = m1 + RING
+        for a in range(A):
+            yv = 0.0
+            for k in range(LVN - 1, 0, -1):
+                yv += vn[a, k] * rw[mr1 - k, a]
+            for k in range(LVD - 1, 0, -1):
+                yv -= vd[a, k] * rvw[mr1 - k, a]
+            rvw[m1, a] = yv
+            rvw[mr1, a] = yv
+            known = 0.0
+            if tk is not None:
+                known = tk[a, n]
+            yt = h0[a] * known + yv
+            for k in range(LGN - 1, 1, -1):
+                yt += gn[a, k] * rtau[mr1 - k, a]
+            for k in range(LGD - 1, 0, -1):
+                yt -= gd[a, k] * rvt[mr1 - k, a]
+            if yt > hcp[a]:
+                vnext = (yt - hcp[a]) * inv_pos[a]
+                tf = fric[a, 0] + fric[a, 1] * vnext
+            elif yt < hcn[a]:
+                vnext = (yt - hcn[a]) * inv_neg[a]
+                tf = fric[a, 2] + fric[a, 3] * vnext
+            else:
+                vnext = 0.0
+                tf = yt * inv_h0[a]
+            tau = known - tf
+            rtau[m, a] = tau
+            rtau[mr, a] = tau
+            rvt[m1, a] = vnext - yv
+            rvt[mr1, a] = vnext - yv
+            c = (vnext - vel[a]) * inv_h0[a] - tau
+            if ncur is not None:
+                c = c + ncur[a, n]
+            cur[a, n] = c
+            vel[a] = vnext
+    return 0
+
+
+def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, use_ccc,
+               f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric, tau_ext_known, tmask,
+               pos_gain, backlash, fb_table, quantum, x0, noise_fb, noise_vel, noise_cur,
+               nmask):
+    """The inputs of :func:`closed_loop` as the arguments of the specialised :func:`_loop`
+    (without the outputs): constant per-sample inputs expanded or dropped, switched-off
+    blocks ``None``, the orders as ``dims`` (its docstring)."""
+    ref = np.ascontiguousarray(ref, dtype=float)
+    n_ax, n_s = ref.shape
+
+    def per_sample(x, mask, drop_zero):
+        x = np.asarray(x, dtype=float)
+        if mask == 0:
+            if drop_zero and not np.any(x):
+                return None
+            return np.ascontiguousarray(np.repeat(x[:, :1], n_s, axis=1))
+        return np.ascontiguousarray(x)
+
+    ffa = per_sample(ff, ffmask, True)
+    if not closed and ffa is None:
+        ffa = np.zeros((n_ax, n_s))
+    ddob = bool(use_ddob)
+    ccc = bool(use_ccc) and n_ax >= 2
+    bl = np.asarray(backlash, dtype=float)
+    q = np.asarray(quantum, dtype=float)
+    noise = [None if nmask == 0 and not np.any(x) else per_sample(x, nmask, False)
+             for x in (noise_fb, noise_vel, noise_cur)]
+    c = np.ascontiguousarray
+    dims = (_tag(n_ax), _tag(f1n.shape[1]), _tag(f1d.shape[1]), _tag(f2n.shape[1]),
+            _tag(f2d.shape[1]), _tag(vn.shape[1]), _tag(vd.shape[1]), _tag(gn.shape[1]),
+            _tag(gd.shape[1]))
+    return (dims, ref, c(rz, dtype=float), c(kp, dtype=float) if closed else None, ffa,
+            float(ccc_gain), c(sin_t, dtype=float) if ccc else None,
+            c(cos_t, dtype=float) if ccc else None, c(kappa, dtype=float) if ccc else None,
+            c(f1n) if ddob else None, c(f1d) if ddob else None, c(f2n) if ddob else None,
+            c(f2d) if ddob else None, c(vn), c(vd), c(gn), c(gd), c(fric, dtype=float),
+            per_sample(tau_ext_known, tmask, True), float(pos_gain),
+            c(bl) if np.any(bl != 0) else None, bool(fb_table),
+            c(q) if np.any(q > 0) else None, c(x0, dtype=float), *noise)
+
+
 def closed_loop(ref, rz, kp, ff, ffmask, closed,
                 ccc_gain, sin_t, cos_t, kappa, use_ccc,
                 f1n, f1d, f2n, f2d, use_ddob,
@@ -79,6 +332,9 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
                 noise_fb, noise_vel, noise_cur, nmask,
                 fb, vcmd, vel_out, cur, pos):
     """Run the loop over ``n = 0 .. N-1`` for ``A`` axes; outputs are written in place.
+
+    The generic entry: it specialises the inputs (:func:`specialise`) and runs the
+    compiled loop for their filter orders and configuration (:func:`_loop`).
 
     Parameters (A = axes, N = samples; all float64 unless noted)
     ----------
@@ -101,132 +357,173 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
     fb, vcmd, vel_out, cur, pos : (A, N) outputs (feedback, velocity command, measured
         velocity, drive torque command, true table position)
     """
-    n_ax = ref.shape[0]
-    n_s = ref.shape[1]
-    l1n = f1n.shape[1]
-    l1d = f1d.shape[1]
-    l2n = f2n.shape[1]
-    l2d = f2d.shape[1]
-    lvn = vn.shape[1]
-    lvd = vd.shape[1]
-    lgn = gn.shape[1]
-    lgd = gd.shape[1]
-    # ring buffers (per axis): w, vel_w (V output), vel_t (G_d output), tau_ext, vm, F1, F2
-    rw = np.zeros((n_ax, RING))
-    rvw = np.zeros((n_ax, RING))
-    rvt = np.zeros((n_ax, RING))
-    rtau = np.zeros((n_ax, RING))
-    rvm = np.zeros((n_ax, RING))
-    ry1 = np.zeros((n_ax, RING))
-    ry2 = np.zeros((n_ax, RING))
-    xm = np.empty(n_ax)
-    xt = np.empty(n_ax)
-    vel = np.zeros(n_ax)          # vel[n] (true motor velocity)
-    fbn = np.empty(n_ax)
-    u = np.empty(n_ax)
-    inv_pos = np.empty(n_ax)
-    inv_neg = np.empty(n_ax)
-    inv_h0 = np.empty(n_ax)
-    for a in range(n_ax):
-        xm[a] = x0[a]
-        xt[a] = x0[a]
-        inv_pos[a] = 1.0 / (1.0 + gn[a, 1] * fric[a, 1])
-        inv_neg[a] = 1.0 / (1.0 + gn[a, 1] * fric[a, 3])
-        inv_h0[a] = 1.0 / gn[a, 1]
-    for n in range(n_s):
-        m = n & _MASK
-        # ---- plant position and measurement ------------------------------------------
+    args = specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa,
+                      use_ccc, f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric,
+                      tau_ext_known, tmask, pos_gain, backlash, fb_table, quantum, x0,
+                      noise_fb, noise_vel, noise_cur, nmask)
+    return _run(*args, fb, vcmd, vel_out, cur, pos)
+
+
+def _run(*args):
+    return _loop(*args)
+
+
+def _run_py(*args):
+    return _loop.py_func(*args)
+
+
+def _closed_loop_py(*args):
+    """:func:`closed_loop` through the plain-Python source of the loop (no JIT)."""
+    spec = specialise(*args[:-5])
+    return _run_py(*spec, *args[-5:])
+
+
+closed_loop.py_func = _closed_loop_py
+
+
+@jit
+def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
+           f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
+           pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
+           fb, vcmd_max, cur_max, start, stop):
+    """Runs ``start .. stop-1`` of ``D`` independent runs of :func:`_loop`.
+
+    Every per-run input has a leading axis ``D`` (``ref``, the geometry, ``pos_gain`` and
+    ``fb_table`` are shared); ``kp``, ``ff``, ``f1n...``, ``tk``, ``backlash``,
+    ``quantum`` and the noises may be ``None`` as in :func:`_loop`, for every run at once.
+    Writes the feedback ``fb`` (D, A, N) and, per run and axis, the largest absolute
+    velocity command ``vcmd_max`` (D, A) and drive torque command ``cur_max`` (D, A)
+    (NaN when a run produced NaN). The velocities and positions are scratch. The GIL is
+    released (``nogil``), so :func:`closed_loop_batch` runs slices of the runs in threads,
+    one per core. (A ``prange`` loop would do the same, but numba's parallel backend
+    cannot pass the ``dims`` tuples that select the specialisation into its outlined
+    loop body.)
+    """
+    n_ax = fb.shape[1]
+    n_s = fb.shape[2]
+    for d in range(start, stop):
+        vcmd = np.empty((n_ax, n_s))
+        vel = np.empty((n_ax, n_s))
+        cur = np.empty((n_ax, n_s))
+        pos = np.empty((n_ax, n_s))
+        _loop(dims, ref, rz[d], _row(kp, d), _row(ff, d),
+              ccc_gain[d], sin_t, cos_t, kappa,
+              _row(f1n, d), _row(f1d, d),
+              _row(f2n, d), _row(f2d, d),
+              vn[d], vd[d], gn[d], gd[d], fric[d], _row(tk, d),
+              pos_gain, _row(backlash, d), fb_table,
+              _row(quantum, d), x0[d],
+              _row(nfb, d), _row(nvel, d),
+              _row(ncur, d), fb[d], vcmd, vel, cur, pos)
         for a in range(n_ax):
-            xm[a] = xm[a] + vel[a] * pos_gain
-            half = 0.5 * backlash[a]
-            d = xm[a] - xt[a]
-            if d > half:
-                xt[a] = xm[a] - half
-            elif d < -half:
-                xt[a] = xm[a] + half
-            meas = (xt[a] if fb_table else xm[a]) + noise_fb[a, n & nmask]
-            q = quantum[a]
-            if q > 0.0:
-                meas = np.floor(meas / q + 0.5) * q
-            fbn[a] = meas
-            fb[a, n] = meas
-            pos[a, n] = xt[a]
-            vm = vel[a] + noise_vel[a, n & nmask]
-            vel_out[a, n] = vm
-            rvm[a, m] = vm
-        # ---- controller ---------------------------------------------------------------
-        if closed:
-            for a in range(n_ax):
-                u[a] = rz[a, n] - fbn[a]
-            if use_ccc and n_ax >= 2:
-                ex = ref[0, n] - fbn[0]
-                ey = ref[1, n] - fbn[1]
-                cx = sin_t[n] - 0.5 * kappa[n] * ex
-                cy = cos_t[n] + 0.5 * kappa[n] * ey
-                eps = -ex * cx + ey * cy
-                u[0] += -ccc_gain * cx * eps
-                u[1] += ccc_gain * cy * eps
-            for a in range(n_ax):
-                u[a] = kp[a] * u[a] + ff[a, n & ffmask]
-        else:
-            for a in range(n_ax):
-                u[a] = ff[a, n & ffmask]
-        # ---- DDOB and the velocity command ----------------------------------------------
-        for a in range(n_ax):
-            if use_ddob:
-                # F2 on past w (strictly proper), F1 on vm up to now
-                y2 = 0.0
-                for k in range(l2d - 1, 0, -1):
-                    y2 -= f2d[a, k] * ry2[a, (n - k) & _MASK]
-                for k in range(l2n - 1, 0, -1):
-                    y2 += f2n[a, k] * rw[a, (n - k) & _MASK]
-                y1 = 0.0
-                for k in range(l1d - 1, 0, -1):
-                    y1 -= f1d[a, k] * ry1[a, (n - k) & _MASK]
-                for k in range(l1n - 1, -1, -1):
-                    y1 += f1n[a, k] * rvm[a, (n - k) & _MASK]
-                ry1[a, m] = y1
-                ry2[a, m] = y2
-                w = u[a] - (y1 - y2)
-            else:
-                w = u[a]
-            rw[a, m] = w
-            vcmd[a, n] = w
-        # ---- plant: velocity at n + 1 -----------------------------------------------------
-        n1 = n + 1
-        m1 = n1 & _MASK
-        for a in range(n_ax):
-            yv = 0.0
-            for k in range(lvn - 1, 0, -1):
-                yv += vn[a, k] * rw[a, (n1 - k) & _MASK]
-            for k in range(lvd - 1, 0, -1):
-                yv -= vd[a, k] * rvw[a, (n1 - k) & _MASK]
-            rvw[a, m1] = yv
-            h0 = gn[a, 1]
-            known = tau_ext_known[a, n & tmask]
-            yt = h0 * known + yv
-            for k in range(lgn - 1, 1, -1):
-                yt += gn[a, k] * rtau[a, (n1 - k) & _MASK]
-            for k in range(lgd - 1, 0, -1):
-                yt -= gd[a, k] * rvt[a, (n1 - k) & _MASK]
-            vstar = yt
-            c_pos = fric[a, 0]
-            c_neg = fric[a, 2]
-            if vstar > h0 * c_pos:
-                vnext = (vstar - h0 * c_pos) * inv_pos[a]
-                tf = c_pos + fric[a, 1] * vnext
-            elif vstar < h0 * c_neg:
-                vnext = (vstar - h0 * c_neg) * inv_neg[a]
-                tf = c_neg + fric[a, 3] * vnext
-            else:
-                vnext = 0.0
-                tf = vstar * inv_h0[a]
-            tau = known - tf
-            rtau[a, m] = tau
-            rvt[a, m1] = vnext - yv
-            cur[a, n] = (vnext - vel[a]) * inv_h0[a] - tau + noise_cur[a, n & nmask]
-            vel[a] = vnext
+            mv = 0.0
+            mc = 0.0
+            for n in range(n_s):
+                v = abs(vcmd[a, n])
+                if v > mv or v != v:
+                    mv = v
+                c = abs(cur[a, n])
+                if c > mc or c != c:
+                    mc = c
+            vcmd_max[d, a] = mv
+            cur_max[d, a] = mc
     return 0
+
+
+#: positions of the per-run inputs in :func:`specialise`'s tuple (after ``dims``)
+_SHARED = {"ref": 1, "sin_t": 6, "cos_t": 7, "kappa": 8, "pos_gain": 19, "fb_table": 21}
+_OPTIONAL_ZERO = (4, 18, 20, 22, 24, 25, 26)      # ff, tk, backlash, quantum, noises
+_FILTERS = (9, 10, 11, 12, 13, 14, 15, 16)         # f1n f1d f2n f2d vn vd gn gd
+
+
+def closed_loop_batch(runs, *, threads=None):
+    """Run several closed loops of one reference in one call, in parallel across cores.
+
+    Parameters
+    ----------
+    runs : sequence of tuples
+        Each the 32 inputs of :func:`closed_loop` (without its outputs), e.g. what
+        :func:`dbbkit.sim.simulate.kernel_inputs` returns; every run must share the
+        reference, the path geometry, the configuration (open/closed loop, DDOB, CCC),
+        ``pos_gain`` and ``fb_table``. Plants and designs (gains, filters of any order,
+        friction, backlash, quantum, noise) may differ per run.
+    threads : int, optional
+        Runs at once (default one per core, at most one per run); each thread runs a
+        contiguous slice of the runs in the compiled, GIL-free loop.
+
+    Returns
+    -------
+    fb : (D, A, N) ndarray
+        The feedback of every run [mm].
+    vcmd_max, cur_max : (D, A) ndarray
+        Largest absolute velocity command [rpm] and drive torque command per run and axis.
+
+    Notes
+    -----
+    Filters are zero-padded to the longest of the batch at their highest delays, which
+    are summed first from 0.0: every run gives the numbers of its own :func:`closed_loop`
+    (a block present in only some runs runs with zero inputs in the others, which differs
+    at most in the sign of an exact zero).
+    """
+    specs = [specialise(*r) for r in runs]
+    if not specs:
+        raise ValueError("closed_loop_batch needs at least one run")
+    first = specs[0]
+    for sp in specs[1:]:
+        for name, i in _SHARED.items():
+            x, y = first[i], sp[i]
+            same = (x is None and y is None) or (x is not None and y is not None and
+                                                 np.array_equal(x, y))
+            if not same:
+                raise ValueError(f"closed_loop_batch: every run must share {name}")
+        for i in (3, 9):   # kp (closed loop) and f1n (DDOB) present in all or none
+            if (sp[i] is None) != (first[i] is None):
+                raise ValueError("closed_loop_batch: every run must use the same "
+                                 "configuration")
+    n_ax, n_s = first[1].shape
+    cols = list(zip(*specs))
+    out = list(first)
+    out[0] = (first[0][0],) + tuple(_tag(max(len(sp[0][j]) for sp in specs))
+                                    for j in range(1, 9))
+
+    def stack(rows, width=None):
+        if width is None:
+            return np.ascontiguousarray(np.stack(rows))
+        arr = np.zeros((len(rows), n_ax, width))
+        for d, r in enumerate(rows):
+            arr[d, :, :r.shape[1]] = r
+        return arr
+
+    out[2] = stack(cols[2])
+    out[3] = None if first[3] is None else stack(cols[3])
+    out[5] = np.array(cols[5], dtype=float)
+    for j, i in enumerate(_FILTERS):
+        out[i] = None if first[i] is None else stack(cols[i], len(out[0][j + 1]))
+    out[17] = stack(cols[17])
+    out[23] = stack(cols[23])
+    for i in _OPTIONAL_ZERO:
+        if all(x is None for x in cols[i]):
+            out[i] = None
+        else:
+            shape = next(x for x in cols[i] if x is not None).shape
+            out[i] = stack([np.zeros(shape) if x is None else x for x in cols[i]])
+    n_runs = len(specs)
+    fb = np.empty((n_runs, n_ax, n_s))
+    vmax = np.empty((n_runs, n_ax))
+    cmax = np.empty((n_runs, n_ax))
+    n_thr = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
+    n_thr = min(n_thr, n_runs) if JIT_ENABLED else 1
+    edges = np.linspace(0, n_runs, n_thr + 1).round().astype(int)
+    if n_thr == 1:
+        _batch(*out, fb, vmax, cmax, 0, n_runs)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=n_thr) as pool:
+            jobs = [pool.submit(_batch, *out, fb, vmax, cmax, int(a), int(b))
+                    for a, b in zip(edges[:-1], edges[1:])]
+            for j in jobs:
+                j.result()
+    return fb, vmax, cmax
 
 
 def zpetc_command(ref: np.ndarray, coef: np.ndarray, preview: int) -> np.ndarray:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -87,57 +88,50 @@ def _kernel():
     return kernel
 
 
-def run_closed_loop(plant: PlantModel, design: ControllerDesign | None, controller: str,
+@dataclass(frozen=True, eq=False)
+class KernelInputs:
+    """One closed-loop run prepared for the kernel (:func:`kernel_inputs`).
+
+    Attributes
+    ----------
+    axes : tuple of str
+        The simulated axes, in kernel order.
+    reference_mm : (A, N) ndarray
+        The nominal reference [mm] (the simulated log's ``a_cmd``).
+    t_s : (N,) ndarray
+        Time [s].
+    controller : str
+        Canonical configuration name (or ``'open-loop'``).
+    args : tuple
+        The 32 inputs of :func:`dbbkit.sim.kernel.closed_loop` (without its outputs).
+    """
+
+    axes: tuple[str, ...]
+    reference_mm: np.ndarray
+    t_s: np.ndarray
+    controller: str
+    args: tuple
+
+
+def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller: str,
                     reference_mm: Mapping[str, np.ndarray], *,
                     metadata: Mapping[str, Any] | None = None, seed: int = 0,
                     geometry: tr.PathGeometry | None = None,
                     velocity_command_rpm: Mapping[str, np.ndarray] | None = None,
                     x0_mm: Mapping[str, float] | None = None,
                     load_torque: Mapping[str, np.ndarray] | None = None,
-                    ddob_in_open_loop: bool = False) -> ServoLog:
-    """Simulate one test: reference in, a ServoLog with every canonical signal out.
+                    ddob_in_open_loop: bool = False) -> KernelInputs:
+    """The prepared inputs of one closed-loop run (what :func:`run_closed_loop` simulates).
 
-    Parameters
-    ----------
-    plant : PlantModel
-    design : ControllerDesign or None
-        Gains and filters per axis; required for every closed-loop configuration (None
-        only for open-loop runs).
-    controller : str
-        Configuration (:func:`parse_controller`), or ``'open-loop'`` with
-        ``velocity_command_rpm`` (identification runs: the position loop is open).
-    reference_mm : mapping axis -> array
-        Nominal reference positions [mm], one sample per ``plant.sample_period_s``; the
-        ZPETC preview reads ahead in it (the command buffer), held at the ends.
-    metadata : mapping, optional
-        Metadata keys (DESIGN.md) merged over the defaults (machine, controller,
-        sample_period_s, lead_mm, feedback, source=dbbkit-sim; extra keys are kept, and
-        the seed is recorded as the extra key ``seed``).
-    seed : int
-        Seeds the measurement noise (one independent stream per axis and signal).
-    geometry : PathGeometry, optional
-        CCC tangent and curvature; default from ``metadata`` (a circle's centre, radius and
-        direction: :func:`~dbbkit.sim.trajectories.circle_geometry`) or from the samples
-        (:func:`~dbbkit.sim.trajectories.sampled_geometry`).
-    velocity_command_rpm : mapping axis -> array, optional
-        Open-loop velocity command (with ``controller='open-loop'``).
-    x0_mm : mapping axis -> float, optional
-        Initial position; default the first reference sample.
-    load_torque : mapping axis -> array, optional
-        Extra disturbance torque per sample (added to each axis's ``CuttingForce``).
-
-    Returns
-    -------
-    ServoLog
-        Columns ``t``, and per axis ``a_cmd`` (nominal reference), ``a_fb`` (quantised
-        feedback), ``a_vcmd`` (velocity command ``w``), ``a_vel`` (measured velocity),
-        ``a_cur`` (drive torque command, friction-model unit).
+    Parameters are those of :func:`run_closed_loop`. The kernel arguments
+    (:attr:`KernelInputs.args`) run in :func:`dbbkit.sim.kernel.closed_loop` (one run) or,
+    many at once, :func:`dbbkit.sim.kernel.closed_loop_batch` (what
+    :mod:`dbbkit.sim.objective` does for parameter draws and tuning candidates).
 
     Raises
     ------
     SimulationError
-        Unknown controller, axes missing from the plant or design, inconsistent lengths
-        or sample periods, missing friction compensator for NC.
+        As :func:`run_closed_loop`.
     """
     plant.check()
     axes = tuple(a for a in AXES if a in reference_mm)
@@ -277,15 +271,76 @@ def run_closed_loop(plant: PlantModel, design: ControllerDesign | None, controll
             raise SimulationError("geometry arrays must have one value per sample",
                                   field="geometry")
 
+    args = (ref, rz, kp, np.ascontiguousarray(ff), ffmask,
+            int(not open_loop), float(design.ccc_gain if design is not None else 0.0),
+            sin_t, cos_t, kappa, int("CCC" in blocks),
+            f1n, f1d, f2n, f2d, int("DDOB" in blocks),
+            vn, vd, gn, gd, fric, tau_known, tmask,
+            float(lead / 60.0 * ts), backlash, int(plant.feedback == "linear_scale"),
+            quantum, x0, nfb, nvel, ncur, nmask)
+    return KernelInputs(axes=axes, reference_mm=ref, t_s=t, controller=name, args=args)
+
+
+def run_closed_loop(plant: PlantModel, design: ControllerDesign | None, controller: str,
+                    reference_mm: Mapping[str, np.ndarray], *,
+                    metadata: Mapping[str, Any] | None = None, seed: int = 0,
+                    geometry: tr.PathGeometry | None = None,
+                    velocity_command_rpm: Mapping[str, np.ndarray] | None = None,
+                    x0_mm: Mapping[str, float] | None = None,
+                    load_torque: Mapping[str, np.ndarray] | None = None,
+                    ddob_in_open_loop: bool = False) -> ServoLog:
+    """Simulate one test: reference in, a ServoLog with every canonical signal out.
+
+    Parameters
+    ----------
+    plant : PlantModel
+    design : ControllerDesign or None
+        Gains and filters per axis; required for every closed-loop configuration (None
+        only for open-loop runs).
+    controller : str
+        Configuration (:func:`parse_controller`), or ``'open-loop'`` with
+        ``velocity_command_rpm`` (identification runs: the position loop is open).
+    reference_mm : mapping axis -> array
+        Nominal reference positions [mm], one sample per ``plant.sample_period_s``; the
+        ZPETC preview reads ahead in it (the command buffer), held at the ends.
+    metadata : mapping, optional
+        Metadata keys (DESIGN.md) merged over the defaults (machine, controller,
+        sample_period_s, lead_mm, feedback, source=dbbkit-sim; extra keys are kept, and
+        the seed is recorded as the extra key ``seed``).
+    seed : int
+        Seeds the measurement noise (one independent stream per axis and signal).
+    geometry : PathGeometry, optional
+        CCC tangent and curvature; default from ``metadata`` (a circle's centre, radius and
+        direction: :func:`~dbbkit.sim.trajectories.circle_geometry`) or from the samples
+        (:func:`~dbbkit.sim.trajectories.sampled_geometry`).
+    velocity_command_rpm : mapping axis -> array, optional
+        Open-loop velocity command (with ``controller='open-loop'``).
+    x0_mm : mapping axis -> float, optional
+        Initial position; default the first reference sample.
+    load_torque : mapping axis -> array, optional
+        Extra disturbance torque per sample (added to each axis's ``CuttingForce``).
+
+    Returns
+    -------
+    ServoLog
+        Columns ``t``, and per axis ``a_cmd`` (nominal reference), ``a_fb`` (quantised
+        feedback), ``a_vcmd`` (velocity command ``w``), ``a_vel`` (measured velocity),
+        ``a_cur`` (drive torque command, friction-model unit).
+
+    Raises
+    ------
+    SimulationError
+        Unknown controller, axes missing from the plant or design, inconsistent lengths
+        or sample periods, missing friction compensator for NC.
+    """
+    inp = kernel_inputs(plant, design, controller, reference_mm, metadata=metadata, seed=seed,
+                        geometry=geometry, velocity_command_rpm=velocity_command_rpm,
+                        x0_mm=x0_mm, load_torque=load_torque,
+                        ddob_in_open_loop=ddob_in_open_loop)
+    axes, ref, t, name, n = inp.axes, inp.reference_mm, inp.t_s, inp.controller, inp.t_s.size
+    ts, lead = plant.sample_period_s, plant.lead_mm
     out = np.zeros((5, len(axes), n))
-    k.closed_loop(ref, rz, kp, np.ascontiguousarray(ff), ffmask,
-                  int(not open_loop), float(design.ccc_gain if design is not None else 0.0),
-                  sin_t, cos_t, kappa, int("CCC" in blocks),
-                  f1n, f1d, f2n, f2d, int("DDOB" in blocks),
-                  vn, vd, gn, gd, fric, tau_known, tmask,
-                  float(lead / 60.0 * ts), backlash, int(plant.feedback == "linear_scale"),
-                  quantum, x0, nfb, nvel, ncur, nmask,
-                  out[0], out[1], out[2], out[3], out[4])
+    _kernel().closed_loop(*inp.args, out[0], out[1], out[2], out[3], out[4])
     cols: dict[str, np.ndarray] = {"t": t}
     for i, a in enumerate(axes):
         cols[f"{a}_cmd"] = ref[i]

@@ -180,3 +180,96 @@ def test_cutting_force_is_rejected_by_ddob():
     d = run_closed_loop(plant, design, "P+ZPETC+DDOB", ref)
     assert np.abs(d["x_fb"]).max() < 0.5 * np.abs(p["x_fb"]).max()
     assert np.abs(d["x_fb"][-100:]).max() < 1e-3 * np.abs(p["x_fb"][-100:]).max() + 1e-9
+
+
+# ---- the fixed-order kernel against the generic one it replaced -----------------------------
+def _captured_runs(monkeypatch, make):
+    """The kernel inputs of every closed_loop call that ``make()`` performs."""
+    calls = []
+    real = kernel.closed_loop
+
+    def spy(*args):
+        calls.append(args[:32])   # the inputs (without the five outputs)
+        return real(*args)
+
+    monkeypatch.setattr(kernel, "closed_loop", spy)
+    make()
+    monkeypatch.setattr(kernel, "closed_loop", real)
+    return calls
+
+
+def _identification_runs():
+    from dbbkit.sim.simulate import simulate
+    simulate("paper-vmc", "sweep", axis="x", levels_rpm=(50.0, -80.0), plateau_s=0.15)
+    for test in ("prbs", "chirp"):
+        simulate("paper-vmc", test, axis="y", plant_options={"noise_vel_rpm": 0.3},
+                 duration_s=0.4)
+
+
+def _circle_runs(controller, **plant_options):
+    from dbbkit.sim.simulate import simulate
+    return lambda: simulate("paper-vmc", "circle", radius_mm=10.0, feed_mm_min=2000.0,
+                            controller=controller, revolutions=0.4, ramp_s=0.05,
+                            plant_options=plant_options or None, seed=7)
+
+
+KERNEL_CASES = {
+    **{c: _circle_runs(c) for c in
+       ("P", "P+ZPETC", "P+ZPETC+DDOB", "P+ZPETC+DDOB+CCC", "P+ZPETC+DDOB+CCC+NC", "P+VFF")},
+    "full, noise + backlash + linear scale": _circle_runs(
+        "P+ZPETC+DDOB+CCC+NC", noise_fb_mm=2e-4, noise_vel_rpm=0.5, noise_cur=0.01,
+        backlash_mm=0.004, feedback="linear_scale"),
+    "P+VFF, no quantisation": _circle_runs("P+VFF", encoder_resolution_mm=0.0),
+    "identification (sweep, prbs, chirp)": _identification_runs,
+}
+
+
+@pytest.mark.parametrize("case", list(KERNEL_CASES))
+def test_fixed_order_kernel_equals_generic_kernel(monkeypatch, case):
+    """Every output of the specialised kernel equals today's generic kernel
+    (tests/sim/kernel_v1.py, kept verbatim) to 1e-12, on each configuration."""
+    from kernel_v1 import closed_loop_v1
+
+    runs = _captured_runs(monkeypatch, KERNEL_CASES[case])
+    assert runs
+    for args in runs:
+        n_ax, n = args[0].shape
+        new = [np.zeros((n_ax, n)) for _ in range(5)]
+        old = [np.zeros((n_ax, n)) for _ in range(5)]
+        kernel.closed_loop(*args, *new)
+        closed_loop_v1(*args, *old)
+        assert np.abs(old[0]).max() > 0 and np.abs(old[1]).max() > 0
+        for a, b in zip(new, old):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+
+
+@pytest.mark.parametrize("case", ["full, noise + backlash + linear scale", "P+VFF",
+                                  "identification (sweep, prbs, chirp)"])
+def test_batch_equals_single_runs(monkeypatch, case):
+    """closed_loop_batch over runs with different plants and designs gives each run's own
+    feedback and its max |vcmd| and |cur|."""
+    runs = _captured_runs(monkeypatch, KERNEL_CASES[case])
+    groups = {}
+    for r in runs:       # identification: one batch per (axis count, samples, open loop)
+        groups.setdefault((r[0].shape, r[0].tobytes()), []).append(r)
+    for group in groups.values():
+        base = group[0]
+        variants = [base]
+        for scale in (0.7, 1.3):   # other gains, friction and plant gains per run
+            v = list(base)
+            v[2] = base[2] * scale
+            v[20] = base[20] * scale
+            v[16] = base[16] * scale
+            v[11] = np.pad(base[11], ((0, 0), (0, 2))) if scale > 1 else base[11]
+            variants.append(tuple(v))
+        fb, vmax, cmax = kernel.closed_loop_batch(variants)
+        for d, args in enumerate(variants):
+            n_ax, n = args[0].shape
+            out = [np.zeros((n_ax, n)) for _ in range(5)]
+            kernel.closed_loop(*args, *out)
+            np.testing.assert_allclose(fb[d], out[0], rtol=0,
+                                       atol=1e-12 * max(1.0, np.abs(out[0]).max()))
+            np.testing.assert_allclose(vmax[d], np.abs(out[1]).max(axis=1), rtol=1e-12)
+            np.testing.assert_allclose(cmax[d], np.abs(out[3]).max(axis=1), rtol=1e-12)
+        if len(variants) > 1 and base[5]:
+            assert not np.allclose(fb[0], fb[1])
