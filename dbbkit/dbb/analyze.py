@@ -77,7 +77,7 @@ RADIUS_MATCH_REL = 1e-4
 FEED_MATCH_REL = 0.02
 
 __all__ = ["analyze", "analyze_details", "format_summary", "group_logs", "AnalysisDetails",
-           "RunDetails"]
+           "RunDetails", "Evaluation", "evaluation_of"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -709,3 +709,90 @@ def format_summary(result: dict[str, Any]) -> str:
     for note in result.get("notes", []):
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+# ---- the evaluation geometry alone ------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """Where :func:`analyze` measures one log: the commanded path and the window(s).
+
+    Attributes
+    ----------
+    path : CirclePath, LinePath, PolylinePath or None
+        The commanded path (None for a single-axis log: no contour error).
+    plane : tuple of str
+        The two axes of the path.
+    windows : tuple of ndarray of bool
+        The evaluation windows over the log's samples, in the analysis' order (a circle:
+        one per direction found, ``ccw`` first; other paths: every sample). Max and RMS
+        are taken over the windows' samples concatenated in this order, as
+        :func:`analyze` does.
+    tracking_axes : tuple of str
+        The axes whose tracking error :func:`analyze` reports.
+    """
+
+    path: CirclePath | LinePath | PolylinePath | None
+    plane: tuple[str, ...]
+    windows: tuple[np.ndarray, ...]
+    tracking_axes: tuple[str, ...]
+
+
+def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
+                  allow_partial_arc: bool = False) -> Evaluation:
+    """The path and evaluation window(s) :func:`analyze` uses for one log, without the
+    analysis (for objective-only replays, :mod:`dbbkit.sim.objective`).
+
+    They depend only on the commands and the metadata, never on the feedback. The same
+    rules as :func:`analyze_details` (nominal circle from the metadata or the commands,
+    ISO 230-4 evaluation arcs, a detected circle of less than one revolution measured as
+    a polyline); ``tests/dbb/test_analyze.py`` checks that max and RMS over these windows
+    equal the analysis' numbers.
+
+    Raises
+    ------
+    AnalysisError
+        As :func:`analyze` for this log.
+    """
+    name = _name(log, 0)
+    if log.n_samples < MIN_SAMPLES:
+        raise AnalysisError(f"too few samples: {log.n_samples} (at least {MIN_SAMPLES} are "
+                            f"needed)", path=name)
+    if path_kind not in (None, "circle", "line", "polyline"):
+        raise AnalysisError(f"path_kind must be circle, line or polyline, got {path_kind!r}",
+                            field="path_kind")
+    plane = _plane(log)
+    kind = path_kind or {"circle": "circle", "line": "line", "path": "polyline"}.get(
+        log.metadata.test or "", None)
+    tracking_axes = tuple(a for a in ("x", "y", "z") if a in log.axes)
+    n = log.n_samples
+    every = (np.ones(n, dtype=bool),)
+    if len(plane) < 2:
+        if kind == "circle":
+            raise AnalysisError("not a circle: a circle needs two axes with command and "
+                                "feedback signals", path=name)
+        return Evaluation(None, tuple(plane), every, tracking_axes)
+    circle = None
+    if kind in ("circle", None):
+        circle = _nominal_circle(log, plane, 0, [], required=kind == "circle")
+    if circle is not None:
+        try:
+            found = arcmod.find_evaluation_arcs(
+                log.t, np.asarray(log[f"{plane[0]}_cmd"]), np.asarray(log[f"{plane[1]}_cmd"]),
+                (circle.center_x_mm, circle.center_y_mm), circle.radius_mm,
+                feed_mm_min=log.metadata.feed_mm_min, allow_partial=allow_partial_arc,
+                source=name)
+        except AnalysisError as exc:
+            if kind is not None or "revolution" not in str(exc):
+                raise
+            kind = "polyline"
+        else:
+            arcs = {}
+            for a in found:
+                if a.direction in arcs:
+                    raise AnalysisError(f"two {a.direction} circles given ({name} and {name}); "
+                                        f"one analysis takes one circle test in each "
+                                        f"direction: analyse them separately")
+                arcs[a.direction] = a
+            windows = tuple(arcs[d].mask(n) for d in ("ccw", "cw") if d in arcs)
+            return Evaluation(circle, tuple(plane), windows, tracking_axes)
+    return Evaluation(_non_circle_path(log, plane, kind), tuple(plane), every, tracking_axes)
