@@ -13,7 +13,14 @@ measured by a dependent multiply-add chain in the same run.
 A step is one sample of the whole 2-axis loop (``axis_steps_per_s`` counts axes). Times
 are CPU time of this process (``time.process_time``), so that other jobs sharing the two
 cores do not inflate them; the kernel's wall time is printed too.
-Targets on one core of this machine: >= 20 M steps/s, >= 1000x python-control per step.
+Batched and objective-only figures (second section): the batched entry
+:func:`dbbkit.sim.kernel.closed_loop_batch` on copies of the same run (ratio to one
+``closed_loop`` call), and :func:`dbbkit.sim.objective.replay_objectives` on a 6 s R50
+circle sample log (``objective_replays_per_s``, per core; ratio to a ServoLog + analyze per
+design measured in the same run).
+
+Targets on one core of this machine: >= 50 M steps/s, >= 2500x python-control per step,
+>= 200 objective-only replays of the 6 s circle per second.
 Ends with one JSON line ``{"benchmark": "replay", "figures": {...}}``.
 """
 from __future__ import annotations
@@ -214,6 +221,114 @@ def _replay_section(sample_dir):
             "identify_seconds": t_ident}
 
 
+# ---- batched and objective-only replays -------------------------------------------------------
+def batch_section(kargs, n_runs=8):
+    """The kernel's batched entry on ``n_runs`` copies of the full-controller run (gains
+    perturbed by a few per cent per run), one thread and one per core; steps per second
+    of CPU (per core) and of wall time (all cores), as ratios to one ``closed_loop``."""
+    import os
+
+    n = kargs[0].shape[1]
+    runs = []
+    for d in range(n_runs):
+        a = list(kargs[:32])
+        a[2] = kargs[2] * (1.0 + 0.01 * d)
+        runs.append(tuple(a))
+    kernel.closed_loop_batch(runs[:1], threads=1)                 # compiled already
+    best_single = np.inf
+    for _ in range(2):
+        out = _fresh(kargs)
+        t0 = time.process_time()
+        kernel.closed_loop(*out)
+        best_single = min(best_single, time.process_time() - t0)
+    t0 = time.process_time()
+    kernel.closed_loop_batch(runs, threads=1)
+    cpu1 = time.process_time() - t0
+    cores = os.cpu_count() or 1
+    w0, t0 = time.perf_counter(), time.process_time()
+    kernel.closed_loop_batch(runs, threads=cores)
+    wall_n, cpu_n = time.perf_counter() - w0, time.process_time() - t0
+    single = n / best_single
+    per_core = n_runs * n / cpu1
+    all_cores = n_runs * n / wall_n
+    print(f"batched kernel: {n_runs} runs x {n} samples")
+    print(f"  one thread: {per_core:.4g} steps/s per core ({per_core / single:.2f}x one "
+          f"closed_loop call, {single:.4g} steps/s)")
+    print(f"  {cores} threads: {all_cores:.4g} steps/s wall ({all_cores / single:.2f}x one "
+          f"call; CPU {cpu_n:.2f} s)")
+    return {"batch_runs": n_runs, "batch_steps_per_s_per_core": per_core,
+            "batch_steps_per_s_wall": all_cores, "batch_threads": cores,
+            "batch_ratio_vs_single_call": per_core / single,
+            "batch_wall_ratio_vs_single_call": all_cores / single}
+
+
+def objective_section(sample_dir="sample_logs", n_designs=64):
+    """Objective-only replays of a 6 s R50 circle (the sample ``circle_R50_F3000_CCW_P-VFF``,
+    6.3 s at 1 kHz) with the full controller, on the built-in profile with its design and
+    ``n_designs`` gain draws: replays per second of CPU on one thread (per core) and of
+    wall time on every core; the baseline is the full path in the same run, a simulated
+    ServoLog and ``analyze`` per design (what :func:`dbbkit.sim.replay.replay` does per
+    configuration). Returns the figures (``{}`` without the sample log)."""
+    import os
+
+    from dbbkit._blas import single_threaded_blas
+    from dbbkit.dbb.analyze import analyze
+    from dbbkit.ident.profile import builtin_profile
+    from dbbkit.log.registry import read_log
+    from dbbkit.sim.objective import prepare_replay, replay_objectives
+
+    path = os.path.join(sample_dir, "circle_R50_F3000_CCW_P-VFF.pmc")
+    if not os.path.exists(path):
+        print(f"objective timing skipped: no {path}")
+        return {}
+    with single_threaded_blas():
+        prof = builtin_profile("paper-vmc")
+        des = design_for(prof, "auto")
+        log = read_log(path)
+        t0 = time.process_time()
+        prep = prepare_replay(log, prof)
+        t_prep = time.process_time() - t0
+        rng = np.random.default_rng(1)
+        from dataclasses import replace
+        designs = [replace(des, axes={a: replace(ax, kp_rpm_per_mm=ax.kp_rpm_per_mm *
+                                                 (1 + 0.05 * rng.standard_normal()))
+                                      for a, ax in des.axes.items()})
+                   for _ in range(n_designs)]
+        replay_objectives(prep, designs[:2], controller=FULL, threads=1)      # warm-up
+        t0 = time.process_time()
+        replay_objectives(prep, designs, controller=FULL, threads=1)
+        cpu1 = time.process_time() - t0
+        cores = os.cpu_count() or 1
+        w0 = time.perf_counter()
+        replay_objectives(prep, designs, controller=FULL, threads=cores)
+        wall_n = time.perf_counter() - w0
+        n_base = 4
+        t0 = time.process_time()
+        for d in designs[:n_base]:
+            sim = run_closed_loop(prep.plant, d, FULL, prep.reference_mm,
+                                  metadata={**prep.metadata, "controller": FULL},
+                                  geometry=prep.geometry)
+            analyze(sim)
+        base = (time.process_time() - t0) / n_base
+    per_core = n_designs / cpu1
+    wall = n_designs / wall_n
+    n = prep.reference_mm["x"].size
+    print(f"objective-only replays: {path} ({n} samples, "
+          f"{n * prof.sample_period_s:.1f} s), {FULL}, {n_designs} designs "
+          f"(preparation {t_prep:.2f} s CPU, once)")
+    print(f"  one thread: {per_core:.0f} replays/s per core ({1e3 / per_core:.2f} ms each); "
+          f"{cores} threads: {wall:.0f} replays/s wall")
+    print(f"  baseline, ServoLog + analyze per design: {1 / base:.1f} replays/s; ratio "
+          f"{per_core * base:.0f}x; target >= 200 per s per core: "
+          f"{'met' if per_core >= 200 else 'NOT met'}")
+    return {"objective_samples": n, "objective_designs": n_designs,
+            "objective_replays_per_s": per_core, "objective_replays_per_s_wall": wall,
+            "objective_threads": cores, "objective_prepare_seconds": t_prep,
+            "full_replays_per_s": 1.0 / base,
+            "objective_ratio_vs_full_replay": per_core * base}
+
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=1_000_000)
@@ -290,9 +405,11 @@ def main(argv=None):
     print(f"  latency limit: {kernel.CRITICAL_CHAIN_OPS} dependent ops x {lat * 1e9:.2f} ns = "
           f"{limit_s * 1e9:.2f} ns/step; reached {limit_s / kernel_s_per_step:.0%}")
     print(f"  python-control loop vs kernel: max |x difference| = {ctl_err_mm:.2e} mm")
-    print(f"  targets: >= 2e7 steps/s: {'met' if 1 / kernel_s_per_step >= 2e7 else 'NOT met'}; "
-          f">= 1000x python-control: "
-          f"{'met' if ctl_s_per_step / kernel_s_per_step >= 1000 else 'NOT met'}")
+    print(f"  targets: >= 5e7 steps/s: {'met' if 1 / kernel_s_per_step >= 5e7 else 'NOT met'}; "
+          f">= 2500x python-control: "
+          f"{'met' if ctl_s_per_step / kernel_s_per_step >= 2500 else 'NOT met'}")
+    figures.update(batch_section(kargs))
+    figures.update(objective_section(args.sample_dir))
     if not args.no_replay:
         figures.update(replay_section(args.sample_dir))
     print(json.dumps({"benchmark": "replay", "figures": figures}))

@@ -745,13 +745,15 @@ def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
     They depend only on the commands and the metadata, never on the feedback. The same
     rules as :func:`analyze_details` (nominal circle from the metadata or the commands,
     ISO 230-4 evaluation arcs, a detected circle of less than one revolution measured as
-    a polyline); ``tests/dbb/test_analyze.py`` checks that max and RMS over these windows
-    equal the analysis' numbers.
+    a polyline); ``tests/sim/test_objective.py`` checks that max and RMS over these
+    windows equal the analysis' numbers.
 
     Raises
     ------
     AnalysisError
-        As :func:`analyze` for this log.
+        As :func:`analyze` for this log; also when the command has recorder glitches
+        (:mod:`dbbkit.dbb.glitches`: the analysis re-times such a log, so no window over
+        its own samples describes it).
     """
     name = _name(log, 0)
     if log.n_samples < MIN_SAMPLES:
@@ -771,6 +773,10 @@ def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
             raise AnalysisError("not a circle: a circle needs two axes with command and "
                                 "feedback signals", path=name)
         return Evaluation(None, tuple(plane), every, tracking_axes)
+    if glitches.find_command_glitches(np.asarray(log[f"{plane[0]}_cmd"]),
+                                      np.asarray(log[f"{plane[1]}_cmd"])):
+        raise AnalysisError("the command has recorder glitches, which the analysis re-times "
+                            "(changing the samples): no fixed window for it", path=name)
     circle = None
     if kind in ("circle", None):
         circle = _nominal_circle(log, plane, 0, [], required=kind == "circle")
