@@ -223,7 +223,8 @@ def _replay_section(sample_dir):
 
 # ---- batched and objective-only replays -------------------------------------------------------
 def batch_section(kargs, n_runs=8):
-    """The kernel's batched entry on ``n_runs`` copies of the full-controller run (gains
+    """The kernel's batched entry on ``n_runs`` copies of the full-controller run of 10^5
+    samples (gains
     perturbed by a few per cent per run), one thread and one per core; steps per second
     of CPU (per core) and of wall time (all cores), as ratios to one ``closed_loop``."""
     import os
@@ -408,7 +409,7 @@ def main(argv=None):
     print(f"  targets: >= 5e7 steps/s: {'met' if 1 / kernel_s_per_step >= 5e7 else 'NOT met'}; "
           f">= 2500x python-control: "
           f"{'met' if ctl_s_per_step / kernel_s_per_step >= 2500 else 'NOT met'}")
-    figures.update(batch_section(kargs))
+    figures.update(batch_section(_capture_args(plant, design, traj, min(n, 100_000))))
     figures.update(objective_section(args.sample_dir))
     if not args.no_replay:
         figures.update(replay_section(args.sample_dir))

@@ -256,10 +256,11 @@ def replay_objectives(log: ServoLog | PreparedReplay, designs: Sequence[Any], *,
     ev = prep.evaluation
     axes = prep.axes
     out: list[ObjectiveMetrics] = []
+    memo: dict = {}      # one plant check / NC torque per object, for this reference
     for start in range(0, len(pairs), CHUNK):
         chunk = pairs[start:start + CHUNK]
         runs = [kernel_inputs(p, d, name, prep.reference_mm, metadata=md, seed=seed,
-                              geometry=prep.geometry).args for p, d in chunk]
+                              geometry=prep.geometry, memo=memo).args for p, d in chunk]
         fb, vmax, cmax = closed_loop_batch(runs, threads=threads)
         ref = runs[0][0]
         for d in range(len(chunk)):

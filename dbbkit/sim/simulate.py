@@ -120,10 +120,14 @@ def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller
                     velocity_command_rpm: Mapping[str, np.ndarray] | None = None,
                     x0_mm: Mapping[str, float] | None = None,
                     load_torque: Mapping[str, np.ndarray] | None = None,
-                    ddob_in_open_loop: bool = False) -> KernelInputs:
+                    ddob_in_open_loop: bool = False,
+                    memo: dict | None = None) -> KernelInputs:
     """The prepared inputs of one closed-loop run (what :func:`run_closed_loop` simulates).
 
-    Parameters are those of :func:`run_closed_loop`. The kernel arguments
+    Parameters are those of :func:`run_closed_loop`, and ``memo``: a dict kept across
+    calls that prepare runs of one reference (many designs): the plant's stability check
+    and the friction compensator's torque are then computed once per plant and compensator
+    object (keyed by identity; the objects are immutable). The kernel arguments
     (:attr:`KernelInputs.args`) run in :func:`dbbkit.sim.kernel.closed_loop` (one run) or,
     many at once, :func:`dbbkit.sim.kernel.closed_loop_batch` (what
     :mod:`dbbkit.sim.objective` does for parameter draws and tuning candidates).
@@ -133,7 +137,10 @@ def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller
     SimulationError
         As :func:`run_closed_loop`.
     """
-    plant.check()
+    if memo is None or ("check", id(plant)) not in memo:
+        plant.check()
+        if memo is not None:
+            memo[("check", id(plant))] = plant     # keeps the object (and its id) alive
     axes = tuple(a for a in AXES if a in reference_mm)
     if not axes or len(axes) != len(reference_mm):
         raise SimulationError(f"reference axes must be among {', '.join(AXES)}; got "
@@ -221,7 +228,14 @@ def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller
                 raise SimulationError(f"NC needs a friction compensator for axis {a}; the "
                                       "profile has no friction model", field="friction_comp")
             from dbbkit.control.friction_comp import compensation_torque
-            tau = np.asarray(compensation_torque(fc, v_ref_rpm[i]), float)
+            key = ("nc", id(fc), i)
+            if memo is not None and key in memo:
+                tau = memo[key][1]
+            else:
+                tau = np.asarray(compensation_torque(fc, v_ref_rpm[i]), float)
+                if memo is not None:
+                    memo[key] = (fc, tau)
+
         cut = plant.axes[a].cutting
         if cut is not None:
             tau = (0.0 if tau is None else tau) - cut.torque(t)
