@@ -234,13 +234,16 @@ def _v5_first_struct_fields(head: bytes) -> list[str] | None:
 
 def _h5_candidate(path: Path) -> bool:
     import h5py
-    with h5py.File(path, "r") as f:
-        names = [k for k in f.keys() if not k.startswith("#")]
-        if len(names) != 1 or not isinstance(f[names[0]], h5py.Group):
-            return False
-        g = f[names[0]]
-        return "X" in g and "Y" in g and isinstance(g["X"], h5py.Group) \
-            and isinstance(g["Y"], h5py.Group) and "Data" in g["Y"] and "Name" in g["Y"]
+    try:
+        with h5py.File(path, "r") as f:
+            names = [k for k in f.keys() if not k.startswith("#")]
+            if len(names) != 1 or not isinstance(f[names[0]], h5py.Group):
+                return False
+            g = f[names[0]]
+            return "X" in g and "Y" in g and isinstance(g["X"], h5py.Group) \
+                and isinstance(g["Y"], h5py.Group) and "Data" in g["Y"] and "Name" in g["Y"]
+    except (OSError, KeyError, ValueError, RuntimeError):
+        return False  # a MATLAB 7.3 header without a readable HDF5 body: not a capture
 
 
 def sniff(head: bytes, path: Path) -> bool:

@@ -256,3 +256,12 @@ def test_rasters_and_x_index(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "field 'columns.x_fb'" in err[0] and "time base X(2)" in err[0]
     assert not (tmp_path / "o.parquet").exists()
+
+
+def test_sniff_rejects_a_v73_header_without_an_hdf5_body(tmp_path):
+    """A 'MATLAB 7.3 MAT-file' text followed by junk is not a capture, and sniffing says so
+    instead of raising h5py's OSError (found by the arbitrary-bytes test of info)."""
+    from dbbkit.log.formats import dspace
+    p = tmp_path / "junk.mat"
+    p.write_bytes(b"MATLAB 7.3 MAT-file" * 8)
+    assert dspace.sniff(p.read_bytes()[:1024], p) is False
