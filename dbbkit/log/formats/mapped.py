@@ -293,13 +293,23 @@ def _read_text(cmap: ColumnMap, path: Path, fmt: str) -> ServoLog:
     import pandas as pd
     layout = text_layout(cmap, fmt)
     try:
-        text = path.read_bytes().decode(layout.encoding)
-    except (UnicodeDecodeError, LookupError) as exc:
-        raise LogParseError(f"cannot decode as {excerpt(layout.encoding, quote=False)}: "
-                            f"{excerpt(str(exc), 120, quote=False)}", path=path) from None
-    text = text.lstrip("\ufeff")
-    lines = text.split("\n")
+        "".encode(layout.encoding)
+    except LookupError:
+        raise MapError(f"unknown encoding {excerpt(layout.encoding)}", path=cmap.path,
+                       field="read.encoding") from None
+    data = path.read_bytes()
+    text = None
+    if len(data) <= HEAD_BYTES:
+        text = _decode(data, layout.encoding, path)
+        lines = text.split("\n")
+    else:  # the header is near the top: split only the head (its last line may be cut)
+        lines = data[:HEAD_BYTES].decode(layout.encoding, errors="ignore").lstrip(
+            "\ufeff").split("\n")[:-1]
     first = first_rows(lines, layout)
+    if not first and text is None:
+        text = _decode(data, layout.encoding, path)
+        lines = text.split("\n")
+        first = first_rows(lines, layout)
     if not first:
         what = "no header row" if layout.header else "no data rows"
         raise LogParseError(f"file is empty ({what} after {layout.skip_rows} skipped "
@@ -329,10 +339,19 @@ def _read_text(cmap: ColumnMap, path: Path, fmt: str) -> ServoLog:
     start = top + 1 if layout.header else top   # first line index of the data
     wanted = sorted(set(index.values()))
     sep = r"\s+" if layout.delimiter == "whitespace" else layout.delimiter
+    common = dict(sep=sep, skiprows=start, header=None, usecols=wanted, engine="c",
+                  comment=layout.comment, skip_blank_lines=True)
+    fast = _parse_floats(io.BytesIO(data), common | {"encoding": layout.encoding},
+                         layout.decimal)
+    if fast is not None:  # every value a finite number: no need for the exact rescan
+        raw = {key: fast[c] for key, c in index.items()}
+        n = len(next(iter(fast.values())))
+        return _build(cmap, raw, n, path, fmt, {"map": str(cmap.path)})
+    if text is None:
+        text = _decode(data, layout.encoding, path)
+        lines = text.split("\n")
     try:
-        df = pd.read_csv(io.StringIO(text), sep=sep, skiprows=start, header=None,
-                         usecols=wanted, dtype=str, keep_default_na=False, engine="c",
-                         comment=layout.comment, skip_blank_lines=True)
+        df = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False, **common)
     except pd.errors.EmptyDataError:
         df = pd.DataFrame({i: pd.Series([], dtype=str) for i in wanted})
     except Exception as exc:  # pandas ParserError carries "line N"
@@ -360,6 +379,38 @@ def _read_text(cmap: ColumnMap, path: Path, fmt: str) -> ServoLog:
                                 field=names[c] if c < len(names) else f"column {c + 1}")
         raw[key] = vals
     return _build(cmap, raw, len(df), path, fmt, {"map": str(cmap.path)})
+
+
+HEAD_BYTES = 1 << 20
+
+
+def _decode(data: bytes, encoding: str, path: Path) -> str:
+    try:
+        return data.decode(encoding).lstrip("\ufeff")
+    except UnicodeDecodeError as exc:
+        raise LogParseError(f"cannot decode as {excerpt(encoding, quote=False)}: "
+                            f"{excerpt(str(exc), 120, quote=False)}", path=path) from None
+
+
+def _parse_floats(source: Any, options: dict[str, Any], decimal: str
+                  ) -> dict[int, np.ndarray] | None:
+    """The mapped columns parsed straight to float64 (pandas' C parser), or None when
+    anything is off (text, empty fields, NaN, inf, ragged rows, no rows): the caller then
+    parses as text to name the offending line and column."""
+    import pandas as pd
+    try:
+        df = pd.read_csv(source, dtype=np.float64, decimal=decimal, **options)
+    except Exception:
+        return None
+    if len(df) == 0:
+        return None
+    out = {}
+    for c in df.columns:
+        arr = df[c].to_numpy(dtype=np.float64)
+        if not np.isfinite(arr).all():
+            return None
+        out[int(c)] = arr
+    return out
 
 
 def _read_mat(cmap: ColumnMap, path: Path) -> ServoLog:

@@ -444,3 +444,28 @@ def test_cli_bad_value_names_data_file_line_and_column(tmp_path, capsys):
     assert main(["convert", str(p), str(out), "--map", str(m)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{p}:7, field 'Ist X'" in err[0] and not out.exists()
+
+
+def test_large_file_fast_path_and_exact_error_line(tmp_path):
+    """Beyond the 1 MB head: the header is found in the head, values parse in bulk, and
+    a bad value deep in the file still names its line (comment lines counted)."""
+    n = 30000
+    t = np.arange(n) * 1e-3
+    rows = [f"{i * 1e-3!r};{float(np.sin(i * 1e-3))!r};{float(np.cos(i * 1e-3))!r}"
+            .replace(".", ",")
+            for i in range(n)]
+    rows.insert(100, "# a comment in the data")
+    text = "Export\n# channels\nt;c;f\n" + "\n".join(rows) + "\n"
+    p = _write(tmp_path, "big.csv", text)
+    assert p.stat().st_size > (1 << 20)
+    m = _write(tmp_path, "m.toml", '[read]\ndelimiter = ";"\ndecimal = ","\ncomment = "#"\n'
+               'skip_rows = 1\n[time]\ncolumn = "t"\n[columns]\nx_cmd = "c"\nx_fb = 3\n')
+    log = read_log(p, map=m)
+    assert np.allclose(log.t, t) and np.array_equal(log["x_fb"], np.cos(t))
+    lines = text.split("\n")
+    k = 25000 + 3 + 1                     # data row 25000 (0-based) sits after one comment
+    lines[k] = lines[k].split(";")[0] + ";oops;1"
+    bad = _write(tmp_path, "bad.csv", "\n".join(lines))
+    with pytest.raises(LogParseError, match="'oops'") as info:
+        read_log(bad, map=m)
+    assert info.value.line == k + 1 and info.value.field == "c"
