@@ -145,6 +145,8 @@ class Diagnosis:
     spikes: list[Spike] = field(default_factory=list)
     cyclic_spectrum: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     vibration_spectrum: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    noise: Any = None  # the NoiseModel of the full-rate residual
+    exclude: dict[str, np.ndarray] = field(default_factory=dict)  # samples of reversal spikes
 
     def to_json(self) -> dict[str, Any]:
         return self.json
@@ -194,13 +196,33 @@ def _columns(d: DirectionData, both: bool, cfg: dict) -> dict[str, np.ndarray]:
     if base is None:
         base = cache[key] = _base_columns(d, both, trans)
     cols = dict(base)
+    for nm in cfg.get("drop", ()):
+        cols.pop(nm, None)
     c1, s1 = base[f"ox_{d.direction}"], base[f"oy_{d.direction}"]
+    vib = cfg.get("vib")
+    if vib:
+        vkey = ("vib", float(vib))
+        vc = cache.get(vkey)
+        if vc is None:
+            vc = cache[vkey] = _vibration_columns(d, float(vib), c1, s1)
+        cols.update(vc)
     for axis, lam in cyclic.items():
         pos, proj = (d.u_cmd_mm, c1) if axis == "x" else (d.v_cmd_mm, s1)
         ph = 2 * np.pi * pos / lam
         cols[f"cyc_{axis}_s"] = proj * np.sin(ph)
         cols[f"cyc_{axis}_c"] = proj * np.cos(ph)
     return cols
+
+
+def _vibration_columns(d: DirectionData, f_hz: float, c1: np.ndarray, s1: np.ndarray
+                       ) -> dict[str, np.ndarray]:
+    """Vibration at ``f_hz`` (its own phase in each direction's run): a radial part and
+    a part along each axis (projected on the radius by ``cos t``, ``sin t``)."""
+    ph = 2 * np.pi * f_hz * (d.t_s - d.t_s[0])
+    sn, cs = np.sin(ph), np.cos(ph)
+    k = d.direction
+    return {f"vib_{k}_rs": sn, f"vib_{k}_rc": cs, f"vib_{k}_xs": c1 * sn,
+            f"vib_{k}_xc": c1 * cs, f"vib_{k}_ys": s1 * sn, f"vib_{k}_yc": s1 * cs}
 
 
 def _base_columns(d: DirectionData, both: bool, trans: dict) -> dict[str, np.ndarray]:
@@ -433,19 +455,29 @@ class _TransitionSSE:
         return out
 
 
-def _spikes(d: DirectionData, res: np.ndarray, sigma: float) -> tuple[list[Spike], np.ndarray]:
-    """Reversal spikes of one direction and the mask of samples they occupy."""
+def _smoothed(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, int, float, int]:
+    """Smoothed residual of the spike search (3-sample median, then a running mean over
+    ``SPIKE_SMOOTH_DEG``); returns ``(sm, w, deg_per_sample, span)``, ``w`` the running
+    mean's length and ``span`` the search window after a reversal [samples]."""
+    from scipy.ndimage import median_filter
+
     n = res.size
     ang = np.unwrap(d.angle_rad)
     deg_per_sample = float(np.degrees(abs(ang[-1] - ang[0])) / max(n - 1, 1))
     deg_per_sample = max(deg_per_sample, 1e-9)
     w = max(1, int(round(SPIKE_SMOOTH_DEG / deg_per_sample)))
-    from scipy.ndimage import median_filter
     # a 3-sample median first: a step placed one sample off (the reversal falls between
     # samples) must not read as a spike; then the running mean against noise
     sm = _running_mean(median_filter(res, size=3, mode="nearest"), w)
     span = max(2, int(round(SPIKE_SEARCH_DEG / deg_per_sample)))
-    thr = SPIKE_SIGMA * sigma / np.sqrt(w) if w > 1 else SPIKE_SIGMA * sigma
+    return sm, w, deg_per_sample, span
+
+
+def _spikes(d: DirectionData, sm: np.ndarray, w: int, deg_per_sample: float, span: int,
+            thr: float, sigma_sm: float) -> tuple[list[Spike], np.ndarray]:
+    """Reversal spikes of one direction (smoothed residual ``sm``, see :func:`_smoothed`)
+    and the mask of samples they occupy; a spike is significant above ``thr`` [µm]."""
+    n = sm.size
     mask = np.zeros(n, dtype=bool)
     out: list[Spike] = []
     for axis, i in _reversals(d):
@@ -470,7 +502,7 @@ def _spikes(d: DirectionData, res: np.ndarray, sigma: float) -> tuple[list[Spike
                          significant=bool(sig)))
         if sig:
             end = hi
-            floor_ = max(2 * sigma / np.sqrt(max(w, 1)), 0.05 * abs(h))
+            floor_ = max(2 * sigma_sm, 0.05 * abs(h))
             while end < seg.size - 1 and abs(seg[end + 1]) >= floor_:
                 end += 1
             # the tail below the floor still biases the fit: exclude half as much again
@@ -557,6 +589,203 @@ class _Centred:
         return float(r.max() - r.min())
 
 
+def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
+                          ) -> dict[str, str]:
+    """Columns the evaluated arc cannot separate from the ones before them (name -> why).
+
+    Modified Gram-Schmidt in the design's column order on the scaled columns: a column
+    whose part orthogonal to the accepted ones is below ``1e-4`` of its norm is not
+    observable (a backlash of an axis that does not reverse in the arc is a constant
+    offset of that axis, i.e. a centre offset).
+    """
+    names, _, a, _ = _design(data, both, cfg, {})
+    out: dict[str, str] = {}
+    basis: list[np.ndarray] = []
+    for j, nm in enumerate(names):
+        v = a[:, j].astype(float).copy()
+        norm = float(np.sqrt(v @ v))
+        if norm == 0:
+            out[nm] = "no signature on the evaluated arc"
+            continue
+        v /= norm
+        for q in basis:
+            v -= (q @ v) * q
+        rest = float(np.sqrt(v @ v))
+        if rest < 1e-4:
+            if nm.startswith("back_") or nm.startswith("lat_"):
+                axis = nm[-1] if nm.startswith("back_") else {"x": "y", "y": "x"}[nm[-1]]
+                out[nm] = f"no {axis} reversal inside the evaluated arc"
+            else:
+                out[nm] = "the evaluated arc does not separate it from the other terms"
+            continue
+        basis.append(v / rest)
+    return out
+
+
+def _background(power: np.ndarray, half: int) -> np.ndarray:
+    """Local noise level of a periodogram: running median over ``2 half + 1`` bins / ln 2
+    (the median of an exponential variable is its mean times ln 2)."""
+    from scipy.ndimage import median_filter
+    if power.size == 0:
+        return power
+    size = int(min(2 * half + 1, max(1, power.size)))
+    return np.maximum(median_filter(power, size=size, mode="nearest") / np.log(2.0), 1e-300)
+
+
+def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
+                      exclude: dict[str, np.ndarray], f_lo_hz: float, model=None
+                      ) -> tuple[float | None, float, int]:
+    """Strongest fixed-frequency peak of the residual against its local noise level.
+
+    Per direction, the Hann-windowed periodogram (4x zero padding) is divided by its
+    running-median background (:func:`_background`); under Gaussian noise of any smooth
+    spectrum the ratio is exponential with mean 1, so the largest of ``M`` independent
+    bins has the look-elsewhere p-value ``min(1, M exp(-ratio))``. Returns
+    ``(frequency_hz, p_value, M)``; the frequency is the padded peak, refined by a
+    parabola through the log-power of the three bins around it.
+    """
+    from scipy.fft import next_fast_len, rfft, rfftfreq
+
+    best = (None, 1.0, 0)
+    m_total = 0
+    cands = []
+    for d in data:
+        r = np.where(exclude.get(d.direction, np.zeros(d.radial_um.size, bool)), 0.0,
+                     res[d.direction])
+        n = r.size
+        if n < 64:
+            continue
+        dt = float(np.median(np.diff(d.t_s)))
+        win = np.hanning(n)
+        nfft = next_fast_len(4 * n, real=True)
+        spec = np.abs(rfft((r - r.mean()) * win, nfft)) ** 2
+        freq = rfftfreq(nfft, dt)
+        pad = nfft / n
+        coarse = spec[::int(max(1, round(pad)))]
+        fc = freq[::int(max(1, round(pad)))]
+        band = (fc >= f_lo_hz) & (fc < 0.45 / dt)
+        if band.sum() < 8:
+            continue
+        if model is not None and model.sigma_um > 0:
+            # the AR model's spectrum: E |rfft(x w)|^2 = S(f) sum w^2
+            bg = np.maximum(model.spectrum(fc * dt) * float(win @ win), 1e-300)
+        else:
+            bg = _background(coarse, 25)
+        ratio = np.where(band, coarse / bg, 0.0)
+        m_total += int(band.sum())
+        j = int(np.argmax(ratio))
+        # the padded peak next to the coarse one, then a parabola on log power
+        lo = max(0, int((j - 1.5) * round(pad)))
+        hi = min(spec.size, int((j + 1.5) * round(pad)) + 1)
+        k = lo + int(np.argmax(spec[lo:hi]))
+        f = float(freq[k])
+        if 0 < k < spec.size - 1:
+            y0, y1, y2 = np.log(np.maximum(spec[k - 1:k + 2], 1e-300))
+            den = y0 - 2 * y1 + y2
+            if den < 0:
+                f += float(0.5 * (y0 - y2) / den) * float(freq[1] - freq[0])
+        cands.append((float(ratio[j]), f))
+    if not cands:
+        return best
+    ratio, f = max(cands)
+    p = min(1.0, m_total * float(np.exp(-ratio)))
+    return f, p, m_total
+
+
+def _ess(design: np.ndarray, y: np.ndarray) -> float:
+    """Explained sum of squares of ``y`` by the columns of ``design``."""
+    if design.size == 0:
+        return 0.0
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    fit = design @ coef
+    return float(fit @ fit)
+
+
+def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm) -> float:
+    """Sum of squares of ``target`` that cyclic errors (best wavelength of each axis,
+    fitted one axis after the other) explain."""
+    part = {k: v.copy() for k, v in target.items()}
+    total = 0.0
+    for _ in range(2):
+        best = (0.0, None)
+        for axis in ("x", "y"):
+            masked = {k: np.where(exclude.get(k, np.zeros(v.size, bool)), 0.0, v)
+                      for k, v in part.items()}
+            lam, amp = _cyclic_spectrum(data, masked, axis, radius_mm)
+            if not amp.size:
+                continue
+            lam0 = float(lam[int(np.argmax(amp))])
+            blocks, ys, keeps = [], [], []
+            for d in data:
+                keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
+                pos = (d.u_cmd_mm if axis == "x" else d.v_cmd_mm)
+                proj = (np.cos(d.angle_rad) if axis == "x" else np.sin(d.angle_rad))
+                ph = 2 * np.pi * pos / lam0
+                blocks.append(np.column_stack([proj * np.sin(ph), proj * np.cos(ph)]))
+                ys.append(part[d.direction])
+                keeps.append(keep)
+            x = np.vstack(blocks)
+            k = np.concatenate(keeps)
+            y = np.concatenate(ys)
+            coef, *_ = np.linalg.lstsq(x[k], y[k], rcond=None)
+            fit = x @ coef
+            ess = float(fit[k] @ fit[k])
+            if ess > best[0]:
+                best = (ess, (axis, fit))
+        if best[1] is None:
+            break
+        total += best[0]
+        fit = best[1][1]
+        o = 0
+        for d in data:
+            n = d.radial_um.size
+            part[d.direction] = part[d.direction] - fit[o:o + n]
+            o += n
+    return total
+
+
+def _vibration_alternative(data, part, exclude, f_lo_hz, f_hz: float | None = None
+                           ) -> tuple[float, float | None]:
+    """Best fixed-frequency (vibration) explanation (ESS, frequency) of ``part``."""
+    f = f_hz if f_hz is not None else _detect_vibration(data, part, exclude, f_lo_hz)[0]
+    if f is None:
+        return 0.0, None
+    ess = 0.0
+    for d in data:
+        keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
+        c1, s1 = np.cos(d.angle_rad), np.sin(d.angle_rad)
+        vc = _vibration_columns(d, f, c1, s1)
+        ess += _ess(np.column_stack([v[keep] for v in vc.values()]), part[d.direction][keep])
+    return ess, f
+
+
+#: one feed: the periodic residual is this kind when its model explains this many
+#: times more than the other; in between it is "cyclic or vibration"
+PERIODIC_DECISION_RATIO = 1.25
+AMBIGUOUS = "cyclic or vibration (a second feed decides)"
+
+
+def _family(both: bool, observable: dict[str, bool], drop: dict[str, str],
+            dirs: list[str]) -> list[str]:
+    """The sources tested in one analysis (the Holm family); spikes are listed too."""
+    fam = ["center_offset_um.x", "center_offset_um.y"]
+    fam += [f"radius_change_um.{d}" for d in dirs]
+    fam += [f"backlash_um.{a}" for a in ("x", "y") if f"back_{a}" not in drop]
+    fam += ["reversal_spike_um.x", "reversal_spike_um.y"]
+    if both:
+        fam.append("servo_mismatch_ms")
+        if observable["squareness"] and "square" not in drop:
+            fam.append("squareness_urad")
+        if observable["lateral_play"]:
+            fam += [f"lateral_play_um.{a}" for a in ("x", "y") if f"lat_{a}" not in drop]
+    elif "sin2" not in drop:
+        fam.append("sin2theta_um")
+    if observable["scale_mismatch"] and "scale" not in drop:
+        fam.append("scale_mismatch_ppm")
+    fam += ["cyclic_error_um.x", "cyclic_error_um.y", "vibration"]
+    return fam
+
+
 def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | None = None,
              lead_mm: float | None = None, axes: tuple[str, ...] = ("x", "y")) -> Diagnosis:
     """Fit the error-source model of the module docstring to one or two directions.
@@ -579,22 +808,42 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     -------
     Diagnosis
     """
+    from dbbkit.dbb import noise as noisemod
+    from dbbkit.dbb import uncertainty as unc
+
     if not data:
         raise AnalysisError("no direction to diagnose")
     both = len(data) == 2
     dirs = [d.direction for d in data]
+    fb = feedback if feedback in ("encoder", "linear_scale", "ballbar") else "encoder"
+    col = {"encoder": 0, "linear_scale": 1, "ballbar": 2}[fb]
+    observable = {k: v[col] for k, v in OBSERVABLE.items()}
     # fit on block means (<= MAX_FIT_ROWS per direction); evaluate at full rate at the end
     full = {d.direction: d for d in data}
     kfac = {d.direction: max(1, int(np.ceil(d.radial_um.size / MAX_FIT_ROWS))) for d in data}
     data = [_decimated(d, MAX_FIT_ROWS) for d in data]
-    exclude: dict[str, np.ndarray] = {}
+    exclude: dict[str, np.ndarray] = {d.direction: np.zeros(d.radial_um.size, bool)
+                                      for d in data}
     cyclic: dict[str, float] = {}
-    cfg: dict = {"cyclic": cyclic, "trans": {}}
+    cfg: dict = {"cyclic": cyclic, "trans": {}, "vib": None, "drop": {}}
+    cfg["drop"] = _unobservable_columns(data, both, cfg)
+    family = _family(both, observable, cfg["drop"], dirs)
+    alpha_m = unc.ALPHA / len(family)  # the first Holm step (fixed-threshold tests)
+    feed = float(np.mean([d.feed_mm_min for d in data]))
+    v_mm_s = feed / 60.0
+    omega = v_mm_s / radius_mm
+    f_rot = omega / (2 * np.pi)
+    f_lo = max(1.0, 10 * f_rot)
     names, coef, cols = _fit(data, both, cfg, exclude)
+
+    def residuals() -> dict[str, np.ndarray]:
+        return {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
+                for d in data}
+
     # reversal transitions: the residual of the current coefficients on *ideal* steps is
     # explained by a transition; refit and repeat (the ideal-step fit underestimates b)
     ideal_cfg = {**cfg, "trans": {}}
-    res = {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction]) for d in data}
+    res = residuals()
     sigma0 = _robust_sigma(np.concatenate(list(res.values())))
     for _ in range(2):
         c0 = dict(zip(names, coef))
@@ -603,30 +852,69 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
                for d in data}
         # a transition is only defined for a step well above the noise
         cfg["trans"] = {axis: (_step_transition(data, res, axis, float(c0[f"back_{axis}"]))
-                               if abs(c0[f"back_{axis}"]) > 3.0 * sigma0 else (0.0, 0.0))
+                               if abs(c0.get(f"back_{axis}", 0.0)) > 3.0 * sigma0
+                               else (0.0, 0.0))
                         for axis in ("x", "y")}
         names, coef, cols = _fit(data, both, cfg, exclude)
         if all(v == (0.0, 0.0) for v in cfg["trans"].values()):
             break
+    # vibration first (a vibration must not read as reversal spikes or cyclic error):
+    # a fixed-frequency peak above the residual's local noise level joins the model
+    res = residuals()
+    nm_pre = noisemod.fit_ar([(res[d.direction], ~exclude[d.direction]) for d in data],
+                             max_order=4)
+    f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre)
+    periodic_kind = None
+    if f_vib is not None and p_vib_detect < alpha_m:
+        # which explains the residual better: this frequency, or fixed wavelengths?
+        ess_v, _ = _vibration_alternative(data, res, exclude, f_lo, f_vib)
+        ess_c = _cyclic_alternative(data, res, exclude, radius_mm)
+        cfg["vib"] = f_vib
+        names, coef, cols = _fit(data, both, cfg, exclude)
+        if ess_c > PERIODIC_DECISION_RATIO * ess_v:
+            cfg["vib"] = None  # a fixed wavelength explains it better: cyclic error
+            p_vib_detect = 1.0
+            names, coef, cols = _fit(data, both, cfg, exclude)
+        else:
+            periodic_kind = ("vibration" if ess_v > PERIODIC_DECISION_RATIO * ess_c
+                             else AMBIGUOUS)
+    # reversal spikes: fit, find spikes, refit without them. The test is on the
+    # smoothed residual against its own (robust) spread and correlation time: a spike
+    # is significant when its height exceeds what the largest of the independent
+    # windows searched reaches by chance at the level ALPHA / m
     spikes: list[Spike] = []
-    for _ in range(2):  # fit, find spikes, refit without them
-        res = {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
-               for d in data}
-        sigma = _robust_sigma(np.concatenate(list(res.values())))
+    spike_thr = 0.0
+    spike_stats = {"sigma_um": 0.0, "windows": 0.0}
+    for _ in range(2):
+        res = residuals()
+        segs = [(res[d.direction], ~exclude[d.direction]) for d in data]
+        nm0 = noisemod.fit_ar(segs, max_order=4)
+        sm = {d.direction: _smoothed(d, res[d.direction]) for d in data}
+        sigma_sm = _robust_sigma(np.concatenate([v[0] for v in sm.values()]))
+        n_windows = 0.0
+        for d in data:
+            _, w, _, span = sm[d.direction]
+            m_eff = max(1.0, span / max(1.0, nm0.correlation_time + w - 1))
+            n_windows += m_eff * len(_reversals(d))
+        n_windows = max(n_windows, 1.0)
+        spike_thr = sigma_sm * unc.normal_isf(alpha_m / (2.0 * n_windows))
+        spike_stats = {"sigma_um": sigma_sm, "windows": n_windows}
         spikes = []
         for d in data:
-            sp, mask = _spikes(d, res[d.direction], sigma)
+            smd, w, dps, span = sm[d.direction]
+            sp, mask = _spikes(d, smd, w, dps, span, spike_thr, sigma_sm)
             spikes.extend(sp)
             exclude[d.direction] = mask
         names, coef, cols = _fit(data, both, cfg, exclude)
-    res = {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction]) for d in data}
-    # cyclic error: spectra of the residual against axis position
+    res = residuals()
+    # cyclic error: spectra of the residual against axis position; a peak is detected
+    # when it stands out of the spectrum's local level (look-elsewhere over the grid)
     cyc_spec: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    cyc_sig: dict[str, bool] = {}
-    cyc_lambda: dict[str, float | None] = {}
-    cyc_peak: dict[str, float | None] = {}
-    # greedy: the axis with the strongest significant peak first, then refit and look again
-    for _ in range(2):
+    cyc_p: dict[str, float] = {"x": 1.0, "y": 1.0}
+    cyc_m: dict[str, int] = {"x": 1, "y": 1}
+    cyc_lambda: dict[str, float | None] = {"x": None, "y": None}
+    cyc_peak: dict[str, float | None] = {"x": None, "y": None}
+    for _ in range(2):  # greedy: the most significant axis first, then refit and look again
         res_noexcl = {d: np.where(exclude[d], 0.0, r) for d, r in res.items()}
         best_axis, best_amp = None, 0.0
         for axis in ("x", "y"):
@@ -635,113 +923,323 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             lam, amp = _cyclic_spectrum(data, res_noexcl, axis, radius_mm)
             cyc_spec[axis] = (lam, amp)
             if not amp.size:
-                cyc_peak[axis], cyc_lambda[axis], cyc_sig[axis] = None, None, False
                 continue
-            j = int(np.argmax(amp))
+            power = amp * amp
+            j = int(np.argmax(power))
+            # the peak against the spectrum's level over a window wider than the
+            # peak's own leakage (which spreads over tens of grid steps)
+            ratio = power / _background(power, 100)
+            cyc_m[axis] = max(1, amp.size // 4)
+            cyc_p[axis] = min(1.0, cyc_m[axis] * float(np.exp(-ratio[j])))
             cyc_peak[axis] = float(amp[j])
             cyc_lambda[axis] = float(lam[j])
-            cyc_sig[axis] = bool(amp[j] > CYCLIC_SIGNIFICANCE * np.median(amp))
-            if cyc_sig[axis] and amp[j] > best_amp:
-                best_axis, best_amp = axis, float(amp[j])
+            if cyc_p[axis] < alpha_m and cyc_peak[axis] > best_amp:
+                best_axis, best_amp = axis, cyc_peak[axis]
         if best_axis is None:
             break
         cyclic[best_axis] = _refine_wavelength(data, both, cfg, exclude, best_axis,
                                                cyc_lambda[best_axis], radius_mm)
         cyc_lambda[best_axis] = cyclic[best_axis]
         names, coef, cols = _fit(data, both, cfg, exclude)
-        res = {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
-               for d in data}
+        res = residuals()
     if len(cyclic) == 2:  # re-refine each wavelength with the other axis's terms present
         for axis in ("x", "y"):
             cyclic[axis] = _refine_wavelength(data, both, cfg, exclude, axis, cyclic[axis],
                                               radius_mm)
             cyc_lambda[axis] = cyclic[axis]
         names, coef, cols = _fit(data, both, cfg, exclude)
+        res = residuals()
+    if cyclic and cfg["vib"] is None:
+        # a cyclic error that a fixed frequency explains as well is ambiguous on one feed
+        cyc_names = {n for n in names if n.startswith("cyc_")}
+        target = {d.direction: res[d.direction] + _evaluate(names, coef, cols[d.direction],
+                                                             cyc_names) for d in data}
+        ess_c = _cyclic_alternative(data, target, exclude, radius_mm)
+        ess_v, _ = _vibration_alternative(data, target, exclude, f_lo)
+        periodic_kind = "cyclic" if ess_c > PERIODIC_DECISION_RATIO * ess_v else AMBIGUOUS
     c = dict(zip(names, coef))
-    cyc_amp: dict[str, float | None] = {}
-    for axis in ("x", "y"):
-        if axis in cyclic:
-            cyc_amp[axis] = float(np.hypot(c[f"cyc_{axis}_s"], c[f"cyc_{axis}_c"]))
-        else:
-            cyc_amp[axis] = cyc_peak[axis]
-    feed = float(np.mean([d.feed_mm_min for d in data]))
-    v_mm_s = feed / 60.0
-    omega = v_mm_s / radius_mm
+    # ---- noise model and the covariance of the coefficients ----------------------------
+    segs = [(res[d.direction], ~exclude[d.direction]) for d in data]
+    nmodel = noisemod.fit_ar(segs)
+    # two noise origins: in the radius (a ballbar's sensor) or in the axes (servo noise,
+    # seen modulated by cos t and sin t); every figure takes the larger variance
+    covs = _coefficient_covariance(data, names, cols, exclude, nmodel)
+    # the residual is shorter than the noise by the fitted terms: the usual degrees-of-
+    # freedom correction on the effective number of samples
+    n_eff = nmodel.effective_samples(nmodel.n)
+    covs = [cv * (n_eff / max(n_eff - len(names), 0.25 * n_eff)) for cv in covs]
+    idx = {n: i for i, n in enumerate(names)}
+
+    def var(g: np.ndarray) -> float:
+        return max(max(float(g @ cv @ g) for cv in covs), 0.0)
+
+    def lin(weights: dict[str, float]) -> tuple[float, float]:
+        """Value and standard deviation of sum w_k c_k."""
+        g = np.zeros(len(names))
+        for k, w in weights.items():
+            if k in idx:
+                g[idx[k]] += w
+        val = float(g @ coef)
+        return val, float(np.sqrt(var(g)))
+
+    def quad_p(members: list[str], m_search: int) -> float:
+        """Look-elsewhere-corrected chi-square p-value of a group of coefficients."""
+        from scipy.special import chdtrc
+        ii = [idx[k] for k in members if k in idx]
+        if not ii:
+            return 1.0
+        b = coef[ii]
+        q = min(float(b @ np.linalg.pinv(cv[np.ix_(ii, ii)]) @ b) for cv in covs)
+        return float(min(1.0, m_search * chdtrc(len(ii), q)))
+
     to_ratio = 1.0 / (1000.0 * radius_mm)  # µm coefficient -> fraction of R
-    scale_ppm = 2.0 * c["scale"] * to_ratio * 1e6
+    est: dict[str, tuple[float | None, float | None]] = {}  # source -> (value, sd)
+    pvals: dict[str, float] = {}
+
+    def put(key: str, weights: dict[str, float], *, test: bool = True) -> None:
+        if not any(k in idx for k in weights):
+            est[key] = (None, None)
+            return
+        v, sd = lin(weights)
+        est[key] = (v, sd)
+        if test and key in family:
+            pvals[key] = unc.two_sided_p(v, sd)
+
+    put("center_offset_um.x", {f"ox_{d}": 1.0 / len(dirs) for d in dirs})
+    put("center_offset_um.y", {f"oy_{d}": 1.0 / len(dirs) for d in dirs})
+    for d in dirs:
+        put(f"radius_change_um.{d}", {f"r0_{d}": 1.0})
+    for a in ("x", "y"):
+        put(f"backlash_um.{a}", {f"back_{a}": 1.0})
+    put("scale_mismatch_ppm", {"scale": 2.0 * to_ratio * 1e6})
+    put("cos2theta_um", {"scale": 1.0}, test=False)
     if both:
-        squareness = 2.0 * c["square"] * to_ratio * 1e6
-        arg = float(np.clip(2.0 * c["servo"] * to_ratio, -1.0, 1.0))
-        servo_ms = float(np.arcsin(arg) / omega * 1e3)
-        sin2 = None
+        put("squareness_urad", {"square": 2.0 * to_ratio * 1e6})
+        for a in ("x", "y"):
+            put(f"lateral_play_um.{a}", {f"lat_{a}": 1.0})
+        # servo: tau = asin(2 c / R) / Omega, first-order propagation
+        v, sd = lin({"servo": 1.0})
+        if "servo" in idx:
+            arg = float(np.clip(2.0 * v * to_ratio, -0.999999, 0.999999))
+            dtau = 2.0 * to_ratio / np.sqrt(1.0 - arg * arg) / omega * 1e3
+            est["servo_mismatch_ms"] = (float(np.arcsin(arg) / omega * 1e3), abs(dtau) * sd)
+            pvals["servo_mismatch_ms"] = unc.two_sided_p(v, sd)
+        else:
+            est["servo_mismatch_ms"] = (None, None)
     else:
-        squareness = None
-        servo_ms = None
-        sin2 = float(c["sin2"])
+        put("sin2theta_um", {"sin2": 1.0})
+    for a in ("x", "y"):
+        key = f"cyclic_error_um.{a}"
+        if a in cyclic:
+            cs, cc = c[f"cyc_{a}_s"], c[f"cyc_{a}_c"]
+            amp = float(np.hypot(cs, cc))
+            g = np.zeros(len(names))
+            g[idx[f"cyc_{a}_s"]], g[idx[f"cyc_{a}_c"]] = cs / amp, cc / amp
+            est[key] = (amp, float(np.sqrt(var(g))))
+            pvals[key] = quad_p([f"cyc_{a}_s", f"cyc_{a}_c"], cyc_m[a])
+        else:
+            est[key] = (cyc_peak[a], None)
+            pvals[key] = cyc_p[a]
+    # vibration: amplitude = sqrt(2) rms of the fitted vibration term (the amplitude of
+    # a radial sinusoid), first-order propagation; frequency interval from the
+    # Cramer-Rao bound of a sinusoid's frequency in noise of the local spectral level
+    vib = {"frequency_hz": None, "amplitude_um": None, "significant": False}
+    vib_unc = {"frequency_hz": None, "amplitude_um": None}
+    if cfg["vib"] is not None:
+        vn = [n for n in names if n.startswith("vib_")]
+        terms, grads, n_tot = [], np.zeros(len(names)), 0
+        sq = 0.0
+        per_dir = {}
+        for d in data:
+            keep = ~exclude[d.direction]
+            own = [n for n in vn if n.startswith(f"vib_{d.direction}_")]
+            vmat = np.column_stack([cols[d.direction][n][keep] for n in own])
+            b = np.array([c[n] for n in own])
+            term = vmat @ b
+            sq += float(term @ term)
+            n_tot += term.size
+            gi = 2.0 * (vmat.T @ term)
+            for n_, gv in zip(own, gi):
+                grads[idx[n_]] += gv
+            per_dir[d.direction] = float(np.sqrt(2.0 * np.mean(term ** 2))) if term.size else 0.
+            terms.append(term)
+        amp = float(np.sqrt(2.0 * sq / max(n_tot, 1)))
+        g = grads * (1.0 / max(n_tot, 1)) / max(amp, 1e-12)  # d amp / d b
+        sd_amp = float(np.sqrt(var(g)))
+        dt = float(np.median(np.diff(data[0].t_s)))
+        s_loc = float(nmodel.spectrum(np.array([cfg["vib"] * dt]))[0])
+        # Cramer-Rao (var omega = 12 / (SNR N^3), SNR = A^2 / (2 S)) per run, combined over
+        # the runs, in quadrature with the peak interpolation's resolution (a tenth of
+        # the 4x zero-padded bin of the shortest run)
+        n_run = min(d.radial_um.size for d in data)
+        crlb = (float(np.sqrt(24.0 * s_loc / max(amp * amp, 1e-300) / n_run ** 3
+                              / len(data))) / (2 * np.pi * dt)) if amp > 0 else np.inf
+        res_hz = 0.1 / (4.0 * n_run * dt)
+        sd_f = float(np.hypot(crlb, res_hz)) if np.isfinite(crlb) else None
+        p_v = quad_p(vn, max(m_vib, 1))
+        pvals["vibration"] = p_v
+        best_dir = max(per_dir, key=per_dir.get)
+        vib = {"frequency_hz": float(cfg["vib"]), "amplitude_um": amp, "significant": False,
+               "direction": best_dir, "amplitude_by_direction_um": per_dir,
+               "kind": periodic_kind}
+        vib_unc = {"frequency_hz": {"ci95": unc.interval(cfg["vib"], sd_f)},
+                   "amplitude_um": {"ci95": [max(0.0, amp - unc.Z95 * sd_amp),
+                                             amp + unc.Z95 * sd_amp]}}
+    else:
+        pvals["vibration"] = min(1.0, p_vib_detect)
     # spikes: the largest measured reversal spike per axis (signed)
     spike_um: dict[str, float | None] = {}
+    spike_sig: dict[str, bool] = {}
     for axis in ("x", "y"):
         sp = [s for s in spikes if s.axis == axis]
         spike_um[axis] = (float(max(sp, key=lambda s: abs(s.height_um)).height_um)
                           if sp else None)
-    # full-rate model, residual and spike mask
+        spike_sig[axis] = any(s.significant for s in sp)
+    # ---- Holm over the family (spikes at ALPHA / m, the first step) ---------------------
+    sig = unc.holm({k: v for k, v in pvals.items() if k in family}, m=len(family))
+    sig.update({f"reversal_spike_um.{a}": spike_sig[a] for a in ("x", "y")})
+    vib["significant"] = bool(sig.get("vibration", False))
+    cyc_sig = {a: bool(sig.get(f"cyclic_error_um.{a}", False)) for a in ("x", "y")}
+    # ---- the full-rate model, residual and spike mask ---------------------------------
     cols = {d: _columns(full[d], both, cfg) for d in dirs}
     model = {d: _evaluate(names, coef, cols[d]) for d in dirs}
     res = {d: full[d].radial_um - model[d] for d in dirs}
     exclude = {d: (np.repeat(exclude[d], kfac[d])[:full[d].radial_um.size] if kfac[d] > 1
                    else exclude[d]) for d in dirs}
     data = [full[d] for d in dirs]
-    # vibration
-    vib_spec = {}
-    vib = {"frequency_hz": None, "amplitude_um": None, "significant": False}
-    best = 0.0
-    f_rot = omega / (2 * np.pi)
-    for d in data:
-        freq, amp = _vibration_spectrum(d, res[d.direction])
-        vib_spec[d.direction] = (freq, amp)
-        band = freq >= max(1.0, 10 * f_rot)
-        if band.sum() > 4:
-            j = int(np.argmax(np.where(band, amp, -1)))
-            if amp[j] > best:
-                best = float(amp[j])
-                vib = {"frequency_hz": float(freq[j]), "amplitude_um": float(amp[j]),
-                       "significant": bool(amp[j] > 5 * np.median(amp[band])),
-                       "direction": d.direction}
+    noise_full = nmodel if all(k == 1 for k in kfac.values()) else noisemod.fit_ar(
+        [(res[d], ~exclude[d]) for d in dirs])
+    vib_spec = {d.direction: _vibration_spectrum(d, res[d.direction]) for d in data}
     # models for the plots
     smooth_names = {n for n in names if not n.startswith(("back_", "lat_"))}
     smooth = {d.direction: _evaluate(names, coef, cols[d.direction], smooth_names)
               for d in data}
     contributions = _contributions(data, names, coef, cols, res, exclude, both, cyclic)
-    fb = feedback if feedback in ("encoder", "linear_scale", "ballbar") else "encoder"
-    col = {"encoder": 0, "linear_scale": 1, "ballbar": 2}[fb]
-    observable = {k: v[col] for k, v in OBSERVABLE.items()}
     sigma = _robust_sigma(np.concatenate([res[d] for d in dirs]))
+    # ---- values, nulls for what cannot be observed, and the uncertainty block ----------
+    why: dict[str, str] = {}
+    feedback_why = {"scale_mismatch": f"{fb} feedback cannot see the scale of the axes",
+                    "squareness": f"{fb} feedback cannot see the squareness of the axes",
+                    "lateral_play": f"{fb} feedback cannot see lateral play"}
+    for src, text in feedback_why.items():
+        if not observable[src]:
+            why[src] = text
+    for nm_, text in cfg["drop"].items():
+        key = {"back_x": "backlash_x", "back_y": "backlash_y", "lat_x": "lateral_play_x",
+               "lat_y": "lateral_play_y", "scale": "scale_mismatch", "square": "squareness",
+               "servo": "servo_mismatch", "sin2": "squareness_or_servo_mismatch"}.get(nm_, nm_)
+        why.setdefault(key, text)
+
+    def value(key: str) -> float | None:
+        v = est.get(key, (None, None))[0]
+        return None if v is None else float(v)
+
+    def hidden(src: str) -> bool:
+        return src in why
+
+    def entry(key: str, src: str, *, tested: bool = True) -> dict | None:
+        if hidden(src) or est.get(key, (None, None))[0] is None:
+            return None
+        v, sd = est[key]
+        e: dict[str, Any] = {"ci95": unc.interval(v, sd) if sd is not None else None}
+        if tested:
+            e["significant"] = bool(sig.get(key, False))
+            if key in pvals:
+                e["p_value"] = float(pvals[key])
+        return e
+
+    scale_v = None if hidden("scale_mismatch") else value("scale_mismatch_ppm")
+    if both:
+        squareness = None if hidden("squareness") else value("squareness_urad")
+        servo_ms = None if hidden("servo_mismatch") else value("servo_mismatch_ms")
+        sin2 = None
+        lat = {a: (None if hidden("lateral_play") or hidden(f"lateral_play_{a}")
+                   else value(f"lateral_play_um.{a}")) for a in ("x", "y")}
+    else:
+        squareness = servo_ms = None
+        sin2 = None if hidden("squareness_or_servo_mismatch") else value("sin2theta_um")
+        lat = {"x": None, "y": None}
+    backlash = {a: None if hidden(f"backlash_{a}") else value(f"backlash_um.{a}")
+                for a in ("x", "y")}
+    cyc_amp = {a: value(f"cyclic_error_um.{a}") for a in ("x", "y")}
+    spike_ci = {}
+    for a in ("x", "y"):
+        h = spike_um[a]
+        spike_ci[a] = None if h is None else {
+            "ci95": unc.interval(h, spike_stats["sigma_um"]), "significant": spike_sig[a]}
+    uncertainty = {
+        "backlash_um": {a: entry(f"backlash_um.{a}", f"backlash_{a}") for a in ("x", "y")},
+        "reversal_spike_um": spike_ci,
+        "servo_mismatch_ms": entry("servo_mismatch_ms", "servo_mismatch") if both else None,
+        "squareness_urad": entry("squareness_urad", "squareness") if both else None,
+        "scale_mismatch_ppm": entry("scale_mismatch_ppm", "scale_mismatch"),
+        "center_offset_um": {a: entry(f"center_offset_um.{a}", "center_offset")
+                             for a in ("x", "y")},
+        "cyclic_error_um": {a: ({"ci95": (unc.interval(*est[f"cyclic_error_um.{a}"])
+                                          if a in cyclic else None),
+                                 "significant": cyc_sig[a],
+                                 "p_value": float(pvals[f"cyclic_error_um.{a}"])}
+                                if cyc_amp[a] is not None else None) for a in ("x", "y")},
+        "lateral_play_um": ({a: entry(f"lateral_play_um.{a}", f"lateral_play_{a}")
+                             if not hidden("lateral_play") else None for a in ("x", "y")}
+                            if both else {"x": None, "y": None}),
+        "radius_change_um": {d: entry(f"radius_change_um.{d}", "radius_change") for d in dirs},
+        "sin2theta_um": None if both else entry("sin2theta_um",
+                                                "squareness_or_servo_mismatch"),
+        "vibration": ({"frequency_hz": vib_unc["frequency_hz"],
+                       "amplitude_um": {**(vib_unc["amplitude_um"] or {}),
+                                        "significant": vib["significant"],
+                                        "p_value": float(pvals["vibration"])}}
+                      if cfg["vib"] is not None else
+                      {"frequency_hz": None, "amplitude_um": None,
+                       "significant": False, "p_value": float(pvals["vibration"])}),
+    }
+    noise_json = {
+        "model": f"AR({nmodel.order})",
+        "ar_coefficients": [float(x) for x in nmodel.phi],
+        "sigma_um": nmodel.sigma_um,
+        "innovation_sigma_um": nmodel.innovation_sigma_um,
+        "correlation_time_samples": nmodel.correlation_time,
+        "samples": int(nmodel.n),
+        "effective_samples": nmodel.effective_samples(nmodel.n),
+        "fit_rows_per_sample": {d: kfac[d] for d in dirs},
+        "family": family,
+        "family_alpha": unc.ALPHA,
+        "method": "model-based 95 % intervals with the AR noise covariance "
+                  "(GLS sandwich); Holm-Bonferroni over the family at 5 %",
+    }
     out = {
-        "backlash_um": {"x": float(c["back_x"]), "y": float(c["back_y"])},
+        "backlash_um": backlash,
         "reversal_spike_um": spike_um,
         "servo_mismatch_ms": servo_ms,
         "squareness_urad": squareness,
-        "scale_mismatch_ppm": float(scale_ppm),
-        "center_offset_um": {"x": float(np.mean([c[f"ox_{d}"] for d in dirs])),
-                             "y": float(np.mean([c[f"oy_{d}"] for d in dirs]))},
+        "scale_mismatch_ppm": scale_v,
+        "center_offset_um": {"x": value("center_offset_um.x"),
+                             "y": value("center_offset_um.y")},
         "cyclic_error_um": cyc_amp,
         "contributions": contributions,
         "observable": observable,
+        "uncertainty": uncertainty,
+        "not_observable": why,
         # extras
         "axes": {"x": axes[0], "y": axes[1] if len(axes) > 1 else None},
-        "radius_change_um": {d: float(c[f"r0_{d}"]) for d in dirs},
+        "radius_change_um": {d: value(f"radius_change_um.{d}") for d in dirs},
         "center_offset_by_direction_um": {d: {"x": float(c[f"ox_{d}"]),
                                               "y": float(c[f"oy_{d}"])} for d in dirs},
         "sin2theta_um": sin2,
-        "lateral_play_um": ({"x": float(c["lat_x"]), "y": float(c["lat_y"])} if both
-                            else {"x": None, "y": None}),
+        "cos2theta_um": value("cos2theta_um"),
+        "lateral_play_um": lat,
         "reversal_spikes": [{"axis": s.axis, "direction": s.direction,
                              "angle_deg": s.angle_deg, "quadrant": s.quadrant,
                              "height_um": s.height_um, "width_deg": s.width_deg,
                              "significant": s.significant} for s in spikes],
-        "reversal_spike_threshold_um": SPIKE_SIGMA * sigma,
+        "reversal_spike_threshold_um": float(spike_thr),
+        "reversal_spike_test": {"smoothed_sigma_um": float(spike_stats["sigma_um"]),
+                                "independent_windows": float(spike_stats["windows"]),
+                                "level": alpha_m},
         "cyclic_wavelength_mm": cyc_lambda,
         "cyclic_significant": cyc_sig,
+        "periodic_residual": periodic_kind,
         "lead_mm": lead_mm,
         "vibration": vib,
         "reversal_transition_deg": {axis: {"delay": float(np.degrees(cfg["trans"][axis][0])),
@@ -750,11 +1248,40 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         "residual_rms_um": float(np.sqrt(np.mean(np.concatenate(
             [res[d][~exclude[d]] for d in dirs]) ** 2))),
         "noise_sigma_um": sigma,
+        "noise": noise_json,
         "feedback": fb if feedback else None,
-        "notes": _notes(both, fb, feedback),
+        "notes": _notes(both, fb, feedback) + [f"{k.replace('_', ' ')}: not observable "
+                                               f"({v})" for k, v in why.items()],
     }
     return Diagnosis(json=out, model_um=model, smooth_model_um=smooth, residual_um=res,
-                     spikes=spikes, cyclic_spectrum=cyc_spec, vibration_spectrum=vib_spec)
+                     spikes=spikes, cyclic_spectrum=cyc_spec, vibration_spectrum=vib_spec,
+                     noise=noise_full, exclude=exclude)
+
+
+def _coefficient_covariance(data, names, cols, exclude, nmodel) -> np.ndarray:
+    """Covariance of the least-squares coefficients under the AR noise model.
+
+    ``(X'X)^-1 X' Sigma X (X'X)^-1`` (:mod:`dbbkit.dbb.noise`), rows excluded from the
+    fit carrying no weight; on scaled columns, then unscaled.
+    """
+    blocks = []
+    for d in data:
+        cl = cols[d.direction]
+        n = d.radial_um.size
+        x = np.column_stack([cl[nm] if nm in cl else np.zeros(n) for nm in names])
+        x[exclude[d.direction]] = 0.0
+        blocks.append(x)
+    stacked = np.vstack(blocks)
+    scale = np.sqrt(np.mean(stacked * stacked, axis=0))
+    scale[scale == 0] = 1.0
+    blocks = [b / scale for b in blocks]
+    xtx = sum(b.T @ b for b in blocks)
+    inv = np.linalg.pinv(xtx)
+    unscale = np.outer(scale, scale)
+    radial = inv @ nmodel.coefficient_covariance(blocks) @ inv / unscale
+    axial = inv @ nmodel.coefficient_covariance(
+        blocks, [d.angle_rad for d in data]) @ inv / unscale
+    return radial, axial
 
 
 def _notes(both: bool, fb: str, feedback: str | None) -> list[str]:
@@ -847,9 +1374,13 @@ def _contributions(data, names, coef, cols, res, exclude, both, cyclic) -> list[
         groups["squareness_or_servo_mismatch"] = ["sin2"]
     groups["backlash_x"] = ["back_x"]
     groups["backlash_y"] = ["back_y"]
-    groups["backlash"] = ["back_x", "back_y"]  # both axes: their steps interleave
     for axis in cyclic:
         groups[f"cyclic_error_{axis}"] = [f"cyc_{axis}_s", f"cyc_{axis}_c"]
+    vib = [n for n in names if n.startswith("vib_")]
+    if vib:
+        groups["vibration"] = vib
+    # each source once, and only the sources the fit contains (not observable: absent)
+    groups = {k: v for k, v in groups.items() if any(m in names for m in v)}
     qs = {d.direction: _Centred(d.angle_rad) for d in data}
     g0 = max(qs[d.direction].zone(d.radial_um) for d in data)
     out = []
@@ -863,7 +1394,7 @@ def _contributions(data, names, coef, cols, res, exclude, both, cyclic) -> list[
                      for d in data})
     add("reversal_spikes", {d.direction: np.where(exclude[d.direction], res[d.direction], 0.0)
                             for d in data})
-    add("unexplained (noise, vibration, other)", {
+    add("unexplained (noise, other)", {
         d.direction: np.where(exclude[d.direction], 0.0, res[d.direction]) for d in data})
     out.sort(key=lambda e: -e["percent"])
     return out

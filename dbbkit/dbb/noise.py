@@ -1,0 +1,226 @@
+"""Residual noise model of a circular test: an autoregressive (AR) process.
+
+The residual of the diagnosis fit is not white: servo noise, unmodelled dynamics and
+quantisation leave it correlated over many samples (a correlation of 0.95 from one
+millisecond to the next is common), and every test that treats it as white is too
+confident by the square root of the correlation time. dbbkit models the residual
+``e_t`` of each direction as one stationary AR(p) process,
+
+.. math:: e_t = \\sum_{k=1}^{p} \\varphi_k e_{t-k} + w_t, \\qquad w_t \\sim N(0, \\sigma_w^2),
+
+fitted by Yule-Walker (Levinson-Durbin recursion) on the autocovariance pooled over
+the directions, with the samples excluded from the fit (reversal spikes) left out of
+every lag product; the order ``p <= MAX_ORDER`` minimises the BIC
+``N ln sigma_p^2 + p ln N`` [1]_ [2]_. From the model:
+
+* the **covariance of least-squares coefficients** (a sandwich with the model
+  covariance ``Sigma = sigma_w^2 L^-1 L^-T``, ``L`` the AR whitening filter):
+  ``Cov(b) = (X'X)^-1 X' Sigma X (X'X)^-1``; ``X' Sigma X = sigma_w^2 Z'Z`` with
+  ``Z = L^-T X``, one backward all-pole filter of the design's columns
+  (:meth:`NoiseModel.coefficient_covariance`);
+* the **integrated correlation time** ``tau = S(0) / gamma(0)`` [samples], so that a
+  mean of ``n`` samples has the variance of ``n / tau`` independent ones (the effective
+  sample size ``n_eff = n / tau``);
+* **replicates** of the noise for the AR-sieve bootstrap [3]_: innovations resampled with
+  replacement from the fitted ones and filtered by ``1 / L`` (:meth:`NoiseModel.simulate`).
+
+References
+----------
+.. [1] Brockwell, P. J., Davis, R. A. (1991). Time Series: Theory and Methods, 2nd ed.,
+   Springer, sections 8.1-8.2 (Yule-Walker, Durbin-Levinson) and 9.3 (order selection).
+.. [2] Schwarz, G. (1978). Estimating the dimension of a model. Ann. Statist. 6, 461-464.
+.. [3] Buehlmann, P. (1997). Sieve bootstrap for time series. Bernoulli 3, 123-148.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+MAX_ORDER = 8
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """A fitted AR(p) noise model (module docstring); units of the residual (µm).
+
+    ``phi`` are the AR coefficients ``phi_1..phi_p``, ``innovation_sigma_um`` the
+    innovation standard deviation, ``sigma_um`` the marginal standard deviation,
+    ``innovations`` the fitted innovations (for resampling), ``n`` the samples used.
+    """
+
+    phi: np.ndarray
+    innovation_sigma_um: float
+    sigma_um: float
+    n: int
+    innovations: np.ndarray
+
+    @property
+    def order(self) -> int:
+        return int(self.phi.size)
+
+    @property
+    def filter_a(self) -> np.ndarray:
+        """Denominator ``[1, -phi_1, ..., -phi_p]`` of the all-pole colouring filter."""
+        return np.concatenate([[1.0], -self.phi])
+
+    @property
+    def correlation_time(self) -> float:
+        """Integrated correlation time ``tau = S(0) / gamma(0)`` [samples] (>= small)."""
+        if self.sigma_um <= 0:
+            return 1.0
+        s0 = self.innovation_sigma_um ** 2 / max(1.0 - float(self.phi.sum()), 1e-6) ** 2
+        return float(max(s0 / self.sigma_um ** 2, 1e-3))
+
+    def effective_samples(self, n: int) -> float:
+        """Effective number of independent samples of a mean of ``n`` consecutive ones."""
+        return float(max(1.0, n / max(self.correlation_time, 1.0)))
+
+    def spectrum(self, freq_cycles_per_sample: np.ndarray) -> np.ndarray:
+        """Two-sided power spectral density ``S(f)`` [µm^2 per cycle/sample]."""
+        f = np.asarray(freq_cycles_per_sample, float)
+        k = np.arange(1, self.order + 1)
+        z = np.exp(-2j * np.pi * np.outer(f, k))
+        den = np.abs(1.0 - z @ self.phi) ** 2 if self.order else np.ones(f.size)
+        return self.innovation_sigma_um ** 2 / den
+
+    def coefficient_covariance(self, blocks: Sequence[np.ndarray],
+                               angles_rad: Sequence[np.ndarray] | None = None) -> np.ndarray:
+        """``X' Sigma X`` of a design given per independent run (rows in time order).
+
+        ``blocks``: one array ``(n_d, p)`` per direction, the rows excluded from the fit
+        set to zero (so they carry no weight). Returns ``sigma_w^2 sum_d Z_d' Z_d``.
+
+        With ``angles_rad`` (the polar angle of each row) the noise is taken to be in
+        the **axes**, ``r = e_x cos t + e_y sin t`` with ``e_x``, ``e_y`` independent
+        processes of this model: ``Sigma_ts = gamma(t - s) cos(t_t - t_s)``, so
+        ``X' Sigma X = (X cos t)' Gamma (X cos t) + (X sin t)' Gamma (X sin t)``. Its
+        spectrum is the model's shifted by the revolution frequency, which the residual
+        cannot show (the fit removes the residual's content at that frequency).
+        """
+        if angles_rad is not None:
+            cos_b = [x * np.cos(a)[:, None] for x, a in zip(blocks, angles_rad)]
+            sin_b = [x * np.sin(a)[:, None] for x, a in zip(blocks, angles_rad)]
+            return (self.coefficient_covariance(cos_b)
+                    + self.coefficient_covariance(sin_b))
+        from scipy.signal import lfilter
+
+        a = self.filter_a
+        out = None
+        for x in blocks:
+            if self.order:
+                z = lfilter([1.0], a, x[::-1], axis=0)[::-1]
+            else:
+                z = x
+            g = z.T @ z
+            out = g if out is None else out + g
+        return self.innovation_sigma_um ** 2 * out
+
+    def simulate(self, rng: np.random.Generator, n: int, replicates: int) -> np.ndarray:
+        """AR-sieve bootstrap noise, shape ``(replicates, n)``: resampled innovations
+        (centred), filtered by the AR model, after a burn-in of ``5 tau`` samples."""
+        from scipy.signal import lfilter
+
+        burn = int(min(5 * max(self.correlation_time, 1.0) + 5 * self.order, 20000))
+        w = self.innovations - self.innovations.mean()
+        if w.size < 2:
+            w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
+        draw = rng.choice(w, size=(replicates, n + burn), replace=True)
+        if self.order:
+            draw = lfilter([1.0], self.filter_a, draw, axis=1)
+        return draw[:, burn:]
+
+
+def _autocovariance(segments: Sequence[tuple[np.ndarray, np.ndarray]], max_lag: int
+                    ) -> tuple[np.ndarray, int]:
+    """Autocovariance pooled over segments ``(e, keep)``; lag products need both samples kept."""
+    num = np.zeros(max_lag + 1)
+    den = np.zeros(max_lag + 1)
+    total = 0
+    for e, keep in segments:
+        e = np.where(keep, e, 0.0)
+        m = keep.astype(float)
+        total += int(keep.sum())
+        n = e.size
+        for k in range(min(max_lag, n - 1) + 1):
+            num[k] += float(e[:n - k] @ e[k:])
+            den[k] += float(m[:n - k] @ m[k:])
+    gamma = np.where(den > 0, num / np.maximum(den, 1.0), 0.0)
+    return gamma, total
+
+
+def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int = MAX_ORDER
+           ) -> NoiseModel:
+    """Fit the AR noise model to residual segments (module docstring).
+
+    Parameters
+    ----------
+    segments : sequence of (residual_um, keep) pairs
+        One pair per independent run (direction), samples in time order; ``keep`` is
+        a bool mask of the samples that belong to the noise (False = excluded).
+    max_order : int
+        Largest AR order tried (BIC chooses).
+    """
+    segments = [(np.asarray(e, float), np.asarray(k, bool)) for e, k in segments]
+    kept = [e[k] for e, k in segments]
+    mean = float(np.concatenate(kept).mean()) if any(x.size for x in kept) else 0.0
+    centred = [(e - mean, k) for e, k in segments]
+    gamma, n = _autocovariance(centred, max_order)
+    n = max(n, 1)
+    g0 = float(gamma[0])
+    if g0 <= 0:
+        return NoiseModel(np.zeros(0), 0.0, 0.0, n, np.zeros(1))
+    # Levinson-Durbin: phi of every order, innovation variance v_p
+    best_phi, best_v, best_bic = np.zeros(0), g0, n * np.log(g0)
+    phi = np.zeros(0)
+    v = g0
+    p_max = int(min(max_order, max(0, n // 10)))
+    for p in range(1, p_max + 1):
+        k = (gamma[p] - float(phi @ gamma[p - 1:0:-1])) / v if p > 1 else gamma[1] / v
+        if not np.isfinite(k) or abs(k) >= 1.0:
+            break
+        phi = np.concatenate([phi - k * phi[::-1], [k]])
+        v = v * (1.0 - k * k)
+        if v <= 0:
+            break
+        bic = n * np.log(v) + p * np.log(n)
+        if bic < best_bic:
+            best_phi, best_v, best_bic = phi.copy(), v, bic
+    innov = []
+    from scipy.signal import lfilter
+    a = np.concatenate([[1.0], -best_phi])
+    for e, k in centred:
+        w = lfilter(a, [1.0], np.where(k, e, 0.0)) if best_phi.size else np.where(k, e, 0.0)
+        # an innovation is valid when its sample and the p before it are kept
+        ok = k.copy()
+        for j in range(1, best_phi.size + 1):
+            ok[j:] &= k[:-j]
+            ok[:j] = False
+        innov.append(w[ok])
+    innovations = np.concatenate(innov) if innov else np.zeros(1)
+    if innovations.size < 2:
+        innovations = np.array([-1.0, 1.0]) * np.sqrt(best_v)
+    return NoiseModel(best_phi, float(np.sqrt(best_v)), float(np.sqrt(g0)), n, innovations)
+
+
+def running_mean_sigma(model: NoiseModel, w: int) -> float:
+    """Standard deviation of a running mean of ``w`` samples of the modelled noise."""
+    if w <= 1 or model.sigma_um <= 0:
+        return model.sigma_um
+    acf = _model_acov(model, w)
+    k = np.arange(1, w)
+    var = (w * acf[0] + 2.0 * float(((w - k) * acf[1:w]).sum())) / (w * w)
+    return float(np.sqrt(max(var, 0.0)))
+
+
+def _model_acov(model: NoiseModel, lags: int) -> np.ndarray:
+    """Autocovariance of the AR model at lags ``0..lags-1`` (via its impulse response)."""
+    from scipy.signal import lfilter
+
+    m = max(lags + int(20 * max(model.correlation_time, 1.0)), 64)
+    m = min(m, 200000)
+    h = lfilter([1.0], model.filter_a, np.r_[1.0, np.zeros(m - 1)]) if model.order else \
+        np.r_[1.0, np.zeros(m - 1)]
+    out = np.array([float(h[:m - k] @ h[k:]) for k in range(lags)])
+    return model.innovation_sigma_um ** 2 * out

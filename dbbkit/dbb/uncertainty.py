@@ -1,0 +1,83 @@
+"""Confidence intervals and the family-wise significance of diagnosed sources.
+
+* **Intervals** are 95 % and two-sided. For a figure that is a linear function ``c'b``
+  of the least-squares coefficients ``b`` the interval is model-based,
+  ``c'b +- z_0.975 sqrt(c' Cov(b) c)``, with ``Cov(b)`` from the AR noise model
+  (:mod:`dbbkit.dbb.noise`, a generalised-least-squares sandwich: the effective number
+  of samples is what sets its width); a smooth non-linear function (the servo time
+  constant, an amplitude) uses the first-order (delta-method) propagation of
+  ISO/IEC Guide 98-3 (GUM) clause 5.1.2 [1]_. The ISO 230-4 figures (extremes of the
+  radial deviation) are not smooth in the data; their intervals come from an AR-sieve
+  residual bootstrap [2]_ (:func:`dbbkit.dbb.iso230_4.figure_intervals`).
+* **Significance** controls the family-wise error rate (FWER) at ``ALPHA = 5 %`` over
+  all the sources of one analysis with Holm's step-down procedure [3]_: sort the ``m``
+  p-values, reject while ``p_(i) <= ALPHA / (m - i + 1)``. A log with no error source
+  then flags nothing in at least 19 analyses out of 20 (whatever the dependence between
+  the tests). Sources tested with a fixed threshold (the reversal spikes) are tested
+  at ``ALPHA / m``, the first Holm step, which keeps the FWER bound.
+
+References
+----------
+.. [1] JCGM 100:2008 (ISO/IEC Guide 98-3), Evaluation of measurement data - Guide to
+   the expression of uncertainty in measurement, clauses 5.1.2 and 6.2.
+.. [2] Buehlmann, P. (1997). Sieve bootstrap for time series. Bernoulli 3, 123-148;
+   Kuensch, H. R. (1989). The jackknife and the bootstrap for general stationary
+   observations. Ann. Statist. 17, 1217-1241.
+.. [3] Holm, S. (1979). A simple sequentially rejective multiple test procedure.
+   Scand. J. Statist. 6, 65-70.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+ALPHA = 0.05
+Z95 = 1.959963984540054
+
+
+def normal_sf(z: float) -> float:
+    """Upper tail ``P(Z > z)`` of the standard normal."""
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def normal_isf(p: float) -> float:
+    """``z`` with ``P(Z > z) = p`` (``0 < p < 1``)."""
+    from scipy.special import ndtri
+    return float(-ndtri(min(max(p, 1e-300), 1.0 - 1e-16)))
+
+
+def two_sided_p(value: float, sd: float) -> float:
+    """p-value of ``value = 0`` for a normal estimate of standard deviation ``sd``."""
+    if sd <= 0 or not math.isfinite(sd):
+        return 0.0 if value != 0 else 1.0
+    return min(1.0, 2.0 * normal_sf(abs(value) / sd))
+
+
+def chi2_2dof_p(q: float) -> float:
+    """Upper tail of a chi-square with two degrees of freedom: ``exp(-q / 2)``."""
+    return float(math.exp(-0.5 * max(q, 0.0)))
+
+
+def holm(pvalues: Mapping[str, float], alpha: float = ALPHA, *, m: int | None = None
+         ) -> dict[str, bool]:
+    """Holm step-down rejections (True = significant) of named p-values.
+
+    ``m`` is the size of the family (default: the number of p-values given; larger
+    when some members are tested elsewhere at ``alpha / m``).
+    """
+    m = len(pvalues) if m is None else m
+    order = sorted(pvalues, key=lambda k: pvalues[k])
+    out = {k: False for k in pvalues}
+    for i, k in enumerate(order):
+        if pvalues[k] <= alpha / max(m - i, 1):
+            out[k] = True
+        else:
+            break
+    return out
+
+
+def interval(value: float | None, sd: float | None) -> list[float] | None:
+    """``[value - z sd, value + z sd]`` (95 %), or None."""
+    if value is None or sd is None or not math.isfinite(sd):
+        return None
+    return [float(value - Z95 * sd), float(value + Z95 * sd)]

@@ -1,0 +1,64 @@
+"""The AR noise model against processes of known correlation."""
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from dbbkit.dbb.noise import fit_ar
+
+
+def ar1(phi, sigma, n, seed):
+    rng = np.random.default_rng(seed)
+    w = rng.normal(0.0, sigma * np.sqrt(1 - phi * phi), n + 2000)
+    return lfilter([1.0], [1.0, -phi], w)[2000:]
+
+
+def test_ar1_coefficient_and_correlation_time():
+    e = ar1(0.95, 1.0, 40000, 1)
+    m = fit_ar([(e, np.ones(e.size, bool))])
+    assert m.order >= 1
+    assert m.phi[0] == pytest.approx(0.95, abs=0.02)
+    assert m.sigma_um == pytest.approx(1.0, rel=0.1)
+    # tau = (1 + phi) / (1 - phi) = 39 samples
+    assert m.correlation_time == pytest.approx(39.0, rel=0.25)
+
+
+def test_white_noise_is_order_zero():
+    e = np.random.default_rng(2).normal(0, 0.3, 20000)
+    m = fit_ar([(e, np.ones(e.size, bool))])
+    assert m.order == 0
+    assert m.correlation_time == pytest.approx(1.0, rel=0.05)
+
+
+def test_excluded_samples_do_not_enter_the_lags():
+    e = ar1(0.8, 1.0, 20000, 3)
+    keep = np.ones(e.size, bool)
+    keep[5000:5200] = False
+    spiked = e.copy()
+    spiked[5000:5200] += 100.0  # a spike excluded from the fit must not matter
+    a = fit_ar([(e, keep)])
+    b = fit_ar([(spiked, keep)])
+    assert b.phi[0] == pytest.approx(a.phi[0], abs=1e-9)
+
+
+def test_mean_variance_from_the_sandwich_matches_the_process():
+    """The sandwich variance of a sample mean equals sigma^2 tau / n for long records."""
+    n = 20000
+    e = ar1(0.9, 1.0, n, 4)
+    m = fit_ar([(e, np.ones(n, bool))])
+    x = np.ones((n, 1))
+    meat = m.coefficient_covariance([x])
+    var_mean = float(meat[0, 0]) / n ** 2
+    assert var_mean == pytest.approx(m.sigma_um ** 2 * m.correlation_time / n, rel=0.05)
+    # and the empirical variance of means of independent records agrees with the model
+    means = [ar1(0.9, 1.0, 2000, s).mean() for s in range(200)]
+    assert np.var(means) == pytest.approx(19.0 / 2000, rel=0.3)
+
+
+def test_simulated_replicates_have_the_model_correlation():
+    e = ar1(0.9, 2.0, 30000, 5)
+    m = fit_ar([(e, np.ones(e.size, bool))])
+    sim = m.simulate(np.random.default_rng(0), 20000, 3)
+    for row in sim:
+        r1 = np.corrcoef(row[:-1], row[1:])[0, 1]
+        assert r1 == pytest.approx(0.9, abs=0.02)
+        assert row.std() == pytest.approx(2.0, rel=0.1)
