@@ -652,10 +652,17 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
     for d in data:
         r = np.where(exclude.get(d.direction, np.zeros(d.radial_um.size, bool)), 0.0,
                      res[d.direction])
-        n = r.size
-        if n < 64:
+        if r.size < 64:
             continue
-        dt = float(np.median(np.diff(d.t_s)))
+        t = np.asarray(d.t_s, float)
+        steps = np.diff(t)
+        dt = float(np.median(steps))
+        if float(np.max(np.abs(steps - dt))) > 1e-3 * dt:
+            # irregular time stamps (jitter): onto a uniform grid of the median step, as
+            # in _vibration_spectrum (the log's own times, never an assumed period)
+            r = np.interp(t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1),
+                          t, r)
+        n = r.size
         win = np.hanning(n)
         nfft = next_fast_len(4 * n, real=True)
         spec = np.abs(rfft((r - r.mean()) * win, nfft)) ** 2
@@ -861,7 +868,20 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     # vibration first (a vibration must not read as reversal spikes or cyclic error):
     # a fixed-frequency peak above the residual's local noise level joins the model
     res = residuals()
-    nm_pre = noisemod.fit_ar([(res[d.direction], ~exclude[d.direction]) for d in data],
+    # the noise level for the test comes from an AR model of the residual *without* the
+    # candidate peak (a strong sinusoid would otherwise be modelled as an AR resonance):
+    # candidate from the running-median background, then the test against the AR
+    # spectrum of the residual with the candidate's fixed-frequency terms removed
+    f_cand, _, _ = _detect_vibration(data, res, exclude, f_lo)
+    clean = res
+    if f_cand is not None:
+        clean = {}
+        for d in data:
+            vc = _vibration_columns(d, f_cand, np.cos(d.angle_rad), np.sin(d.angle_rad))
+            x = np.column_stack(list(vc.values()))
+            b, *_ = np.linalg.lstsq(x, res[d.direction], rcond=None)
+            clean[d.direction] = res[d.direction] - x @ b
+    nm_pre = noisemod.fit_ar([(clean[d.direction], ~exclude[d.direction]) for d in data],
                              max_order=4)
     f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre)
     periodic_kind = None
