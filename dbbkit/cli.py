@@ -74,9 +74,19 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         groups = group_logs(logs)
     results = [analyze([logs[i] for i in g], path_kind=args.path,
                        allow_partial_arc=args.allow_partial_arc) for g in groups]
+    sweeps = []
+    if len(results) > 1:  # the same circle at several feeds: the joint feed model
+        from dbbkit.dbb.feed_sweep import feed_sweep, format_feed_sweep, group_sweeps
+        for idx in group_sweeps(results):
+            sw = feed_sweep([results[i] for i in idx])
+            sweeps.append(sw)
+            for i in idx:
+                results[i]["feed_sweep"] = sw
     result = results[0] if len(results) == 1 else results
     if args.json != "-":
         print(format_summary(result))
+        for sw in sweeps:
+            print("\n" + format_feed_sweep(sw))
     if args.json:
         _emit_json(result, args.json, force=args.force)
     if args.html:

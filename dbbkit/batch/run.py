@@ -477,7 +477,26 @@ def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *,
         "entries": result.entries, "errors": result.errors,
         "comparisons": [c.to_json() for c in result.comparisons],
         "new": result.new, "missing": result.missing_entries, "skipped": result.skipped,
-        "warnings": result.warnings})
+        "warnings": result.warnings, "feed_sweeps": feed_sweeps(result.entries)})
+
+
+def feed_sweeps(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Joint feed fits (:func:`dbbkit.dbb.feed_sweep.feed_sweep`) of the circles analysed at
+    two or more feeds: on the direction pairs where the circle has them, else on the
+    single-direction logs. Each item adds ``entries`` (the ids used) to the sweep."""
+    from dbbkit.dbb.feed_sweep import feed_sweep, group_sweeps, sweep_key
+    from dbbkit.errors import DbbkitError
+    ok = [e for e in entries if e.get("status") != "error" and e.get("analysis")]
+    paired = {sweep_key(e["analysis"]) for e in ok if e["kind"] == "pair"}
+    chosen = [e for e in ok if e["kind"] == "pair" or sweep_key(e["analysis"]) not in paired]
+    out = []
+    for idx in group_sweeps([e["analysis"] for e in chosen]):
+        try:
+            sw = feed_sweep([chosen[i]["analysis"] for i in idx])
+        except DbbkitError:
+            continue
+        out.append({"entries": [chosen[i]["id"] for i in idx], **sw})
+    return out
 
 
 def results_json(doc: Mapping[str, Any]) -> str:

@@ -536,6 +536,16 @@ def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) ->
     diag = diagnose(ddata, radius_mm=ref.radius_mm, feedback=feedback, lead_mm=md0.lead_mm,
                     axes=plane)
     clock.lap("diagnosis")
+    # 95 % intervals of the ISO figures: AR-sieve bootstrap on the diagnosis residual
+    by_dir = {dd.direction: dd for dd in ddata}
+    iso_unc = None
+    if diag.noise is not None:
+        iso_unc = iso.figure_intervals(
+            {d: by_dir[d].angle_rad for d in directions},
+            {d: by_dir[d].radial_um for d in directions},
+            {d: np.where(diag.exclude[d], 0.0, diag.residual_um[d]) for d in directions},
+            diag.noise, figs, bi)
+    clock.lap("iso230_4")
     partial = any(a.partial for _, a in arcs.values())
     if partial:
         where = "; ".join(
@@ -565,6 +575,7 @@ def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) ->
         "mz_center_mm": {d: list(figs[d].mz_center_mm) for d in directions},
         "bidirectional_lsc_center_mm": None if bi is None else list(bi.lsc_center_mm),
         "partial_arc": partial,
+        "uncertainty": iso_unc,
     }
     evaluation = {}
     for d in directions:
@@ -676,36 +687,21 @@ def format_summary(result: dict[str, Any]) -> str:
             lines.append(f"{label:<28}" + "".join(f"{_f(circ[key][d]):>12}" for d in ds))
         for key, label in (("G_b_um", "G(b) um"), ("H_um", "H um"), ("D_um", "D um")):
             lines.append(f"{label:<28}{_f(circ[key]):>12}")
+        cu = circ.get("uncertainty") or {}
+        if cu:
+            lines.append("95 % intervals (AR-sieve bootstrap: repeat tests under this noise)")
+            for key, label in (("G_lsc_um", "G (LSC)"), ("G_mz_um", "G (min zone)"),
+                               ("F_max_um", "F max"), ("F_min_um", "F min")):
+                per = cu.get(key) or {}
+                lines.append(f"  {label:<26}" + "".join(
+                    f"{_ci(per.get(d)):>20}" for d in ds))
+            for key, label in (("G_b_um", "G(b)"), ("H_um", "H"), ("D_um", "D")):
+                if cu.get(key):
+                    lines.append(f"  {label:<26}{_ci(cu[key]):>20}")
     dg = result.get("diagnosis")
     if dg:
-        lines.append("diagnosis")
-        obs = dg.get("observable", {})
-
-        def mark(k: str) -> str:
-            if obs.get(k, True):
-                return ""
-            if k == "backlash":
-                return "  (servo lost motion: the encoder cannot see mechanical backlash)"
-            return "  (not observable with this feedback)"
-        bx, by = dg["backlash_um"]["x"], dg["backlash_um"]["y"]
-        lines.append(f"  {'backlash x / y um':<26}{_f(bx):>12}{_f(by):>12}{mark('backlash')}")
-        sx, sy = dg["reversal_spike_um"]["x"], dg["reversal_spike_um"]["y"]
-        lines.append(f"  {'reversal spike x / y um':<26}{_f(sx):>12}{_f(sy):>12}")
-        cx, cy = dg["center_offset_um"]["x"], dg["center_offset_um"]["y"]
-        lines.append(f"  {'centre offset x / y um':<26}{_f(cx):>12}{_f(cy):>12}")
-        lines.append(f"  {'servo mismatch ms':<26}{_f(dg['servo_mismatch_ms'], '{:.4f}'):>12}")
-        lines.append(f"  {'squareness urad':<26}{_f(dg['squareness_urad'], '{:.2f}'):>12}"
-                     f"{mark('squareness')}")
-        lines.append(f"  {'scale mismatch ppm':<26}{_f(dg['scale_mismatch_ppm'], '{:.2f}'):>12}"
-                     f"{mark('scale_mismatch')}")
-        cyc = dg["cyclic_error_um"]
-        lines.append(f"  {'cyclic error x / y um':<26}{_f(cyc['x']):>12}{_f(cyc['y']):>12}")
-        contrib = dg.get("contributions") or []
-        if contrib:
-            lines.append("  contributions to G (G after removing the source):")
-            for c_ in contrib[:6]:
-                lines.append(f"    {c_['source']:<24}{_f(c_['percent'], '{:.1f}'):>8} %"
-                             f"{_f(c_['G_after_um']):>12} um")
+        lines.append("diagnosis (95 % intervals; * = significant, family-wise 5 %)")
+        lines.extend(_diagnosis_lines(dg))
     for note in result.get("notes", []):
         lines.append(f"note: {note}")
     return "\n".join(lines)
@@ -802,3 +798,81 @@ def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
             windows = tuple(arcs[d].mask(n) for d in ("ccw", "cw") if d in arcs)
             return Evaluation(circle, tuple(plane), windows, tracking_axes)
     return Evaluation(_non_circle_path(log, plane, kind), tuple(plane), every, tracking_axes)
+
+
+def _ci(unc: Any) -> str:
+    """'[lo, hi]' of an uncertainty entry, or '-'."""
+    if not isinstance(unc, dict) or not unc.get("ci95"):
+        return "-"
+    lo, hi = unc["ci95"]
+    return f"[{lo:.3f}, {hi:.3f}]"
+
+
+def _pm(value: Any, unc: Any, fmt: str) -> str:
+    """'v +- h *' (h the 95 % half-width, * when significant) or 'v' or '-'."""
+    if value is None:
+        return "-"
+    text = fmt.format(value)
+    if isinstance(unc, dict) and unc.get("ci95"):
+        lo, hi = unc["ci95"]
+        text += " +- " + fmt.format((hi - lo) / 2)
+    if isinstance(unc, dict) and "significant" in unc:
+        text += " *" if unc["significant"] else "  "
+    return text
+
+
+def _diagnosis_lines(dg: dict[str, Any]) -> list[str]:
+    """Diagnosis rows of :func:`format_summary`: value +- half-width, significance,
+    "not observable (why)" for the sources the log cannot see."""
+    u = dg.get("uncertainty") or {}
+    why = dg.get("not_observable") or {}
+    obs = dg.get("observable", {})
+    out = []
+
+    def row(label: str, key: str, fmt: str = "{:.3f}", src: str | None = None,
+            axes=("x", "y")) -> None:
+        src = src or key.rsplit("_", 1)[0]
+        val, unc = dg.get(key), u.get(key)
+        if isinstance(val, dict):
+            cells = []
+            for a in axes:
+                reason = why.get(f"{src}_{a}") or why.get(src)
+                cells.append(f"not observable ({reason})" if val.get(a) is None and reason
+                             else _pm(val.get(a), (unc or {}).get(a), fmt))
+            out.append(f"  {label:<26}" + "".join(f"{c:>22}" for c in cells))
+        else:
+            reason = why.get(src)
+            cell = (f"not observable ({reason})" if val is None and reason
+                    else _pm(val, unc, fmt))
+            out.append(f"  {label:<26}{cell:>22}")
+    row("backlash x / y um", "backlash_um", src="backlash")
+    if not obs.get("backlash", True):
+        out[-1] += "  (servo lost motion: the encoder cannot see mechanical backlash)"
+    row("reversal spike x / y um", "reversal_spike_um", src="reversal_spike")
+    row("centre offset x / y um", "center_offset_um", src="center_offset")
+    if dg.get("sin2theta_um") is not None:
+        row("sin 2theta (one dir.) um", "sin2theta_um", src="squareness_or_servo_mismatch")
+    else:
+        row("servo mismatch ms", "servo_mismatch_ms", "{:.4f}", src="servo_mismatch")
+        row("squareness urad", "squareness_urad", "{:.2f}", src="squareness")
+    row("scale mismatch ppm", "scale_mismatch_ppm", "{:.2f}", src="scale_mismatch")
+    row("cyclic error x / y um", "cyclic_error_um", src="cyclic_error")
+    vib = dg.get("vibration") or {}
+    vu = (u.get("vibration") or {})
+    if vib.get("frequency_hz") is not None:
+        f = _pm(vib["frequency_hz"], {"ci95": (vu.get("frequency_hz") or {}).get("ci95")},
+                "{:.3f}")
+        a = _pm(vib.get("amplitude_um"), vu.get("amplitude_um"), "{:.3f}")
+        kind = vib.get("kind") or "vibration"
+        out.append(f"  {'vibration Hz / um':<26}{f:>22}{a:>22}  ({kind})")
+    else:
+        out.append(f"  {'vibration':<26}{'none found':>22}")
+    if dg.get("periodic_residual") and dg["periodic_residual"] not in ("vibration",):
+        out.append(f"  periodic residual: {dg['periodic_residual']}")
+    contrib = dg.get("contributions") or []
+    if contrib:
+        out.append("  contributions to G (G after removing the source):")
+        for c_ in contrib[:6]:
+            out.append(f"    {c_['source']:<24}{_f(c_['percent'], '{:.1f}'):>8} %"
+                       f"{_f(c_['G_after_um']):>12} um")
+    return out

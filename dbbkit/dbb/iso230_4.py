@@ -247,3 +247,105 @@ def bidirectional_figures(ccw_xy: tuple[np.ndarray, np.ndarray],
     return BidirectionalFigures(G_b_um=g_b, H_um=h, D_um=(rb - nominal_radius_mm) * MM_TO_UM,
                                 lsc_center_mm=(cx, cy), lsc_radius_mm=rb,
                                 overlap_deg=float(cover.mean() * 360.0))
+
+
+# ---- intervals ------------------------------------------------------------------------
+#: bootstrap replicates: at most this many, and at most ``BOOT_BUDGET`` samples in all
+BOOT_REPLICATES = 64
+BOOT_BUDGET = 2_000_000
+
+
+def _lsc_zone(r: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Zone (max - min) of each row of ``r`` after removing its least-squares part on the
+    orthonormal columns ``q`` ([1, cos t, sin t]): the linearised LSC zone."""
+    c = r - (r @ q) @ q.T
+    return c.max(axis=-1) - c.min(axis=-1)
+
+
+def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.ndarray],
+                     noise_um: dict[str, np.ndarray], noise_model, figures:
+                     dict[str, DirectionFigures], bidirectional: BidirectionalFigures | None,
+                     *, seed: int = 0, replicates: int | None = None) -> dict:
+    """95 % intervals of the ISO 230-4 figures by an AR-sieve residual bootstrap.
+
+    The radial deviation of each direction is split into signal ``s = r - e`` and noise
+    ``e`` (the diagnosis residual, reversal spikes kept in the signal); replicates
+    ``r* = s + e*`` draw ``e*`` from the fitted AR model with resampled innovations
+    (:meth:`dbbkit.dbb.noise.NoiseModel.simulate`; Buehlmann 1997, the sieve form of the
+    block bootstrap of Kuensch 1989), independently per direction. Each figure is
+    recomputed on every replicate in one vectorised pass (``F``: extremes about the
+    nominal centre; ``G``: the zone after removing the least-squares ``[1, cos, sin]``
+    part, i.e. the linearised LSC; ``G(b)``, ``D``: the same over both directions; ``H``:
+    the largest difference of the two centred traces on a common angle grid); the
+    interval is the 2.5-97.5 % range of ``figure + (replicate - linearised observed)``.
+    It is the range of the values a repeat of the test would give under the same noise
+    (a Type A evaluation, GUM 4.2). ``G_mz`` takes the replicate spread of ``G_lsc``
+    (the minimum-zone centre moves little; an LP per replicate is not worth its cost).
+    """
+    dirs = list(figures)
+    n_tot = sum(radial_um[d].size for d in dirs)
+    b = replicates or int(max(16, min(BOOT_REPLICATES, BOOT_BUDGET // max(n_tot, 1))))
+    rng = np.random.default_rng(seed)
+    out: dict = {k: {} for k in ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")}
+    reps: dict[str, np.ndarray] = {}
+    obs: dict[str, np.ndarray] = {}
+    qs: dict[str, np.ndarray] = {}
+    for d in dirs:
+        r = np.asarray(radial_um[d], float)
+        e = np.asarray(noise_um[d], float)
+        s = r - e
+        sim = s[None, :] + noise_model.simulate(rng, r.size, b)
+        reps[d], obs[d] = sim, r
+        th = angle_rad[d]
+        q, _ = np.linalg.qr(np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)]))
+        qs[d] = q
+        g_rep = _lsc_zone(sim, q)
+        g_obs = float(_lsc_zone(r[None, :], q)[0])
+        fig = figures[d]
+        shift = g_rep - g_obs
+        out["G_lsc_um"][d] = _pct(fig.G_lsc_um + shift)
+        out["G_mz_um"][d] = _pct(fig.G_mz_um + shift)
+        out["F_max_um"][d] = _pct(sim.max(axis=1))
+        out["F_min_um"][d] = _pct(sim.min(axis=1))
+    out["G_b_um"] = out["H_um"] = out["D_um"] = None
+    if bidirectional is not None and len(dirs) == 2:
+        th = np.concatenate([angle_rad[d] for d in dirs])
+        q, rr = np.linalg.qr(np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)]))
+        sim = np.concatenate([reps[d] for d in dirs], axis=1)
+        r = np.concatenate([obs[d] for d in dirs])
+        out["G_b_um"] = _pct(bidirectional.G_b_um + _lsc_zone(sim, q)
+                             - float(_lsc_zone(r[None, :], q)[0]))
+        # D: the constant of the joint [1, cos, sin] fit (the LSC radius, linearised)
+        coef_rep = np.linalg.solve(rr, q.T @ sim.T)  # (3, b)
+        coef_obs = np.linalg.solve(rr, q.T @ r)
+        out["D_um"] = _pct(bidirectional.D_um + coef_rep[0] - coef_obs[0])
+        # H: both traces about the joint centre on a common grid (linear interpolation)
+        grid = (np.arange(720) + 0.5) * (2 * np.pi / 720)
+        centred_rep, centred_obs = [], []
+        o = 0
+        for d in dirs:
+            n = obs[d].size
+            a = np.mod(angle_rad[d], 2 * np.pi)
+            order = np.argsort(a)
+            a_s = a[order]
+            ext = np.concatenate([a_s[-1:] - 2 * np.pi, a_s, a_s[:1] + 2 * np.pi])
+            j = np.clip(np.searchsorted(ext, grid) - 1, 0, ext.size - 2)
+            w = (grid - ext[j]) / np.maximum(ext[j + 1] - ext[j], 1e-12)
+            idx = np.concatenate([order[-1:], order, order[:1]])
+            cs = np.column_stack([np.ones(n), np.cos(angle_rad[d]), np.sin(angle_rad[d])])
+            c_rep = reps[d] - (coef_rep.T @ cs.T)
+            c_obs = obs[d] - cs @ coef_obs
+            centred_rep.append(c_rep[:, idx[j]] * (1 - w) + c_rep[:, idx[j + 1]] * w)
+            centred_obs.append(c_obs[idx[j]] * (1 - w) + c_obs[idx[j + 1]] * w)
+            o += n
+        h_rep = np.abs(centred_rep[0] - centred_rep[1]).max(axis=1)
+        h_obs = float(np.abs(centred_obs[0] - centred_obs[1]).max())
+        out["H_um"] = _pct(bidirectional.H_um + h_rep - h_obs)
+    out["method"] = (f"AR-sieve residual bootstrap, {b} replicates, 2.5-97.5 % range of "
+                     f"repeated tests under the fitted noise")
+    return out
+
+
+def _pct(x: np.ndarray) -> dict:
+    lo, hi = np.percentile(x, [2.5, 97.5])
+    return {"ci95": [float(lo), float(hi)]}

@@ -55,17 +55,26 @@ def iso_table(run: Run) -> Table:
     """ISO 230-4 numbers per direction (and the bi-directional ones)."""
     circ = run.analysis.get("circle") or {}
     dirs = list(run.directions) or ["ccw"]
+    cu = circ.get("uncertainty") or {}
+
+    def with_ci(v: Any, u: Any) -> str:
+        text = fmt_num(v)
+        if v is not None and isinstance(u, Mapping) and u.get("ci95"):
+            lo, hi = u["ci95"]
+            text += f" ({fmt_num(lo)} – {fmt_num(hi)})"
+        return text
     rows = []
     for key, label in (("G_lsc_um", "G, least-squares centre"), ("G_mz_um", "G, minimum zone"),
                        ("F_max_um", "F max (radial, nominal centre)"),
                        ("F_min_um", "F min (radial, nominal centre)")):
         if key in circ:
-            rows.append([Cell(label)] + [Cell(fmt_num(_dir_value(circ[key], d)), numeric=True)
-                                         for d in dirs])
+            rows.append([Cell(label)] + [Cell(with_ci(_dir_value(circ[key], d),
+                                                      (cu.get(key) or {}).get(d)),
+                                              numeric=True) for d in dirs])
     for key, label in (("G_b_um", "G(b), bi-directional"), ("H_um", "H, hysteresis"),
                        ("D_um", "D, mean bi-directional radial")):
         if circ.get(key) is not None:
-            rows.append([Cell(label), Cell(fmt_num(circ[key]), numeric=True)] +
+            rows.append([Cell(label), Cell(with_ci(circ[key], cu.get(key)), numeric=True)] +
                         [Cell("") for _ in dirs[1:]])
     iso_block = run.analysis.get("iso230_4") or {}
     notes = []
@@ -78,6 +87,9 @@ def iso_table(run: Run) -> Table:
                      "covers the constant-feed arc found.")
     notes.append("G about the least-squares (LSC) or minimum-zone centre; F about the "
                  "nominal centre; G(b), H and D about the LSC centres of both directions.")
+    if cu:
+        notes.append("In brackets: the 95 % range of a repeated test under the fitted noise "
+                     "(AR-sieve residual bootstrap).")
     return Table(columns=["ISO 230-4 [µm]", *[d.upper() for d in dirs]], rows=rows,
                  caption="ISO 230-4 evaluation", notes=notes)
 
@@ -131,18 +143,73 @@ def diagnosis_tables(run: Run) -> list[Table]:
                                 "deviation the source explains; negative shares mean removing "
                                 "the source alone does not reduce G."]))
     rows = []
+    unc = diag.get("uncertainty") or {}
+    why = diag.get("not_observable") or {}
     for key, label, unit, _per_axis in DIAGNOSIS_ITEMS:
-        if key in diag and diag[key] is not None:
-            src = key.rsplit("_", 1)[0]
-            rows.append([Cell(f"{label} [{unit}]"), Cell(_value_text(diag[key]), numeric=True),
-                         Cell(_obs_text(observable.get(src), src, fb))])
+        if key not in diag:
+            continue
+        src = key.rsplit("_", 1)[0]
+        val = diag[key]
+        reasons = {k: v for k, v in why.items() if k == src or k.startswith(src + "_")}
+        if val is None or (isinstance(val, Mapping) and all(v is None for v in val.values())):
+            if reasons:
+                rows.append([Cell(f"{label} [{unit}]"),
+                             Cell("not observable (" + "; ".join(reasons.values()) + ")",
+                                  muted=True),
+                             Cell(_obs_text(observable.get(src), src, fb))])
+            continue
+        text, muted = _value_with_interval(val, unc.get(key), reasons)
+        rows.append([Cell(f"{label} [{unit}]"), Cell(text, numeric=True, muted=muted,
+                                                     title="not significant" if muted
+                                                     else None),
+                     Cell(_obs_text(observable.get(src), src, fb))])
+    vib = diag.get("vibration") or {}
+    if vib.get("frequency_hz") is not None:
+        vu = unc.get("vibration") or {}
+        f_txt, _ = _value_with_interval(vib["frequency_hz"], vu.get("frequency_hz"), {})
+        a_txt, muted = _value_with_interval(vib.get("amplitude_um"), vu.get("amplitude_um"), {})
+        rows.append([Cell("vibration [Hz, µm]"), Cell(f"{f_txt} Hz, {a_txt} µm", numeric=True,
+                                                      muted=muted),
+                     Cell(str(vib.get("kind") or "vibration"))])
+    else:
+        rows.append([Cell("vibration"), Cell("none found", muted=True), Cell("yes")])
     if rows:
-        notes = []
+        notes = ["Values ± the half-width of their 95 % interval; grey: not significant "
+                 "(Holm over the sources of this analysis, family-wise 5 %)."]
         if fb in _OBSERVABILITY:
             notes.append(_OBSERVABILITY[fb])
         out.append(Table(columns=["quantity", "value", "observable"], rows=rows,
                          caption="Error-source diagnosis", notes=notes))
     return out
+
+
+def _value_with_interval(val: Any, unc: Any, reasons: Mapping[str, str]) -> tuple[str, bool]:
+    """'X 1.2 ± 0.3, Y ...' and whether every part is not significant (to grey it out)."""
+    def one(v: Any, u: Any) -> tuple[str, bool | None]:
+        if v is None:
+            return "—", None
+        text = fmt_num(v)
+        if isinstance(u, Mapping) and u.get("ci95"):
+            lo, hi = u["ci95"]
+            text += f" ± {fmt_num((hi - lo) / 2)}"
+        sig = u.get("significant") if isinstance(u, Mapping) else None
+        return text, sig
+    if isinstance(val, Mapping):
+        parts, sigs = [], []
+        for k, v in val.items():
+            if isinstance(v, Mapping):
+                continue
+            u = unc.get(k) if isinstance(unc, Mapping) else None
+            if v is None and any(r for n, r in reasons.items() if n.endswith("_" + str(k))):
+                parts.append(f"{str(k).upper()} not observable")
+                continue
+            t, sg = one(v, u)
+            parts.append(f"{str(k).upper()} {t}")
+            sigs.append(sg)
+        muted = bool(sigs) and all(sg is False for sg in sigs)
+        return ", ".join(parts), muted
+    t, sg = one(val, unc)
+    return t, sg is False
 
 
 def _legend_notes(run: Run) -> list[str]:

@@ -254,7 +254,9 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
         notes = rep.add_section("Notes")
         for note in plan.notes:
             rep.add_text(note, section=notes, kind="warning")
-    for sec in [*comparison_sections(plan.summary_runs), *replay,
+    from dbbkit.report.feed_sweep import feed_sweep_sections
+    for sec in [*comparison_sections(plan.summary_runs),
+                *feed_sweep_sections(plan.circle_runs), *replay,
                 *circle_sections(plan.circle_runs), *ident, *design_sections(inp)]:
         rep.add_section(sec)
     used = [f for f in inp.files if f.kind != "skipped"]

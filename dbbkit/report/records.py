@@ -49,6 +49,7 @@ class Cell:
     numeric: bool = False
     title: str | None = None
     href: str | None = None  # an in-page anchor ('#...') only
+    muted: bool = False  # greyed out (e.g. a source that is not significant)
 
 
 @dataclass(frozen=True)

@@ -107,3 +107,40 @@ def test_backlash_interval_coverage():
             lo, hi = u[a]["ci95"]
             cover[a] += lo <= truth[a] <= hi
     assert cover["x"] >= 0.85 * runs and cover["y"] >= 0.85 * runs, cover
+
+
+def test_report_table_shows_intervals_vibration_and_greys_non_significant(null_case):
+    from types import SimpleNamespace
+
+    from dbbkit.report.circle import diagnosis_tables
+    run = SimpleNamespace(analysis=null_case, meta=lambda key, default=None: "ballbar")
+    table = [t for t in diagnosis_tables(run) if t.caption == "Error-source diagnosis"][0]
+    rows = {r[0].text: r[1] for r in table.rows}
+    assert "±" in rows["backlash [µm]"].text and rows["backlash [µm]"].muted
+    vib = rows["vibration [Hz, µm]"]
+    assert vib.text.startswith("8 ± ") and " Hz, 4 ± " in vib.text and not vib.muted
+
+
+def test_text_summary_shows_half_widths_and_not_observable():
+    from dbbkit.dbb.analyze import format_summary
+    logs = circle_pair(50.0, 6000.0, Errors(backlash_x_mm=0.003, noise_mm=2e-4),
+                       feedback="encoder")
+    text = format_summary(analyze(logs))
+    assert "+-" in text
+    assert "scale mismatch ppm" in text and "not observable (encoder feedback" in text
+
+
+def test_partial_arc_backlash_of_an_axis_that_does_not_reverse_is_null():
+    """An arc without an x reversal cannot observe x backlash (it is a centre offset)."""
+    from .synth import circle_log
+    lg = circle_log(50.0, 3000.0, "ccw", Errors(backlash_x_mm=0.003, noise_mm=2e-4))
+    th = np.degrees(np.arctan2(np.asarray(lg["y_cmd"]), np.asarray(lg["x_cmd"])))
+    keep = np.nonzero((th > 5) & (th < 110))[0]  # 105 deg: y reverses (90), x does not
+    run = keep[:int(np.argmax(np.diff(keep) > 1))] if np.any(np.diff(keep) > 1) else keep
+    sl = slice(int(run[0]), int(run[-1]) + 1)  # the first pass through the quadrant
+    part = lg.replace(columns={k: np.asarray(v)[sl] for k, v in lg.columns.items()})
+    d = analyze(part, allow_partial_arc=True)["diagnosis"]
+    assert d["backlash_um"]["x"] is None and d["backlash_um"]["y"] is not None
+    assert "backlash_x" in d["not_observable"] and "reversal" in d["not_observable"]["backlash_x"]
+    sources = [c["source"] for c in d["contributions"]]
+    assert len(sources) == len(set(sources)) and "backlash_x" not in sources

@@ -42,8 +42,10 @@ def test_report_of_a_folder_has_every_section(folder, tmp_path):
         assert title in html
     assert "dbbkit report logs" in html
     # one polar + one contour + one tracking figure per circle test (4 tests, one paired),
-    # plus 2 bar charts per direction of the single radius
-    assert len(_svgs(html)) == 4 * 3 + 4
+    # plus 2 bar charts per direction of the single radius, plus one feed-sweep figure per
+    # controller (each tested at two feeds)
+    assert len(_svgs(html)) == 4 * 3 + 4 + 2
+    assert "Feed sweeps: geometry or servo" in html
     assert "README.md" in html  # listed as skipped
     # SHA-256 of each log is listed
     import hashlib
