@@ -872,9 +872,9 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     # candidate peak (a strong sinusoid would otherwise be modelled as an AR resonance):
     # candidate from the running-median background, then the test against the AR
     # spectrum of the residual with the candidate's fixed-frequency terms removed
-    f_cand, _, _ = _detect_vibration(data, res, exclude, f_lo)
+    f_cand, p_cand, _ = _detect_vibration(data, res, exclude, f_lo)
     clean = res
-    if f_cand is not None:
+    if f_cand is not None and p_cand < unc.ALPHA:  # a candidate worth removing
         clean = {}
         for d in data:
             vc = _vibration_columns(d, f_cand, np.cos(d.angle_rad), np.sin(d.angle_rad))
@@ -882,7 +882,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             b, *_ = np.linalg.lstsq(x, res[d.direction], rcond=None)
             clean[d.direction] = res[d.direction] - x @ b
     nm_pre = noisemod.fit_ar([(clean[d.direction], ~exclude[d.direction]) for d in data],
-                             max_order=4)
+                             max_order=4, innovations=False)
     f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre)
     periodic_kind = None
     if f_vib is not None and p_vib_detect < alpha_m:
@@ -908,7 +908,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     for _ in range(2):
         res = residuals()
         segs = [(res[d.direction], ~exclude[d.direction]) for d in data]
-        nm0 = noisemod.fit_ar(segs, max_order=4)
+        nm0 = noisemod.fit_ar(segs, max_order=4, innovations=False)
         sm = {d.direction: _smoothed(d, res[d.direction]) for d in data}
         sigma_sm = _robust_sigma(np.concatenate([v[0] for v in sm.values()]))
         n_windows = 0.0

@@ -251,7 +251,7 @@ def bidirectional_figures(ccw_xy: tuple[np.ndarray, np.ndarray],
 
 # ---- intervals ------------------------------------------------------------------------
 #: bootstrap replicates: at most this many, and at most ``BOOT_BUDGET`` samples in all
-BOOT_REPLICATES = 64
+BOOT_REPLICATES = 32
 BOOT_BUDGET = 2_000_000
 
 

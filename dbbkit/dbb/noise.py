@@ -126,7 +126,7 @@ class NoiseModel:
         w = self.innovations - self.innovations.mean()
         if w.size < 2:
             w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
-        draw = rng.choice(w, size=(replicates, n + burn), replace=True)
+        draw = w[rng.integers(0, w.size, size=(replicates, n + burn))]
         if self.order:
             draw = lfilter([1.0], self.filter_a, draw, axis=1)
         return draw[:, burn:]
@@ -150,8 +150,8 @@ def _autocovariance(segments: Sequence[tuple[np.ndarray, np.ndarray]], max_lag: 
     return gamma, total
 
 
-def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int = MAX_ORDER
-           ) -> NoiseModel:
+def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int = MAX_ORDER,
+           innovations: bool = True) -> NoiseModel:
     """Fit the AR noise model to residual segments (module docstring).
 
     Parameters
@@ -161,6 +161,9 @@ def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int 
         a bool mask of the samples that belong to the noise (False = excluded).
     max_order : int
         Largest AR order tried (BIC chooses).
+    innovations : bool
+        Keep the fitted innovations (for :meth:`NoiseModel.simulate`); without them the
+        model still gives spectra, correlation times and covariances.
     """
     segments = [(np.asarray(e, float), np.asarray(k, bool)) for e, k in segments]
     kept = [e[k] for e, k in segments]
@@ -187,6 +190,9 @@ def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int 
         bic = n * np.log(v) + p * np.log(n)
         if bic < best_bic:
             best_phi, best_v, best_bic = phi.copy(), v, bic
+    if not innovations:
+        w = np.array([-1.0, 1.0]) * np.sqrt(best_v)
+        return NoiseModel(best_phi, float(np.sqrt(best_v)), float(np.sqrt(g0)), n, w)
     innov = []
     from scipy.signal import lfilter
     a = np.concatenate([[1.0], -best_phi])
