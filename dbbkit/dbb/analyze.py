@@ -335,6 +335,9 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     notes: list[str] = []
     for i, lg in enumerate(logs):
         notes.extend(f"{names[i]}: {w}" for w in lg.warnings)
+        jitter = _jitter_note(lg)
+        if jitter:
+            notes.append(f"{names[i]}: {jitter}")
     glitch_json = []
     if len(plane) >= 2:
         for i, lg in enumerate(logs):
@@ -391,6 +394,26 @@ def _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial
                          f"metadata 'test: circle', and --allow-partial-arc, for ISO 230-4)")
             kinds[0] = "polyline"
     return _analyze_path(logs[0], names[0], plane, kinds[0], notes)
+
+
+def _jitter_note(log: ServoLog) -> str | None:
+    """How the analysis treats an irregular time base (None when the steps are regular).
+
+    The reader's validation warns about jitter; a log built in memory is checked here,
+    so that a jittered log always carries a warning.
+    """
+    from dbbkit.log.validate import JITTER_WARN, timing
+    if log.n_samples < 3:
+        return None
+    tb = timing(log.t)
+    if tb.jitter_max_s <= JITTER_WARN * tb.period_s:
+        return None
+    seen = any("jitter" in w for w in log.warnings)
+    head = "" if seen else (f"sample-time jitter up to {tb.jitter_max_s * 1e6:.3g} us "
+                            f"({100 * tb.jitter_max_s / tb.period_s:.2g} % of the median step "
+                            f"{tb.period_s * 1e3:.6g} ms); ")
+    return (f"{head}analysed on the log's own time stamps (path speed and arc from the "
+            f"recorded times, vibration spectrum on a uniform grid interpolated from them)")
 
 
 def _programmed_feed(logs, measured: float) -> float:
