@@ -49,6 +49,10 @@ import numpy as np
 try:  # the shim: numba is optional, and DBBKIT_NO_JIT=1 disables it
     if os.environ.get("DBBKIT_NO_JIT", "") not in ("", "0"):
         raise ImportError
+    # LLVM's SLP vectoriser packs the two axes of _loop2 into vector instructions; numba
+    # leaves it off by default. It only reorders independent operations into lanes (no
+    # reassociation, no contraction), so the results are unchanged.
+    os.environ.setdefault("NUMBA_SLP_VECTORIZE", "1")
     import numba as _numba
 except ImportError:  # pragma: no cover - exercised with DBBKIT_NO_JIT=1
     _numba = None
@@ -80,6 +84,11 @@ def _row(x, d):
     return None if x is None else x[d]
 
 
+def _at1(x, a):
+    """``x[a]``, or 0.0 when ``x`` is None (typed at compile time under numba)."""
+    return 0.0 if x is None else x[a]
+
+
 def _at(x, a, n):
     """``x[a, n]``, or 0.0 when ``x`` is None (typed at compile time under numba)."""
     return 0.0 if x is None else x[a, n]
@@ -96,6 +105,12 @@ if _numba is not None:
         if _is_none(x):
             return lambda x, a, n: 0.0
         return lambda x, a, n: x[a, n]
+
+    @_overload(_at1)
+    def _at1_typed(x, a):
+        if _is_none(x):
+            return lambda x, a: 0.0
+        return lambda x, a: x[a]
 
     @_overload(_row)
     def _row_typed(x, d):
@@ -127,7 +142,9 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
       motor position); ``quantum is None``: no quantisation; ``nfb``, ``nvel``,
       ``ncur`` ``None``: no noise on that signal.
 
-    Per-sample arrays are ``(A, N)`` (no masks). Ring buffers are ``(2 RING, A)`` and
+    Per-sample arrays are ``(A, N)`` (no masks); filter coefficients ``(L, A)`` (the
+    transpose of :func:`closed_loop`'s, so that one delay's coefficients of all axes are
+    adjacent). Ring buffers are ``(2 RING, A)`` and
     every value is written twice (slots ``m`` and ``m + RING``), so ``x[n - k]`` is the
     constant offset ``m + RING - k`` (no index wrapping). The arithmetic (every product,
     sum and their order) is that of the generic loop, so results are bit-identical.
@@ -164,12 +181,12 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     for a in range(A):
         xm[a] = x0[a]
         xt[a] = x0[a]
-        h0[a] = gn[a, 1]
-        hcp[a] = gn[a, 1] * fric[a, 0]
-        hcn[a] = gn[a, 1] * fric[a, 2]
-        inv_pos[a] = 1.0 / (1.0 + gn[a, 1] * fric[a, 1])
-        inv_neg[a] = 1.0 / (1.0 + gn[a, 1] * fric[a, 3])
-        inv_h0[a] = 1.0 / gn[a, 1]
+        h0[a] = gn[1, a]
+        hcp[a] = gn[1, a] * fric[a, 0]
+        hcn[a] = gn[1, a] * fric[a, 2]
+        inv_pos[a] = 1.0 / (1.0 + gn[1, a] * fric[a, 1])
+        inv_neg[a] = 1.0 / (1.0 + gn[1, a] * fric[a, 3])
+        inv_h0[a] = 1.0 / gn[1, a]
     for n in range(n_s):
         m = n & _MASK
         mr = m + RING
@@ -226,14 +243,14 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
             else:
                 y2 = 0.0
                 for k in range(L2D - 1, 0, -1):
-                    y2 -= f2d[a, k] * ry2[mr - k, a]
+                    y2 -= f2d[k, a] * ry2[mr - k, a]
                 for k in range(L2N - 1, 0, -1):
-                    y2 += f2n[a, k] * rw[mr - k, a]
+                    y2 += f2n[k, a] * rw[mr - k, a]
                 y1 = 0.0
                 for k in range(L1D - 1, 0, -1):
-                    y1 -= f1d[a, k] * ry1[mr - k, a]
+                    y1 -= f1d[k, a] * ry1[mr - k, a]
                 for k in range(L1N - 1, -1, -1):
-                    y1 += f1n[a, k] * rvm[mr - k, a]
+                    y1 += f1n[k, a] * rvm[mr - k, a]
                 ry1[m, a] = y1
                 ry1[mr, a] = y1
                 ry2[m, a] = y2
@@ -248,9 +265,9 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         for a in range(A):
             yv = 0.0
             for k in range(LVN - 1, 0, -1):
-                yv += vn[a, k] * rw[mr1 - k, a]
+                yv += vn[k, a] * rw[mr1 - k, a]
             for k in range(LVD - 1, 0, -1):
-                yv -= vd[a, k] * rvw[mr1 - k, a]
+                yv -= vd[k, a] * rvw[mr1 - k, a]
             rvw[m1, a] = yv
             rvw[mr1, a] = yv
             known = 0.0
@@ -258,9 +275,9 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                 known = tk[a, n]
             yt = h0[a] * known + yv
             for k in range(LGN - 1, 1, -1):
-                yt += gn[a, k] * rtau[mr1 - k, a]
+                yt += gn[k, a] * rtau[mr1 - k, a]
             for k in range(LGD - 1, 0, -1):
-                yt -= gd[a, k] * rvt[mr1 - k, a]
+                yt -= gd[k, a] * rvt[mr1 - k, a]
             if yt > hcp[a]:
                 vnext = (yt - hcp[a]) * inv_pos[a]
                 tf = fric[a, 0] + fric[a, 1] * vnext
@@ -283,13 +300,222 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     return 0
 
 
+@jit
+def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
+           f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
+           pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
+           fb, vcmd, vel_out, cur, pos):
+    """:func:`_loop` for exactly two axes, every per-axis quantity a scalar (registers).
+
+    The statements of the two axes alternate (the body is :func:`_loop`'s written out for
+    axes 0 and 1), so LLVM's SLP vectoriser packs the two axes' filter arithmetic into
+    two-lane vector instructions; the Karnopp, backlash and quantiser branches are
+    selects between values computed on both sides. Same arithmetic, same results as
+    :func:`_loop` (bit for bit).
+    """
+    L1N = len(dims[1])
+    L1D = len(dims[2])
+    L2N = len(dims[3])
+    L2D = len(dims[4])
+    LVN = len(dims[5])
+    LVD = len(dims[6])
+    LGN = len(dims[7])
+    LGD = len(dims[8])
+    n_s = ref.shape[1]
+    r2 = 2 * RING
+    rw = np.zeros((r2, 2))
+    rvw = np.zeros((r2, 2))
+    rvt = np.zeros((r2, 2))
+    rtau = np.zeros((r2, 2))
+    rvm = np.zeros((r2, 2))
+    ry1 = np.zeros((r2, 2))
+    ry2 = np.zeros((r2, 2))
+    xm_0 = x0[0]
+    xm_1 = x0[1]
+    xt_0 = x0[0]
+    xt_1 = x0[1]
+    vel_0 = 0.0
+    vel_1 = 0.0
+    h0_0 = gn[1, 0]
+    h0_1 = gn[1, 1]
+    hcp_0 = gn[1, 0] * fric[0, 0]
+    hcp_1 = gn[1, 1] * fric[1, 0]
+    hcn_0 = gn[1, 0] * fric[0, 2]
+    hcn_1 = gn[1, 1] * fric[1, 2]
+    inv_pos_0 = 1.0 / (1.0 + gn[1, 0] * fric[0, 1])
+    inv_pos_1 = 1.0 / (1.0 + gn[1, 1] * fric[1, 1])
+    inv_neg_0 = 1.0 / (1.0 + gn[1, 0] * fric[0, 3])
+    inv_neg_1 = 1.0 / (1.0 + gn[1, 1] * fric[1, 3])
+    inv_h0_0 = 1.0 / gn[1, 0]
+    inv_h0_1 = 1.0 / gn[1, 1]
+    kp_0 = _at1(kp, 0)
+    kp_1 = _at1(kp, 1)
+    half_0 = 0.5 * _at1(backlash, 0)
+    half_1 = 0.5 * _at1(backlash, 1)
+    q_0 = _at1(quantum, 0)
+    q_1 = _at1(quantum, 1)
+    for n in range(n_s):
+        m = n & _MASK
+        mr = m + RING
+        xm_0 = xm_0 + vel_0 * pos_gain
+        xm_1 = xm_1 + vel_1 * pos_gain
+        if backlash is None:
+            xt_0 = xm_0
+            xt_1 = xm_1
+            meas_0 = xm_0
+            meas_1 = xm_1
+        else:
+            d_0 = xm_0 - xt_0
+            d_1 = xm_1 - xt_1
+            xt_0 = (xm_0 - half_0) if d_0 > half_0 else (
+                (xm_0 + half_0) if d_0 < -half_0 else xt_0)
+            xt_1 = (xm_1 - half_1) if d_1 > half_1 else (
+                (xm_1 + half_1) if d_1 < -half_1 else xt_1)
+            meas_0 = xt_0 if fb_table else xm_0
+            meas_1 = xt_1 if fb_table else xm_1
+        if nfb is not None:
+            meas_0 = meas_0 + nfb[0, n]
+            meas_1 = meas_1 + nfb[1, n]
+        if quantum is not None:
+            mq_0 = np.floor(meas_0 / q_0 + 0.5) * q_0
+            mq_1 = np.floor(meas_1 / q_1 + 0.5) * q_1
+            meas_0 = mq_0 if q_0 > 0.0 else meas_0
+            meas_1 = mq_1 if q_1 > 0.0 else meas_1
+        fb[0, n] = meas_0
+        fb[1, n] = meas_1
+        pos[0, n] = xt_0
+        pos[1, n] = xt_1
+        vm_0 = vel_0
+        vm_1 = vel_1
+        if nvel is not None:
+            vm_0 = vm_0 + nvel[0, n]
+            vm_1 = vm_1 + nvel[1, n]
+        vel_out[0, n] = vm_0
+        vel_out[1, n] = vm_1
+        rvm[m, 0] = vm_0
+        rvm[m, 1] = vm_1
+        rvm[mr, 0] = vm_0
+        rvm[mr, 1] = vm_1
+        if kp is None:
+            u_0 = _at(ff, 0, n)
+            u_1 = _at(ff, 1, n)
+        else:
+            u_0 = rz[0, n] - meas_0
+            u_1 = rz[1, n] - meas_1
+            if sin_t is not None:
+                ex = ref[0, n] - meas_0
+                ey = ref[1, n] - meas_1
+                cx = sin_t[n] - 0.5 * kappa[n] * ex
+                cy = cos_t[n] + 0.5 * kappa[n] * ey
+                eps = -ex * cx + ey * cy
+                u_0 += -ccc_gain * cx * eps
+                u_1 += ccc_gain * cy * eps
+            u_0 = kp_0 * u_0 + _at(ff, 0, n)
+            u_1 = kp_1 * u_1 + _at(ff, 1, n)
+        if f1n is None:
+            w_0 = u_0
+            w_1 = u_1
+        else:
+            y2_0 = 0.0
+            y2_1 = 0.0
+            for k in range(L2D - 1, 0, -1):
+                y2_0 -= f2d[k, 0] * ry2[mr - k, 0]
+                y2_1 -= f2d[k, 1] * ry2[mr - k, 1]
+            for k in range(L2N - 1, 0, -1):
+                y2_0 += f2n[k, 0] * rw[mr - k, 0]
+                y2_1 += f2n[k, 1] * rw[mr - k, 1]
+            y1_0 = 0.0
+            y1_1 = 0.0
+            for k in range(L1D - 1, 0, -1):
+                y1_0 -= f1d[k, 0] * ry1[mr - k, 0]
+                y1_1 -= f1d[k, 1] * ry1[mr - k, 1]
+            for k in range(L1N - 1, -1, -1):
+                y1_0 += f1n[k, 0] * rvm[mr - k, 0]
+                y1_1 += f1n[k, 1] * rvm[mr - k, 1]
+            ry1[m, 0] = y1_0
+            ry1[m, 1] = y1_1
+            ry1[mr, 0] = y1_0
+            ry1[mr, 1] = y1_1
+            ry2[m, 0] = y2_0
+            ry2[m, 1] = y2_1
+            ry2[mr, 0] = y2_0
+            ry2[mr, 1] = y2_1
+            w_0 = u_0 - (y1_0 - y2_0)
+            w_1 = u_1 - (y1_1 - y2_1)
+        rw[m, 0] = w_0
+        rw[m, 1] = w_1
+        rw[mr, 0] = w_0
+        rw[mr, 1] = w_1
+        vcmd[0, n] = w_0
+        vcmd[1, n] = w_1
+        m1 = (n + 1) & _MASK
+        mr1 = m1 + RING
+        yv_0 = 0.0
+        yv_1 = 0.0
+        for k in range(LVN - 1, 0, -1):
+            yv_0 += vn[k, 0] * rw[mr1 - k, 0]
+            yv_1 += vn[k, 1] * rw[mr1 - k, 1]
+        for k in range(LVD - 1, 0, -1):
+            yv_0 -= vd[k, 0] * rvw[mr1 - k, 0]
+            yv_1 -= vd[k, 1] * rvw[mr1 - k, 1]
+        rvw[m1, 0] = yv_0
+        rvw[m1, 1] = yv_1
+        rvw[mr1, 0] = yv_0
+        rvw[mr1, 1] = yv_1
+        known_0 = _at(tk, 0, n)
+        known_1 = _at(tk, 1, n)
+        yt_0 = h0_0 * known_0 + yv_0
+        yt_1 = h0_1 * known_1 + yv_1
+        for k in range(LGN - 1, 1, -1):
+            yt_0 += gn[k, 0] * rtau[mr1 - k, 0]
+            yt_1 += gn[k, 1] * rtau[mr1 - k, 1]
+        for k in range(LGD - 1, 0, -1):
+            yt_0 -= gd[k, 0] * rvt[mr1 - k, 0]
+            yt_1 -= gd[k, 1] * rvt[mr1 - k, 1]
+        vp_0 = (yt_0 - hcp_0) * inv_pos_0
+        vp_1 = (yt_1 - hcp_1) * inv_pos_1
+        vq_0 = (yt_0 - hcn_0) * inv_neg_0
+        vq_1 = (yt_1 - hcn_1) * inv_neg_1
+        vnext_0 = vp_0 if yt_0 > hcp_0 else (vq_0 if yt_0 < hcn_0 else 0.0)
+        vnext_1 = vp_1 if yt_1 > hcp_1 else (vq_1 if yt_1 < hcn_1 else 0.0)
+        tp_0 = fric[0, 0] + fric[0, 1] * vp_0
+        tp_1 = fric[1, 0] + fric[1, 1] * vp_1
+        tq_0 = fric[0, 2] + fric[0, 3] * vq_0
+        tq_1 = fric[1, 2] + fric[1, 3] * vq_1
+        ts_0 = yt_0 * inv_h0_0
+        ts_1 = yt_1 * inv_h0_1
+        tf_0 = tp_0 if yt_0 > hcp_0 else (tq_0 if yt_0 < hcn_0 else ts_0)
+        tf_1 = tp_1 if yt_1 > hcp_1 else (tq_1 if yt_1 < hcn_1 else ts_1)
+        tau_0 = known_0 - tf_0
+        tau_1 = known_1 - tf_1
+        rtau[m, 0] = tau_0
+        rtau[m, 1] = tau_1
+        rtau[mr, 0] = tau_0
+        rtau[mr, 1] = tau_1
+        rvt[m1, 0] = vnext_0 - yv_0
+        rvt[m1, 1] = vnext_1 - yv_1
+        rvt[mr1, 0] = vnext_0 - yv_0
+        rvt[mr1, 1] = vnext_1 - yv_1
+        c_0 = (vnext_0 - vel_0) * inv_h0_0 - tau_0
+        c_1 = (vnext_1 - vel_1) * inv_h0_1 - tau_1
+        if ncur is not None:
+            c_0 = c_0 + ncur[0, n]
+            c_1 = c_1 + ncur[1, n]
+        cur[0, n] = c_0
+        cur[1, n] = c_1
+        vel_0 = vnext_0
+        vel_1 = vnext_1
+    return 0
+
+
 def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, use_ccc,
                f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric, tau_ext_known, tmask,
                pos_gain, backlash, fb_table, quantum, x0, noise_fb, noise_vel, noise_cur,
                nmask):
     """The inputs of :func:`closed_loop` as the arguments of the specialised :func:`_loop`
     (without the outputs): constant per-sample inputs expanded or dropped, switched-off
-    blocks ``None``, the orders as ``dims`` (its docstring)."""
+    blocks ``None``, filter coefficients transposed to ``(L, A)``, the orders as ``dims``
+    (its docstring)."""
     ref = np.ascontiguousarray(ref, dtype=float)
     n_ax, n_s = ref.shape
 
@@ -317,8 +543,9 @@ def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, u
     return (dims, ref, c(rz, dtype=float), c(kp, dtype=float) if closed else None, ffa,
             float(ccc_gain), c(sin_t, dtype=float) if ccc else None,
             c(cos_t, dtype=float) if ccc else None, c(kappa, dtype=float) if ccc else None,
-            c(f1n) if ddob else None, c(f1d) if ddob else None, c(f2n) if ddob else None,
-            c(f2d) if ddob else None, c(vn), c(vd), c(gn), c(gd), c(fric, dtype=float),
+            c(f1n.T) if ddob else None, c(f1d.T) if ddob else None,
+            c(f2n.T) if ddob else None, c(f2d.T) if ddob else None, c(vn.T), c(vd.T),
+            c(gn.T), c(gd.T), c(fric, dtype=float),
             per_sample(tau_ext_known, tmask, True), float(pos_gain),
             c(bl) if np.any(bl != 0) else None, bool(fb_table),
             c(q) if np.any(q > 0) else None, c(x0, dtype=float), *noise)
@@ -334,7 +561,8 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
     """Run the loop over ``n = 0 .. N-1`` for ``A`` axes; outputs are written in place.
 
     The generic entry: it specialises the inputs (:func:`specialise`) and runs the
-    compiled loop for their filter orders and configuration (:func:`_loop`).
+    compiled loop for their filter orders and configuration (:func:`_loop2` for two
+    axes, :func:`_loop` for any other number).
 
     Parameters (A = axes, N = samples; all float64 unless noted)
     ----------
@@ -365,11 +593,11 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
 
 
 def _run(*args):
-    return _loop(*args)
+    return (_loop2 if len(args[0][0]) == 2 else _loop)(*args)
 
 
 def _run_py(*args):
-    return _loop.py_func(*args)
+    return (_loop2 if len(args[0][0]) == 2 else _loop).py_func(*args)
 
 
 def _closed_loop_py(*args):
@@ -406,15 +634,26 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         vel = np.empty((n_ax, n_s))
         cur = np.empty((n_ax, n_s))
         pos = np.empty((n_ax, n_s))
-        _loop(dims, ref, rz[d], _row(kp, d), _row(ff, d),
-              ccc_gain[d], sin_t, cos_t, kappa,
-              _row(f1n, d), _row(f1d, d),
-              _row(f2n, d), _row(f2d, d),
-              vn[d], vd[d], gn[d], gd[d], fric[d], _row(tk, d),
-              pos_gain, _row(backlash, d), fb_table,
-              _row(quantum, d), x0[d],
-              _row(nfb, d), _row(nvel, d),
-              _row(ncur, d), fb[d], vcmd, vel, cur, pos)
+        if n_ax == 2:
+            _loop2(dims, ref, rz[d], _row(kp, d), _row(ff, d),
+                   ccc_gain[d], sin_t, cos_t, kappa,
+                   _row(f1n, d), _row(f1d, d),
+                   _row(f2n, d), _row(f2d, d),
+                   vn[d], vd[d], gn[d], gd[d], fric[d], _row(tk, d),
+                   pos_gain, _row(backlash, d), fb_table,
+                   _row(quantum, d), x0[d],
+                   _row(nfb, d), _row(nvel, d),
+                   _row(ncur, d), fb[d], vcmd, vel, cur, pos)
+        else:
+            _loop(dims, ref, rz[d], _row(kp, d), _row(ff, d),
+                  ccc_gain[d], sin_t, cos_t, kappa,
+                  _row(f1n, d), _row(f1d, d),
+                  _row(f2n, d), _row(f2d, d),
+                  vn[d], vd[d], gn[d], gd[d], fric[d], _row(tk, d),
+                  pos_gain, _row(backlash, d), fb_table,
+                  _row(quantum, d), x0[d],
+                  _row(nfb, d), _row(nvel, d),
+                  _row(ncur, d), fb[d], vcmd, vel, cur, pos)
         for a in range(n_ax):
             mv = 0.0
             mc = 0.0
@@ -489,9 +728,9 @@ def closed_loop_batch(runs, *, threads=None):
     def stack(rows, width=None):
         if width is None:
             return np.ascontiguousarray(np.stack(rows))
-        arr = np.zeros((len(rows), n_ax, width))
+        arr = np.zeros((len(rows), width, n_ax))       # filters are (L, A)
         for d, r in enumerate(rows):
-            arr[d, :, :r.shape[1]] = r
+            arr[d, :r.shape[0]] = r
         return arr
 
     out[2] = stack(cols[2])
