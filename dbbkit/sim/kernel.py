@@ -629,11 +629,11 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     """
     n_ax = fb.shape[1]
     n_s = fb.shape[2]
+    vcmd = np.empty((n_ax, n_s))     # scratch, reused by every run of the slice
+    vel = np.empty((n_ax, n_s))
+    cur = np.empty((n_ax, n_s))
+    pos = np.empty((n_ax, n_s))
     for d in range(start, stop):
-        vcmd = np.empty((n_ax, n_s))
-        vel = np.empty((n_ax, n_s))
-        cur = np.empty((n_ax, n_s))
-        pos = np.empty((n_ax, n_s))
         if n_ax == 2:
             _loop2(dims, ref, rz[d], _row(kp, d), _row(ff, d),
                    ccc_gain[d], sin_t, cos_t, kappa,
