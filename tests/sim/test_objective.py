@@ -20,7 +20,7 @@ from dbbkit.ident.profile import builtin_profile
 from dbbkit.log.registry import read_log
 from dbbkit.sim.machine import PlantModel, paper_vmc
 from dbbkit.sim.objective import ObjectiveMetrics, prepare_replay, replay_objectives
-from dbbkit.sim.replay import replay
+from dbbkit.sim.replay import metrics_of, replay
 from dbbkit.sim.simulate import CONFIGURATIONS, run_closed_loop, simulate
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
@@ -107,11 +107,7 @@ def test_batch_of_draws_equals_one_by_one(truth, recorded):
         log = run_closed_loop(p, d, c, prep.reference_mm, metadata={**prep.metadata,
                                                                     "controller": c},
                               geometry=prep.geometry)
-        res = analyze(log)
-        m = {"contour_max_um": res["contour_um"]["max"], "contour_rms_um": res["contour_um"]["rms"],
-             **{f"tracking_{a}_{k}_um": res["tracking_um"][a][k] for a in "xy"
-                for k in ("max", "rms")}}
-        _same(obj, m, log)
+        _same(obj, metrics_of(analyze(log)), log)
     # the same draws given as plants= and designs=
     again = replay_objectives(prep, [d for _, d in pairs], plants=[p for p, _ in pairs],
                               controller=c, threads=1)
