@@ -134,9 +134,17 @@ def fit_circle_lsq(x_mm, y_mm, *, max_iter: int = 50, tol_mm: float = 1e-11
     # Kasa fit in coordinates relative to the mean (well conditioned)
     mx, my = float(x.mean()), float(y.mean())
     u, v = x - mx, y - my
-    a = np.column_stack([u, v, np.ones_like(u)])
-    rhs = u * u + v * v
-    sol, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+    # [u v 1] (2cx, 2cy, R^2 - |c|^2) = u^2 + v^2 by its 3x3 normal equations (the columns
+    # are centred, so the system is well conditioned on any arc of a few degrees; it is
+    # only the Gauss-Newton start)
+    q = u * u + v * v
+    uu, uv, vv = float(u @ u), float(u @ v), float(v @ v)
+    su, sv = float(u.sum()), float(v.sum())
+    gram = np.array([[uu, uv, su], [uv, vv, sv], [su, sv, float(u.size)]])
+    try:
+        sol = np.linalg.solve(gram, np.array([float(u @ q), float(v @ q), float(q.sum())]))
+    except np.linalg.LinAlgError:
+        sol = np.full(3, np.nan)
     cx, cy = sol[0] / 2.0, sol[1] / 2.0
     r2 = sol[2] + cx * cx + cy * cy
     if not np.isfinite(r2) or r2 <= 0:

@@ -29,7 +29,9 @@ the radial distance ``r_i(c) = |p_i - c|`` is linearised about the current centr
 ``<= |d|^2 / r_min``), and the linear minimax problem ``min b - a`` subject to
 ``a <= r_i - u_i . d <= b`` is solved as a linear programme (HiGHS via
 :func:`scipy.optimize.linprog`); the centre moves by ``d`` and the step is repeated
-until ``|d| < 1e-9`` µm. To keep the programme small it is solved on an active set
+until ``|d| < 1e-9`` µm or the linearisation error of the step, ``|d|^2 / r_min``, is below
+half of that (Newton-like convergence: the next step would be no larger; the zone found
+then exceeds the minimum by at most 1e-9 µm, and one programme is saved). To keep the programme small it is solved on an active set
 (exact, finitely convergent): it starts with the points of largest and smallest radius
 about the starting centre and the extreme points of a few angular bins; after every
 step the zone is checked against **every** point at the new centre and the worst
@@ -162,14 +164,18 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
         r_all = np.hypot(x - cx, y - cy)
         r_c = r_all[cand]
         lo, hi = float(r_c.min()), float(r_c.max())
-        excess = np.maximum(r_all - hi, lo - r_all)
-        viol = np.flatnonzero(excess > 1e-12)
+        viol = np.flatnonzero((r_all - hi > 1e-12) | (lo - r_all > 1e-12))
         if viol.size == 0:
-            if step_um <= tol_um:
+            # converged when the step is below the tolerance, or when its linearisation
+            # error is: the zone found then exceeds the minimum by at most about twice
+            # that bound (the next step would be of its size: quadratic convergence)
+            if step_um <= tol_um or 2.0 * bound <= tol_um:
                 return MinimumZone(cx, cy, float(r_all.min()), float(r_all.max()), total_iter,
                                    bound)
             continue
-        worst = viol[np.argsort(-excess[viol])[:add]]
+        r_v = r_all[viol]
+        excess = np.maximum(r_v - hi, lo - r_v)
+        worst = viol[np.argsort(-excess)[:add]]
         cand = np.union1d(cand, worst)
     raise AnalysisError("minimum-zone centre did not converge")  # pragma: no cover
 
