@@ -1,20 +1,25 @@
-"""Benchmark: a 10^6-sample circle log analysed end to end (issue 5, item 7).
+"""Benchmark: analysis speed (ISO 230-4 + diagnosis), long and short logs.
 
-A circle test (R 50 mm, 10 kHz, feed ramps and overshoot arcs, both axes with lag
-mismatch, backlash, a centre offset and noise) is written to a temporary Parquet
-file (and, for comparison, a dbbkit CSV), then timed stage by stage:
+1. **Stages of a 10^6-sample log, in process.** A circle test (R 50 mm, 10 kHz, feed
+   ramps and overshoot arcs, both axes with lag mismatch, backlash, a centre offset and
+   noise) is written to a temporary Parquet file (and, with ``--csv``, a dbbkit CSV), then
+   timed stage by stage: read (``dbbkit.read_log`` incl. validation) -> path (nominal
+   circle) -> metrics (tracking and contour error) -> ISO 230-4 (evaluation arc, LSC,
+   minimum zone, F) -> diagnosis -> result -> JSON. Best of three runs.
+2. **Whole process.** ``python -m dbbkit analyze LOG --json OUT`` in a fresh process
+   (interpreter start and imports included) against the baseline, a bare Parquet read of
+   the same file in a fresh process (``pyarrow.parquet.read_table``); best of three of
+   each, interleaved; wall and CPU seconds and their ratios (target: wall <= 2x). The run
+   is split into interpreter start, imports (+ first-call warm-ups) and the analysis
+   proper, and the heavy packages the process loaded are listed with their import cost.
+3. **Short logs, per core.** Full analyses per CPU second of 6 000-sample circle logs
+   (R 50 mm at F 4000, 1 kHz, combined injected errors, noise and a 1 µm encoder
+   quantum; what a replay or a fleet batch analyses), one job, one BLAS thread, against
+   the baseline of a bare Parquet read of the same logs (target: >= 50 per s). The 16
+   recorded ``*_P-VFF.pmc`` logs of ``sample_logs/`` (~17k samples) are timed as well.
 
-read (``dbbkit.read_log`` incl. validation) -> path (nominal circle) -> metrics
-(tracking and contour error) -> ISO 230-4 (evaluation arc, LSC, minimum zone, F)
--> diagnosis -> result -> JSON (``json.dumps``).
-
-Target: under 2 s end to end on this machine (2 cores); the best of three runs is
-reported (wall seconds per stage, and the process CPU seconds of the whole run, which
-is what a loaded shared machine does not distort). Prints a table and ends with one
-JSON line ``{"benchmark": "analyze", "figures": {...}}``.
-
-Short logs: analyses per second of the 16 recorded ``*_P-VFF.pmc`` circle logs of
-``sample_logs/`` (what a replay analyses: ~17k samples each), jobs 1, one BLAS thread.
+Prints tables, the load average, and ends with one JSON line
+``{"benchmark": "analyze", "figures": {...}}``.
 
 Run: ``python benchmarks/bench_analyze.py [--samples N] [--csv] [--accuracy] [--sample-dir D]``
 
@@ -26,6 +31,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -115,36 +123,172 @@ def accuracy() -> dict[str, float]:
     return {f"worst_{k}": round(v, 4) for k, v in worst.items()}
 
 
-def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
-    """Analyses per second of the short recorded logs a replay analyses (the 16
-    ``*_P-VFF.pmc`` circle tests of ``sample_dir``), one job, one BLAS thread; CPU time,
-    best of three passes after a warm-up."""
-    import glob
-    import os
+def _synth():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "dbb"))
+    import synth  # the test suite's generator
+    return synth
 
-    from dbbkit import read_log
+
+def short_circle_logs(n_logs: int = 16) -> list:
+    """``n_logs`` 6 000-sample circle logs (R 50, F 4000, 1 kHz, 30 deg overshoot arcs),
+    both directions, with combined injected errors, noise and a 1 um encoder quantum."""
+    s = _synth()
+    logs = []
+    for i in range(n_logs):
+        err = s.Errors(ox_mm=0.002 * (i % 3), oy_mm=-0.001, kx=10e-6 * (i % 4), ky=-5e-6,
+                       alpha_rad=20e-6, tau_x_s=0.0011 + 1e-4 * (i % 2), tau_y_s=0.001,
+                       backlash_x_mm=0.003, backlash_y_mm=0.002, spike_x_mm=0.002,
+                       spike_y_mm=0.0015, cyclic_x_mm=0.0004, noise_mm=3e-4, quantum_mm=1e-3)
+        logs.append(s.circle_log(50.0, 4000.0, "ccw" if i % 2 == 0 else "cw", err,
+                                 overshoot_deg=30.0, seed=i, start_deg=11.0 * i,
+                                 feedback="encoder"))
+    return logs
+
+
+def _cpu_best(fn, repeat: int = 3) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
+
+
+def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
+    """Analyses per CPU second of short logs, one job, one BLAS thread, best of three passes
+    after a warm-up; baseline: a bare Parquet read of the same logs."""
+    import glob
+
+    import pyarrow.parquet as pq
+
+    from dbbkit import read_log, write_log
     from dbbkit._blas import single_threaded_blas
     from dbbkit.dbb.analyze import analyze
+    out: dict[str, float] = {}
+    logs = short_circle_logs()
+    with tempfile.TemporaryDirectory() as tmp, single_threaded_blas():
+        files = []
+        for i, lg in enumerate(logs):
+            files.append(Path(tmp) / f"short{i}.parquet")
+            write_log(lg, files[-1])
+        logs = [read_log(f) for f in files]
+        analyze(logs[0])
+        n = len(logs)
+        best = _cpu_best(lambda: [analyze(lg) for lg in logs])
+        [pq.read_table(f) for f in files]
+        base = _cpu_best(lambda: [pq.read_table(f) for f in files])
+        full = _cpu_best(lambda: [analyze(read_log(f)) for f in files])
+    samples = sum(lg.n_samples for lg in logs) / n
+    rate = n / best
+    print(f"\nshort logs: {n} synthetic circle logs of {samples:.0f} samples (R 50, F 4000, "
+          f"1 kHz), jobs 1, one BLAS thread, CPU time:")
+    print(f"  analysis            {best / n * 1e3:7.2f} ms per log  {rate:7.1f} per s  "
+          f"(target >= 50 per s: {'ok' if rate >= 50 else 'MISS'})")
+    print(f"  read + analysis     {full / n * 1e3:7.2f} ms per log  {n / full:7.1f} per s")
+    print(f"  baseline: bare read {base / n * 1e3:7.2f} ms per log; analysis = "
+          f"{best / base:.0f}x the bare read")
+    out.update({"short_log_samples": round(samples), "short_log_analyses_per_s": round(rate, 2),
+                "short_log_cpu_seconds_per_analysis": round(best / n, 5),
+                "short_log_read_and_analyses_per_s": round(n / full, 2),
+                "short_log_bare_read_cpu_seconds": round(base / n, 6),
+                "short_log_analysis_ratio_vs_bare_read": round(best / base, 1)})
     paths = sorted(glob.glob(os.path.join(sample_dir, "*_P-VFF.pmc")))
     if not paths:
-        print(f"\nshort logs skipped: no *_P-VFF.pmc in {sample_dir}")
-        return {}
-    logs = [read_log(p) for p in paths]
+        print(f"recorded short logs skipped: no *_P-VFF.pmc in {sample_dir}")
+        return out
+    recorded = [read_log(p) for p in paths]
     with single_threaded_blas():
-        analyze(logs[0])
-        best = np.inf
-        for _ in range(3):
-            c0 = time.process_time()
-            for lg in logs:
-                analyze(lg)
-            best = min(best, time.process_time() - c0)
-    n = len(logs)
-    samples = sum(lg.n_samples for lg in logs) / n
-    print(f"\nshort logs: {n} recorded circle logs (~{samples:.0f} samples each), jobs 1, "
-          f"one BLAS thread: {best / n * 1e3:.1f} ms CPU per analysis, "
-          f"{n / best:.1f} analyses/s")
-    return {"short_logs": n, "short_log_cpu_seconds_per_analysis": round(best / n, 5),
-            "short_log_analyses_per_s": round(n / best, 2)}
+        analyze(recorded[0])
+        best = _cpu_best(lambda: [analyze(lg) for lg in recorded])
+    n = len(recorded)
+    samples = sum(lg.n_samples for lg in recorded) / n
+    print(f"recorded: {n} sample-log circles (~{samples:.0f} samples each): "
+          f"{best / n * 1e3:.1f} ms CPU per analysis, {n / best:.1f} per s")
+    out.update({"short_logs": n, "recorded_log_samples": round(samples),
+                "recorded_log_cpu_seconds_per_analysis": round(best / n, 5),
+                "recorded_log_analyses_per_s": round(n / best, 2)})
+    return out
+
+
+_CHILD = r"""
+import sys, time, json
+t0 = time.perf_counter()
+from dbbkit.cli import main
+main(["analyze", sys.argv[1], "--json", sys.argv[2], "--force"])
+t1 = time.perf_counter()
+main(["analyze", sys.argv[1], "--json", sys.argv[2], "--force"])
+t2 = time.perf_counter()
+heavy = [m for m in ("pandas", "scipy.optimize", "scipy.ndimage", "scipy.fft",
+                     "scipy.spatial", "scipy.sparse", "matplotlib", "numba", "jinja2", "h5py",
+                     "pyarrow.dataset") if m in sys.modules]
+print(json.dumps({"cold": t1 - t0, "warm": t2 - t1, "heavy": heavy}))
+"""
+
+
+def _child_times(cmd: list[str]) -> tuple[float, float, str]:
+    """Wall and CPU seconds (user + sys, children) of one fresh process, and its stdout."""
+    r0 = os.times()
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve()
+                                                                 .parents[1])}).stdout
+    wall = time.perf_counter() - t0
+    r1 = os.times()
+    cpu = (r1.children_user - r0.children_user) + (r1.children_system - r0.children_system)
+    return wall, cpu, out
+
+
+def whole_process(path: Path, tmp: str) -> dict[str, float]:
+    """``dbbkit analyze`` in a fresh process against a bare Parquet read in a fresh process."""
+    out_json = Path(tmp) / "whole.json"
+    analyze_cmd = [sys.executable, "-m", "dbbkit", "analyze", str(path), "--json",
+                   str(out_json), "--force"]
+    bare_cmd = [sys.executable, "-c", "import sys, pyarrow.parquet as pq; "
+                "pq.read_table(sys.argv[1])", str(path)]
+    empty_cmd = [sys.executable, "-c", "pass"]
+    _child_times(bare_cmd)
+    _child_times(analyze_cmd)  # warm-up (page cache)
+    runs: dict[str, list[tuple[float, float]]] = {"analyze": [], "bare": [], "empty": []}
+    for _ in range(3):
+        for name, cmd in (("analyze", analyze_cmd), ("bare", bare_cmd), ("empty", empty_cmd)):
+            w, c, _ = _child_times(cmd)
+            runs[name].append((w, c))
+    best = {k: (min(w for w, _ in v), min(c for _, c in v)) for k, v in runs.items()}
+    _, _, txt = _child_times([sys.executable, "-c", _CHILD, str(path), str(out_json)])
+    split = json.loads(txt.strip().splitlines()[-1])
+    aw, ac = best["analyze"]
+    bw, bc = best["bare"]
+    ew = best["empty"][0]
+    startup = ew
+    imports = max(0.0, split["cold"] - split["warm"])
+    print(f"\nwhole process, {path.stat().st_size / 1e6:.1f} MB Parquet (best of 3, fresh "
+          f"processes):")
+    print(f"  dbbkit analyze --json     {aw:6.2f} s wall  {ac:6.2f} s CPU")
+    print(f"  baseline: bare read       {bw:6.2f} s wall  {bc:6.2f} s CPU   "
+          f"(python -c 'pyarrow.parquet.read_table(...)')")
+    print(f"  ratio to the bare read    {aw / bw:6.2f}x wall {ac / bc:6.2f}x CPU   "
+          f"(target <= 2x: {'ok' if aw / bw <= 2 else 'MISS'})")
+    print(f"  split: interpreter start {startup:.2f} s, imports + first-call warm-up "
+          f"{imports:.2f} s, analysis (second run in the same process) {split['warm']:.2f} s")
+    print(f"  heavy packages loaded: {', '.join(split['heavy']) or 'none'}")
+    costs = {}
+    for mod in split["heavy"]:
+        code = (f"import numpy, time; t = time.perf_counter(); import {mod}; "
+                f"print(time.perf_counter() - t)")
+        costs[mod] = min(float(_child_times([sys.executable, "-c", code])[2]) for _ in range(2))
+    if costs:
+        print("  their import cost (after numpy, fresh process): " +
+              ", ".join(f"{m} {c:.2f} s" for m, c in costs.items()))
+    fig = {"whole_process_seconds": round(aw, 3), "whole_process_cpu_seconds": round(ac, 3),
+           "bare_read_process_seconds": round(bw, 3),
+           "bare_read_process_cpu_seconds": round(bc, 3),
+           "whole_process_ratio_vs_bare_read": round(aw / bw, 3),
+           "whole_process_cpu_ratio_vs_bare_read": round(ac / bc, 3),
+           "interpreter_start_seconds": round(startup, 3),
+           "imports_and_warmup_seconds": round(imports, 3),
+           "in_process_analysis_seconds": round(split["warm"], 3)}
+    fig.update({f"import_{m.replace('.', '_')}_seconds": round(c, 3) for m, c in costs.items()})
+    return fig
 
 
 def main() -> None:
@@ -177,6 +321,8 @@ def main() -> None:
             for k, v in stages.items():
                 figures[f"{name}_{k}_seconds"] = round(v, 4)
             figures[f"{name}_rows_per_s"] = round(log.n_samples / stages["total"])
+            if name == "parquet":
+                figures.update(whole_process(p, tmp))
     circ = result["circle"]
     dg = result["diagnosis"]
     print(f"\nG_lsc {circ['G_lsc_um']['ccw']:.3f} um, G_mz {circ['G_mz_um']['ccw']:.3f} um, "
@@ -184,10 +330,13 @@ def main() -> None:
           f"y {dg['backlash_um']['y']:.3f} um (injected 2.0), centre "
           f"{dg['center_offset_um']['x']:.3f}, {dg['center_offset_um']['y']:.3f} um "
           f"(injected 2, -1)")
-    figures["target_seconds"] = 2.0
     figures.update(short_logs(args.sample_dir))
     if args.accuracy:
         figures.update(accuracy())
+    load = os.getloadavg()[0]
+    print(f"\nload average at the end: {load:.2f} on {os.cpu_count()} cores (shared machine: "
+          f"read the ratios and the CPU figures)")
+    figures["load_average"] = round(load, 2)
     print(json.dumps({"benchmark": "analyze", "figures": figures}))
 
 

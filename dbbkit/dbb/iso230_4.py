@@ -27,8 +27,9 @@ The minimum-zone centre is computed exactly (to a certified tolerance) as follow
 the radial distance ``r_i(c) = |p_i - c|`` is linearised about the current centre,
 ``r_i(c + d) ~ r_i - u_i . d`` (``u_i`` the unit radial vector; error
 ``<= |d|^2 / r_min``), and the linear minimax problem ``min b - a`` subject to
-``a <= r_i - u_i . d <= b`` is solved as a linear programme (HiGHS via
-:func:`scipy.optimize.linprog`); the centre moves by ``d`` and the step is repeated
+``a <= r_i - u_i . d <= b`` is solved as a linear programme (a 4-row revised simplex on
+its dual, :func:`_zone_lp`, certified optimal by primal and dual feasibility; HiGHS via
+:func:`scipy.optimize.linprog` as the fallback); the centre moves by ``d`` and the step is repeated
 until ``|d| < 1e-9`` µm or the linearisation error of the step, ``|d|^2 / r_min``, is below
 half of that (Newton-like convergence: the next step would be no larger; the zone found
 then exceeds the minimum by at most 1e-9 µm, and one programme is saved). To keep the programme small it is solved on an active set
@@ -116,6 +117,97 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
     return np.unique(np.concatenate([top, order[np.concatenate([i_hi, i_lo])]]))
 
 
+def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: int = 500,
+             tol: float = 1e-9) -> tuple[float, float] | None:
+    """The step ``d`` [µm] minimising ``max(dev - u.d) - min(dev - u.d)``, or None.
+
+    The linearised minimum-zone programme of :func:`minimum_zone` (variables ``d``, the
+    zone's mid level ``c`` and half width ``w``; two constraints per point) solved through
+    its dual in standard form, ``min cost.z`` subject to ``A z = (0, 0, 0, 1)``, ``z >= 0``
+    (four rows, one column per primal constraint), by a revised simplex with a 4 x 4
+    basis: phase 1 from artificial variables, then phase 2; Dantzig's rule, and Bland's
+    rule (no cycling) after 100 pivots. At the end the basis is primal and dual feasible
+    (every reduced cost >= 0, every basic value >= 0), which certifies the optimum; the
+    step is read from the basis' simplex multipliers. Returns None (the caller then uses
+    HiGHS) on a singular basis or when the pivot budget is exhausted.
+    """
+    k = dev_um.size
+    n = 2 * k
+    a = np.empty((4, n + 4))
+    a[0, :k], a[1, :k], a[2, :k], a[3, :k] = -ux, -uy, -1.0, 1.0   # outer: dev - u.d - c <= w
+    a[0, k:n], a[1, k:n], a[2, k:n], a[3, k:n] = ux, uy, 1.0, 1.0  # inner: c - (dev - u.d) <= w
+    a[:, n:] = np.eye(4)                                           # artificials
+    cost = np.concatenate([-dev_um, dev_um, np.zeros(4)])
+    basis = np.arange(n, n + 4)
+    x_b = np.array([0.0, 0.0, 0.0, 1.0])
+    scale = max(1.0, float(np.abs(dev_um).max()))
+    y = np.zeros(4)
+    for phase in (1, 2):
+        c_all = np.concatenate([np.zeros(n), np.ones(4)]) if phase == 1 else cost
+        ncols = n + 4 if phase == 1 else n  # artificials never re-enter in phase 2
+        for it in range(max_pivots):
+            bmat = a[:, basis]
+            try:
+                y = np.linalg.solve(bmat.T, c_all[basis])
+                red = c_all[:ncols] - y @ a[:, :ncols]
+            except np.linalg.LinAlgError:
+                return None
+            red[basis[basis < ncols]] = 0.0
+            if it < 100:
+                e = int(np.argmin(red))
+                if red[e] >= -tol * scale:
+                    break
+            else:
+                neg = np.flatnonzero(red < -tol * scale)
+                if neg.size == 0:
+                    break
+                e = int(neg[0])
+            try:
+                dirn = np.linalg.solve(bmat, a[:, e])
+            except np.linalg.LinAlgError:
+                return None
+            ratios = np.full(4, np.inf)
+            pos = dirn > 1e-12
+            ratios[pos] = x_b[pos] / dirn[pos]
+            if phase == 2:  # an artificial left in the basis at zero must stay at zero
+                ratios[(basis >= n) & (np.abs(dirn) > 1e-12)] = 0.0
+            if not np.isfinite(ratios).any():
+                return None  # unbounded: impossible for a zone (>= 0); numerical trouble
+            step = float(ratios.min())
+            ties = np.flatnonzero(ratios <= step + 1e-15)
+            leave = int(ties[np.argmin(basis[ties])])
+            x_b = x_b - step * dirn
+            x_b[leave] = step
+            basis[leave] = e
+        else:
+            return None
+        if phase == 1 and float(x_b[basis >= n].sum()) > 1e-9:
+            return None
+    if float(x_b.min()) < -1e-9:
+        return None
+    # the multipliers are the primal solution (dx, dy, c, -w)
+    return float(y[0]), float(y[1])
+
+
+def _zone_highs(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, span: float
+                ) -> tuple[float, float]:
+    """:func:`_zone_lp` by HiGHS (:func:`scipy.optimize.linprog`), the step bounded to
+    ``+-span`` µm per axis (a trust region); the fallback of the simplex above."""
+    from scipy.optimize import linprog
+    k = dev_um.size
+    # variables: dx_um, dy_um, a_um, b_um; minimise b - a
+    a_ub = np.zeros((2 * k, 4))
+    a_ub[:k, 0], a_ub[:k, 1], a_ub[:k, 3] = -ux, -uy, -1.0   # dev - u.d <= b
+    a_ub[k:, 0], a_ub[k:, 1], a_ub[k:, 2] = ux, uy, 1.0      # dev - u.d >= a
+    b_ub = np.concatenate([-dev_um, dev_um])
+    res = linprog([0.0, 0.0, -1.0, 1.0], A_ub=a_ub, b_ub=b_ub,
+                  bounds=[(-span, span), (-span, span), (None, None), (None, None)],
+                  method="highs")
+    if res.status != 0:
+        raise AnalysisError(f"minimum-zone linear programme failed: {res.message}")
+    return float(res.x[0]), float(res.x[1])
+
+
 def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[float, float],
                  *, bins: int = 36, extremes: int = 24, add: int = 64, tol_um: float = 1e-9,
                  max_iter: int = 60) -> MinimumZone:
@@ -128,8 +220,6 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
     start_center_mm : (float, float)
         Starting centre, e.g. the least-squares centre.
     """
-    from scipy.optimize import linprog
-
     x = np.asarray(x_mm, float)
     y = np.asarray(y_mm, float)
     cx, cy = map(float, start_center_mm)
@@ -144,20 +234,13 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
         ri = np.hypot(px, py)
         ux, uy = px / ri, py / ri
         dev_um = (ri - r0) * MM_TO_UM
-        k = cand.size
-        # variables: dx_um, dy_um, a_um, b_um; minimise b - a
-        a_ub = np.zeros((2 * k, 4))
-        a_ub[:k, 0], a_ub[:k, 1], a_ub[:k, 3] = -ux, -uy, -1.0   # dev - u.d <= b
-        a_ub[k:, 0], a_ub[k:, 1], a_ub[k:, 2] = ux, uy, 1.0      # dev - u.d >= a
-        b_ub = np.concatenate([-dev_um, dev_um])
         span = max(float(dev_um.max() - dev_um.min()), 1e-6)
-        res = linprog([0.0, 0.0, -1.0, 1.0], A_ub=a_ub, b_ub=b_ub,
-                      bounds=[(-span, span), (-span, span), (None, None), (None, None)],
-                      method="highs")
-        if res.status != 0:
-            raise AnalysisError(f"minimum-zone linear programme failed: {res.message}")
-        cx, cy = cx + res.x[0] / MM_TO_UM, cy + res.x[1] / MM_TO_UM
-        step_um = float(np.hypot(res.x[0], res.x[1]))
+        step = _zone_lp(ux, uy, dev_um)
+        if step is None or max(abs(step[0]), abs(step[1])) > span:
+            step = _zone_highs(ux, uy, dev_um, span)
+        dx_um, dy_um = step
+        cx, cy = cx + dx_um / MM_TO_UM, cy + dy_um / MM_TO_UM
+        step_um = float(np.hypot(dx_um, dy_um))
         bound = step_um ** 2 / (float(ri.min()) * MM_TO_UM)
         total_iter += 1
         # check every point against the zone of the candidates at the new centre

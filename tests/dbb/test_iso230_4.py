@@ -131,3 +131,30 @@ def test_hysteresis_of_a_known_backlash():
     r = analyze(circle_pair(50.0, 3000.0, Errors(backlash_x_mm=0.004)))
     assert r["circle"]["H_um"] == pytest.approx(4.0, rel=0.02)
     assert r["circle"]["D_um"] == pytest.approx(0.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_zone_simplex_matches_highs(seed):
+    """The small simplex of the minimum zone reaches HiGHS' optimum (independent solver)
+    on arcs and full circles, quantised (many ties) and exact (zero zone) deviations."""
+    from dbbkit.dbb.iso230_4 import _zone_highs, _zone_lp
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(4, 300))
+    sweep = 2 * np.pi if seed % 3 == 0 else rng.uniform(0.3, 1.0) * 2 * np.pi
+    th = np.sort(rng.uniform(0, sweep, k))
+    ux, uy = np.cos(th), np.sin(th)
+    dev = rng.normal(0, 5, k) + 3 * np.cos(th) - 2 * np.sin(th)
+    if seed % 4 == 1:
+        dev = np.round(dev)
+    if seed % 10 == 7:
+        dev = np.zeros(k)
+
+    def zone(step):
+        g = dev - ux * step[0] - uy * step[1]
+        return g.max() - g.min()
+    span = max(float(dev.max() - dev.min()), 1e-6)
+    ours = _zone_lp(ux, uy, dev)
+    assert ours is not None
+    ref = _zone_highs(ux, uy, dev, 10 * span + 10)
+    assert zone(ours) == pytest.approx(zone(ref), abs=1e-9)
+    assert zone(ours) <= zone((0.0, 0.0)) + 1e-12
