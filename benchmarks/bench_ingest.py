@@ -18,9 +18,13 @@ too; tracemalloc as a fallback). Read speed is given per wall-clock second and p
 second of the process's CPU time (all threads), since the machine may be shared.
 Reads are repeated ``--repeat`` times and the fastest kept (the machine is shared).
 
-Targets on the 2-core machine: MCAP read >= 5 M rows/s, Parquet >= 10 M rows/s,
-dbbkit CSV >= 2 M rows/s, peak memory < 3x raw. Ends with one JSON line
-``{"benchmark": "ingest", "figures": {...}}``.
+Readers hand their arrays to the ServoLog without a copy (Parquet and CSV: the Arrow
+buffers themselves, sealed read-only), so a read's peak is about the raw arrays once.
+
+Targets on the 2-core machine: MCAP read >= 10 M rows/s, Parquet read >= 0.9x
+``pandas.read_parquet`` (the baseline, timed in the same run; ``pyarrow.parquet.read_table``
+is printed too), dbbkit CSV >= 2 M rows/s, peak memory of an MCAP or Parquet read <= 1.5x
+the raw arrays. Ends with one JSON line ``{"benchmark": "ingest", "figures": {...}}``.
 """
 from __future__ import annotations
 
@@ -42,7 +46,9 @@ from dbbkit.log.model import Metadata, ServoLog  # noqa: E402
 
 FORMATS = [("mcap", ".mcap", {}), ("mcap-zstd", ".mcap", {"compression": "zstd"}),
            ("parquet", ".parquet", {}), ("dbbkit-csv", ".csv", {}), ("pmc6000", ".pmc", {})]
-TARGETS = {"mcap": 5e6, "parquet": 10e6, "dbbkit-csv": 2e6}
+TARGETS = {"mcap": 10e6, "dbbkit-csv": 2e6}     # read rows/s
+PANDAS_TARGETS = {"parquet": 0.9}                # read speed / pandas.read_parquet
+PEAK_TARGETS = {"mcap": 1.5, "mcap-zstd": 1.5, "parquet": 1.5}  # peak memory / raw
 
 
 def make_log(n: int, seed: int = 0) -> ServoLog:
@@ -162,17 +168,25 @@ def main(argv=None) -> int:
             peak, method = peak_bytes(p, fmt, tmp)
             rows.append((name, p.stat().st_size / 1e6, n / write_s, n / read_s, peak / raw_bytes,
                          n / read_cpu))
+        import pyarrow.parquet as pq
         pd.read_parquet(paths["parquet"])
         pandas_s, _ = best_time(lambda: pd.read_parquet(paths["parquet"]), args.repeat)
+        arrow_s, _ = best_time(lambda: pq.read_table(paths["parquet"]), args.repeat)
     pandas_rate = n / pandas_s
     print(f"{'format':<11} {'MB':>8} {'write rows/s':>14} {'read rows/s':>14} "
-          f"{'vs pandas':>10} {'peak/raw':>9} {'target':>12} {'rows/CPU-s':>12}")
+          f"{'vs pandas':>10} {'peak/raw':>9} {'targets':>20} {'rows/CPU-s':>12}")
     for name, mb, wr, rr, mem, rc in rows:
-        target = TARGETS.get(name)
-        mark = "" if target is None else (f">= {target / 1e6:g} M " +
-                                          ("ok" if rr >= target else "MISS"))
+        marks = []
+        if name in TARGETS:
+            marks.append(f">={TARGETS[name] / 1e6:g}M " + ("ok" if rr >= TARGETS[name] else "MISS"))
+        if name in PANDAS_TARGETS:
+            ok = rr / pandas_rate >= PANDAS_TARGETS[name]
+            marks.append(f">={PANDAS_TARGETS[name]:g}x " + ("ok" if ok else "MISS"))
+        if name in PEAK_TARGETS:
+            marks.append(f"mem " + ("ok" if mem <= PEAK_TARGETS[name] else "MISS"))
+        mark = ", ".join(marks)
         print(f"{name:<11} {mb:8.1f} {wr:14,.0f} {rr:14,.0f} {rr / pandas_rate:9.2f}x "
-              f"{mem:8.2f}x {mark:>12} {rc:12,.0f}")
+              f"{mem:8.2f}x {mark:>20} {rc:12,.0f}")
         key = name.replace("-", "_")
         figures[f"{key}_mb"] = round(mb, 3)
         figures[f"{key}_write_rows_per_s"] = round(wr)
@@ -180,7 +194,10 @@ def main(argv=None) -> int:
         figures[f"{key}_read_rows_per_cpu_s"] = round(rc)
         figures[f"{key}_ratio_vs_pandas_read_parquet"] = round(rr / pandas_rate, 3)
         figures[f"{key}_peak_memory_ratio_vs_raw"] = round(mem, 3)
-    print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file)")
+    print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file; the "
+          f"baseline)")
+    print(f"{'pyarrow read_table':<20} {n / arrow_s:14,.0f} rows/s ({n / arrow_s / pandas_rate:.2f}x "
+          f"pandas; Arrow table only, no numpy arrays, no validation)")
     print("rows/s: wall clock, best of --repeat; rows/CPU-s: per second of this process's "
           "CPU time (all its threads), the figure to read when the machine is shared")
     print(f"peak memory: extra {method} high-water mark of one read in a fresh process; "
@@ -190,6 +207,7 @@ def main(argv=None) -> int:
           f"(other processes share the CPU; figures are wall-clock)")
     figures["load_average"] = round(load, 2)
     figures["pandas_read_parquet_rows_per_s"] = round(pandas_rate)
+    figures["pyarrow_read_table_rows_per_s"] = round(n / arrow_s)
     print(json.dumps({"benchmark": "ingest", "figures": figures}))
     return 0
 
