@@ -32,7 +32,9 @@ def read(path: Path) -> ServoLog:
     import pyarrow as pa
     import pyarrow.parquet as pq
     try:
-        pf = pq.ParquetFile(path)
+        # streamed column chunks (no pre-buffering of the whole compressed file): the
+        # Arrow memory of a read peaks near the decoded arrays alone
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
         schema = pf.schema_arrow
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
