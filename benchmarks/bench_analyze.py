@@ -216,11 +216,13 @@ t0 = time.perf_counter()
 from dbbkit.cli import main
 main(["analyze", sys.argv[1], "--json", sys.argv[2], "--force"])
 t1 = time.perf_counter()
+# what the one analysis of a CLI process loaded (before the second call, whose BLAS guard
+# imports scipy.linalg/optimize once numpy is loaded)
+heavy = [m for m in ("pandas", "scipy.optimize", "scipy.ndimage", "scipy.fft",
+                     "scipy.spatial", "scipy.sparse", "scipy.linalg", "matplotlib", "numba",
+                     "jinja2", "h5py", "pyarrow.dataset") if m in sys.modules]
 main(["analyze", sys.argv[1], "--json", sys.argv[2], "--force"])
 t2 = time.perf_counter()
-heavy = [m for m in ("pandas", "scipy.optimize", "scipy.ndimage", "scipy.fft",
-                     "scipy.spatial", "scipy.sparse", "matplotlib", "numba", "jinja2", "h5py",
-                     "pyarrow.dataset") if m in sys.modules]
 print(json.dumps({"cold": t1 - t0, "warm": t2 - t1, "heavy": heavy}))
 """
 

@@ -90,9 +90,11 @@ class CommandGlitches:
         return " and ".join(bits)
 
 
-def _neighbour_median(x: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+def _neighbour_median(x: np.ndarray, k: int, rows: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Per element: median of the ``2k`` neighbours (``k`` each side, self excluded) and
-    how many of them lie within ``REGULAR_REL`` of it; NaN/0 where a side is short."""
+    how many of them lie within ``REGULAR_REL`` of it; NaN/0 where a side is short, and
+    outside ``rows`` (element indexes in ``k .. n-k-1``) when given."""
     n = x.size
     med = np.full(n, np.nan)
     close = np.zeros(n, dtype=np.int64)
@@ -100,12 +102,28 @@ def _neighbour_median(x: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         return med, close
     from numpy.lib.stride_tricks import sliding_window_view
     win = sliding_window_view(x, 2 * k + 1)  # rows centred on k .. n-k-1
-    nb = np.delete(win, k, axis=1)
+    at = np.arange(k, n - k) if rows is None else np.asarray(rows, dtype=np.int64)
+    nb = np.delete(win[at - k], k, axis=1)
     m = np.median(nb, axis=1)
-    med[k:n - k] = m
-    close[k:n - k] = np.count_nonzero(np.abs(nb - m[:, None]) <= REGULAR_REL * m[:, None],
-                                      axis=1)
+    med[at] = m
+    close[at] = np.count_nonzero(np.abs(nb - m[:, None]) <= REGULAR_REL * m[:, None], axis=1)
     return med, close
+
+
+def _candidate_steps(step: np.ndarray, k: int) -> np.ndarray:
+    """Indexes of the steps that can be repeated or skipped whatever their neighbours'
+    median is: the median lies between the window's min and max, so a step outside both
+    the repeat band (<= REPEAT_REL max) and a widened skip band (1.8 min .. 2.2 max) is no
+    glitch. Only these steps need the (costly) median."""
+    n = step.size
+    if n < 2 * k + 1:
+        return np.zeros(0, dtype=np.int64)
+    from numpy.lib.stride_tricks import sliding_window_view
+    win = sliding_window_view(step, 2 * k + 1)
+    lo, hi = win.min(axis=1), win.max(axis=1)
+    s = step[k:n - k]
+    maybe = (s <= REPEAT_REL * hi) | ((s >= 1.8 * lo) & (s <= 2.2 * hi))
+    return np.flatnonzero(maybe) + k
 
 
 def _resolution(d: np.ndarray) -> float:
@@ -132,7 +150,7 @@ def find_command_glitches(u_cmd_mm: np.ndarray, v_cmd_mm: np.ndarray) -> Command
     du, dv = np.diff(u), np.diff(v)
     step = np.hypot(du, dv)
     k = NEIGHBOURS
-    ref, close = _neighbour_median(step, k)
+    ref, close = _neighbour_median(step, k, _candidate_steps(step, k))
     # a quantised command (integer counts) steps by whole counts: near standstill its
     # steps of 0 and 1 count are no glitch, so the reference step must span many counts
     quantum = max(_resolution(du), _resolution(dv))

@@ -56,3 +56,18 @@ def test_nothing_found_on_clean_commands(case):
         v = np.zeros_like(u)
     assert find_command_glitches(u, v) == CommandGlitches()
     assert repair_command(u, v, CommandGlitches())[0] is u
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_median_only_at_candidate_steps_changes_nothing(monkeypatch, seed):
+    """The median is taken only where a step can be a glitch; taking it everywhere finds the
+    same samples (random quantised paths with repeated and skipped samples)."""
+    from dbbkit.dbb import glitches
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 4000))
+    t = np.cumsum(rng.choice([0, 1, 1, 1, 1, 2, 1, 1, 1], n)).astype(float)
+    u, v = np.round(50 * np.cos(t / 400), 3), np.round(50 * np.sin(t / 400), 3 + seed % 3)
+    fast = find_command_glitches(u, v)
+    monkeypatch.setattr(glitches, "_candidate_steps",
+                        lambda step, k: np.arange(k, max(k, step.size - k)))
+    assert find_command_glitches(u, v) == fast
