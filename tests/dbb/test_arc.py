@@ -16,6 +16,21 @@ def arcs_of(log, **kw):
                                 feed_mm_min=log.metadata.feed_mm_min, **kw)
 
 
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([-np.pi, np.pi, 0.0, np.pi / 2, -np.pi / 2, 3.0, -3.0, 1e-3]),
+                min_size=0, max_size=60),
+       st.integers(0, 2 ** 32 - 1))
+def test_unwrap_rad_is_numpy_unwrap_bit_for_bit(steps, seed):
+    """The fast unwrap equals numpy.unwrap exactly, boundary steps of +-pi included."""
+    from dbbkit.dbb.arc import unwrap_rad
+    rng = np.random.default_rng(seed)
+    p = np.concatenate([np.cumsum(steps), rng.uniform(-np.pi, np.pi, int(rng.integers(0, 50))),
+                        np.angle(np.exp(1j * np.cumsum(rng.normal(0, 2.0, 50))))])
+    for arr in (p, p[: len(steps)], np.mod(np.cumsum(np.abs(p)), 2 * np.pi) - np.pi):
+        a, b = np.unwrap(arr), unwrap_rad(arr)
+        assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
 @pytest.mark.parametrize("direction,start_deg,feed", [("ccw", 0.0, 3000.0), ("cw", 37.0, 3000.0),
                                                       ("ccw", 200.0, 8000.0)])
 def test_window_is_one_revolution_at_constant_feed(direction, start_deg, feed):
@@ -177,18 +192,3 @@ def test_jittered_time_stamps_against_truth(tmp_path):
     assert vib["frequency_hz"] == pytest.approx(f_vib, abs=0.3)
     assert vib["amplitude_um"] == pytest.approx(a_vib * 1e3, rel=0.15)
     assert r["diagnosis"]["radius_change_um"]["ccw"] == pytest.approx(5.0, abs=0.3)
-
-
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.sampled_from([-np.pi, np.pi, 0.0, np.pi / 2, -np.pi / 2, 3.0, -3.0, 1e-3]),
-                min_size=0, max_size=60),
-       st.integers(0, 2 ** 32 - 1))
-def test_unwrap_rad_is_numpy_unwrap_bit_for_bit(steps, seed):
-    """The fast unwrap equals numpy.unwrap exactly, boundary steps of +-pi included."""
-    from dbbkit.dbb.arc import unwrap_rad
-    rng = np.random.default_rng(seed)
-    p = np.concatenate([np.cumsum(steps), rng.uniform(-np.pi, np.pi, int(rng.integers(0, 50))),
-                        np.angle(np.exp(1j * np.cumsum(rng.normal(0, 2.0, 50))))])
-    for arr in (p, p[: len(steps)], np.mod(np.cumsum(np.abs(p)), 2 * np.pi) - np.pi):
-        a, b = np.unwrap(arr), unwrap_rad(arr)
-        assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
