@@ -93,9 +93,15 @@ def weighted_line(x: Sequence[float], y: Sequence[float], sds: Sequence[float]
     return coef, cov
 
 
+def _as_json(result: Any) -> Mapping[str, Any]:
+    """An analysis result as its JSON mapping (typed results have ``to_json``)."""
+    return result.to_json() if hasattr(result, "to_json") else result
+
+
 def sweep_key(result: Mapping[str, Any]) -> tuple | None:
     """What makes analyses the same circle (machine, controller, plane, radius, centre,
     feedback), or None when the result is not a circle test."""
+    result = _as_json(result)
     circ = result.get("circle")
     if not circ or not result.get("diagnosis"):
         return None
@@ -109,6 +115,7 @@ def sweep_key(result: Mapping[str, Any]) -> tuple | None:
 def group_sweeps(results: Sequence[Mapping[str, Any]]) -> list[list[int]]:
     """Indices of analyses that form a feed sweep (same circle, >= 2 distinct feeds)."""
     groups: dict[tuple, list[int]] = {}
+    results = [_as_json(r) for r in results]
     for i, r in enumerate(results):
         k = sweep_key(r)
         if k is not None:
@@ -209,6 +216,7 @@ def _periodic(per: list[dict]) -> dict[str, Any] | None:
 def feed_sweep(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The joint feed model of analyses of one circle at two or more feeds (module
     docstring). ``results``: analysis results (:func:`dbbkit.dbb.analyze.analyze`)."""
+    results = [_as_json(r) for r in results]
     results = [r for r in results if sweep_key(r) is not None]
     if not results:
         raise AnalysisError("a feed sweep needs circle analyses")

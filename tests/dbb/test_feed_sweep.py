@@ -2,10 +2,16 @@
 import numpy as np
 import pytest
 
-from dbbkit.dbb.analyze import analyze
+from dbbkit.dbb.analyze import analyze as _analyze
 from dbbkit.dbb.feed_sweep import feed_sweep, format_feed_sweep, group_sweeps, weighted_mean
 
 from .synth import Errors, circle_pair
+
+
+def analyze(logs, **kw):
+    """The analysis as its JSON mapping (typed results have ``to_json``)."""
+    r = _analyze(logs, **kw)
+    return r.to_json() if hasattr(r, "to_json") else r
 
 FEEDS = (2000.0, 3000.0, 4500.0, 6000.0)
 ALPHA_URAD = 40.0

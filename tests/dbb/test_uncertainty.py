@@ -7,10 +7,16 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from dbbkit.dbb.analyze import analyze
+from dbbkit.dbb.analyze import analyze as _analyze
 from dbbkit.dbb.uncertainty import holm
 
 from .synth import Errors, circle_pair
+
+
+def analyze(logs, **kw):
+    """The analysis as its JSON mapping (typed results have ``to_json``)."""
+    r = _analyze(logs, **kw)
+    return r.to_json() if hasattr(r, "to_json") else r
 
 
 def coloured(logs, *, phi=0.95, sigma_mm=0.001, vib_mm=0.0, vib_hz=8.0, seed=0):
