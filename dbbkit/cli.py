@@ -76,12 +76,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                        allow_partial_arc=args.allow_partial_arc) for g in groups]
     sweeps = []
     if len(results) > 1:  # the same circle at several feeds: the joint feed model
-        from dbbkit.dbb.feed_sweep import feed_sweep, format_feed_sweep, group_sweeps
+        from dbbkit.dbb.feed_sweep import (feed_sweep, format_feed_sweep, group_sweeps,
+                                           with_feed_sweep)
         for idx in group_sweeps(results):
             sw = feed_sweep([results[i] for i in idx])
             sweeps.append(sw)
             for i in idx:
-                results[i]["feed_sweep"] = sw
+                results[i] = with_feed_sweep(results[i], sw)
     result = results[0] if len(results) == 1 else results
     if args.json != "-":
         print(format_summary(result))

@@ -112,6 +112,18 @@ def sweep_key(result: Mapping[str, Any]) -> tuple | None:
             md.get("feedback"))
 
 
+def with_feed_sweep(result: Any, sweep: Mapping[str, Any]) -> Any:
+    """``result`` with its ``feed_sweep`` (a JSON dict gets the key; a typed result its
+    ``feed_sweep`` field, when the type has one)."""
+    if isinstance(result, Mapping):
+        return {**result, "feed_sweep": sweep}
+    import dataclasses
+    if dataclasses.is_dataclass(result) and any(f.name == "feed_sweep"
+                                                for f in dataclasses.fields(result)):
+        return dataclasses.replace(result, feed_sweep=sweep)
+    return result
+
+
 def group_sweeps(results: Sequence[Mapping[str, Any]]) -> list[list[int]]:
     """Indices of analyses that form a feed sweep (same circle, >= 2 distinct feeds)."""
     groups: dict[tuple, list[int]] = {}
