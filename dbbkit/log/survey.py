@@ -378,14 +378,15 @@ def suggest_map(info: dict[str, Any]) -> str:
             out.append(f"skip_rows = {lay['skip_rows']}")
         if not lay["header"]:
             out.append("header = false")
-        tcol = None
+        named = [c for c in info["columns"] if c["increasing"] and c["name"] is not None
+                 and _tokens(c["name"])[:1] and _tokens(c["name"])[0] in TIME_NAMES]
+        first_col = info["columns"][0] if info["columns"] else None
+        tcol = named[0] if named else (first_col if first_col and first_col["increasing"]
+                                       else None)
         for c in info["columns"]:
-            label = c["name"]
-            if tcol is None and c["increasing"] and (
-                    (label is not None and _tokens(label)[:1] and _tokens(label)[0] in TIME_NAMES)
-                    or (label is None and c["column"] == 1)):
-                tcol = c
+            if c is tcol:
                 continue
+            label = c["name"]
             src = _toml_str(label) if label is not None else f"{{ column = {c['column']} }}"
             firsts = ", ".join(_g(x) for x in c["first"][:3])
             if label is None:
@@ -397,7 +398,9 @@ def suggest_map(info: dict[str, Any]) -> str:
             scale, why = _time_scale(tcol["name"], tcol)
             src = _toml_str(tcol["name"]) if tcol["name"] is not None else \
                 f"{{ column = {tcol['column']} }}"
-            time_lines.append(f"column = {src}")
+            unsure = "" if named or tcol["name"] is None else \
+                "   # unsure: an increasing first column; is it the time?"
+            time_lines.append(f"column = {src}{unsure}")
             if scale != 1.0:
                 time_lines.append(f"scale = {scale:g}   # {why}")
     out.append("")
