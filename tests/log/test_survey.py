@@ -182,7 +182,8 @@ def test_detect_layout_finds_what_was_written(rows, delimiter, decimal, header, 
 
 @settings(max_examples=80, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(prefix=st.sampled_from([b"", b"t,a\n", b"MATLAB 5.0 MAT-file", b"1;2\n3;4\n",
+@given(prefix=st.sampled_from([b"", b"t,a\n", b"MATLAB 5.0 MAT-file", b"MATLAB 7.3 MAT-file",
+                               b"\x89HDF\r\n\x1a\n", b"1;2\n3;4\n",
                                b"# x\n1 2\n"]),
        body=st.binary(max_size=300))
 def test_info_on_arbitrary_bytes_is_exit_0_or_2(tmp_path, capsys, prefix, body):

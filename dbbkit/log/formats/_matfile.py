@@ -159,6 +159,14 @@ def forget() -> None:
 
 def _load_scipy(p: Path) -> dict[str, Any]:
     import scipy.io
+    with open(p, "rb") as fh:
+        head = fh.read(128)
+    if len(head) == 128 and head[:6] == b"MATLAB" and head[126:128] in (b"IM", b"MI"):
+        try:
+            check_v5(p.read_bytes())
+        except LogParseError as exc:
+            exc.path = str(p)
+            raise
     try:
         raw = scipy.io.loadmat(p, squeeze_me=False, struct_as_record=True,
                                chars_as_strings=True)
@@ -433,3 +441,115 @@ def walk(tree: dict[str, Any], *, max_items: int = 400) -> list[tuple[str, Any]]
     for name, node in tree.items():
         visit(name, node, 0)
     return out
+
+
+# ---- MAT v5 structure check ------------------------------------------------------------
+#: MAT v5 data types: itemsize in bytes
+_MI_SIZE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8, 16: 1, 17: 2,
+            18: 4}
+#: mx array classes holding numbers (double, single, int8..uint64)
+_MX_NUMERIC = set(range(6, 16))
+
+
+class _Damaged(ValueError):
+    pass
+
+
+def check_v5(data: bytes) -> None:
+    """Check the element structure of a MAT v5 file before it is parsed.
+
+    Every data element must fit inside its parent (and the file), compressed elements
+    must inflate, and numeric arrays must hold as many bytes as their dimensions say.
+    ``scipy.io.loadmat`` trusts these sizes; on a damaged file it can read out of
+    bounds (a crash, not an exception), so dbbkit checks first.
+
+    Raises
+    ------
+    LogParseError
+        The structure is damaged (truncated, a size that does not fit, bad compression).
+    """
+    import struct
+    import zlib
+    e = {b"IM": "<", b"MI": ">"}.get(data[126:128])
+    if e is None:
+        raise LogParseError("damaged MAT v5 header (no endian mark)")
+
+    def tag(buf: bytes, pos: int, end: int) -> tuple[int, int, int, int]:
+        if pos + 8 > end:
+            raise _Damaged(f"element tag at byte {pos} runs past its end")
+        word, nbytes = struct.unpack_from(e + "II", buf, pos)
+        if word >> 16:  # small element: 4 bytes of data inside the tag
+            n = word >> 16
+            if n > 4:
+                raise _Damaged(f"small element at byte {pos} claims {n} bytes")
+            return word & 0xFFFF, pos + 4, n, pos + 8
+        if pos + 8 + nbytes > end:
+            raise _Damaged(f"element at byte {pos} claims {nbytes} bytes, {end - pos - 8} left")
+        return word, pos + 8, nbytes, pos + 8 + nbytes + (-nbytes % 8 if word != 15 else 0)
+
+    def matrix(buf: bytes, start: int, end: int, depth: int) -> None:
+        if depth > 64:
+            raise _Damaged("elements nested too deeply")
+        if start == end:
+            return  # an empty matrix
+        kind, dpos, n, pos = tag(buf, start, end)
+        if kind != 6 or n < 8:
+            raise _Damaged(f"array flags missing at byte {start}")
+        cls = struct.unpack_from(e + "I", buf, dpos)[0] & 0xFF
+        complex_ = bool(struct.unpack_from(e + "I", buf, dpos)[0] & 0x800)
+        kind, dpos, n, pos = tag(buf, pos, end)
+        if kind != 5 or n < 8 or n % 4:
+            raise _Damaged(f"dimensions missing at byte {pos}")
+        shape = struct.unpack_from(e + f"{n // 4}i", buf, dpos)
+        if min(shape) < 0:
+            raise _Damaged("negative dimension")
+        count = 1
+        for s in shape:
+            count *= s
+        kind, dpos, n, pos = tag(buf, pos, end)  # array name
+        if cls in _MX_NUMERIC or cls == 4:  # numbers or char
+            for _ in range(2 if complex_ else 1):
+                kind, dpos, n, pos = tag(buf, pos, end)
+                size = _MI_SIZE.get(kind)
+                if size is None or n != count * size and not (cls == 4 and kind == 16):
+                    raise _Damaged(f"array data at byte {dpos} has {n} bytes for "
+                                   f"{'x'.join(map(str, shape))} values")
+        elif cls in (1, 2, 3):  # cell, struct, object
+            nfields = 1
+            if cls == 3:
+                kind, dpos, n, pos = tag(buf, pos, end)  # class name
+            if cls in (2, 3):
+                kind, dpos, n, pos = tag(buf, pos, end)
+                if n < 4:
+                    raise _Damaged("field name length missing")
+                flen = struct.unpack_from(e + "i", buf, dpos)[0]
+                kind, dpos, n, pos = tag(buf, pos, end)
+                if flen <= 0 and n:
+                    raise _Damaged("bad field name length")
+                nfields = n // flen if flen > 0 else 0
+            for _ in range(count * nfields):
+                kind, dpos, n, pos = tag(buf, pos, end)
+                if kind != 14:
+                    raise _Damaged(f"element at byte {dpos - 8} is not an array")
+                matrix(buf, dpos, dpos + n, depth + 1)
+        # sparse, function handles and opaque objects: bounded by their tag only
+
+    pos = 128
+    while pos < len(data):
+        if len(data) - pos < 8:
+            break  # trailing padding
+        try:
+            kind, dpos, n, nxt = tag(data, pos, len(data))
+            if kind == 15:
+                try:
+                    inner = zlib.decompress(data[dpos:dpos + n])
+                except zlib.error as exc:
+                    raise _Damaged(f"compressed element at byte {pos}: {exc}") from None
+                k2, d2, n2, _ = tag(inner, 0, len(inner))
+                if k2 == 14:
+                    matrix(inner, d2, d2 + n2, 0)
+            elif kind == 14:
+                matrix(data, dpos, dpos + n, 0)
+        except (_Damaged, struct.error) as exc:
+            raise LogParseError(f"damaged MAT file: {exc}") from None
+        pos = nxt

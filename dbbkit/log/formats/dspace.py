@@ -249,16 +249,16 @@ def _h5_candidate(path: Path) -> bool:
 def sniff(head: bytes, path: Path) -> bool:
     """True for a ControlDesk capture: a cheap check of the head (the first variable is
     a struct with fields X and Y, or the v7.3 equivalent), then the full layout."""
-    if mf.is_hdf5(head):
-        if not _h5_candidate(path):
-            return False
-    else:
-        fields = _v5_first_struct_fields(head)
-        if fields is None or "X" not in fields or "Y" not in fields:
-            return False
     try:
+        if mf.is_hdf5(head):
+            if not _h5_candidate(path):
+                return False
+        else:
+            fields = _v5_first_struct_fields(head)
+            if fields is None or "X" not in fields or "Y" not in fields:
+                return False
         return _layout(mf.load(path)) is not None
-    except Exception:
+    except Exception:  # a sniffer never raises: damaged or foreign files are simply not ours
         return False
 
 

@@ -231,3 +231,27 @@ def test_cli_path_errors_one_line_exit_2_nothing_written(tmp_path, capsys, spec,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(m) in err[0] and f"field '{field}'" in err[0]
     assert not out.exists()
+
+
+def test_damaged_v5_structure_is_refused_before_scipy_parses_it(tmp_path):
+    """scipy.io.loadmat trusts element sizes (a damaged file can crash it): every size is
+    checked first, and a damaged file is a parse error."""
+    import struct
+    from ..matlab_fixtures import write_dspace
+    p = tmp_path / "c.mat"
+    write_dspace(p, n=300)
+    data = p.read_bytes()
+    mf.check_v5(data)                                        # intact: no complaint
+    cut = tmp_path / "cut.mat"
+    cut.write_bytes(data[:7255])
+    with pytest.raises(LogParseError, match="damaged MAT file: element at byte 128 claims"):
+        mf.load(cut)
+    # a numeric array whose data element claims more bytes than its dimensions hold
+    arr = tmp_path / "a.mat"
+    scipy.io.savemat(arr, {"v": np.arange(4.0)})
+    raw = bytearray(arr.read_bytes())
+    k = raw.rfind(struct.pack("<II", 9, 32))                 # miDOUBLE, 4 values
+    raw[k + 4:k + 8] = struct.pack("<I", 24)
+    arr.write_bytes(bytes(raw))
+    with pytest.raises(LogParseError, match="has 24 bytes for 1x4 values"):
+        mf.load(arr)
