@@ -149,9 +149,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from dbbkit.sim.simulate import simulate
     format_for_output(args.output)
     check_writable(args.output, force=args.force)
+    design = args.design
+    if design not in ("auto", "paper-printed"):   # a DESIGN.json applies to any --machine
+        from dbbkit.control.design import load_design
+        design = load_design(design)
     log = simulate(machine=args.machine, test=args.test, feed_mm_min=args.feed,
                    radius_mm=args.radius, direction=args.direction, controller=args.controller,
-                   seed=args.seed, design=args.design, axis=args.axis,
+                   seed=args.seed, design=design, axis=args.axis,
                    center_mm=tuple(args.center))
     write_log(log, args.output, force=args.force)
     print(f"wrote {args.output} ({log.n_samples} samples, {log.metadata.test}, "
@@ -167,13 +171,51 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     logs = [read_log(p, map=args.map) for p in args.logs]
     controllers = [c for c in args.controllers.split(",") if c.strip()] \
         if args.controllers else None
+    design = "recorded-gains" if args.gains == "recorded" else None
+    if args.design:
+        from dbbkit.control.design import load_design
+        design = load_design(args.design)
     comparison = replay_to_folder(logs, profile, args.output, controllers=controllers,
                                   force=args.force, seed=args.seed, smooth_hz=args.smooth_hz,
-                                  design="recorded-gains" if args.gains == "recorded" else None,
-                                  jobs=args.jobs)
+                                  design=design, jobs=args.jobs, n_draws=args.draws)
     print(format_comparison(comparison))
     print(f"wrote {Path(args.output) / 'comparison.json'}")
     return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from dbbkit._io import check_writable
+    from dbbkit.control.design import design_to_json
+    from dbbkit.control.tune import TuningConstraints, TuningSpace
+    from dbbkit.ident.profile import load_profile
+    from dbbkit.log.registry import read_log
+    from dbbkit.sim.tuning import format_tuning, tune
+    check_writable(args.output, force=args.force)        # fail before the search
+    profile = load_profile(args.profile)
+    logs = [read_log(p, map=args.map) for p in args.logs]
+    space = TuningSpace(kv_per_s=args.kv_bounds, ccc_gain=args.ccc_bounds,
+                        ddob_cutoff_hz=args.cutoff_bounds,
+                        ddob_order=tuple(int(v) for v in args.order_bounds),
+                        nc_blend_rpm=args.blend_bounds)
+    cons = TuningConstraints(gain_margin_db=args.gain_margin_db,
+                             phase_margin_deg=args.phase_margin_deg,
+                             extra_delay_samples=args.extra_delay, gain_error=args.gain_error,
+                             limit_factor=args.limit_factor, noise_ratio=args.noise_ratio)
+    result = tune(logs, profile, space=space, constraints=cons, maxiter=args.maxiter,
+                  popsize=args.popsize, seed=args.seed, n_draws=args.draws,
+                  controller=args.controller, progress=print)
+    _emit_json(design_to_json(result.design), args.output, force=args.force)
+    print(format_tuning(result.record))
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _pair(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI (two numbers), got {text!r}") from None
+    return lo, hi
 
 
 # ---- report / batch --------------------------------------------------------------------
@@ -203,7 +245,7 @@ def _cmd_pipeline(args: argparse.Namespace) -> int:
     result = run_pipeline(args.dir, args.output, force=args.force, controllers=controllers,
                           recorded=args.recorded.split(","), command_line=_command_line(),
                           jobs=args.jobs, progress=print,
-                          allow_partial_arc=args.allow_partial_arc)
+                          allow_partial_arc=args.allow_partial_arc, tune=args.tune)
     print(f"open {result.report}")
     return 0
 
@@ -299,9 +341,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--controller", default="P+ZPETC+DDOB+CCC+NC",
                     help="P, P+ZPETC, P+ZPETC+DDOB, P+ZPETC+DDOB+CCC, P+ZPETC+DDOB+CCC+NC, P+VFF")
     sp.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
-    sp.add_argument("--design", default="auto", choices=("auto", "paper-printed"),
-                    help="controller design: from the profile (dbbkit design) or the paper's "
-                         "printed coefficients")
+    sp.add_argument("--design", default="auto", metavar="auto|paper-printed|DESIGN.json",
+                    help="controller design: from the profile (dbbkit design), the paper's "
+                         "printed coefficients, or a DESIGN.json (dbbkit design/tune), applied "
+                         "to the machine --machine names")
     sp.add_argument("--axis", default="x", help="axis of a sweep/prbs/chirp run")
     sp.add_argument("--center", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
                     help="circle centre [mm]")
@@ -323,6 +366,50 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
     sp.add_argument("--jobs", type=int, default=1,
                     help="logs replayed at once in worker processes (default 1)")
+    sp.add_argument("--design", metavar="DESIGN.json",
+                    help="replay this design (dbbkit design/tune) instead of designing one "
+                         "from the profile")
+    sp.add_argument("--draws", type=int, default=12,
+                    help="plant draws for the 95 %% prediction intervals (default 12; 0 = none)")
+
+    sp = add("tune", _cmd_tune, "tune the integrated controller on recorded tests "
+             "(margins, robust stability, prediction intervals)")
+    sp.add_argument("logs", nargs="+", metavar="LOG")
+    sp.add_argument("--profile", required=True, metavar="PROFILE.json")
+    sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json")
+    sp.add_argument("--map", metavar="MAP.toml")
+    sp.add_argument("--controller", default="P+ZPETC+DDOB+CCC+NC",
+                    help="configuration tuned (default the full integrated controller)")
+    sp.add_argument("--gain-margin-db", type=float, default=6.0,
+                    help="gain margin every loop must keep (default 6 dB)")
+    sp.add_argument("--phase-margin-deg", type=float, default=40.0,
+                    help="phase margin every loop must keep (default 40 deg)")
+    sp.add_argument("--extra-delay", type=int, default=1, metavar="SAMPLES",
+                    help="unmodelled delay of the robust-stability weight (default 1)")
+    sp.add_argument("--gain-error", type=float, default=0.1,
+                    help="unmodelled gain error of the robust-stability weight (default 0.1)")
+    sp.add_argument("--limit-factor", type=float, default=1.2,
+                    help="velocity command and current within the recorded maxima times this "
+                         "(default 1.2)")
+    sp.add_argument("--noise-ratio", type=float, default=2.0,
+                    help="standstill velocity-command RMS at most this times the paper "
+                         "design's (default 2)")
+    sp.add_argument("--kv-bounds", type=_pair, default=(15.0, 60.0), metavar="LO,HI",
+                    help="per-axis velocity constant [1/s] (default 15,60)")
+    sp.add_argument("--ccc-bounds", type=_pair, default=(0.0, 4.0), metavar="LO,HI",
+                    help="CCC gain C (default 0,4)")
+    sp.add_argument("--cutoff-bounds", type=_pair, default=(10.0, 250.0), metavar="LO,HI",
+                    help="DDOB low-pass cut-off [Hz] (default 10,250)")
+    sp.add_argument("--order-bounds", type=_pair, default=(1, 4), metavar="LO,HI",
+                    help="DDOB low-pass order (default 1,4)")
+    sp.add_argument("--blend-bounds", type=_pair, default=(0.5, 10.0), metavar="LO,HI",
+                    help="friction-compensation joint blend [rpm] (default 0.5,10)")
+    sp.add_argument("--maxiter", type=int, default=12, help="generations (default 12)")
+    sp.add_argument("--popsize", type=int, default=6,
+                    help="population per parameter (default 6)")
+    sp.add_argument("--seed", type=int, default=0, help="optimiser seed (default 0)")
+    sp.add_argument("--draws", type=int, default=16,
+                    help="plant draws for the prediction intervals (default 16)")
 
     sp = add("report", _cmd_report, "self-contained HTML report")
     sp.add_argument("inputs", nargs="+", metavar="INPUT",
@@ -343,6 +430,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the machine's existing controller(s): path tests recorded with "
                          "them are replayed (default P+VFF)")
     partial_arc(sp)
+    sp.add_argument("--tune", action="store_true",
+                    help="also tune the controller on the recorded circles (dbbkit tune) -> "
+                         "tuned_design.json, replayed and reported beside the paper design")
 
     sp = add("batch", _cmd_batch, "analyse a folder of logs, compare with a baseline")
     sp.add_argument("dir", metavar="DIR")

@@ -10,7 +10,10 @@ Steps, each a library call that also has its own command:
    every circle, line or path log recorded with the machine's existing controller
    (``recorded``, default ``P+VFF``, the stand-in for a commercial controller) or with no
    controller metadata -- what a user records today;
-5. **report**: the logs (analysed, ISO 230-4 and diagnosis), the profile, the design and the
+5. with ``tune``, **tune** the integrated controller on the recorded circles
+   (:func:`dbbkit.sim.tuning.tune`, a reduced budget: :data:`PIPELINE_TUNE_BUDGET`) ->
+   ``tuned_design.json`` (the report's "Tuning" section compares it with the paper design);
+6. **report**: the logs (analysed, ISO 230-4 and diagnosis), the profile, the design and the
    replay in one self-contained HTML file -> ``report.html``
    (:func:`dbbkit.report.html.render_report`).
 
@@ -31,6 +34,8 @@ from dbbkit.log.model import ServoLog
 IDENTIFICATION_TESTS = ("sweep", "prbs", "chirp")
 REPLAYED_TESTS = ("circle", "line", "path")
 RECORDED_CONTROLLERS = ("P+VFF",)
+#: differential-evolution budget of ``pipeline --tune`` (``dbbkit tune`` defaults to more)
+PIPELINE_TUNE_BUDGET = {"maxiter": 6, "popsize": 4, "n_draws": 12}
 
 
 @dataclass
@@ -46,6 +51,7 @@ class PipelineResult:
     identification_logs: list[str] = field(default_factory=list)
     replayed_logs: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    tuned_design: Path | None = None
 
 
 def discover_logs(folder: str | os.PathLike) -> tuple[list[ServoLog], list[str]]:
@@ -91,7 +97,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
                  recorded: Sequence[str] = RECORDED_CONTROLLERS,
                  command_line: str | None = None, jobs: int | None = None,
                  progress: Callable[[str], None] | None = None,
-                 allow_partial_arc: bool = False) -> PipelineResult:
+                 allow_partial_arc: bool = False, tune: bool = False) -> PipelineResult:
     """Identify, design, replay and report a folder of logs (module docstring).
 
     Parameters
@@ -115,6 +121,8 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         Called with one line per step.
     allow_partial_arc : bool
         Evaluate circles with less than 360 deg at constant feed in the report (flagged).
+    tune : bool
+        Also tune the controller on the recorded circles -> ``tuned_design.json``.
 
     Returns
     -------
@@ -138,6 +146,8 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         raise DbbkitError(f"cannot create the output folder: {exc.strerror}", path=out) from None
     paths = {"profile": out / "profile.json", "design": out / "design.json",
              "report": out / "report.html"}
+    if tune:
+        paths["tuned_design"] = out / "tuned_design.json"
     for p in paths.values():  # fail before the long work
         check_writable(p, force=force)
 
@@ -169,7 +179,25 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     else:
         say(f"no path tests recorded with {', '.join(existing)}: replay skipped")
 
+    tuned_path = None
+    if tune:
+        from dbbkit.sim.tuning import tune as run_tune
+        circles = [lg for lg in recorded if lg.metadata.test == "circle"]
+        if not circles:
+            say("no recorded circles to tune on: tuning skipped")
+        else:
+            res = run_tune(circles, profile, progress=say, **PIPELINE_TUNE_BUDGET)
+            tuned_path = paths["tuned_design"]
+            write_text(tuned_path, json.dumps(design_to_json(res.design), indent=1,
+                                              allow_nan=False) + "\n", force=force)
+            o = res.record["objective"]
+            say(f"tuned on {len(circles)} recorded circles: worst max contour "
+                f"{o['paper_value_um']:.2f} -> {o['value_um']:.2f} um (predicted) -> "
+                f"{tuned_path}")
+
     inputs = [Path(folder), paths["profile"], paths["design"]]
+    if tuned_path is not None:
+        inputs.append(tuned_path)
     if replay_dir is not None:
         inputs.append(replay_dir)
     render_report(inputs, paths["report"], force=force, command_line=command_line,
@@ -178,4 +206,5 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     return PipelineResult(out, paths["report"], paths["profile"], paths["design"], replay_dir,
                           [lg.source_path or "" for lg in logs],
                           [lg.source_path or "" for lg in ident],
-                          [lg.source_path or "" for lg in recorded], skipped)
+                          [lg.source_path or "" for lg in recorded], skipped,
+                          tuned_design=tuned_path)

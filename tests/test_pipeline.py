@@ -127,3 +127,20 @@ def test_cli_pipeline_passes_allow_partial_arc(tmp_path, monkeypatch):
     src = inspect.getsource(pipeline_mod)
     assert "allow_partial_arc=allow_partial_arc" in src
     assert "allow_partial_arc" in inspect.signature(render_report).parameters
+
+
+def test_pipeline_tune_writes_a_tuned_design_and_a_tuning_section(folder, tmp_path,
+                                                                 monkeypatch):
+    import dbbkit.pipeline as pl
+    monkeypatch.setattr(pl, "PIPELINE_TUNE_BUDGET", {"maxiter": 2, "popsize": 3,
+                                                     "n_draws": 3})
+    lines = []
+    res = run_pipeline(folder, tmp_path / "out", jobs=1, tune=True, progress=lines.append,
+                       controllers=["P+ZPETC+DDOB+CCC+NC"])
+    data = json.loads(res.tuned_design.read_text())
+    rec = data["tuning"]
+    assert rec["objective"]["value_um"] <= rec["objective"]["paper_value_um"]
+    assert [t["name"] for t in rec["tests"]] == ["circle_R50_F3000_CCW_P-VFF.pmc"]
+    assert any("tuned on 1 recorded circles" in ln for ln in lines)
+    html = res.report.read_text()
+    assert "Tuning" in html and "paper vs tuned" in html and "robust peak" in html

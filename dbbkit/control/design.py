@@ -334,11 +334,17 @@ def design_to_json(d: "ControllerDesign") -> dict[str, Any]:
                      "law": "dhat = F1 v - F2 w; w = u - dhat"},
             "friction_comp": fc,
             "extra": dict(ax.extra)}
-    return {"dbbkit_design": DESIGN_VERSION, "machine": d.machine,
-            "sample_period_s": d.sample_period_s, "lead_mm": d.lead_mm,
-            "ccc_gain": d.ccc_gain, "axes": axes, "extra": dict(d.extra),
-            "units": {"position": "mm", "velocity_command": "rpm", "kp": "rpm/mm",
-                      "vff_gain": "rpm per mm/s", "polynomials": "ascending powers of z^-1"}}
+    extra = dict(d.extra)
+    tuning = extra.pop("tuning", None)
+    out = {"dbbkit_design": DESIGN_VERSION, "machine": d.machine,
+           "sample_period_s": d.sample_period_s, "lead_mm": d.lead_mm,
+           "ccc_gain": d.ccc_gain, "axes": axes, "extra": extra,
+           "units": {"position": "mm", "velocity_command": "rpm", "kp": "rpm/mm",
+                     "vff_gain": "rpm per mm/s", "polynomials": "ascending powers of z^-1"}}
+    if tuning is not None:   # a tuned design (dbbkit tune) carries its tuning record
+        out["tuning"] = tuning
+    from dbbkit._io import json_safe
+    return json_safe(out)    # an unlimited margin (inf) is written as null
 
 
 def design_from_json(data: Mapping[str, Any], *, path: str | None = None
@@ -400,15 +406,43 @@ def design_from_json(data: Mapping[str, Any], *, path: str | None = None
                                          vff_gain=float(ax["vff_gain"]), zpetc=zf, ddob=dd,
                                          friction_comp=fc, extra=dict(ax.get("extra", {})))
         key = "sample_period_s"
+        extra = dict(data.get("extra", {}))
+        if isinstance(data.get("tuning"), Mapping):
+            extra["tuning"] = dict(data["tuning"])
         return ControllerDesign(machine=str(data.get("machine", "unknown")),
                                 sample_period_s=float(data["sample_period_s"]),
                                 lead_mm=float(data["lead_mm"]), ccc_gain=float(data["ccc_gain"]),
-                                axes=axes, extra=dict(data.get("extra", {})))
+                                axes=axes, extra=extra)
     except DesignError:
         raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise DesignError(f"malformed design ({type(exc).__name__}: {exc}); regenerate it "
                           f"with 'dbbkit design'", path=path, field=key or None) from None
+
+
+def load_design(path) -> "ControllerDesign":
+    """Read a DESIGN.json written by ``dbbkit design`` or ``dbbkit tune``.
+
+    Raises
+    ------
+    DesignError
+        Unreadable file, invalid JSON or a malformed design (the message names the key).
+    """
+    import json
+    from pathlib import Path
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DesignError("no such design file", path=p) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DesignError(f"cannot read: {exc}", path=p) from None
+    except json.JSONDecodeError as exc:
+        raise DesignError(f"invalid JSON: {exc.msg}", path=p, line=exc.lineno) from None
+    if not isinstance(data, Mapping) or "dbbkit_design" not in data:
+        raise DesignError("not a dbbkit design (no 'dbbkit_design' key); write one with "
+                          "'dbbkit design' or 'dbbkit tune'", path=p, field="dbbkit_design")
+    return design_from_json(data, path=str(p))
 
 
 # ---- the paper's printed form (Sect. 4.1) -------------------------------------------------

@@ -225,6 +225,7 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
     from dbbkit.report.design import design_sections
     from dbbkit.report.identification import identification_sections
     from dbbkit.report.summary import comparison_sections
+    from dbbkit.report.tuning import tuning_sections
     inp = collect_inputs(inputs, map=map)
     ident_logs = [lg for lg in inp.logs if lg.metadata.test in IDENT_TESTS]
     n_tasks = len(inp.logs) + sum(len(c.get("logs") or []) for _, c in inp.replays)
@@ -256,7 +257,7 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
             rep.add_text(note, section=notes, kind="warning")
     from dbbkit.report.feed_sweep import feed_sweep_sections
     for sec in [*comparison_sections(plan.summary_runs),
-                *feed_sweep_sections(plan.circle_runs), *replay,
+                *feed_sweep_sections(plan.circle_runs), *replay, *tuning_sections(inp),
                 *circle_sections(plan.circle_runs), *ident, *design_sections(inp)]:
         rep.add_section(sec)
     used = [f for f in inp.files if f.kind != "skipped"]

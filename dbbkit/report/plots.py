@@ -58,10 +58,14 @@ def nice_step(span: float) -> float:
 
 # ---- controller comparison ----------------------------------------------------------
 def grouped_bars(groups: Sequence[str], series: Mapping[str, Sequence[float | None]], *,
-                 ylabel: str, title: str, width_in: float = 7.2, height_in: float = 3.0) -> str:
+                 ylabel: str, title: str, width_in: float = 7.2, height_in: float = 3.0,
+                 intervals: Mapping[str, Sequence[Sequence[float] | None]] | None = None
+                 ) -> str:
     """Grouped bar chart: one group per ``groups`` entry (e.g. feed), one bar per series.
 
-    ``series`` maps a controller name to one value per group (None = not measured).
+    ``series`` maps a controller name to one value per group (None = not measured);
+    ``intervals`` optionally maps a name to one ``[lo, hi]`` (or None) per group, drawn as
+    error bars (the 95 % prediction intervals).
     Values are printed above the bars (paper Figs. 15/16, 19/20). The title and the
     legend sit above the axes, each on its own rows, so nothing overlaps.
     """
@@ -87,6 +91,18 @@ def grouped_bars(groups: Sequence[str], series: Mapping[str, Sequence[float | No
             if ok.any():
                 vmax = max(vmax, float(np.nanmax(vals)))
                 ax.bar_label(bars, fmt="%.3g", fontsize=6.5, padding=1.5, color="#374151")
+            iv = (intervals or {}).get(name)
+            if iv is not None:
+                lo = np.array([np.nan if (c is None or v is None) else float(c[0])
+                               for c, v in zip(iv, series[name])])
+                hi = np.array([np.nan if (c is None or v is None) else float(c[1])
+                               for c, v in zip(iv, series[name])])
+                k = np.isfinite(lo) & np.isfinite(hi) & ok
+                if k.any():
+                    ax.errorbar(pos[k], vals[k], yerr=[np.maximum(vals[k] - lo[k], 0),
+                                                      np.maximum(hi[k] - vals[k], 0)],
+                                fmt="none", ecolor="#111827", elinewidth=0.8, capsize=2.0)
+                    vmax = max(vmax, float(np.nanmax(hi[k])))
         ax.set_xticks(x, list(groups))
         ax.set_ylabel(ylabel)
         ax.grid(axis="x", visible=False)
@@ -195,6 +211,30 @@ class Series:
     x: np.ndarray
     y: np.ndarray
     color: str | None = None
+    linestyle: str = "-"
+
+
+def lines_xy(series: Sequence[Series], *, xlabel: str, ylabel: str, title: str,
+             width_in: float = 4.8, height_in: float = 3.0,
+             bands: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> str:
+    """Lines with markers ``y(x)`` (few points, e.g. one per feed); ``bands`` maps a
+    series label to ``(lo, hi)`` shaded around it (e.g. a 95 % interval)."""
+    with style():
+        fig = new_figure(width_in, height_in)
+        ax = fig.add_subplot()
+        for s in series:
+            x, y = np.asarray(s.x, float), np.asarray(s.y, float)
+            ax.plot(x, y, s.linestyle, marker="o", ms=3.5, lw=1.2, color=s.color, label=s.label)
+            b = (bands or {}).get(s.label)
+            if b is not None:
+                ax.fill_between(x, np.asarray(b[0], float), np.asarray(b[1], float),
+                                color=s.color, alpha=0.18, lw=0)
+        ax.axhline(0.0, color="#6b7280", lw=0.6)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, loc="left")
+        ax.legend(loc="best", fontsize=7)
+        return figure_to_svg(fig)
 
 
 def contour_vs_angle(series: Sequence[Series], *, title: str,

@@ -22,6 +22,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 
 from dbbkit.errors import DbbkitError
 from dbbkit.log.model import ServoLog
@@ -143,6 +144,69 @@ def improvement_table(entries: Sequence[Mapping[str, Any]], controllers: Sequenc
                  notes=notes)
 
 
+HELDOUT_METRICS = (("contour_max_um", "max contour"), ("contour_rms_um", "RMS contour"),
+                   ("tracking_x_max_um", "max tracking X"), ("tracking_y_max_um",
+                                                             "max tracking Y"),
+                   ("tracking_x_rms_um", "RMS tracking X"), ("tracking_y_rms_um",
+                                                             "RMS tracking Y"))
+
+
+def heldout_blocks(entries: Sequence[Mapping[str, Any]]) -> list[Any]:
+    """Held-out prediction error per feed: the replay of the recorded configuration is a
+    prediction of a test not used for identification; its error (replayed - recorded) per
+    metric, as a table and a plot against feed, shows how far the predictions can be
+    trusted at each feed."""
+    rows = []
+    by_group: dict[str, dict[str, list]] = {}
+    for e in entries:
+        ho = e.get("heldout_error")
+        if not ho:
+            continue
+        rec = e.get("recorded") or {}
+        cells = [Cell(_entry_label(e))]
+        for m, _ in HELDOUT_METRICS:
+            d, r = ho.get(m), rec.get(m)
+            pct = "" if (d is None or not r) else f" ({100 * d / r:+.1f} %)"
+            cells.append(Cell("—" if d is None else f"{d:+.2f}{pct}", numeric=True))
+        v = e.get("validation") or {}
+        cells.append(Cell("—" if v.get("recorded_within_ci95") is None else
+                          ("yes" if v["recorded_within_ci95"] else "no")))
+        rows.append(cells)
+        md = e.get("metadata") or {}
+        if md.get("feed_mm_min"):
+            key = f"R{float(md.get('radius_mm') or 0):g} {str(md.get('direction') or '').upper()}"
+            g = by_group.setdefault(key, {"feed": [], "max": [], "rms": []})
+            g["feed"].append(float(md["feed_mm_min"]))
+            g["max"].append(ho.get("contour_max_um"))
+            g["rms"].append(ho.get("contour_rms_um"))
+    if not rows:
+        return []
+    out: list[Any] = [Table(["log", *[f"{w} [µm]" for _, w in HELDOUT_METRICS],
+                             "recorded max contour inside the 95 % interval"], rows,
+                            caption="Held-out prediction error: the recorded configuration "
+                                    "replayed on the identified model minus the recording "
+                                    "(a test not used for identification)",
+                            notes=["The other configurations' intervals are widened by this "
+                                   "error, relative to the recorded value."])]
+    series = []
+    for i, (key, g) in enumerate(sorted(by_group.items())):
+        order = np.argsort(g["feed"])
+        f = np.asarray(g["feed"])[order]
+        for what, dash in (("max", "-"), ("rms", "--")):
+            y = np.array([np.nan if v is None else v for v in np.asarray(g[what],
+                                                                        dtype=object)[order]],
+                         dtype=float)
+            series.append(plots.Series(f"{key} {what} contour", f, y,
+                                       plots.controller_color(key, i), dash))
+    if series:
+        out.append(FigureBlock(plots.lines_xy(
+            series, xlabel="feed [mm/min]", ylabel="replayed − recorded [µm]",
+            title="Held-out prediction error of the contour error by feed"),
+            caption="Max (solid) and RMS (dashed) contour error of the replayed recorded "
+                    "configuration minus the recording, per feed.", width="half"))
+    return out
+
+
 def _mark_cell(col: Mapping[str, Any]) -> Cell:
     mark = col.get("mark") or "–"
     pb, pa = col.get("median_pct_of_before"), col.get("median_pct_of_after")
@@ -193,13 +257,18 @@ def _bars(tables: Mapping[str, Any], machine: str | None = None) -> list[FigureB
                    if g.get("paper_figures") and machine == "paper-vmc" else "")
         for key, what in (("max_um", "Max"), ("rms_um", "RMS")):
             ser = {name: s.get(key) or [] for name, s in series.items()}
+            ivs = {name: s.get(key + "_ci95") for name, s in series.items()
+                   if any(c is not None for c in (s.get(key + "_ci95") or []))}
             word = what if what == "RMS" else what.lower()
             out.append(FigureBlock(plots.grouped_bars(
                 feeds, ser, ylabel=f"{what} contour error [µm]",
                 title=f"Predicted {word} contour error · {label}", width_in=4.8,
-                height_in=3.0),
+                height_in=3.0, intervals=ivs or None),
                 caption=f"{what} contour error predicted per configuration and feed, "
-                        f"{label}{fig_ref}; 'recorded' is the measurement.", width="half"))
+                        f"{label}{fig_ref}; 'recorded' is the measurement."
+                        + (" Error bars: 95 % prediction intervals (parameter draws, "
+                           "encoder-grid phase, widened by the held-out error)." if ivs
+                           else ""), width="half"))
     return out
 
 
@@ -292,6 +361,7 @@ def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
                 "recording; their predictions should not be trusted ("
                 + ", ".join(_entry_label(e) for e in flagged) + ").", kind="warning"))
         sec.blocks.append(validation_table(entries))
+        sec.blocks.extend(heldout_blocks(entries))
         t1 = table1(comp.get("tables") or {})
         if t1 is not None:
             sec.blocks.append(t1)

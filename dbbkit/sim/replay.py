@@ -70,9 +70,13 @@ designed gains are used (``gains = 'design'``, noted).
                               "max_contour_recorded_um", "max_contour_replayed_um",
                               "max_contour_diff_um", "rms_contour_diff_um",
                               "ok": bool, "reasons": [str], "metrics": {metric: float},
+                              "metrics_ci95": {metric: [lo, hi] | null} | null,
+                              "recorded_within_ci95": bool | null,
                               "files": {"log": str, "analysis": str}} | null,
+               "heldout_error": {metric: float | null} | null,   # validation - recorded
                "configurations": {controller: {
                     "metrics": {metric: float|null},
+                    "metrics_ci95": {metric: [lo, hi] | null} | null,
                     "improvement_percent": {metric: {"pct_of_before": float|null,
                                                      "pct_of_after": float|null}},
                     "improvement_vs_replayed_percent": {...same, before = the replay
@@ -81,6 +85,11 @@ designed gains are used (``gains = 'design'``, noted).
                "notes": [str]}],
      "tables": {...}}                            # dbbkit.sim.tables.paper_tables
 
+``metrics_ci95`` are 95 % prediction intervals (:func:`prediction_intervals`: draws of the
+identified parameters, encoder-grid phase and noise seed, widened by the held-out error);
+the validation flag counts the max-contour difference from the nearer end of the
+validation run's interval. ``heldout_error`` is the validation run's replayed minus
+recorded value per metric: the prediction error on a test not used for identification.
 Metric values are in the unit their name ends in; ``G_um`` is the ISO 230-4 circular
 deviation with the least-squares centre (``circle.G_lsc_um`` of the log's direction;
 ``null`` for paths that are not circles); ``reversal_um`` is the friction signature at the
@@ -111,7 +120,7 @@ from dbbkit.control.design import AxisDesign, ControllerDesign
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.log.model import AXES, ServoLog
-from dbbkit.sim.simulate import CONFIGURATIONS, parse_controller, run_closed_loop
+from dbbkit.sim.simulate import CONFIGURATIONS, FULL, parse_controller, run_closed_loop
 
 __all__ = ["replay", "replay_to_folder", "format_comparison", "ReplayResult",
            "ConfigurationRun", "Validation", "prepare_reference", "command_quantum_mm",
@@ -342,6 +351,10 @@ class Validation:
     ok: bool
     reasons: tuple[str, ...]
     run: ConfigurationRun
+    #: metric -> [lo, hi] of the replayed recorded configuration (None without draws)
+    metrics_ci95: Mapping[str, list[float] | None] | None = None
+    #: whether the recorded max contour error lies inside its interval
+    recorded_within_ci95: bool | None = None
 
     @property
     def fit_percent(self) -> dict[str, float]:
@@ -357,7 +370,9 @@ class Validation:
                 "max_contour_diff_um": self.max_contour_diff_um,
                 "rms_contour_diff_um": self.rms_contour_diff_um,
                 "ok": self.ok, "reasons": list(self.reasons),
-                "metrics": dict(self.run.metrics)}
+                "metrics": dict(self.run.metrics),
+                "metrics_ci95": None if self.metrics_ci95 is None else dict(self.metrics_ci95),
+                "recorded_within_ci95": self.recorded_within_ci95}
 
 
 @dataclass(frozen=True, eq=False)
@@ -396,6 +411,12 @@ class ReplayResult:
     design: ControllerDesign
     reference: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    #: controller -> metric -> [lo, hi] (prediction intervals, :func:`prediction_intervals`)
+    intervals: Mapping[str, Mapping[str, list[float] | None]] = field(default_factory=dict)
+    #: the same for the validation run (the recorded configuration)
+    validation_interval: Mapping[str, list[float] | None] | None = None
+    #: held-out prediction error of the validation run: metric -> replayed - recorded
+    heldout_error: Mapping[str, float | None] | None = None
 
     @property
     def analyses(self) -> dict[str, dict[str, Any]]:
@@ -536,7 +557,8 @@ def _sub(a: float | None, b: float | None) -> float | None:
 
 def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | None = None, *,
            design: ControllerDesign | str | None = None, seed: int = 0,
-           smooth_hz: float | None = None, validate: bool = True) -> ReplayResult:
+           smooth_hz: float | None = None, validate: bool = True,
+           n_draws: int = 0) -> ReplayResult:
     """Replay a recorded log's commands through controller configurations (module docstring).
 
     Parameters
@@ -558,6 +580,8 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
         Reference smoothing (:func:`prepare_reference`).
     validate : bool
         Replay the recorded configuration and compare (default True).
+    n_draws : int
+        Plant draws for the prediction intervals (:func:`prediction_intervals`; 0 = none).
 
     Returns
     -------
@@ -648,18 +672,98 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
             notes.append(f"validation replays {rec_name} with the designed gains (the recorded "
                          f"gains cannot be estimated from this log)")
         vrun = run(rec_name, vdes)
-        validation = _validate(log, vrun, recorded_metrics, fitted, gains, axes)
+    intervals: dict[str, Any] = {}
+    vci = heldout = None
+    if n_draws > 0:
+        vpair = (rec_name, vdes) if (validate and rec_blocks and recorded is not None) else None
+        try:
+            intervals, vci, heldout = prediction_intervals(
+                log, profile, des, names, n_draws=n_draws, seed=seed, validation=vpair,
+                recorded=recorded_metrics, nominal={c: r.metrics for c, r in runs.items()},
+                nominal_validation=vrun.metrics if vpair is not None else None,
+                smooth_hz=smooth_hz)
+        except DbbkitError as exc:
+            notes.append(f"no prediction intervals: {exc.message}")
+    if validate and rec_blocks and recorded is not None:
+        validation = _validate(log, vrun, recorded_metrics, fitted, gains, axes, ci95=vci)
         if not validation.ok:
             notes.append("MODEL NOT VALIDATED: " + "; ".join(validation.reasons) +
                          ": do not trust these predictions; re-identify the machine")
     return ReplayResult(name=name, source=log, recorded_controller=rec_name, recorded=recorded,
                         recorded_metrics=recorded_metrics, runs=runs, validation=validation,
                         design=des, reference={**ref_info, "design": des_kind},
-                        notes=tuple(notes))
+                        notes=tuple(notes), intervals=intervals, validation_interval=vci,
+                        heldout_error=heldout)
+
+
+def prediction_intervals(log: ServoLog, profile: MachineProfile, des: ControllerDesign,
+                         controllers: Sequence[str], *, n_draws: int = 12, seed: int = 0,
+                         validation: tuple[str, ControllerDesign] | None = None,
+                         recorded: Mapping[str, float | None] | None = None,
+                         nominal: Mapping[str, Mapping[str, float | None]] | None = None,
+                         nominal_validation: Mapping[str, float | None] | None = None,
+                         smooth_hz: float | None = None):
+    """95 % prediction intervals of every configuration's metrics on one log.
+
+    The configurations are replayed on ``n_draws`` plants drawn from the profile's
+    parameter covariances, each with a random encoder-grid phase and noise seed
+    (:func:`dbbkit.sim.tuning.predict_intervals`; the same draws for every configuration).
+    The validation run (``validation``: the recorded configuration and its design) gets the
+    interval of the model alone; every other configuration's interval is then widened by
+    the **held-out prediction error** of the validation run, as a relative error per
+    metric: ``|replayed - recorded| / recorded`` times the configuration's prediction (the
+    replay of the recorded configuration is a prediction of a test not used for
+    identification, so its error measures what the parameter draws cannot: the model's
+    structural error). ``G_um`` and ``reversal_um`` need the full analysis of each draw and
+    get no interval (``None``).
+
+    Returns
+    -------
+    intervals : dict controller -> metric -> [lo, hi] or None
+    validation_interval : dict metric -> [lo, hi] or None, or None
+    heldout_error : dict metric -> replayed - recorded [unit of the metric], or None
+    """
+    from dbbkit.sim import prediction as tu
+    case = replay_case(log, profile, paper=des, controller=controllers[0]
+                        if controllers else "P", smooth_hz=smooth_hz)
+    plants = tu.draw_plants(profile, case.plant, n_draws, seed=seed)
+    names = metric_names(case.axes)
+    vci = heldout = None
+    rel: dict[str, float] = {}
+    if validation is not None:
+        vname, vdes = validation
+        _, ci = tu.predict_intervals(case, vdes, profile, controller=vname, plants=plants,
+                                     seed=seed)
+        vci = {m: ci.get(m) for m in names}
+        if recorded is not None and nominal_validation is not None:
+            heldout = {m: _sub(nominal_validation.get(m), recorded.get(m)) for m in names}
+            for m in names:
+                r, d = recorded.get(m), heldout.get(m)
+                if r and d is not None:
+                    rel[m] = abs(d) / abs(r)
+    out: dict[str, dict[str, list[float] | None]] = {}
+    for c in controllers:
+        nom, ci = tu.predict_intervals(case, des, profile, controller=c, plants=plants,
+                                       seed=seed)
+        base = (nominal or {}).get(c) or nom
+        row: dict[str, list[float] | None] = {}
+        for m in names:
+            if m not in ci:
+                row[m] = None
+                continue
+            lo, hi = ci[m]
+            v = base.get(m)
+            if v is not None:   # the interval holds the full analysis' value too
+                lo, hi = min(lo, v), max(hi, v)
+            pad = rel.get(m, 0.0) * abs(v if v is not None else nom[m])
+            row[m] = [max(lo - pad, 0.0), hi + pad]
+        out[c] = row
+    return out, vci, heldout
 
 
 def _validate(log: ServoLog, vrun: ConfigurationRun, recorded: Mapping[str, float | None],
-              fitted, gains: str, axes: Sequence[str]) -> Validation:
+              fitted, gains: str, axes: Sequence[str], *,
+              ci95: Mapping[str, list[float] | None] | None = None) -> Validation:
     sim = vrun.log
     nrmse = {}
     for a in axes:
@@ -671,16 +775,27 @@ def _validate(log: ServoLog, vrun: ConfigurationRun, recorded: Mapping[str, floa
     drms = _sub(vrun.metrics.get("contour_rms_um"), recorded.get("contour_rms_um"))
     reasons = [f"tracking-error NRMSE on {a.upper()} is {v:.3f} > {NRMSE_MAX:g}"
                for a, v in nrmse.items() if not v <= NRMSE_MAX]
+    inside = None
+    iv = None if ci95 is None else ci95.get("contour_max_um")
     if dmax is not None and mc_rec is not None:
         lim = max(CONTOUR_DIFF_ABS_UM, CONTOUR_DIFF_REL * abs(mc_rec))
-        if abs(dmax) > lim:
+        # with an interval, the difference counts from its nearer end (0 inside it)
+        if iv is not None:
+            inside = bool(iv[0] <= mc_rec <= iv[1])
+            excess = 0.0 if inside else min(abs(mc_rec - iv[0]), abs(mc_rec - iv[1]))
+            if excess > lim:
+                reasons.append(f"max contour error recorded {mc_rec:.2f} um lies "
+                               f"{excess:.2f} um outside the replay's 95 % interval "
+                               f"[{iv[0]:.2f}, {iv[1]:.2f}] um (> {lim:.2f} um)")
+        elif abs(dmax) > lim:
             reasons.append(f"max contour error replayed {mc_sim:.2f} um vs recorded "
                            f"{mc_rec:.2f} um (difference {dmax:+.2f} um > {lim:.2f} um)")
     return Validation(controller=vrun.controller, gains=gains, fitted_gains=fitted,
                       nrmse=nrmse, max_contour_recorded_um=mc_rec,
                       max_contour_replayed_um=mc_sim, max_contour_diff_um=dmax,
                       rms_contour_diff_um=drms, ok=not reasons, reasons=tuple(reasons),
-                      run=vrun)
+                      run=vrun, metrics_ci95=None if ci95 is None else dict(ci95),
+                      recorded_within_ci95=inside)
 
 
 # ---- comparison.json ----------------------------------------------------------------------
@@ -698,6 +813,8 @@ def comparison_entry(result: ReplayResult, files: Mapping[str, Mapping[str, str]
     confs = {}
     for c, r in result.runs.items():
         confs[c] = {"metrics": dict(r.metrics),
+                    "metrics_ci95": {m: (result.intervals.get(c) or {}).get(m)
+                                     for m in r.metrics} if result.intervals else None,
                     "improvement_percent": _improvements(base, r.metrics),
                     "improvement_vs_replayed_percent": _improvements(vbase, r.metrics)
                     if vbase is not None else None,
@@ -710,6 +827,8 @@ def comparison_entry(result: ReplayResult, files: Mapping[str, Mapping[str, str]
             "samples": src.n_samples, "metadata": src.metadata.to_mapping(),
             "recorded_controller": result.recorded_controller,
             "reference": dict(result.reference), "recorded": base, "validation": val,
+            "heldout_error": None if result.heldout_error is None else
+            dict(result.heldout_error),
             "configurations": confs, "notes": list(result.notes)}
 
 
@@ -780,11 +899,12 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
                      outdir: str | os.PathLike, *, controllers: Sequence[str] | None = None,
                      force: bool = False, design: ControllerDesign | str | None = None,
                      seed: int = 0, smooth_hz: float | None = None,
-                     jobs: int | None = 1) -> dict[str, Any]:
+                     jobs: int | None = 1, n_draws: int = 12) -> dict[str, Any]:
     """Replay every log and write the outputs into ``outdir`` (what ``dbbkit replay`` does).
 
     ``jobs`` replays that many logs at once in worker processes (``None``: one per core);
-    the results are the same as with ``jobs=1``.
+    the results are the same as with ``jobs=1``. ``n_draws`` plant draws give every metric
+    its 95 % prediction interval (:func:`prediction_intervals`; 0 = none).
 
     Writes per log (``<stem>/``) and configuration the simulated log (``<slug>.mcap``) and
     its analysis (``<slug>.json``, DESIGN.md keys), the validation run
@@ -831,7 +951,7 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
                 raise OutputError("output already exists; pass --force (force=True) to "
                                   "overwrite", path=p)
     results = _replay_all(logs, profile, controllers, design=design, seed=seed,
-                          smooth_hz=smooth_hz, jobs=jobs)
+                          smooth_hz=smooth_hz, jobs=jobs, n_draws=n_draws)
     plan: list[tuple[Path, Any]] = []          # (path, ServoLog or text)
     files: list[dict[str, dict[str, str]]] = []
     for stem, r in zip(_stems(logs), results):
@@ -869,6 +989,93 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
         else:
             write_text(p, what, force=force)
     return comparison
+
+
+# ---- fast replays (tuner, prediction intervals) -----------------------------------------
+def noise_levels(log: ServoLog, axes: Sequence[str], quantum_mm: float
+                 ) -> tuple[dict[str, float], dict[str, float]]:
+    """Feedback [mm] and velocity [rpm] measurement noise of a recording per axis.
+
+    The spread at standstill (samples where the command holds still for the first
+    dwell, at least 20 of them), floored by the quantisation noise ``q / sqrt(12)`` of the
+    signal's quantum (the encoder count; the recorder's velocity step).
+    """
+    fb, vel = {}, {}
+    for a in axes:
+        cmd = np.asarray(log[f"{a}_cmd"], float)
+        moving = np.flatnonzero(np.abs(cmd - cmd[0]) > 0)
+        still = slice(0, int(moving[0]) if moving.size else cmd.size)
+        f = np.asarray(log[f"{a}_fb"], float)
+        sfb = float(np.std(f[still])) if still.stop >= 20 else 0.0
+        fb[a] = max(sfb, quantum_mm / math.sqrt(12.0))
+        v = log.get(f"{a}_vel")
+        if v is None:
+            vel[a] = 0.0
+            continue
+        v = np.asarray(v, float)
+        qv = command_quantum_mm(v, min_quantum_mm=1e-9) or 0.0
+        sv = float(np.std(v[still])) if still.stop >= 20 else 0.0
+        vel[a] = max(sv, qv / math.sqrt(12.0))
+    return fb, vel
+
+
+def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesign | None = None,
+              controller: str = FULL, smooth_hz: float | None = None) -> ReplayCase:
+    """Prepare one recorded test for fast replays (module docstring).
+
+    Raises
+    ------
+    SimulationError
+        As :func:`dbbkit.sim.replay.replay` (no commands, sample period or lead mismatch).
+    """
+    from dbbkit.dbb.analyze import analyze_details
+    from dbbkit.sim import trajectories as tr
+    from dbbkit.sim.prediction import ReplayCase
+
+    name = _log_name(log)
+    cmd_axes = _check_inputs(log, profile, name)
+    axes = tuple(a for a in cmd_axes if a in profile.axes)
+    if len(axes) < 2:
+        raise SimulationError("tuning needs a test in a plane (two axes of the profile)",
+                              path=name, field="axes")
+    reference, _ = prepare_reference(log, axes, smooth_hz=smooth_hz)
+    plant, quantum = _plant(profile, log, axes)
+    md = {k: v for k, v in log.metadata.to_mapping().items()
+          if k not in ("controller", "source", "seed", "sample_period_s")}
+    md.update({"source": "dbbkit-tune", "replay_of": name})
+    ts = profile.sample_period_s
+    if md.get("test") == "circle" and md.get("radius_mm"):
+        geom = tr.circle_geometry(reference[axes[0]], reference[axes[1]],
+                                  (float(md.get("center_x_mm") or 0.0),
+                                   float(md.get("center_y_mm") or 0.0)),
+                                  float(md["radius_mm"]), str(md.get("direction") or "ccw"))
+    else:
+        geom = tr.sampled_geometry(reference[axes[0]], reference[axes[1]], ts)
+    if paper is None:
+        from dbbkit.control.design import design
+        paper = design(profile)
+    sim = run_closed_loop(plant, paper, controller, reference,
+                          metadata={**md, "controller": controller}, geometry=geom)
+    det = analyze_details(sim)
+    if not det.runs:
+        raise SimulationError("the replayed test has no evaluation window", path=name)
+    window = np.zeros(sim.n_samples, dtype=bool)
+    for r in det.runs:
+        window |= np.asarray(r.window, bool)
+    path = det.path
+    if path is None:
+        raise SimulationError("fast replays need a circle, line or path test", path=name)
+    rec_max = {}
+    for a in axes:
+        for sig in ("vcmd", "cur"):
+            col = log.get(f"{a}_{sig}")
+            if col is not None:
+                rec_max[f"{sig}_{a}"] = float(np.max(np.abs(col)))
+    fbn, veln = noise_levels(log, axes, quantum or 0.0)
+    return ReplayCase(name, log, axes, reference, plant, md, geom, window, path, rec_max,
+                      fbn, veln, log.metadata.feed_mm_min, log.metadata.direction,
+                      float(quantum or 0.0))
+
 
 
 # ---- human summary ------------------------------------------------------------------------

@@ -16,7 +16,9 @@ its ``tables``), so the tables can be recomputed from the file alone. Output
                 "marks": {...the thresholds...}, "columns": {...metric definitions...}},
      "contour_by_feed": [{"radius_mm": float, "direction": str|null, "test": str|null,
                           "feeds_mm_min": [...], "paper_figures": str|null,
-                          "series": {name: {"max_um": [...], "rms_um": [...]}}}],
+                          "series": {name: {"max_um": [...], "rms_um": [...],
+                                            "max_um_ci95": [[lo, hi] | null, ...],
+                                            "rms_um_ci95": [...]}}}],
      "figures": {"15_16": index into contour_by_feed | null, "19_20": ... | null}}
 
 Table 1 of Yeh, Tsai & Hsu (2009) marks which block improves tracking, contouring and
@@ -179,7 +181,10 @@ def contour_by_feed(comparison: Mapping[str, Any]) -> list[dict[str, Any]]:
         if rec is not None:
             entries[f"recorded ({e.get('recorded_controller') or 'unknown'})"] = rec
         for c, d in (e.get("configurations") or {}).items():
-            entries[c] = d.get("metrics") or {}
+            m = dict(d.get("metrics") or {})
+            ci = d.get("metrics_ci95") or {}
+            m["__ci95__"] = {"max": ci.get("contour_max_um"), "rms": ci.get("contour_rms_um")}
+            entries[c] = m
         slot = g["feeds"].setdefault(float(feed), {})
         for name, m in entries.items():
             slot.setdefault(name, m)
@@ -195,7 +200,11 @@ def contour_by_feed(comparison: Mapping[str, Any]) -> list[dict[str, Any]]:
             series[name] = {"max_um": [None if m is None else m.get("contour_max_um")
                                        for m in ms],
                             "rms_um": [None if m is None else m.get("contour_rms_um")
-                                       for m in ms]}
+                                       for m in ms],
+                            "max_um_ci95": [None if m is None else
+                                            (m.get("__ci95__") or {}).get("max") for m in ms],
+                            "rms_um_ci95": [None if m is None else
+                                            (m.get("__ci95__") or {}).get("rms") for m in ms]}
         figs = {50.0: "Figs. 15, 16", 150.0: "Figs. 19, 20"}.get(float(radius or 0))
         out.append({"test": test, "radius_mm": radius, "direction": direction,
                     "feeds_mm_min": feeds, "paper_figures": figs, "series": series})

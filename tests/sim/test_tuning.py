@@ -122,3 +122,56 @@ def test_tuning_record_has_the_documented_keys(tuned):
     assert t["paper"]["metrics"]["contour_max_um"] > t["predicted"]["metrics"]["contour_max_um"]
     assert rec["optimizer"]["evaluations"] > 20
     assert tuned[0].design.extra["tuning"] is rec
+
+
+def test_design_file_round_trips_and_drives_simulate_and_replay(tuned, tmp_path, capsys):
+    """DESIGN.json of a tuned design: the dbbkit design layout plus the tuning record; it
+    applies to the machine --machine names (here the true paper-vmc) and to a replay."""
+    import json
+    from dbbkit.cli import main
+    from dbbkit.control.design import design_from_json, design_to_json, load_design
+    res, _ = tuned
+    data = design_to_json(res.design)
+    assert data["dbbkit_design"] == 1 and "tuning" in data and "tuning" not in data["extra"]
+    path = tmp_path / "tuned.json"
+    path.write_text(json.dumps(data, allow_nan=False))
+    again = load_design(path)
+    assert again.axes["x"].ddob.order == res.design.axes["x"].ddob.order
+    assert again.axes["x"].ddob.cutoff_hz == pytest.approx(res.design.axes["x"].ddob.cutoff_hz)
+    assert again.extra["tuning"]["parameters"] == data["tuning"]["parameters"]
+    assert design_to_json(design_from_json(data)) == data
+    out = tmp_path / "sim.mcap"
+    assert main(["simulate", "--machine", "paper-vmc", "--design", str(path), "--feed", "3000",
+                 "-o", str(out)]) == 0
+    sim = read_log(out)
+    case = res.cases[0]
+    true = tu.objective_metrics(case, res.design, plant=_on(paper_vmc(), case))
+    got = metrics_of(analyze(sim))["contour_max_um"]
+    assert got == pytest.approx(true["contour_max_um"], abs=1.01)   # another trajectory start
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    capsys.readouterr()
+    assert main(["simulate", "--design", str(bad), "-o", str(tmp_path / "x.mcap")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.json" in err[0]
+
+
+def test_cli_tune_writes_a_design_and_prints_progress(profile, tmp_path, capsys):
+    from dbbkit.cli import main
+    import json
+    prof = tmp_path / "p.json"
+    profile.save(prof)
+    out = tmp_path / "d.json"
+    log = str(SAMPLES / "circle_R50_F5000_CCW_P-VFF.pmc")
+    assert main(["tune", log, "--profile", str(prof), "-o", str(out), "--maxiter", "1",
+                 "--popsize", "2", "--draws", "2", "--cutoff-bounds", "20,120"]) == 0
+    text = capsys.readouterr().out
+    assert "evaluated" in text and "best" in text and "wrote" in text
+    data = json.loads(out.read_text())
+    rec = data["tuning"]
+    assert rec["bounds"]["ddob_cutoff_hz"] == [20.0, 120.0]
+    assert 20.0 <= rec["parameters"]["ddob_cutoff_hz"] <= 120.0
+    for loop in ("axis_x", "axis_y"):
+        assert {"gain_margin_db", "phase_margin_deg"} <= set(rec["margins"][loop])
+    assert main(["tune", log, "--profile", str(prof), "-o", str(out)]) == 2   # no --force
+    assert "exists" in capsys.readouterr().err

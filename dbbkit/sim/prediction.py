@@ -1,0 +1,197 @@
+"""Fast objective replays and prediction intervals (what the tuner and the replay share).
+
+A :class:`ReplayCase` holds what every replay of one recorded test shares: the prepared
+reference, the identified plant with the recording's feedback quantum, the CCC geometry,
+the evaluation window and commanded path of the analysis, and the recording's actuator
+maxima and feedback noise (built by :func:`dbbkit.sim.replay.replay_case`).
+:func:`objective_metrics` replays one design in the closed-loop kernel and computes only the
+metrics the tuner needs (contour max/RMS, tracking max/RMS per axis, velocity-command and
+current maxima per axis) on exactly the samples and path the full analysis uses (a test
+checks they agree to 1e-9 um).
+
+Prediction intervals (:func:`predict_intervals`): the design is replayed on ``n_draws``
+plants whose velocity-model parameters are drawn from the ARX covariance and whose
+Coulomb + viscous friction is drawn from its fit covariance (both stored in the profile
+by ``dbbkit identify``; :func:`draw_plants`), each with a random phase of the feedback
+quantiser (the true position of the machine relative to the encoder grid is unknown: the
+reference and start are shifted by a uniform fraction of a count per axis) and its own
+measurement-noise seed. ``ci95 = [2.5 %, 97.5 %]`` percentiles of each metric over the
+draws, widened to include the nominal prediction, then on each side by ``model_error_um``
+when the caller has one (docs/tuning.md).
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from dbbkit.control.design import ControllerDesign
+from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.model import ServoLog
+from dbbkit.sim.machine import CoulombViscousFriction, PlantModel
+from dbbkit.sim.simulate import FULL, run_closed_loop
+
+__all__ = ["ReplayCase", "objective_metrics", "draw_plants", "predict_intervals",
+           "OBJECTIVE_METRICS", "objective_metric_names"]
+
+MM_TO_UM = 1000.0
+
+
+def objective_metric_names(axes: Sequence[str]) -> list[str]:
+    out = []
+    for a in axes:
+        out += [f"tracking_{a}_max_um", f"tracking_{a}_rms_um"]
+    out += ["contour_max_um", "contour_rms_um"]
+    for a in axes:
+        out += [f"vcmd_{a}_max_rpm", f"cur_{a}_max"]
+    return out
+
+
+OBJECTIVE_METRICS = tuple(objective_metric_names(("x", "y")))
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayCase:
+    """Everything the replays of one recorded test share (module docstring)."""
+
+    name: str
+    log: ServoLog
+    axes: tuple[str, ...]
+    reference: dict[str, np.ndarray]
+    plant: PlantModel
+    metadata: dict[str, Any]
+    geometry: Any
+    window: np.ndarray
+    path: Any
+    recorded_max: dict[str, float]
+    noise_fb_mm: dict[str, float]
+    noise_vel_rpm: dict[str, float]
+    feed_mm_min: float | None
+    direction: str | None
+    quantum_mm: float
+
+    @property
+    def label(self) -> str:
+        f = "" if self.feed_mm_min is None else f"F{self.feed_mm_min:g}"
+        d = (self.direction or "").upper()
+        return " ".join(x for x in (self.name, f, d) if x)
+
+
+def objective_metrics(case: ReplayCase, des: ControllerDesign, *, controller: str = FULL,
+                      plant: PlantModel | None = None, offset_mm: Mapping[str, float] | None
+                      = None, seed: int = 0) -> dict[str, float]:
+    """Replay ``des`` on the case's plant (or ``plant``) and compute the objective metrics
+    (module docstring; errors in um, ``vcmd_<a>_max_rpm`` rpm, ``cur_<a>_max`` in the
+    friction model's torque unit). ``offset_mm`` shifts the machine against the encoder
+    grid (the errors are computed back in the commanded frame)."""
+    pl = case.plant if plant is None else plant
+    off = {a: 0.0 for a in case.axes} if offset_mm is None else dict(offset_mm)
+    ref = {a: case.reference[a] + off.get(a, 0.0) for a in case.axes}
+    sim = run_closed_loop(pl, des, controller, ref, metadata=None, seed=seed,
+                          geometry=case.geometry)
+    w = case.window
+    out: dict[str, float] = {}
+    fb = {}
+    for a in case.axes:
+        fb[a] = np.asarray(sim[f"{a}_fb"]) - off.get(a, 0.0)
+        e = (case.reference[a] - fb[a])[w] * MM_TO_UM
+        out[f"tracking_{a}_max_um"] = float(np.max(np.abs(e)))
+        out[f"tracking_{a}_rms_um"] = float(np.sqrt(np.mean(e * e)))
+    ce = case.path.contour_error_mm(fb[case.axes[0]], fb[case.axes[1]])[w] * MM_TO_UM
+    out["contour_max_um"] = float(np.max(np.abs(ce)))
+    out["contour_rms_um"] = float(np.sqrt(np.mean(ce * ce)))
+    for a in case.axes:
+        out[f"vcmd_{a}_max_rpm"] = float(np.max(np.abs(sim[f"{a}_vcmd"])))
+        out[f"cur_{a}_max"] = float(np.max(np.abs(sim[f"{a}_cur"])))
+    return out
+
+
+# ---- draws of the identified plant -------------------------------------------------------
+def draw_plants(profile: MachineProfile, plant: PlantModel, n_draws: int, *, seed: int = 0
+                ) -> list[PlantModel]:
+    """``n_draws`` plants with the profile's parameter uncertainty (module docstring):
+    velocity models from ``velocity_model.coef_cov``, Coulomb + viscous friction from
+    ``friction_coulomb_viscous.<side>.cov``; axes without a covariance keep their model."""
+    from dbbkit.ident.arx import draw_parameters
+    rng = np.random.default_rng([int(seed), 7])
+    per_axis: dict[str, list] = {}
+    for a, ap in plant.axes.items():
+        vm = profile.axes[a].velocity_model if a in profile.axes else None
+        cov = None if vm is None else vm.extra.get("coef_cov")
+        if cov is not None:
+            per_axis[a] = draw_parameters(vm.num, vm.den, int(vm.delay), cov, n_draws,
+                                          seed=int(rng.integers(2 ** 31)))
+        else:
+            per_axis[a] = []
+    out = []
+    for k in range(n_draws):
+        axes = {}
+        for a, ap in plant.axes.items():
+            changes: dict[str, Any] = {}
+            if k < len(per_axis[a]):
+                num, den = per_axis[a][k]
+                changes["velocity_num"] = tuple(float(c) for c in num)
+                changes["velocity_den"] = tuple(float(c) for c in den)
+            cv = (profile.axes[a].extra.get("friction_coulomb_viscous")
+                  if a in profile.axes else None)
+            fr = ap.friction
+            if cv is not None and all(isinstance(cv.get(s), Mapping) and "cov" in cv[s]
+                                      for s in ("positive", "negative")):
+                d = {}
+                for side in ("positive", "negative"):
+                    c = np.asarray(cv[side]["cov"], float)
+                    if np.all(np.isfinite(c)):
+                        dfc, db = rng.multivariate_normal([0.0, 0.0], 0.5 * (c + c.T),
+                                                          method="eigh")
+                    else:
+                        dfc = db = 0.0
+                    d[side] = (float(dfc), float(db))
+                # the positive side's Coulomb level is +Fc, the negative side's -Fc
+                fr = CoulombViscousFriction(fr.coulomb_pos + d["positive"][0],
+                                            fr.viscous_pos + d["positive"][1],
+                                            fr.coulomb_neg - d["negative"][0],
+                                            fr.viscous_neg + d["negative"][1])
+                changes["friction"] = fr
+            axes[a] = replace(ap, **changes) if changes else ap
+        out.append(replace(plant, axes=axes))
+    return out
+
+
+def predict_intervals(case: ReplayCase, des: ControllerDesign, profile: MachineProfile, *,
+                      controller: str = FULL, n_draws: int = 16, seed: int = 0,
+                      model_error_um: Mapping[str, float] | None = None,
+                      plants: Sequence[PlantModel] | None = None
+                      ) -> tuple[dict[str, float], dict[str, list[float]]]:
+    """Nominal objective metrics and their ``ci95`` (module docstring).
+
+    Returns
+    -------
+    nominal : dict metric -> value
+    ci95 : dict metric -> [lo, hi]
+    """
+    nominal = objective_metrics(case, des, controller=controller)
+    draws = list(plants) if plants is not None else draw_plants(profile, case.plant, n_draws,
+                                                                seed=seed)
+    rng = np.random.default_rng([int(seed), 11])
+    q = case.quantum_mm
+    vals: dict[str, list[float]] = {m: [] for m in nominal}
+    for k, pl in enumerate(draws):
+        off = {a: float(rng.uniform(-0.5, 0.5)) * q for a in case.axes} if q > 0 else None
+        m = objective_metrics(case, des, controller=controller, plant=pl, offset_mm=off,
+                              seed=seed + 1 + k)
+        for key, v in m.items():
+            vals[key].append(v)
+    ci: dict[str, list[float]] = {}
+    extra = dict(model_error_um or {})
+    for key, v in vals.items():
+        arr = np.asarray(v, float)
+        if arr.size:
+            lo, hi = np.percentile(arr, [2.5, 97.5])
+        else:
+            lo = hi = nominal[key]
+        lo, hi = min(lo, nominal[key]), max(hi, nominal[key])
+        pad = float(extra.get(key, 0.0))
+        ci[key] = [float(max(lo - pad, 0.0)), float(hi + pad)]
+    return nominal, ci
