@@ -56,7 +56,7 @@ __all__ = ["LoopMargins", "AxisLoops", "axis_loops", "loop_margins", "uncertaint
            "design_margins", "ccc_loop_margins", "N_FREQ"]
 
 #: frequency grid (log-spaced from 1e-4 rad/sample to Nyquist)
-N_FREQ = 3000
+N_FREQ = 2000
 
 
 def _grid(n: int = N_FREQ) -> np.ndarray:
@@ -300,34 +300,30 @@ def uncertainty_weight(model_band: np.ndarray | None, unmodelled: np.ndarray) ->
 
 def ccc_loop_margins(loop_x: DiscreteTF, loop_y: DiscreteTF, C: float, *, n_theta: int = 7,
                      w: np.ndarray | None = None) -> LoopMargins:
-    """Worst margins of ``L_ccc(theta)`` over frozen tangent angles in [0, 90] deg."""
+    """Worst margins of ``L_ccc(theta)`` over frozen tangent angles in [0, 90] deg (the
+    closed position loops' responses are computed once; the CETF poles per angle)."""
     w = _grid() if w is None else np.asarray(w, float)
+    tx, ty = loop_x.freqresp(w), loop_y.freqresp(w)
+    aa = np.convolve(loop_x.den, loop_y.den)
+    bx, by = np.convolve(loop_x.num, loop_y.den), np.convolve(loop_y.num, loop_x.den)
     worst = None
     for th in np.linspace(0.0, math.pi / 2, n_theta):
         sx, sy = math.sin(th) ** 2, math.cos(th) ** 2
-        num = poly_add(sx * np.convolve(loop_x.num, loop_y.den),
-                       sy * np.convolve(loop_y.num, loop_x.den))
-        lt = DiscreteTF(C * num if C > 0 else np.zeros(1), np.convolve(loop_x.den, loop_y.den),
-                        loop_x.ts)
-        m = loop_margins(lt, w=w)
-        if worst is None or (m.gain_margin_db, m.phase_margin_deg) < (worst.gain_margin_db,
-                                                                      worst.phase_margin_deg):
-            worst = LoopMargins(m.stable and (worst is None or worst.stable),
-                                max(m.max_pole_radius, 0 if worst is None
-                                    else worst.max_pole_radius),
-                                min(m.gain_margin_db, math.inf if worst is None
-                                    else worst.gain_margin_db),
-                                min(m.phase_margin_deg, math.inf if worst is None
-                                    else worst.phase_margin_deg),
-                                m.gain_reduction_margin_db, m.gain_crossover_hz,
-                                m.phase_crossover_hz)
-        else:
-            worst = LoopMargins(worst.stable and m.stable,
-                                max(worst.max_pole_radius, m.max_pole_radius),
-                                min(worst.gain_margin_db, m.gain_margin_db),
-                                min(worst.phase_margin_deg, m.phase_margin_deg),
-                                worst.gain_reduction_margin_db, worst.gain_crossover_hz,
-                                worst.phase_crossover_hz)
+        cl = np.trim_zeros(poly_add(aa, C * poly_add(sx * bx, sy * by)), "b")
+        r = float(np.max(np.abs(np.roots(cl)))) if len(cl) > 1 else 0.0
+        m = loop_margins(C * (sx * tx + sy * ty), w=w, max_pole_radius=r, ts=loop_x.ts)
+        if worst is None:
+            worst = m
+            continue
+        key_m = (m.gain_margin_db, m.phase_margin_deg)
+        key_w = (worst.gain_margin_db, worst.phase_margin_deg)
+        base = m if key_m < key_w else worst
+        worst = LoopMargins(worst.stable and m.stable,
+                            max(worst.max_pole_radius, m.max_pole_radius),
+                            min(worst.gain_margin_db, m.gain_margin_db),
+                            min(worst.phase_margin_deg, m.phase_margin_deg),
+                            base.gain_reduction_margin_db, base.gain_crossover_hz,
+                            base.phase_crossover_hz)
     return worst
 
 

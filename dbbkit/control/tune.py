@@ -209,15 +209,21 @@ class OptimisationResult:
     history: tuple[tuple[int, float], ...] = field(default=())
 
 
-def optimise(score: Callable[[dict[str, float]], tuple[float, bool]], space: TuningSpace, *,
-             maxiter: int = 12, popsize: int = 6, seed: int = 0,
+def optimise(score: Callable[[dict[str, float]], tuple[float, bool]] | None,
+             space: TuningSpace, *, maxiter: int = 12, popsize: int = 6, seed: int = 0,
              start: Mapping[str, float] | None = None,
              progress: Callable[[str], None] | None = None,
-             progress_every_s: float = 2.0) -> OptimisationResult:
+             progress_every_s: float = 2.0,
+             score_batch: Callable[[list[dict[str, float]]], list[tuple[float, bool]]]
+             | None = None) -> OptimisationResult:
     """Minimise ``score(params) -> (value, feasible)`` over ``space`` by differential
     evolution (``scipy.optimize.differential_evolution``: ``best1bin``, Latin-hypercube
     initial population of ``popsize`` x number of parameters, the DDOB order integral,
     ``polish=False`` since the score is piecewise constant in the encoder counts).
+
+    ``score_batch(list of params) -> list of (value, feasible)`` instead scores a whole
+    generation at once (``vectorized=True``, ``updating='deferred'``), so that the replays
+    of all candidates can run in one batched call.
 
     ``start`` (e.g. the paper design, clipped to the bounds) replaces one member of the
     initial population, so the result is never worse than it when it is feasible.
@@ -236,22 +242,38 @@ def optimise(score: Callable[[dict[str, float]], tuple[float, bool]], space: Tun
     history: list[tuple[int, float]] = []
     t0 = time.perf_counter()
 
+    def note(val: float, ok: bool) -> None:
+        count["n"] += 1
+        count["feasible"] += int(ok)
+        if val < count["best"]:
+            count["best"] = val
+            history.append((count["n"], float(val)))
+
+    def tick() -> None:
+        now = time.perf_counter()
+        if progress is not None and now - count["t_last"] >= progress_every_s:
+            count["t_last"] = now
+            progress(_progress_line(count, now - t0))
+
     def f(x: np.ndarray) -> float:
         params = space.decode(x)
         try:
             val, ok = score(params)
         except DbbkitError:
             val, ok = PENALTY * 10.0, False
-        count["n"] += 1
-        count["feasible"] += int(ok)
-        if val < count["best"]:
-            count["best"] = val
-            history.append((count["n"], float(val)))
-        now = time.perf_counter()
-        if progress is not None and now - count["t_last"] >= progress_every_s:
-            count["t_last"] = now
-            progress(_progress_line(count, now - t0))
+        note(val, ok)
+        tick()
         return float(val)
+
+    def fv(xs: np.ndarray) -> np.ndarray:
+        res = score_batch([space.decode(x) for x in np.asarray(xs).T])
+        for val, ok in res:
+            note(val, ok)
+        tick()
+        return np.array([v for v, _ in res], float)
+
+    if (score is None) == (score_batch is None):
+        raise DesignError("give either score or score_batch", field="score")
 
     rng = np.random.default_rng(seed)
     npop = max(5, int(popsize) * n)
@@ -259,9 +281,15 @@ def optimise(score: Callable[[dict[str, float]], tuple[float, bool]], space: Tun
     if start is not None:
         x0 = np.clip(space.encode(start), [b[0] for b in bounds], [b[1] for b in bounds])
         init[0] = x0
-    res = differential_evolution(f, bounds, maxiter=int(maxiter), popsize=int(popsize),
-                                 init=init, seed=int(seed), polish=False, tol=1e-6,
-                                 integrality=space.integrality(), updating="immediate")
+    if score_batch is not None:
+        res = differential_evolution(fv, bounds, maxiter=int(maxiter), popsize=int(popsize),
+                                     init=init, seed=int(seed), polish=False, tol=1e-6,
+                                     integrality=space.integrality(), updating="deferred",
+                                     vectorized=True)
+    else:
+        res = differential_evolution(f, bounds, maxiter=int(maxiter), popsize=int(popsize),
+                                     init=init, seed=int(seed), polish=False, tol=1e-6,
+                                     integrality=space.integrality(), updating="immediate")
     secs = time.perf_counter() - t0
     if progress is not None:
         progress(_progress_line(count, secs) + " (done)")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from dbbkit.control.design import ControllerDesign
-from dbbkit.errors import SimulationError
+from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.prediction import (OBJECTIVE_METRICS, ReplayCase, draw_plants,
@@ -43,9 +43,13 @@ class TuneResult:
     cases: tuple[ReplayCase, ...] = field(default=())
 
 
-def _worst_contour(cases, des, controller) -> tuple[float, list[dict[str, float]]]:
-    ms = [objective_metrics(c, des, controller=controller) for c in cases]
-    return max(m["contour_max_um"] for m in ms), ms
+def objective_batch(cases: Sequence[ReplayCase], designs: Sequence[ControllerDesign],
+                    controller: str) -> list[list[dict[str, float]]]:
+    """Objective metrics of every design on every case: ``out[design][case]``.
+
+    One kernel run per (design, case) through :func:`dbbkit.sim.prediction.objective_metrics`
+    (the place to swap in a batched objective replay: same inputs, same numbers)."""
+    return [[objective_metrics(c, d, controller=controller) for c in cases] for d in designs]
 
 
 def limit_bases(cases, paper_metrics, base: str = "recorded-or-paper"
@@ -138,21 +142,38 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
     paper_ms = [objective_metrics(c, paper, controller=name) for c in cases]
     bases = limit_bases(cases, paper_ms, constraints.limit_base)
 
-    def score(params: dict[str, float]) -> tuple[float, bool]:
-        des = ct.candidate_design(profile, params, axes=space.axes)
-        lin = ct.linear_constraints(profile, des, constraints, noise_fb_mm=noise_fb,
-                                    noise_vel_rpm=noise_vel, noise_reference_rpm=noise_ref,
-                                    band_cache=band_cache)
-        if lin["violation"] > 0:
-            return ct.PENALTY + lin["violation"], False
-        worst, ms = _worst_contour(cases, des, name)
-        viol, _ = _limit_violation(cases, ms, constraints.limit_factor, bases)
-        if viol > 0 or not math.isfinite(worst):
-            return ct.PENALTY + viol + (0 if math.isfinite(worst) else 100.0), False
-        return worst, True
+    def score_batch(plist: list[dict[str, float]]) -> list[tuple[float, bool]]:
+        out: list[tuple[float, bool] | None] = [None] * len(plist)
+        designs, idx = [], []
+        for i, params in enumerate(plist):
+            try:
+                des = ct.candidate_design(profile, params, axes=space.axes)
+                lin = ct.linear_constraints(profile, des, constraints, noise_fb_mm=noise_fb,
+                                            noise_vel_rpm=noise_vel,
+                                            noise_reference_rpm=noise_ref,
+                                            band_cache=band_cache)
+            except DbbkitError:
+                out[i] = (ct.PENALTY * 10.0, False)
+                continue
+            if lin["violation"] > 0:      # not simulated: the analytic checks failed
+                out[i] = (ct.PENALTY + lin["violation"], False)
+                continue
+            designs.append(des)
+            idx.append(i)
+        if designs:
+            for i, ms in zip(idx, objective_batch(cases, designs, name)):
+                worst = max(m["contour_max_um"] for m in ms)
+                viol, _ = _limit_violation(cases, ms, constraints.limit_factor, bases)
+                if viol > 0 or not math.isfinite(worst):
+                    out[i] = (ct.PENALTY + viol + (0 if math.isfinite(worst) else 100.0),
+                              False)
+                else:
+                    out[i] = (worst, True)
+        return out  # type: ignore[return-value]
 
-    opt = ct.optimise(score, space, maxiter=maxiter, popsize=popsize, seed=seed, start=start,
-                      progress=progress, progress_every_s=progress_every_s)
+    opt = ct.optimise(None, space, maxiter=maxiter, popsize=popsize, seed=seed, start=start,
+                      progress=progress, progress_every_s=progress_every_s,
+                      score_batch=score_batch)
     tuned = ct.candidate_design(profile, opt.params, axes=space.axes, final=True)
     lin = ct.linear_constraints(profile, tuned, constraints, noise_fb_mm=noise_fb,
                                 noise_vel_rpm=noise_vel, noise_reference_rpm=noise_ref,
