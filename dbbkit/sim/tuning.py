@@ -43,13 +43,40 @@ class TuneResult:
     cases: tuple[ReplayCase, ...] = field(default=())
 
 
+def _as_dict(m, axes: Sequence[str]) -> dict[str, float]:
+    """An :class:`dbbkit.sim.objective.ObjectiveMetrics` under the names of
+    :data:`dbbkit.sim.prediction.OBJECTIVE_METRICS`."""
+    out: dict[str, float] = {}
+    for a in axes:
+        out[f"tracking_{a}_max_um"] = float(m.tracking_max_um[a])
+        out[f"tracking_{a}_rms_um"] = float(m.tracking_rms_um[a])
+    out["contour_max_um"] = float(m.contour_max_um)
+    out["contour_rms_um"] = float(m.contour_rms_um)
+    for a in axes:
+        out[f"vcmd_{a}_max_rpm"] = float(m.vcmd_max_rpm[a])
+        out[f"cur_{a}_max"] = float(m.cur_max_A[a])
+    return out
+
+
 def objective_batch(cases: Sequence[ReplayCase], designs: Sequence[ControllerDesign],
-                    controller: str) -> list[list[dict[str, float]]]:
+                    controller: str, preps: Sequence[Any] | None = None
+                    ) -> list[list[dict[str, float]]]:
     """Objective metrics of every design on every case: ``out[design][case]``.
 
-    One kernel run per (design, case) through :func:`dbbkit.sim.prediction.objective_metrics`
-    (the place to swap in a batched objective replay: same inputs, same numbers)."""
-    return [[objective_metrics(c, d, controller=controller) for c in cases] for d in designs]
+    With ``preps`` (:func:`dbbkit.sim.objective.prepare_replay` of each case's log) all
+    designs of a case run in one call of the batched kernel
+    (:func:`dbbkit.sim.objective.replay_objectives`, threads across the cores); without,
+    one run per pair through :func:`dbbkit.sim.prediction.objective_metrics` (the same
+    numbers, a test checks it)."""
+    if preps is None:
+        return [[objective_metrics(c, d, controller=controller) for c in cases]
+                for d in designs]
+    from dbbkit.sim.objective import replay_objectives
+    out: list[list[dict[str, float]]] = [[{} for _ in cases] for _ in designs]
+    for j, (c, prep) in enumerate(zip(cases, preps)):
+        for i, m in enumerate(replay_objectives(prep, list(designs), controller=controller)):
+            out[i][j] = _as_dict(m, c.axes)
+    return out
 
 
 def limit_bases(cases, paper_metrics, base: str = "recorded-or-paper"
@@ -139,6 +166,8 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
                                       noise_vel_rpm=noise_vel, band_cache=band_cache)
     noise_ref = paper_lin["noise_vcmd_rms_rpm"]
     start = ct.paper_parameters(profile, paper, space.axes)
+    from dbbkit.sim.objective import prepare_replay
+    preps = [prepare_replay(lg, profile, smooth_hz=smooth_hz) for lg in logs]
     paper_ms = [objective_metrics(c, paper, controller=name) for c in cases]
     bases = limit_bases(cases, paper_ms, constraints.limit_base)
 
@@ -161,7 +190,7 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
             designs.append(des)
             idx.append(i)
         if designs:
-            for i, ms in zip(idx, objective_batch(cases, designs, name)):
+            for i, ms in zip(idx, objective_batch(cases, designs, name, preps)):
                 worst = max(m["contour_max_um"] for m in ms)
                 viol, _ = _limit_violation(cases, ms, constraints.limit_factor, bases)
                 if viol > 0 or not math.isfinite(worst):

@@ -175,3 +175,19 @@ def test_cli_tune_writes_a_design_and_prints_progress(profile, tmp_path, capsys)
         assert {"gain_margin_db", "phase_margin_deg"} <= set(rec["margins"][loop])
     assert main(["tune", log, "--profile", str(prof), "-o", str(out)]) == 2   # no --force
     assert "exists" in capsys.readouterr().err
+
+
+def test_batched_objective_equals_the_per_run_objective(profile, logs):
+    """The tuner's batched kernel call (dbbkit.sim.objective) and the per-run objective of
+    the intervals give the same numbers for the same designs."""
+    from dbbkit.sim.objective import prepare_replay
+    cases = [tu.make_case(lg, profile) for lg in logs]
+    preps = [prepare_replay(lg, profile) for lg in logs]
+    designs = [design(profile, ddob_cutoff_hz=fc) for fc in (30.0, 90.0)]
+    fast = tu.objective_batch(cases, designs, FULL, preps)
+    slow = tu.objective_batch(cases, designs, FULL)
+    for a, b in zip(fast, slow):
+        for ma, mb in zip(a, b):
+            assert set(ma) == set(mb)
+            for k in ma:
+                assert ma[k] == pytest.approx(mb[k], abs=1e-9), k
