@@ -534,10 +534,12 @@ def format_design(d: "ControllerDesign") -> str:
     L.append(f"CCC: C = {d.ccc_gain:g} at position-error level (u = Kp (e + C Cx,y eps), "
              f"NOTES.md 1.6)")
     if m:
-        L.append(f"     CETF gain margin on C {m['gain_margin']:.2f} (on the normal gain "
-                 f"Kp(1+C): {m['normal_gain_margin']:.2f}), phase margin "
-                 f"{m['phase_margin_deg']:.1f} deg, low-frequency contour error x "
-                 f"{m['lf_attenuation']:.3f}")
+        def num(v, spec):   # inf (no crossover) is null in a design file
+            return "inf" if v is None or v == math.inf else format(v, spec)
+        L.append(f"     CETF gain margin on C {num(m.get('gain_margin'), '.2f')} (on the normal "
+                 f"gain Kp(1+C): {num(m.get('normal_gain_margin'), '.2f')}), phase margin "
+                 f"{num(m.get('phase_margin_deg'), '.1f')} deg, low-frequency contour error x "
+                 f"{num(m.get('lf_attenuation'), '.3f')}")
     if "kv_mismatch_percent" in ex:
         L.append(f"Kv mismatch between axes: {ex['kv_mismatch_percent']:.2f} %")
     return "\n".join(L)
