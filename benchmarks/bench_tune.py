@@ -3,14 +3,19 @@
 Figures:
 
 * ``candidate_seconds``: one candidate evaluation of ``dbbkit tune`` on the sample logs'
-  recorded P+VFF circles (R50, four feeds, both directions: 8 tests): the design of the
-  candidate, its margins, robust stability and noise amplification, and the 8 objective
-  replays (median of repeated evaluations);
-* ``replay_seconds_per_test``: one objective replay (the kernel plus the metrics) per test;
+  recorded P+VFF circles (R50, four feeds, both directions: 8 tests), as the tuner runs it:
+  a generation of 36 candidates (the default population) designed, checked for margins,
+  robust stability and noise amplification, and replayed on the 8 tests in one batched
+  kernel call per test (:func:`dbbkit.sim.objective.replay_objectives`); per candidate,
+  median of repeats;
+* ``linear_seconds``: the design and the analytic checks of one candidate;
+* ``replay_seconds_per_test``: one objective replay per test inside the batched call;
+  ``replay_seconds_per_test_single``: the per-run objective of the prediction intervals
+  (:func:`dbbkit.sim.prediction.objective_metrics`);
 * ``tune_seconds``: a whole tune of those 8 tests with the default budget of
   ``dbbkit tune`` (``maxiter`` 12, ``popsize`` 6, 16 interval draws), including the case
   preparation, the final design and the prediction intervals; goal < 60 s on 2 cores;
-* ``ratio_vs_full_replay``: one objective replay against one full replay
+* ``ratio_vs_full_replay``: one batched objective replay against one full replay
   (:func:`dbbkit.sim.replay.replay` of the same log and configuration: kernel plus the
   complete analysis), the baseline measured in the same process.
 
@@ -65,25 +70,35 @@ def main(argv=None) -> int:
     ct.linear_constraints(profile, paper, ct.TuningConstraints(), noise_fb_mm=nf,
                           noise_vel_rpm=nv, band_cache=cache)
 
-    def candidate():
-        des = ct.candidate_design(profile, params)
+    from dbbkit.sim.objective import prepare_replay
+    preps = [prepare_replay(lg, profile) for lg in logs]
+    gen = 36
+    plist = [dict(params, ddob_cutoff_hz=40.0 + 3.0 * k) for k in range(gen)]
+
+    def linear(p):
+        des = ct.candidate_design(profile, p)
         ct.linear_constraints(profile, des, ct.TuningConstraints(), noise_fb_mm=nf,
                               noise_vel_rpm=nv, band_cache=cache)
-        return [tu.objective_metrics(c, des) for c in cases]
+        return des
 
-    candidate()                                     # JIT warm-up
-    cand = []
-    for _ in range(5):
+    tu.objective_batch(cases, [linear(params)], "P+ZPETC+DDOB+CCC+NC", preps)  # JIT warm-up
+    cand, lin, rep = [], [], []
+    for _ in range(3):
         t = time.perf_counter()
-        candidate()
-        cand.append(time.perf_counter() - t)
-    des = ct.candidate_design(profile, params)
-    rep = []
-    for _ in range(5):
+        designs = [linear(p) for p in plist]
+        t1 = time.perf_counter()
+        tu.objective_batch(cases, designs, "P+ZPETC+DDOB+CCC+NC", preps)
+        t2 = time.perf_counter()
+        cand.append((t2 - t) / gen)
+        lin.append((t1 - t) / gen)
+        rep.append((t2 - t1) / gen / len(cases))
+    des = designs[0]
+    single = []
+    for _ in range(3):
         t = time.perf_counter()
         for c in cases:
             tu.objective_metrics(c, des)
-        rep.append((time.perf_counter() - t) / len(cases))
+        single.append((time.perf_counter() - t) / len(cases))
     t = time.perf_counter()
     replay(logs[0], profile, ["P+ZPETC+DDOB+CCC+NC"], design=des, validate=False)
     full = time.perf_counter() - t
@@ -95,9 +110,12 @@ def main(argv=None) -> int:
     t_tune = time.perf_counter() - t
     rec = res.record
     figs = {"tests": len(logs), "candidate_seconds": statistics.median(cand),
+            "linear_seconds": statistics.median(lin),
             "replay_seconds_per_test": statistics.median(rep),
+            "replay_seconds_per_test_single": statistics.median(single),
             "full_replay_seconds": full,
             "ratio_vs_full_replay": statistics.median(rep) / full,
+            "ratio_batched_vs_single": statistics.median(rep) / statistics.median(single),
             "case_preparation_seconds": t_cases,
             "tune_seconds": t_tune, "evaluations": rec["optimizer"]["evaluations"],
             "feasible_evaluations": rec["optimizer"]["feasible_evaluations"],
