@@ -65,6 +65,8 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 def _cmd_analyze(args: argparse.Namespace) -> int:
     from dbbkit.dbb.analyze import analyze, format_summary, group_logs
     from dbbkit.log.registry import read_log
+    if args.ballbar_test or args.fuse:
+        return _analyze_ballbar(args)
     logs = [read_log(p, map=args.map, allow_time_jumps=args.allow_time_jumps) for p in args.logs]
     dirs = {lg.metadata.direction for lg in logs}
     if len(logs) == 2 and dirs == {"ccw", "cw"} and all(
@@ -94,6 +96,45 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         from dbbkit.report.html import render_report
         render_report(args.logs, args.html, analyses=results, force=args.force,
                       command_line=_command_line())
+    return 0
+
+
+def _ballbar_analysis(args: argparse.Namespace, capture_path: str):
+    from dbbkit.dbb.ballbar import analyze_ballbar
+    from dbbkit.errors import UsageError
+    from dbbkit.log.ballbar import load_ballbar_test
+    from dbbkit.log.ballbar_capture import read_capture
+    from dbbkit.log.registry import read_log
+    if not args.ballbar_test:
+        raise UsageError("--fuse needs the ballbar capture and --ballbar-test TEST.toml",
+                         field="--ballbar-test")
+    test = load_ballbar_test(args.ballbar_test)
+    capture = read_capture(capture_path)
+    enc = [read_log(p, map=args.map, allow_time_jumps=getattr(args, "allow_time_jumps", False))
+           for p in (args.fuse or [])]
+    return analyze_ballbar(capture, test, enc,
+                           allow_partial_arc=getattr(args, "allow_partial_arc", False))
+
+
+def _analyze_ballbar(args: argparse.Namespace) -> int:
+    from dbbkit.dbb.analyze import format_summary
+    from dbbkit.dbb.ballbar import format_fusion
+    from dbbkit.errors import UsageError
+    if len(args.logs) != 1:
+        raise UsageError(f"--ballbar-test takes one capture (ballbar.csv), got {len(args.logs)} "
+                         f"files; pass encoder logs with --fuse", field="--ballbar-test")
+    ba = _ballbar_analysis(args, args.logs[0])
+    result = ba.to_json()
+    if args.json != "-":
+        print(format_summary(result))
+        if "fusion" in result:
+            print(format_fusion(result["fusion"]))
+    if args.json:
+        _emit_json(result, args.json, force=args.force)
+    if args.html:
+        from dbbkit.report.fusion import render_ballbar_report
+        render_ballbar_report([*(args.fuse or [])], args.html, [ba], force=args.force,
+                              command_line=_command_line(), map=args.map)
     return 0
 
 
@@ -180,8 +221,25 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 # ---- report / batch --------------------------------------------------------------------
 def _cmd_report(args: argparse.Namespace) -> int:
     from dbbkit.report.html import render_report
-    out = render_report(args.inputs, args.output, force=args.force, command_line=_command_line(),
-                        title=args.title, map=args.map, allow_partial_arc=args.allow_partial_arc)
+    inputs, ballbar = list(args.inputs), []
+    if args.ballbar_test or args.fuse:  # the QC20-W captures among the inputs, with the test
+        from dbbkit.log.registry import sniff_format
+        captures = [p for p in inputs if Path(p).is_file() and sniff_format(p).name == "qc20"]
+        if not captures:
+            from dbbkit.errors import UsageError
+            raise UsageError("--ballbar-test needs a QC20-W capture (ballbar.csv) among the "
+                             "inputs", field="--ballbar-test")
+        ballbar = [_ballbar_analysis(args, p) for p in captures]
+        inputs = [p for p in inputs if p not in captures]
+    if ballbar:
+        from dbbkit.report.fusion import render_ballbar_report
+        out = render_ballbar_report(inputs, args.output, ballbar, force=args.force,
+                                    command_line=_command_line(), title=args.title,
+                                    map=args.map, allow_partial_arc=args.allow_partial_arc)
+    else:
+        out = render_report(inputs, args.output, force=args.force,
+                            command_line=_command_line(), title=args.title, map=args.map,
+                            allow_partial_arc=args.allow_partial_arc)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 
@@ -212,6 +270,14 @@ def _cmd_pipeline(args: argparse.Namespace) -> int:
 def _command_line() -> str:
     import shlex
     return "dbbkit " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _ballbar_options(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("--ballbar-test", metavar="TEST.toml",
+                    help="test description of a QC20-W capture (ballbar.csv): docs/fusion.md")
+    sp.add_argument("--fuse", nargs="+", metavar="ENCODER_LOG",
+                    help="encoder log(s) of the same run (one per direction or one for all): "
+                         "inside- and outside-loop errors")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -259,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--path", choices=("circle", "line", "polyline"),
                     help="commanded-path model (default: metadata 'test', else detected)")
     partial_arc(sp)
+    _ballbar_options(sp)
     reading(sp)
 
     sp = add("identify", _cmd_identify, "ARX velocity and friction models -> machine profile")
@@ -332,6 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--title", help="report title (default: from the machine name)")
     sp.add_argument("--map", metavar="MAP.toml", help="column map for logs of a foreign layout")
     partial_arc(sp)
+    _ballbar_options(sp)
 
     sp = add("pipeline", _cmd_pipeline,
              "the main job: identify, design, replay and report a folder of logs")

@@ -32,6 +32,7 @@ BUILTIN: tuple[tuple[str, str], ...] = (
     ("polar", "dbbkit.log.formats.polar"),           # "# dbbkit-polar:"
     ("pmc6000", "dbbkit.log.formats.pmc6000"),       # "[PMC6000 TRACE]"
     ("dspace", "dbbkit.log.formats.dspace"),         # MATLAB file: one struct with X, Y(k)
+    ("qc20", "dbbkit.log.formats.qc20"),             # "sample_index,time_s,length_delta_um,..."
     ("mapped", "dbbkit.log.formats.mapped"),         # never sniffed (--map)
 )
 
