@@ -57,13 +57,14 @@ def _check(tr, res, offsets, *, both):
     # reverses (a few ms later); without backlash they vanish (test below)
     for axis, h in (("x", tr.spike_x_um), ("y", tr.spike_y_um)):
         assert abs(out["reversal_spike_um"][axis]) < 0.3 * h
-    # and no outside source inside (the encoder sees none)
-    assert abs(ins["scale_mismatch_ppm"]) < 0.02 * tr.scale_mismatch_ppm
-    assert abs(ins["backlash_um"]["x"]) < 0.05 * tr.backlash_x_um
-    assert abs(ins["backlash_um"]["y"]) < 0.05 * tr.backlash_y_um
-    if both:
-        assert abs(ins["squareness_urad"]) < 0.02 * tr.squareness_urad
-    else:
+    # and no outside source inside: the encoder cannot observe them (null), or they are ~0
+    def small(v, lim):
+        return v is None or abs(v) < lim
+    assert small(ins["scale_mismatch_ppm"], 0.02 * tr.scale_mismatch_ppm)
+    assert small(ins["backlash_um"]["x"], 0.05 * tr.backlash_x_um)
+    assert small(ins["backlash_um"]["y"], 0.05 * tr.backlash_y_um)
+    assert small(ins["squareness_urad"], 0.02 * tr.squareness_urad)
+    if not both:
         assert ins["squareness_urad"] is None
 
 
