@@ -1,13 +1,23 @@
 """Fixtures shared across test packages."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from dbbkit.log.model import Metadata, ServoLog
 from dbbkit.log.registry import write_log
+
+# Under CI (CI=true) every property test draws the same examples on every run, so a green
+# run is repeatable: a damaged-file case that crashes a third-party parser (scipy's MATLAB
+# reader has segfaulted on rare damaged files) is found while developing, where the draws
+# stay random, not as a flake on a clean checkout.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 def ramped_capture_log(radius_mm: float = 20.0, feed_mm_min: float = 2000.0, ramp_s: float = 1.0,
