@@ -91,7 +91,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         for sw in sweeps:
             print("\n" + format_feed_sweep(sw))
     if args.json:
-        _emit_json(result, args.json, force=args.force)
+        _emit_json(result.to_json() if len(results) == 1 else [r.to_json() for r in results],
+                   args.json, force=args.force)
     if args.html:
         from dbbkit.report.html import render_report
         render_report(args.logs, args.html, analyses=results, force=args.force,

@@ -43,8 +43,21 @@ _ANALYSIS: AnalysisFn | None = None
 DASK_CONNECT_TIMEOUT_S = 10.0
 
 
-def default_analysis(logs: list, *, allow_partial_arc: bool = False) -> dict:
-    """The real analysis: :func:`dbbkit.dbb.analyze.analyze` (imported lazily)."""
+def default_analysis(logs: list, *, allow_partial_arc: bool = False) -> Any:
+    """The real analysis: :func:`dbbkit.dbb.analyze.analyze`.
+
+    Parameters
+    ----------
+    logs : list of ServoLog
+        One entry's logs (one log, or both directions of a circle).
+    allow_partial_arc : bool
+        Evaluate circles of less than one revolution (flagged).
+
+    Returns
+    -------
+    CircleAnalysis or PathAnalysis
+        The result; :func:`run_task` keeps its ``to_json()`` (DESIGN.md "JSON results").
+    """
     from dbbkit.dbb.analyze import analyze
     return analyze(logs, allow_partial_arc=allow_partial_arc)
 
@@ -117,6 +130,8 @@ def run_task(task: dict[str, Any], analysis: AnalysisFn | None = None) -> dict[s
         except Exception as exc:  # noqa: BLE001
             rec["error"] = _error("analyze", exc, rel0)
             return rec
+        if hasattr(result, "to_json"):  # a CircleAnalysis / PathAnalysis object
+            result = result.to_json()
         if not isinstance(result, dict):
             rec["error"] = _error("analyze", TypeError(
                 f"analysis returned {type(result).__name__}, not dict"), rel0)

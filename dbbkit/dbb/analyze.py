@@ -2,9 +2,10 @@
 
 Public API
 ----------
-``analyze(logs, *, paths=None, path_kind=None, allow_partial_arc=False) -> dict``
-    The JSON-ready result with the keys of DESIGN.md "JSON results" (plus extra
-    keys: ``iso230_4``, ``notes``, ``details``). One call is one analysis: a single
+``analyze(logs, *, paths=None, path_kind=None, allow_partial_arc=False)``
+    A :class:`~dbbkit.dbb.result.CircleAnalysis` or
+    :class:`~dbbkit.dbb.result.PathAnalysis`, whose ``to_json()`` has the keys of
+    DESIGN.md "JSON results" (plus extra keys: ``iso230_4``, ``notes``, ``details``). One call is one analysis: a single
     log, or two logs of the **same circle in opposite directions** (or one log that
     holds both directions), analysed together so that G(b), H, D, squareness and
     servo mismatch are defined. :func:`group_logs` pairs a list of logs into such
@@ -15,7 +16,7 @@ Public API
     A compact human table.
 
 :class:`AnalysisDetails` (for the report and batch code)
-    ``result``: the dict above; ``path``: the commanded path (:mod:`dbbkit.geometry`
+    ``result``: the result object above; ``path``: the commanded path (:mod:`dbbkit.geometry`
     ``CirclePath``/``LinePath``/``PolylinePath`` or ``None`` for single-axis logs);
     ``plane``: the two axis names (e.g. ``('x', 'y')``); ``logs``: the input logs;
     ``runs``: one :class:`RunDetails` per (log, direction) -- for a non-circle log one
@@ -64,6 +65,7 @@ from dbbkit.dbb import arc as arcmod
 from dbbkit.dbb import glitches
 from dbbkit.dbb import iso230_4 as iso
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
+from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
 from dbbkit.errors import AnalysisError
 from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, fit_circle_lsq,
                              polyline_from_commands)
@@ -104,7 +106,7 @@ class RunDetails:
 class AnalysisDetails:
     """An analysis with the arrays behind it (module docstring)."""
 
-    result: dict[str, Any]
+    result: CircleAnalysis | PathAnalysis
     path: CirclePath | LinePath | PolylinePath | None
     plane: tuple[str, ...]
     logs: tuple[ServoLog, ...]
@@ -278,8 +280,9 @@ def group_logs(logs: Sequence[ServoLog]) -> list[list[int]]:
 
 # ---- the analysis -----------------------------------------------------------------------
 def analyze(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str] | None = None,
-            path_kind: str | None = None, allow_partial_arc: bool = False) -> dict[str, Any]:
-    """Analyse one test (one log, or both directions of one circle); JSON-ready dict.
+            path_kind: str | None = None, allow_partial_arc: bool = False
+            ) -> CircleAnalysis | PathAnalysis:
+    """Analyse one test (one log, or both directions of one circle).
 
     Parameters
     ----------
@@ -292,6 +295,12 @@ def analyze(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str] | None 
         path) or detected from the commands.
     allow_partial_arc : bool
         Evaluate circles with less than one revolution at constant feed (flagged).
+
+    Returns
+    -------
+    CircleAnalysis or PathAnalysis
+        The result (:mod:`dbbkit.dbb.result`); ``.to_json()`` is DESIGN.md's analysis
+        object, ``.to_dataframe()`` a pandas table.
 
     Raises
     ------
@@ -478,7 +487,8 @@ def _analyze_path(log: ServoLog, name: str, plane, kind, notes) -> AnalysisDetai
                      angle_rad=None, path_length_mm=s, radial_deviation_um=None,
                      radial_deviation_lsc_um=None, contour_error_um=ce,
                      tracking_error_um=per_log[0])
-    return AnalysisDetails(result=json_safe(result), path=path, plane=tuple(plane), logs=(log,),
+    return AnalysisDetails(result=PathAnalysis.from_json(json_safe(result)), path=path,
+                           plane=tuple(plane), logs=(log,),
                            runs=(run,), diagnosis=None, notes=tuple(notes))
 
 
@@ -667,7 +677,8 @@ def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) ->
                                radial_deviation_lsc_um=lsc, contour_error_um=ce_log[i],
                                tracking_error_um=per_log[i], model_um=model,
                                smooth_model_um=smooth))
-    out = AnalysisDetails(result=json_safe(result), path=ref, plane=tuple(plane),
+    out = AnalysisDetails(result=CircleAnalysis.from_json(json_safe(result)), path=ref,
+                          plane=tuple(plane),
                           logs=tuple(logs), runs=tuple(runs), diagnosis=diag,
                           notes=tuple(notes))
     clock.lap("result")
@@ -679,10 +690,22 @@ def _f(v: Any, fmt: str = "{:.3f}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
-def format_summary(result: dict[str, Any]) -> str:
-    """A compact table of one analysis result (or a list of them) for stdout."""
+def format_summary(result: Any) -> str:
+    """A compact table of one analysis result (or a list of them) for stdout.
+
+    Parameters
+    ----------
+    result : CircleAnalysis, PathAnalysis, their JSON dict, or a list of these
+
+    Returns
+    -------
+    str
+        Lines of text, errors in µm.
+    """
     if isinstance(result, list):
         return "\n\n".join(format_summary(r) for r in result)
+    if hasattr(result, "to_json"):
+        result = result.to_json()
     lines = []
     for e in result["logs"]:
         md = e.get("metadata", {})

@@ -347,22 +347,52 @@ class ServoLog:
 
     # ---- conversion --------------------------------------------------------------
     def to_dataframe(self):
-        """A pandas DataFrame of the signals (copies); metadata in ``df.attrs``."""
+        """The signals as a pandas DataFrame indexed by time.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One column per signal except ``t`` (copies, canonical names and units), the
+            index named ``t`` [s]; ``df.attrs`` holds ``metadata`` (DESIGN.md keys),
+            ``units`` (signal -> unit), ``source_format`` and ``source_path``.
+        """
         import pandas as pd
-        df = pd.DataFrame({k: np.array(v) for k, v in self.columns.items()})
+        index = pd.Index(np.array(self.t), name="t")
+        df = pd.DataFrame({k: np.array(v) for k, v in self.columns.items() if k != "t"},
+                          index=index)
         df.attrs["metadata"] = self.metadata.to_mapping()
         df.attrs["units"] = dict(self.units)
+        df.attrs["source_format"] = self.source_format
+        df.attrs["source_path"] = self.source_path
         return df
 
     @classmethod
     def from_dataframe(cls, df, metadata: Metadata | Mapping[str, Any] | None = None,
                        **kwargs: Any) -> "ServoLog":
-        """Build from a DataFrame with canonical column names."""
+        """Build from a DataFrame with canonical column names.
+
+        Parameters
+        ----------
+        df : pandas.DataFrame
+            Canonical columns; the time [s] is the column ``t`` or, as
+            :meth:`to_dataframe` writes it, the index named ``t``.
+        metadata : Metadata or mapping, optional
+            Default: ``df.attrs['metadata']``.
+        **kwargs
+            Other :class:`ServoLog` fields (``source_format``...).
+
+        Returns
+        -------
+        ServoLog
+        """
         if metadata is None:
             metadata = Metadata.from_mapping(df.attrs.get("metadata", {}))
         elif not isinstance(metadata, Metadata):
             metadata = Metadata.from_mapping(metadata)
-        cols = {str(c): df[c].to_numpy(dtype=np.float64) for c in df.columns}
+        cols = {}
+        if "t" not in df.columns and df.index.name == "t":
+            cols["t"] = df.index.to_numpy(dtype=np.float64)
+        cols.update({str(c): df[c].to_numpy(dtype=np.float64) for c in df.columns})
         return cls(columns=cols, metadata=metadata, **kwargs)
 
     def replace(self, **changes: Any) -> "ServoLog":

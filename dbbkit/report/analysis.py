@@ -47,7 +47,7 @@ def _analyze(logs: Sequence[ServoLog], allow_partial_arc: bool = False
     from dbbkit.dbb.analyze import analyze_details
     details = analyze_details(list(logs), paths=[lg.source_path for lg in logs],
                               allow_partial_arc=allow_partial_arc)
-    return details.result, details
+    return details.result.to_json(), details
 
 
 def _matches(entry: Mapping[str, Any], log: ServoLog, sha: str | None) -> bool:
@@ -76,6 +76,8 @@ def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
             test_logs.append(lg)
     covered: set[int] = set()
     for a in [*analyses, *inp.analyses]:
+        if hasattr(a, "to_json"):  # a CircleAnalysis / PathAnalysis object
+            a = a.to_json()
         entries = a.get("logs") or []
         mine = [lg for lg in test_logs
                 if any(_matches(e, lg, sha_of.get(str(lg.source_path))) for e in entries)]
@@ -185,7 +187,7 @@ def direction_runs(details: Any) -> list[Run]:
     the evaluation twice.
     """
     from dbbkit.metrics import max_rms_um
-    res = details.result
+    res = details.result.to_json()
     circ = res.get("circle") or {}
     out = []
     for rd in details.runs:

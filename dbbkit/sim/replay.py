@@ -117,6 +117,7 @@ import numpy as np
 
 from dbbkit._io import json_safe, sha256_file
 from dbbkit.control.design import AxisDesign, ControllerDesign
+from dbbkit.dbb.result import CircleAnalysis, PathAnalysis, analysis_from_json
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.log.model import AXES, ServoLog
@@ -331,7 +332,7 @@ class ConfigurationRun:
 
     controller: str
     log: ServoLog
-    analysis: dict[str, Any]
+    analysis: CircleAnalysis | PathAnalysis
     metrics: dict[str, float | None]
 
 
@@ -387,7 +388,7 @@ class ReplayResult:
         The recorded log.
     recorded_controller : str or None
         Canonical name of the recorded configuration (metadata ``controller``).
-    recorded : dict or None
+    recorded : CircleAnalysis, PathAnalysis or None
         Analysis of the recorded log (None when it has no feedback).
     recorded_metrics : dict or None
     runs : mapping controller -> ConfigurationRun
@@ -404,7 +405,7 @@ class ReplayResult:
     name: str
     source: ServoLog
     recorded_controller: str | None
-    recorded: dict[str, Any] | None
+    recorded: CircleAnalysis | PathAnalysis | None
     recorded_metrics: dict[str, float | None] | None
     runs: Mapping[str, ConfigurationRun]
     validation: Validation | None
@@ -419,8 +420,8 @@ class ReplayResult:
     heldout_error: Mapping[str, float | None] | None = None
 
     @property
-    def analyses(self) -> dict[str, dict[str, Any]]:
-        """controller -> analysis dict of its simulated log."""
+    def analyses(self) -> dict[str, CircleAnalysis | PathAnalysis]:
+        """controller -> analysis of its simulated log."""
         return {c: r.analysis for c, r in self.runs.items()}
 
 
@@ -439,22 +440,37 @@ def metric_names(axes: Sequence[str]) -> list[str]:
 METRICS = tuple(metric_names(("x", "y")))
 
 
-def metrics_of(analysis: Mapping[str, Any]) -> dict[str, float | None]:
-    """The comparison metrics of an analysis dict (DESIGN.md "JSON results" keys)."""
+def metrics_of(analysis: Any) -> dict[str, float | None]:
+    """The comparison metrics of an analysis.
+
+    Parameters
+    ----------
+    analysis : CircleAnalysis, PathAnalysis or their JSON mapping
+        The analysis of one (replayed or recorded) log.
+
+    Returns
+    -------
+    dict
+        ``tracking_<axis>_max_um``/``_rms_um`` per axis, ``contour_max_um``,
+        ``contour_rms_um``, ``G_um`` (largest per-direction G, LSC centre) and
+        ``reversal_um`` (largest ``|backlash| + |reversal spike|``), all in µm, None
+        where undefined.
+    """
+    if isinstance(analysis, Mapping):
+        analysis = analysis_from_json(analysis)
     out: dict[str, float | None] = {}
-    for a, v in (analysis.get("tracking_um") or {}).items():
-        out[f"tracking_{a}_max_um"] = v.get("max")
-        out[f"tracking_{a}_rms_um"] = v.get("rms")
-    c = analysis.get("contour_um") or {}
-    out["contour_max_um"] = c.get("max")
-    out["contour_rms_um"] = c.get("rms")
+    for a, v in analysis.tracking_um.items():
+        out[f"tracking_{a}_max_um"] = v.max
+        out[f"tracking_{a}_rms_um"] = v.rms
+    out["contour_max_um"] = analysis.contour_um.max
+    out["contour_rms_um"] = analysis.contour_um.rms
     g = None
-    circ = analysis.get("circle")
-    if circ and circ.get("G_lsc_um"):
-        vals = [v for v in circ["G_lsc_um"].values() if v is not None]
+    circ = analysis.circle
+    if circ is not None and circ.G_lsc_um:
+        vals = [v for v in circ.G_lsc_um.values() if v is not None]
         g = max(vals) if vals else None
     out["G_um"] = g
-    diag = analysis.get("diagnosis") or {}
+    diag = analysis.diagnosis or {}
     rev = []
     for a in (diag.get("backlash_um") or {}):
         b = (diag.get("backlash_um") or {}).get(a)
@@ -966,7 +982,7 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
             rel_log, rel_json = f"{stem}/{base}.mcap", f"{stem}/{base}.json"
             fmap[key] = {"log": rel_log, "analysis": rel_json}
             plan.append((out / rel_log, run.log))
-            plan.append((out / rel_json, json.dumps(json_safe(run.analysis), indent=1,
+            plan.append((out / rel_json, json.dumps(run.analysis.to_json(), indent=1,
                                                     allow_nan=False) + "\n"))
         files.append(fmap)
     comparison = build_comparison(results, profile, files=files)

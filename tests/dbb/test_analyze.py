@@ -25,7 +25,7 @@ def pair():
 
 @pytest.fixture(scope="module")
 def pair_result(pair):
-    return analyze(pair)
+    return analyze(pair).to_json()
 
 
 TOP = {"dbbkit_version", "logs", "tracking_um", "contour_um", "circle", "diagnosis"}
@@ -67,7 +67,7 @@ def test_both_directions_give_bidirectional_figures(pair_result):
 
 
 def test_one_direction_leaves_bidirectional_keys_null(pair):
-    r = analyze(pair[0])
+    r = analyze(pair[0]).to_json()
     assert r["circle"]["directions"] == ["ccw"]
     assert r["circle"]["G_b_um"] is None and r["circle"]["H_um"] is None
     assert r["diagnosis"]["servo_mismatch_ms"] is None
@@ -82,7 +82,7 @@ def test_contour_is_radial_deviation_not_tracking_norm(pair):
     radial = (np.hypot(lg["x_fb"], lg["y_fb"]) - 50.0) * 1e3
     np.testing.assert_allclose(run.contour_error_um[w], radial[w], atol=1e-9)
     norm = np.hypot(lg["x_cmd"] - lg["x_fb"], lg["y_cmd"] - lg["y_fb"]) * 1e3
-    assert det.result["contour_um"]["max"] < 0.5 * norm[w].max()
+    assert det.result.to_json()["contour_um"]["max"] < 0.5 * norm[w].max()
     assert run.model_um[w].shape == run.radial_deviation_lsc_um[w].shape
     assert np.all(np.isnan(run.model_um[~w]))
 
@@ -93,7 +93,7 @@ def test_rotating_by_90_degrees_swaps_axis_results(quarter):
     e = Errors(backlash_x_mm=0.004, backlash_y_mm=0.001, ox_mm=0.002, oy_mm=-0.001,
                noise_mm=1e-4)
     logs = circle_pair(50.0, 3000.0, e)
-    a = analyze(logs)
+    a = analyze(logs).to_json()
     c, s = np.cos(quarter * np.pi / 2), np.sin(quarter * np.pi / 2)
     rot = []
     for lg in logs:
@@ -103,7 +103,7 @@ def test_rotating_by_90_degrees_swaps_axis_results(quarter):
             cols[f"x_{kind}"] = np.round(c, 12) * x - np.round(s, 12) * y
             cols[f"y_{kind}"] = np.round(s, 12) * x + np.round(c, 12) * y
         rot.append(lg.replace(columns=cols))
-    b = analyze(rot)
+    b = analyze(rot).to_json()
     swap = quarter % 2 == 1
     ax = {"x": "y", "y": "x"} if swap else {"x": "x", "y": "y"}
     for k in ("x", "y"):
@@ -123,9 +123,9 @@ def test_rotating_by_90_degrees_swaps_axis_results(quarter):
 @given(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05))
 def test_g_is_invariant_to_a_rigid_shift_of_the_feedback(dx, dy):
     lg = circle_log(50.0, 3000.0, "ccw", E)
-    a = analyze(lg)
+    a = analyze(lg).to_json()
     moved = lg.replace(columns={**lg.columns, "x_fb": lg["x_fb"] + dx, "y_fb": lg["y_fb"] + dy})
-    b = analyze(moved)
+    b = analyze(moved).to_json()
     for key in ("G_lsc_um", "G_mz_um"):
         assert b["circle"][key]["ccw"] == pytest.approx(a["circle"][key]["ccw"], abs=1e-6)
     assert b["diagnosis"]["center_offset_um"]["x"] == pytest.approx(
@@ -144,7 +144,7 @@ def line_log(n=2000):
 
 def test_line_log_uses_the_line_and_no_circle():
     lg = line_log()
-    r = analyze(lg)
+    r = analyze(lg).to_json()
     assert r["contour_um"]["path"] == "line"
     assert r["circle"] is None and r["diagnosis"] is None
     # the exact perpendicular distance to the line 0.8 x - 0.6 y = 0 (right of travel +)
@@ -159,7 +159,7 @@ def test_polyline_for_free_paths():
     x, y = 20 * np.cos(a) + 5 * np.cos(3 * a), 20 * np.sin(a)  # not a circle
     lg = ServoLog(columns={"t": t, "x_cmd": x, "y_cmd": y, "x_fb": x + 0.001, "y_fb": y},
                   metadata=Metadata.from_mapping({"test": "path"}))
-    assert analyze(lg)["contour_um"]["path"] == "polyline"
+    assert analyze(lg).to_json()["contour_um"]["path"] == "polyline"
 
 
 @pytest.mark.parametrize("make,match", [
@@ -177,12 +177,12 @@ def test_polyline_for_free_paths():
 ])
 def test_bad_inputs_raise_analysis_error(make, match):
     with pytest.raises(AnalysisError, match=match):
-        analyze(make())
+        analyze(make()).to_json()
 
 
 def test_partial_arc_when_allowed():
     lg = circle_log(50.0, 3000.0, "ccw", E).slice(0, 4000)
-    r = analyze(lg, allow_partial_arc=True)
+    r = analyze(lg, allow_partial_arc=True).to_json()
     assert r["circle"]["partial_arc"] is True
     assert r["iso230_4"]["evaluation"]["ccw"]["sweep_deg"] < 360
     assert any("partial arc" in n for n in r["notes"])
@@ -196,7 +196,7 @@ def test_one_log_holding_both_directions(pair):
     md = a.metadata.replace(direction=None)
     both = ServoLog(columns=cols, metadata=Metadata.from_mapping(
         {k: v for k, v in md.to_mapping().items() if k != "direction"}))
-    r = analyze(both)
+    r = analyze(both).to_json()
     assert r["circle"]["directions"] == ["ccw", "cw"]
     assert r["circle"]["H_um"] is not None
 
@@ -204,7 +204,7 @@ def test_one_log_holding_both_directions(pair):
 def test_other_planes():
     lg = circle_log(50.0, 3000.0, "ccw", Errors(backlash_x_mm=0.003, noise_mm=1e-4),
                     plane="yz")
-    r = analyze(lg)
+    r = analyze(lg).to_json()
     assert r["circle"]["plane"] == "yz"
     assert set(r["tracking_um"]) == {"y", "z"}
     assert r["diagnosis"]["axes"] == {"x": "y", "y": "z"}
@@ -215,10 +215,10 @@ def test_sha256_and_paths_from_the_file(tmp_path, pair):
     p = tmp_path / "c.csv"
     write_log(pair[0], p)
     from dbbkit.log.registry import read_log
-    r = analyze(read_log(p))
+    r = analyze(read_log(p)).to_json()
     assert r["logs"][0]["sha256"] == hashlib.sha256(p.read_bytes()).hexdigest()
     assert r["logs"][0]["path"] == str(p)
-    r2 = analyze(pair[0], paths=["shown.csv"])
+    r2 = analyze(pair[0], paths=["shown.csv"]).to_json()
     assert r2["logs"][0]["path"] == "shown.csv" and r2["logs"][0]["sha256"] is None
 
 
@@ -259,7 +259,7 @@ def test_ballbar_polar_trace_goes_through_the_same_evaluation(tmp_path):
     rows = "".join(f"{a:.17g},{v:.17g}\n" for a, v in zip(ang, dev))
     p.write_text("# dbbkit-polar: 1\n# radius_mm: 150\n# feed_mm_min: 1000\n# direction: ccw\n"
                  "angle_deg,radial_deviation_um\n" + rows)
-    r = analyze(read_log(p))
+    r = analyze(read_log(p)).to_json()
     assert r["iso230_4"]["annex_e_feedback_test"] is False
     assert r["iso230_4"]["evaluation"]["ccw"]["samples"] == 3600  # the whole trace
     assert r["circle"]["G_lsc_um"]["ccw"] == pytest.approx(4.0, abs=0.01)
@@ -271,7 +271,7 @@ def test_ballbar_polar_trace_goes_through_the_same_evaluation(tmp_path):
 def test_an_undeclared_partial_arc_is_measured_as_a_path():
     lg = circle_log(50.0, 3000.0, "ccw", E).slice(0, 4000)
     lg = lg.replace(metadata=Metadata.from_mapping({"sample_period_s": 0.001}))
-    r = analyze(lg)
+    r = analyze(lg).to_json()
     assert r["contour_um"]["path"] == "polyline" and r["circle"] is None
     assert any("less than one revolution" in n for n in r["notes"])
 
@@ -281,11 +281,11 @@ def test_nominal_circle_from_commands_when_metadata_is_missing_or_wrong():
     lg = circle_log(50.0, 3000.0, "ccw", e, center=(10.0, -5.0))
     md = {k: v for k, v in lg.metadata.to_mapping().items()
           if k not in ("center_x_mm", "center_y_mm")}
-    r = analyze(lg.replace(metadata=Metadata.from_mapping(md)))
+    r = analyze(lg.replace(metadata=Metadata.from_mapping(md))).to_json()
     assert r["circle"]["center_mm"] == pytest.approx([10.0, -5.0], abs=1e-9)
     assert r["circle"]["radius_mm"] == 50.0
     assert not any("does not match" in n for n in r["notes"])
     wrong = lg.replace(metadata=lg.metadata.replace(radius_mm=49.0))
-    r = analyze(wrong)
+    r = analyze(wrong).to_json()
     assert r["circle"]["radius_mm"] == pytest.approx(50.0, abs=1e-9)
     assert any("does not match" in n for n in r["notes"])

@@ -53,7 +53,7 @@ ONE_AT_A_TIME = {
 @pytest.mark.parametrize("name", list(ONE_AT_A_TIME))
 def test_one_source_at_a_time(name):
     e = ONE_AT_A_TIME[name]
-    d = analyze(circle_pair(50.0, 3000.0, e))["diagnosis"]
+    d = analyze(circle_pair(50.0, 3000.0, e)).to_json()["diagnosis"]
     check(d, e, 3000.0)
     if name == "spikes":
         assert close(d["reversal_spike_um"]["x"], 4.0, 0.15, 0.0)
@@ -78,7 +78,7 @@ COMBINED = Errors(ox_mm=0.003, oy_mm=-0.002, kx=20e-6, ky=-10e-6, alpha_rad=30e-
                                                   (150.0, 8000.0, 0.001, -45.0)])
 def test_all_sources_combined(radius, feed, ts, start):
     logs = circle_pair(radius, feed, COMBINED, sample_period_s=ts, start_deg=start)
-    d = analyze(logs)["diagnosis"]
+    d = analyze(logs).to_json()["diagnosis"]
     check(d, COMBINED, feed)
     assert close(d["reversal_spike_um"]["x"], 3.0, 0.2, 0.0)
     ranked = [c["percent"] for c in d["contributions"]]
@@ -90,7 +90,7 @@ def test_all_sources_combined(radius, feed, ts, start):
 def test_one_direction_merges_squareness_and_servo():
     e = Errors(alpha_rad=40e-6, tau_x_s=0.0012, tau_y_s=0.001, backlash_x_mm=0.003,
                noise_mm=NOISE)
-    d = analyze(circle_log(50.0, 3000.0, "ccw", e))["diagnosis"]
+    d = analyze(circle_log(50.0, 3000.0, "ccw", e)).to_json()["diagnosis"]
     check(d, e, 3000.0, both=False)
     # sin 2t amplitude: R alpha / 2 + R Omega (tau_x - tau_y) / 2 (ccw)
     v = 3000.0 / 60
@@ -101,8 +101,8 @@ def test_one_direction_merges_squareness_and_servo():
 
 def test_observability_follows_the_feedback_topology():
     e = Errors(noise_mm=NOISE)
-    enc = analyze(circle_log(50.0, 3000.0, "ccw", e, feedback="encoder"))
-    ball = analyze(circle_log(50.0, 3000.0, "ccw", e, feedback="ballbar"))
+    enc = analyze(circle_log(50.0, 3000.0, "ccw", e, feedback="encoder")).to_json()
+    ball = analyze(circle_log(50.0, 3000.0, "ccw", e, feedback="ballbar")).to_json()
     assert not enc["diagnosis"]["observable"]["squareness"]
     assert not enc["diagnosis"]["observable"]["scale_mismatch"]
     assert not enc["diagnosis"]["observable"]["straightness"]
@@ -113,7 +113,7 @@ def test_observability_follows_the_feedback_topology():
 
 def test_removing_the_dominant_source_predicts_its_share_of_g():
     e = Errors(tau_x_s=0.0015, tau_y_s=0.001, noise_mm=1e-4)
-    res = analyze(circle_pair(50.0, 3000.0, e))
+    res = analyze(circle_pair(50.0, 3000.0, e)).to_json()
     top = res["diagnosis"]["contributions"][0]
     assert top["source"] == "servo_mismatch"
     assert top["percent"] > 80.0
@@ -134,7 +134,7 @@ def test_transitions_are_found_for_a_slow_take_up():
         sx = -s * np.sign(np.sin(theta))
         x = x + 0.5 * 0.02 * sx * 2 * np.exp(-p / tau)  # old side, relaxing to the new
         out.append(lg.replace(columns={**lg.columns, "x_fb": x}))
-    d = analyze(out)["diagnosis"]
+    d = analyze(out).to_json()["diagnosis"]
     assert close(d["backlash_um"]["x"], 20.0, 0.10, 0.3)
     assert d["reversal_transition_deg"]["x"]["width"] == pytest.approx(2.0, abs=0.3)
     assert abs(d["reversal_spike_um"]["x"]) < 2.0  # the take-up is not a spike
@@ -143,7 +143,7 @@ def test_transitions_are_found_for_a_slow_take_up():
 def test_lateral_play_with_backlash_and_scale():
     e = Errors(lateral_x_mm=0.002, lateral_y_mm=-0.001, backlash_x_mm=0.003,
                backlash_y_mm=0.002, kx=10e-6, noise_mm=NOISE)
-    d = analyze(circle_pair(50.0, 3000.0, e))["diagnosis"]
+    d = analyze(circle_pair(50.0, 3000.0, e)).to_json()["diagnosis"]
     check(d, e, 3000.0)
     assert close(d["lateral_play_um"]["x"], 2.0, 0.10, 0.3)
     assert close(d["lateral_play_um"]["y"], -1.0, 0.10, 0.3)
@@ -156,7 +156,7 @@ def test_vibration_frequency_and_amplitude():
         a = 0.0005 * np.sin(2 * np.pi * 40.0 * lg.t)  # 0.5 um radial at 40 Hz
         out.append(lg.replace(columns={**lg.columns, "x_fb": lg["x_fb"] + a * np.cos(th),
                                        "y_fb": lg["y_fb"] + a * np.sin(th)}))
-    vib = analyze(out)["diagnosis"]["vibration"]
+    vib = analyze(out).to_json()["diagnosis"]["vibration"]
     assert vib["significant"]
     assert vib["frequency_hz"] == pytest.approx(40.0, abs=0.5)
     assert vib["amplitude_um"] == pytest.approx(0.5, rel=0.1)

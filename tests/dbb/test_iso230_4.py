@@ -128,7 +128,7 @@ def test_hysteresis_of_a_known_backlash():
     from dbbkit.dbb.analyze import analyze
 
     from .synth import Errors, circle_pair
-    r = analyze(circle_pair(50.0, 3000.0, Errors(backlash_x_mm=0.004)))
+    r = analyze(circle_pair(50.0, 3000.0, Errors(backlash_x_mm=0.004))).to_json()
     assert r["circle"]["H_um"] == pytest.approx(4.0, rel=0.02)
     assert r["circle"]["D_um"] == pytest.approx(0.0, abs=1e-3)
 

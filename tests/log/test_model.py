@@ -117,6 +117,8 @@ def test_dataframe_round_trip():
     log = circle_log(20)
     df = log.to_dataframe()
     back = ServoLog.from_dataframe(df)
+    assert df.index.name == "t" and "t" not in df.columns
+    assert np.array_equal(df.index.to_numpy(), log.t) and df.attrs["units"]["x_fb"] == "mm"
     assert back.metadata == log.metadata
     assert all(np.array_equal(back[c], log[c]) for c in log.columns)
 

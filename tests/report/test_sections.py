@@ -41,7 +41,7 @@ def test_real_analysis_numbers_in_report(tmp_path):
     from dbbkit.dbb.analyze import analyze
     from dbbkit.log.registry import read_log
     paths = [SAMPLES / "circle_R50_F8000_CCW_P-VFF.pmc", SAMPLES / "circle_R50_F8000_CW_P-VFF.pmc"]
-    result = analyze([read_log(p) for p in paths])
+    result = analyze([read_log(p) for p in paths]).to_json()
     html = render_report(paths, tmp_path / "r.html", jobs=1).read_text(encoding="utf-8")
     g = result["circle"]["G_lsc_um"]
     assert f"CCW: G {g['ccw']:.2f} µm" in html and f"CW: G {g['cw']:.2f} µm" in html

@@ -169,7 +169,7 @@ def test_line_replay(truth):
     r = replay(line, prof, ["P", "P+ZPETC+DDOB+CCC"], design=des)
     assert r.validation.ok
     for run in r.runs.values():
-        assert run.analysis["contour_um"]["path"] == "line"
+        assert run.analysis.to_json()["contour_um"]["path"] == "line"
         assert run.metrics["G_um"] is None
     assert (r.runs["P+ZPETC+DDOB+CCC"].metrics["tracking_x_max_um"]
             < r.runs["P"].metrics["tracking_x_max_um"])
