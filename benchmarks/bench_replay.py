@@ -180,7 +180,7 @@ def _replay_section(sample_dir):
         print(f"replay timing skipped: no sample logs in {sample_dir}")
         return {}
     t0 = time.process_time()
-    profile = dbbkit.identify([dbbkit.read_log(p) for p in ident])
+    profile = dbbkit.identify([dbbkit.read_log(p) for p in ident]).profile
     t_ident = time.process_time() - t0
     recs = [dbbkit.read_log(p) for p in logs]
     replay(recs[0], profile)                                   # warm-up

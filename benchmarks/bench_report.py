@@ -69,7 +69,7 @@ def main(argv=None) -> int:
             from dbbkit.ident.identify import identify
             from dbbkit.sim.replay import replay_to_folder
             logs, _ = discover_logs(ROOT / "sample_logs")
-            prof = identify([lg for lg in logs if lg.metadata.test in ("sweep", "prbs")])
+            prof = identify([lg for lg in logs if lg.metadata.test in ("sweep", "prbs")]).profile
             profile = str(prof.save(tmp / "profile.json"))
             replay = str(tmp / "replay")
             replay_to_folder([lg for lg in logs if is_recorded_test(lg)], prof, replay, jobs=2)

@@ -154,10 +154,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             raise UsageError(f"--orders must be NA,NB,NK (three integers), got {args.orders!r}",
                              field="--orders")
     logs = [read_log(p, map=args.map) for p in args.logs]
-    profile, report = identify(logs, machine=args.machine, return_report=True,
-                               lead_mm=args.lead_mm, orders=orders, criterion=args.criterion,
-                               continuous=args.continuous)
-    profile.save(args.output, force=args.force)
+    report = identify(logs, machine=args.machine, lead_mm=args.lead_mm, orders=orders,
+                      criterion=args.criterion, continuous=args.continuous)
+    report.profile.save(args.output, force=args.force)
     print(format_identification(report))
     print(f"wrote {args.output}")
     return 0

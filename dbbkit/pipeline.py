@@ -159,7 +159,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         raise DbbkitError("no identification logs (metadata test: sweep, prbs or chirp) in "
                           "the folder: record a friction sweep and a PRBS/chirp run per axis",
                           path=folder)
-    profile = identify(ident)
+    profile = identify(ident).profile
     profile.save(paths["profile"], force=force)
     say(f"identified {profile.machine} from {len(ident)} logs -> {paths['profile']}")
 

@@ -21,8 +21,8 @@ argument, else the logs' ``lead_mm`` metadata, else estimated from logs that car
 ``a_vel`` and ``a_fb`` (least squares of ``dx/dt * 60`` on ``vel``: the profile's
 convention ``x[n] = x[n-1] + vel[n] lead / 60 Ts``).
 
-Report (``return_report=True``): an :class:`IdentificationReport` holding what the report
-plots, per axis :class:`AxisReport`:
+Result: :func:`identify` returns an :class:`IdentificationResult` holding the
+``profile`` and what the report plots, per axis :class:`AxisReport`:
 
 * ``arx`` (:class:`ArxReport`): ``selection`` (chosen orders, ``reason``, the criteria
   table as ``candidates``: na, nb, nk, n_params, loss, fpe, aic, bic), ``model`` (the
@@ -130,9 +130,28 @@ class AxisReport:
 
 
 @dataclass(frozen=True)
-class IdentificationReport:
-    """What :func:`identify` did and found (the report engineer's input)."""
+class IdentificationResult:
+    """What :func:`identify` found (:attr:`profile`) and how (the rest, for the report).
 
+    Attributes
+    ----------
+    profile : MachineProfile
+        The identified machine (``profile.save(path)`` writes ``dbbkit identify``'s JSON).
+    machine : str
+    sample_period_s : float
+        Common sample period of the logs [s].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+    lead_source : str
+        Where the lead came from (argument, metadata...).
+    logs : tuple of LogUse
+        How each input log was used.
+    axes : mapping of axis to AxisReport
+        Fits, curves and spectra per axis (what the HTML report plots).
+    notes : tuple of str
+    """
+
+    profile: MachineProfile
     machine: str
     sample_period_s: float
     lead_mm: float
@@ -473,11 +492,11 @@ def _as_logs(logs) -> list[ServoLog]:
 
 
 # ---- main entry --------------------------------------------------------------------------
-def identify(logs, *, machine: str | None = None, return_report: bool = False,
+def identify(logs, *, machine: str | None = None,
              lead_mm: float | None = None, orders=None, criterion: str = "bic",
              friction_bounds: Sequence[float] = PAPER_BOUNDS_RPM,
              friction_orders: Sequence[int] = PAPER_ORDERS, continuous: bool = False,
-             plateau_criteria: PlateauCriteria = PlateauCriteria()):
+             plateau_criteria: PlateauCriteria = PlateauCriteria()) -> IdentificationResult:
     """Identify a machine profile from identification logs (module docstring).
 
     Parameters
@@ -485,8 +504,6 @@ def identify(logs, *, machine: str | None = None, return_report: bool = False,
     logs : ServoLog, path, or sequence of them
     machine : str, optional
         Profile name; default the logs' ``machine`` metadata, else ``'unknown'``.
-    return_report : bool
-        Also return the :class:`IdentificationReport`.
     lead_mm : float, optional
         Table travel per motor revolution [mm]; overrides metadata.
     orders : (na, nb, nk) or mapping axis -> (na, nb, nk), optional
@@ -497,7 +514,9 @@ def identify(logs, *, machine: str | None = None, return_report: bool = False,
 
     Returns
     -------
-    MachineProfile or (MachineProfile, IdentificationReport)
+    IdentificationResult
+        ``.profile`` is the :class:`~dbbkit.ident.profile.MachineProfile`; the other
+        fields say how it was found.
 
     Raises
     ------
@@ -644,13 +663,11 @@ def identify(logs, *, machine: str | None = None, return_report: bool = False,
     mname = machine or (names.pop() if len(names) == 1 else "unknown")
     profile = MachineProfile(mname, ts, lead, axes,
                              {"identified_from": [u.path for u in uses if u.role != "unused"]})
-    if not return_report:
-        return profile
-    return profile, IdentificationReport(mname, ts, lead, lead_source, tuple(uses), reports,
-                                         tuple(notes))
+    return IdentificationResult(profile, mname, ts, lead, lead_source, tuple(uses), reports,
+                                tuple(notes))
 
 
-def format_identification(report: IdentificationReport) -> str:
+def format_identification(report: IdentificationResult) -> str:
     """Plain-text summary: logs used, orders, fit %, residual verdicts, friction levels."""
     lines = [f"machine {report.machine}: Ts = {report.sample_period_s * 1e3:g} ms, lead = "
              f"{report.lead_mm:g} mm ({report.lead_source})"]

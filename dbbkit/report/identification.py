@@ -1,8 +1,8 @@
 """Identification section: friction (paper Fig. 8), ARX fit, Bode beside H1, residual tests.
 
 From identification logs in the inputs (``test`` = sweep, prbs, chirp) the
-section runs :func:`dbbkit.ident.identify.identify` with ``return_report=True``
-and plots its :class:`~dbbkit.ident.identify.IdentificationReport`. Without
+section runs :func:`dbbkit.ident.identify.identify` and plots its
+:class:`~dbbkit.ident.identify.IdentificationResult`. Without
 such logs but with a machine profile, it shows the profile's models: the
 friction curve and the velocity model's frequency response.
 """
@@ -170,7 +170,7 @@ def identified_sections(logs: list) -> list[Section]:
     """Identify the machine from identification logs and build the section."""
     from dbbkit.ident.identify import identify
     try:
-        _, report = identify(list(logs), return_report=True)
+        report = identify(list(logs))
     except DbbkitError as exc:
         sec = Section("Identification")
         sec.blocks.append(Paragraph(f"Identification failed: {exc}", kind="warning"))

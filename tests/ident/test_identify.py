@@ -33,7 +33,8 @@ def _logs(axes="xy", noise=NOISE):
 
 @pytest.fixture(scope="module")
 def identified():
-    return identify(_logs(), return_report=True)
+    res = identify(_logs())
+    return res.profile, res
 
 
 def _errors(num, den, ref_num, ref_den):
@@ -119,7 +120,7 @@ def test_report_holds_what_the_report_plots(identified):
 
 def test_classification_by_signals_without_metadata():
     logs = [lg.replace(metadata=lg.metadata.replace(test="other")) for lg in _logs("x")]
-    _, report = identify(logs, return_report=True)
+    report = identify(logs)
     assert [u.role for u in report.logs] == ["sweep", "arx"]
 
 
@@ -128,13 +129,14 @@ def test_velocity_from_differenced_feedback_and_lead_estimate():
     # lead estimated from a_vel and a_fb when no metadata says it
     no_lead = [lg.replace(metadata=Metadata.from_mapping(
         {k: v for k, v in lg.metadata.to_mapping().items() if k != "lead_mm"})) for lg in logs]
-    prof, rep = identify(no_lead, return_report=True)
+    rep = identify(no_lead)
+    prof = rep.profile
     assert prof.lead_mm == pytest.approx(10.0, rel=1e-4)
     assert "estimated" in rep.lead_source
     # without a_vel the velocity comes from differencing a_fb with the lead
     no_vel = [lg.replace(columns={k: v for k, v in lg.columns.items() if k != "x_vel"})
               for lg in logs]
-    prof2 = identify(no_vel)
+    prof2 = identify(no_vel).profile
     v = paper_models()["Vx"]
     vm = prof2.axes["x"].velocity_model
     mag, ph = _errors(vm.num, vm.den, v["num"], v["den"])
@@ -205,7 +207,8 @@ def test_sample_identification_logs():
     from dbbkit.log.registry import read_log
     logs = [read_log(p) for p in _sample_ident_paths()]
     assert {lg.metadata.test for lg in logs} <= {"sweep", "prbs", "chirp"}
-    profile, report = identify(logs, return_report=True)
+    report = identify(logs)
+    profile = report.profile
     pm = paper_models()
     for a, ap in profile.axes.items():
         v = pm[f"V{a}"]
@@ -242,7 +245,8 @@ def friction_rejecting():
         cols[f"{a}_cur"] = cols[f"{a}_cur"] + _stribeck_a(cols[f"{a}_vel"])
         out.append(sw.replace(columns=cols))
         out.append(sim.simulate(plant, test="prbs", axis=a, plant_options=NOISE, seed=10 + i))
-    return identify(out, return_report=True)
+    res = identify(out)
+    return res.profile, res
 
 
 @pytest.mark.parametrize("axis", ["x", "y"])

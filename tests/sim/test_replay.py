@@ -336,7 +336,7 @@ def identified():
     if missing:
         pytest.skip(f"sample_logs/ lacks {', '.join(missing)} (regenerate with "
                     f"python -m dbbkit.sim.samples sample_logs)")
-    return dbbkit.identify([read_log(SAMPLES / n) for n in IDENT_LOGS])
+    return dbbkit.identify([read_log(SAMPLES / n) for n in IDENT_LOGS]).profile
 
 
 def test_end_to_end_identified_replay_agrees_with_the_true_machine(identified):
