@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -65,7 +65,7 @@ from dbbkit.dbb import arc as arcmod
 from dbbkit.dbb import glitches
 from dbbkit.dbb import iso230_4 as iso
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
-from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
+from dbbkit.dbb.result import CircleAnalysis, CommandGlitches, PathAnalysis
 from dbbkit.errors import AnalysisError
 from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, fit_circle_lsq,
                              polyline_from_commands)
@@ -384,8 +384,8 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     clock.lap("path")
     out = _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,
                    clock)
-    out.result["command_glitches"] = glitch_json
-    return out
+    return replace(out, result=replace(out.result, command_glitches=tuple(
+        CommandGlitches.from_json(g) for g in json_safe(glitch_json))))
 
 
 def _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,

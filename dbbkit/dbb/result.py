@@ -16,7 +16,7 @@ from typing import Any
 
 from dbbkit._record import JsonRecord
 
-__all__ = ["LogEntry", "MaxRms", "ContourStats", "CircleFigures", "CircleAnalysis",
+__all__ = ["LogEntry", "MaxRms", "CommandGlitches", "ContourStats", "CircleFigures", "CircleAnalysis",
            "PathAnalysis", "Analysis", "analysis_from_json"]
 
 #: the per-direction ISO 230-4 figures of :class:`CircleFigures` [µm]
@@ -98,6 +98,29 @@ class CircleFigures(JsonRecord):
     partial_arc: bool = False
 
 
+@dataclass(frozen=True)
+class CommandGlitches(JsonRecord):
+    """Recorder glitches found in one log's command and re-timed before the analysis.
+
+    Attributes
+    ----------
+    log : int
+        Index of the log in the analysis.
+    path : str
+        Its name.
+    count : int
+        Number of glitches.
+    repeated, skipped : tuple of int
+        Sample indices of repeated and of skipped command samples.
+    """
+
+    log: int
+    path: str
+    count: int
+    repeated: tuple[int, ...] = ()
+    skipped: tuple[int, ...] = ()
+
+
 def _metadata_columns(logs: tuple[LogEntry, ...]) -> dict[str, Any]:
     md = logs[0].metadata if logs else {}
     return {k: md.get(k) for k in ("machine", "controller", "test", "feedback")}
@@ -124,6 +147,8 @@ class CircleAnalysis(JsonRecord):
         Evaluation windows (sample ranges) per direction and per log.
     notes : tuple of str
         What the analysis noticed (partial arcs, metadata disagreements...).
+    command_glitches : tuple of CommandGlitches
+        Recorder glitches re-timed in the command, per log that had any.
     """
 
     dbbkit_version: str
@@ -135,6 +160,7 @@ class CircleAnalysis(JsonRecord):
     iso230_4: Mapping[str, Any] = field(default_factory=dict)
     details: Mapping[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    command_glitches: tuple[CommandGlitches, ...] = ()
 
     @property
     def is_circle(self) -> bool:
@@ -209,6 +235,7 @@ class PathAnalysis(JsonRecord):
         The axes of the path's plane (JSON key ``plane``), e.g. ``'xy'``.
     evaluation_window : EvaluationWindow
     notes : tuple of str
+    command_glitches : tuple of CommandGlitches
     """
 
     dbbkit_version: str
@@ -220,6 +247,7 @@ class PathAnalysis(JsonRecord):
     path_plane: str = field(default="", metadata={"json": "plane"})
     evaluation_window: EvaluationWindow | None = None
     notes: tuple[str, ...] = ()
+    command_glitches: tuple[CommandGlitches, ...] = ()
 
     @property
     def is_circle(self) -> bool:
