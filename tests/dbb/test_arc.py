@@ -100,7 +100,7 @@ def test_one_revolution_capture_with_ramps_and_glitches(radius, feed):
     assert log.metadata.feed_mm_min is None  # the nominal feed comes from the commands
     with pytest.raises(AnalysisError, match="less than one revolution"):
         analyze(log)
-    r = analyze(log, allow_partial_arc=True)
+    r = analyze(log, allow_partial_arc=True).to_json()
     ev = r["iso230_4"]["evaluation"]["ccw"]
     truth = constant_feed_truth_deg(log, cmd)
     assert 265 < cmd.plateau_deg < 272 and truth > cmd.plateau_deg
@@ -118,7 +118,7 @@ def test_one_revolution_capture_with_ramps_and_glitches(radius, feed):
     assert all(w in part for w in ("tracking", "contour", "ISO 230-4", "diagnosis",
                                    f"samples {ev['start']}-{ev['stop'] - 1}"))
     # no spike and no number moved by the glitches: same as the glitch-free capture
-    rc = analyze(clean, allow_partial_arc=True)
+    rc = analyze(clean, allow_partial_arc=True).to_json()
     assert rc["iso230_4"]["evaluation"]["ccw"]["start"] == ev["start"]
     assert r["contour_um"]["max"] == pytest.approx(rc["contour_um"]["max"], abs=1e-9)
     for axis in ("x", "y"):
@@ -145,7 +145,7 @@ def test_nominal_feed_is_the_plateau_when_ramps_dominate():
     old = float(np.median(fast[fast > 0.5 * np.percentile(fast, 95)]))
     assert old < 0.93 * 2886.0  # the estimator this replaces (7 % low)
     assert plateau_speed(fast) == pytest.approx(2886.0, rel=1e-3)
-    r = analyze(log, allow_partial_arc=True)
+    r = analyze(log, allow_partial_arc=True).to_json()
     ev = r["iso230_4"]["evaluation"]["ccw"]
     assert r["circle"]["feed_mm_min"] == pytest.approx(2886.0, rel=0.01)
     assert ev["sweep_deg"] == pytest.approx(constant_feed_truth_deg(log, cmd), abs=2.0)

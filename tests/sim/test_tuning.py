@@ -27,7 +27,7 @@ FEEDS = (3000, 5000)   # a reduced budget: two feeds, a small population, a fixe
 def profile():
     paths = sorted(SAMPLES.glob("prbs_*.pmc")) + sorted(SAMPLES.glob("sweep_*.pmc"))
     assert len(paths) == 4, "sample_logs/ must hold the PRBS and sweep logs"
-    return identify([read_log(p) for p in paths])
+    return identify([read_log(p) for p in paths]).profile
 
 
 @pytest.fixture(scope="module")
