@@ -180,7 +180,7 @@ def test_jittered_time_stamps_against_truth(tmp_path):
     write_log(log, path)
     back = read_log(path)
     assert any("jitter" in w for w in back.warnings)
-    r = analyze(back, allow_partial_arc=True)
+    r = analyze(back, allow_partial_arc=True).to_json()
     assert any("jitter" in n for n in r["notes"])
     ev = r["iso230_4"]["evaluation"]["ccw"]
     at = np.abs(cmd.speed_mm_min(log.t) - 2886.0) <= 0.01 * 2886.0
