@@ -97,6 +97,12 @@ def sha256_file(path: str | os.PathLike | None) -> str | None:
     return h.hexdigest()
 
 
+def sha256_text(text: str) -> str:
+    """Hex SHA-256 of the file :func:`write_text` writes for ``text`` (its UTF-8 bytes)."""
+    import hashlib
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def json_safe(obj):
     """Plain JSON values: mappings and sequences recursed, numpy scalars to int/float/bool,
     NaN and inf to None (JSON has no NaN; dbbkit writes ``null``)."""

@@ -17,6 +17,10 @@ Steps, each a library call that also has its own command:
    replay in one self-contained HTML file -> ``report.html``
    (:func:`dbbkit.report.html.render_report`).
 
+Each step hands its objects to the next: the report gets the logs, the identification,
+the design and the replayed runs from memory (``render_report(..., loaded=...)``), so no
+file the job has read or written is read again.
+
 Nothing existing is overwritten without ``force``; every file is written atomically.
 """
 from __future__ import annotations
@@ -27,7 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dbbkit._io import check_writable, write_text
+from dbbkit._io import check_writable, sha256_text, write_text
 from dbbkit.errors import DbbkitError
 from dbbkit.log.model import ServoLog
 
@@ -136,6 +140,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     from dbbkit.control.design import design, design_to_json
     from dbbkit.ident.identify import identify
     from dbbkit.report.html import render_report
+    from dbbkit.report.inputs import Loaded
     from dbbkit.sim.replay import replay_to_folder
 
     say = progress or (lambda line: None)
@@ -159,21 +164,32 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         raise DbbkitError("no identification logs (metadata test: sweep, prbs or chirp) in "
                           "the folder: record a friction sweep and a PRBS/chirp run per axis",
                           path=folder)
-    profile = identify(ident).profile
-    profile.save(paths["profile"], force=force)
+    identification = identify(ident)
+    profile = identification.profile
+    profile_text = json.dumps(profile.to_json(), indent=1) + "\n"
+    write_text(paths["profile"], profile_text, force=force)
     say(f"identified {profile.machine} from {len(ident)} logs -> {paths['profile']}")
 
     d = design(profile)
-    write_text(paths["design"], json.dumps(design_to_json(d), indent=1) + "\n", force=force)
+    design_text = json.dumps(design_to_json(d), indent=1) + "\n"
+    write_text(paths["design"], design_text, force=force)
     say(f"designed the integrated controller -> {paths['design']}")
+
+    # everything the report needs is in memory: it reads none of these files back
+    loaded: dict[Path, Loaded] = {
+        Path(lg.source_path): Loaded(lg) for lg in logs if lg.source_path}
+    loaded[paths["profile"]] = Loaded(identification, sha256_text(profile_text))
+    loaded[paths["design"]] = Loaded(d, sha256_text(design_text))
 
     existing = recorded
     recorded = [lg for lg in logs if is_recorded_test(lg, existing)]
     replay_dir: Path | None = None
     if recorded:
         replay_dir = out / "replay"
+        written: dict[Path, tuple] = {}
         replay_to_folder(recorded, profile, replay_dir, controllers=controllers, force=force,
-                         design=d, jobs=jobs)
+                         design=d, jobs=jobs, written=written)
+        loaded.update({p: Loaded(obj, sha) for p, (obj, sha) in written.items()})
         say(f"replayed {len(recorded)} recorded tests through "
             f"{len(controllers) if controllers else 6} configurations -> {replay_dir}")
     else:
@@ -201,7 +217,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     if replay_dir is not None:
         inputs.append(replay_dir)
     render_report(inputs, paths["report"], force=force, command_line=command_line,
-                  allow_partial_arc=allow_partial_arc)
+                  allow_partial_arc=allow_partial_arc, loaded=loaded)
     say(f"wrote the report -> {paths['report']}")
     return PipelineResult(out, paths["report"], paths["profile"], paths["design"], replay_dir,
                           [lg.source_path or "" for lg in logs],

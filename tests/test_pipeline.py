@@ -1,8 +1,12 @@
 """The main job (dbbkit.pipeline): identify, design, replay and report a folder of logs."""
 from __future__ import annotations
 
+import builtins
+import io
 import json
+import os
 import shutil
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -26,10 +30,56 @@ def folder(tmp_path_factory) -> Path:
     return d
 
 
+class _Opens:
+    """Every opening of a file for reading, in this process and in the workers it forks
+    (one appended line each, in a shared file)."""
+
+    def __init__(self, log: Path):
+        self.log = log
+        self.fd = os.open(log, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        self.undo = []
+
+    def __enter__(self):
+        for owner in (builtins, io):
+            orig = owner.open
+
+            def wrapped(file, mode="r", *a, _orig=orig, **kw):
+                if not isinstance(file, int) and not any(c in str(mode) for c in "wax+"):
+                    os.write(self.fd, (str(Path(file).resolve()) + "\n").encode())
+                return _orig(file, mode, *a, **kw)
+            owner.open = wrapped
+            self.undo.append((owner, orig))
+        return self
+
+    def __exit__(self, *exc):
+        for owner, orig in self.undo:
+            owner.open = orig
+        os.close(self.fd)
+
+    def counts(self) -> Counter:
+        return Counter(self.log.read_text().splitlines())
+
+
 @pytest.fixture(scope="module")
-def result(folder, tmp_path_factory):
+def opened(tmp_path_factory):
+    return _Opens(tmp_path_factory.mktemp("opens") / "opens.txt")
+
+
+@pytest.fixture(scope="module")
+def result(folder, tmp_path_factory, opened):
     out = tmp_path_factory.mktemp("out")
-    return run_pipeline(folder, out, jobs=1)
+    with opened:
+        return run_pipeline(folder, out, jobs=1)
+
+
+def test_pipeline_reads_each_input_once_and_none_of_its_outputs(folder, result, opened):
+    counts = opened.counts()
+    mine = {p: n for p, n in counts.items() if p.startswith(str(result.outdir.resolve()))}
+    assert mine == {}  # the report gets the profile, design and replay from memory
+    for name in SUBSET:
+        if name.endswith((".pmc", ".mcap")):
+            # discovery's sniff, the read's head (streamed on into the SHA-256), the parse
+            assert counts[str((folder / name).resolve())] <= 3, name
 
 
 def test_discovery_reads_logs_and_skips_other_files(folder):

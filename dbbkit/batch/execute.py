@@ -21,7 +21,6 @@ run gives exactly the records of a local run.
 """
 from __future__ import annotations
 
-import hashlib
 import multiprocessing
 import os
 import tempfile
@@ -73,22 +72,26 @@ def _error(stage: str, exc: BaseException, rel: str | None) -> dict[str, str]:
 
 
 def _read_file(spec: dict[str, Any], tmpdir: Path | None):
-    """(log, sha256 hex, size) of one task file; bytes come from ``spec['data']`` on Dask."""
+    """(log, sha256 hex, size) of one task file; bytes come from ``spec['data']`` on Dask.
+
+    The SHA-256 is the one :func:`~dbbkit.log.registry.read_log` computes while reading
+    (the file is not read a second time to hash it).
+    """
     from dbbkit.log.registry import read_log
     data = spec.get("data")
     if data is None:
         path = Path(spec["path"])
         try:
-            data = path.read_bytes()
+            size = path.stat().st_size
         except OSError as exc:
             raise DbbkitError(f"cannot read: {exc.strerror or exc}", path=spec["rel"]) from None
     else:
         assert tmpdir is not None
         path = tmpdir / Path(spec["rel"]).name
         path.write_bytes(data)
-    digest = hashlib.sha256(data).hexdigest()
+        size = len(data)
     log = read_log(path, format=spec.get("format"))
-    return log, digest, len(data)
+    return log, log.sha256, size
 
 
 def run_task(task: dict[str, Any], analysis: AnalysisFn | None = None) -> dict[str, Any]:

@@ -434,7 +434,8 @@ def _programmed_feed(logs, measured: float) -> float:
 
 
 def _log_entries(logs, names) -> list[dict[str, Any]]:
-    return [{"path": names[i], "sha256": sha256_file(lg.source_path), "samples": lg.n_samples,
+    return [{"path": names[i], "sha256": lg.sha256 or sha256_file(lg.source_path),
+             "samples": lg.n_samples,
              "metadata": lg.metadata.to_mapping()} for i, lg in enumerate(logs)]
 
 

@@ -235,6 +235,9 @@ class ServoLog:
         The raw vendor header, verbatim (like ObsPy's ``stats.sac``).
     warnings : tuple of str
         Validation warnings (jitter, dropped samples...), set by the reader.
+    sha256 : str, optional
+        Hex SHA-256 of the file's bytes, computed once by :func:`dbbkit.read_log` while
+        it reads the file; None for a log that was never read from a file.
     """
 
     columns: Mapping[str, np.ndarray]
@@ -244,6 +247,7 @@ class ServoLog:
     source_path: str | None = None
     header: Mapping[str, str] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    sha256: str | None = None
 
     def __post_init__(self) -> None:
         cols = {}
@@ -263,7 +267,7 @@ class ServoLog:
     def __reduce__(self):  # mapping proxies don't pickle; rebuild from plain dicts
         return (_rebuild, (dict(self.columns), self.metadata, dict(self.units),
                            self.source_format, self.source_path, dict(self.header),
-                           self.warnings))
+                           self.warnings, self.sha256))
 
     # ---- basic views -------------------------------------------------------------
     @property
@@ -413,7 +417,9 @@ class ServoLog:
         return f"ServoLog({', '.join(bits)})"
 
 
-def _rebuild(columns, metadata, units, source_format, source_path, header, warnings):
+def _rebuild(columns, metadata, units, source_format, source_path, header, warnings,
+             sha256=None):
     # the unpickled arrays belong to nobody else: sealed without a copy
     columns = {k: seal_array(v, k) for k, v in columns.items()}
-    return ServoLog(columns, metadata, units, source_format, source_path, header, warnings)
+    return ServoLog(columns, metadata, units, source_format, source_path, header, warnings,
+                    sha256)

@@ -11,6 +11,7 @@ input never escapes as a traceback.
 """
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
 from pathlib import Path
@@ -89,9 +90,13 @@ def sniff_format(path: str | os.PathLike) -> LogFormat:
     UnknownFormatError
         No format recognises the content.
     """
-    fmts = formats()
     p = Path(path)
-    head = _head(p)
+    return _sniff(_head(p), p)
+
+
+def _sniff(head: bytes, p: Path) -> LogFormat:
+    """The format whose ``sniff`` accepts ``head`` (see :func:`sniff_format`)."""
+    fmts = formats()
     for fmt in fmts.values():
         if fmt.needs_map or fmt.read is None:
             continue
@@ -107,10 +112,17 @@ def sniff_format(path: str | os.PathLike) -> LogFormat:
                              f"pass a column map with --map)", path=p)
 
 
-def _head(p: Path) -> bytes:
+def _head(p: Path, *, digest: Any = None) -> bytes:
+    """The first :data:`SNIFF_BYTES` of the file; with ``digest`` (a hashlib object), the
+    rest of the file is streamed into it through the same opening."""
     try:
         with open(p, "rb") as fh:
-            return fh.read(SNIFF_BYTES)
+            head = fh.read(SNIFF_BYTES)
+            if digest is not None:
+                digest.update(head)
+                for chunk in iter(lambda: fh.read(1 << 22), b""):
+                    digest.update(chunk)
+            return head
     except FileNotFoundError:
         raise DbbkitError("no such file", path=p) from None
     except IsADirectoryError:
@@ -140,6 +152,8 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     Returns
     -------
     ServoLog
+        With ``sha256`` set to the SHA-256 of the file's bytes (hashed in the same pass
+        that reads the head for sniffing, so no part of the program hashes it again).
 
     Raises
     ------
@@ -149,11 +163,12 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     """
     p = Path(path)
     fmts = formats()
+    digest = hashlib.sha256()
     if map is not None:
         fmt = fmts.get("mapped")
         if fmt is None:
             raise UnknownFormatError("no column-map reader is registered", path=p)
-        _head(p)
+        _head(p, digest=digest)
         options: dict[str, Any] = {"map_path": Path(map)}
     elif format is not None:
         if format not in fmts or fmts[format].read is None:
@@ -164,10 +179,10 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
         if fmt.needs_map:
             raise UsageError(f"format '{format}' reads only through a column map; pass "
                              f"map= (--map MAP.toml)", field="map")
-        _head(p)
+        _head(p, digest=digest)
         options = {}
     else:
-        fmt = sniff_format(p)
+        fmt = _sniff(_head(p, digest=digest), p)
         options = {}
     try:
         log = fmt.read(p, **options)
@@ -182,7 +197,7 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
                             path=p) from exc
     if validate:
         log = validate_log(log, allow_time_jumps=allow_time_jumps)
-    return log
+    return log.replace(sha256=digest.hexdigest())
 
 
 def format_for_output(path: str | os.PathLike, format: str | None = None) -> LogFormat:

@@ -46,10 +46,10 @@ def _section(d: Any, source: str) -> Section:
 
 def design_sections(inp: Any) -> list[Section]:
     """One section per design JSON input, else one per profile input."""
-    from dbbkit.control.design import design, design_from_json
+    from dbbkit.control.design import design
     out = []
-    for path, obj in inp.designs:
-        out.append(_section(design_from_json(obj, path=str(path)), f"From {path.name}."))
+    for path, d in inp.designs:
+        out.append(_section(d, f"From {path.name}."))
     if out:
         return out
     for path, profile in inp.profiles:

@@ -214,7 +214,8 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
                  analyses: Sequence[Mapping[str, Any]] | None = None,
                  command_line: str | None = None, title: str | None = None,
                  map: str | None = None, jobs: int | None = None,
-                 allow_partial_arc: bool = False) -> Report:
+                 allow_partial_arc: bool = False,
+                 loaded: Mapping[str | os.PathLike, Any] | None = None) -> Report:
     """Load the inputs, analyse what needs analysing, and assemble the :class:`Report`.
 
     See :func:`render_report` for the parameters and the errors.
@@ -226,7 +227,7 @@ def build_report(inputs: Iterable[str | os.PathLike], *,
     from dbbkit.report.identification import identification_sections
     from dbbkit.report.summary import comparison_sections
     from dbbkit.report.tuning import tuning_sections
-    inp = collect_inputs(inputs, map=map)
+    inp = collect_inputs(inputs, map=map, loaded=loaded)
     ident_logs = [lg for lg in inp.logs if lg.metadata.test in IDENT_TESTS]
     n_tasks = len(inp.logs) + sum(len(c.get("logs") or []) for _, c in inp.replays)
     with parallel.executor(jobs, n_tasks) as ex:
@@ -311,14 +312,15 @@ def _replay_sections(inp: Inputs, executor) -> list:
     from dbbkit.report.replay import replay_sections
     sha = {str(f.path): f.sha256 for f in inp.files if f.kind == "log"}
     by_sha = {sha[str(lg.source_path)]: lg for lg in inp.logs if str(lg.source_path) in sha}
-    return replay_sections(inp.replays, by_sha, executor)
+    return replay_sections(inp.replays, by_sha, executor, loaded=inp.loaded)
 
 
 def render_report(inputs: Iterable[str | os.PathLike], output: str | os.PathLike, *,
                   analyses: Sequence[Mapping[str, Any]] | None = None, force: bool = False,
                   command_line: str | None = None, title: str | None = None,
                   map: str | None = None, jobs: int | None = None,
-                  allow_partial_arc: bool = False) -> Path:
+                  allow_partial_arc: bool = False,
+                  loaded: Mapping[str | os.PathLike, Any] | None = None) -> Path:
     """Write one self-contained HTML report of the inputs.
 
     Parameters
@@ -346,6 +348,12 @@ def render_report(inputs: Iterable[str | os.PathLike], output: str | os.PathLike
     allow_partial_arc : bool
         Evaluate circles with less than 360 deg at constant feed (flagged), as
         ``dbbkit analyze --allow-partial-arc``.
+    loaded : mapping of path to object, optional
+        Objects already in memory standing for input files (or files inside input
+        folders), keyed by path: ServoLog, MachineProfile, IdentificationResult,
+        ControllerDesign, analysis results, replay JSON objects, each bare or as a
+        :class:`dbbkit.report.inputs.Loaded` with the file's SHA-256. Those files are
+        not read again (the main job passes what it has just read and written).
 
     Returns
     -------
@@ -362,5 +370,6 @@ def render_report(inputs: Iterable[str | os.PathLike], output: str | os.PathLike
     """
     check_writable(output, force=force)  # fail before the (long) work
     rep = build_report(inputs, analyses=analyses, command_line=command_line, title=title,
-                       map=map, jobs=jobs, allow_partial_arc=allow_partial_arc)
+                       map=map, jobs=jobs, allow_partial_arc=allow_partial_arc,
+                       loaded=loaded)
     return rep.save(output, force=force)

@@ -186,8 +186,11 @@ def identification_sections(inp: Any, ident_logs: list, executor: Any = None) ->
     (:func:`dbbkit.report.parallel.resolve`).
     """
     from dbbkit.report.parallel import Inline
+    ex = executor if executor is not None else Inline()
+    if ident_logs and getattr(inp, "identification", None) is not None:
+        # the caller identified the machine from these logs already
+        return [ex.submit(_report_sections, inp.identification)]
     if ident_logs:
-        ex = executor if executor is not None else Inline()
         return [ex.submit(identified_sections, list(ident_logs))]
     out = []
     for path, profile in inp.profiles:

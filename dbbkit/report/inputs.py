@@ -9,12 +9,17 @@ with its SHA-256.
 A file named explicitly must be usable (else :class:`~dbbkit.errors.DbbkitError`
 naming it); inside a folder, files that are no log and no known JSON (a
 README, a batch baseline) are listed as skipped, not fatal.
+
+Objects a caller already holds (the main job's logs, profile, design and replay) are
+passed as ``loaded``, keyed by the file they were read from or written to: such a file
+is not read again, and its kind is the object's type, not a guess from JSON keys.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,16 +41,47 @@ class InputFile:
     note: str = ""
 
 
+@dataclass(frozen=True)
+class Loaded:
+    """An object already in memory standing for the file it came from or was written to.
+
+    Attributes
+    ----------
+    obj : object
+        A ServoLog, MachineProfile, IdentificationResult, ControllerDesign, analysis
+        result, or the JSON object of the file (a replay's ``comparison.json``, a
+        replayed run's analysis).
+    sha256 : str, optional
+        SHA-256 of the file's bytes (a ServoLog carries its own).
+    """
+
+    obj: Any
+    sha256: str | None = None
+
+
 @dataclass
 class Inputs:
-    """Everything loaded from the inputs, by kind, in input order."""
+    """Everything loaded from the inputs, by kind, in input order.
+
+    ``identification`` is the :class:`~dbbkit.ident.identify.IdentificationResult`
+    the caller passed with the profile (then the report does not identify again);
+    ``loaded`` maps resolved file paths to the objects standing for them.
+    """
 
     files: list[InputFile] = field(default_factory=list)
     logs: list[ServoLog] = field(default_factory=list)
     analyses: list[dict[str, Any]] = field(default_factory=list)
     profiles: list[tuple[Path, Any]] = field(default_factory=list)
-    designs: list[tuple[Path, dict[str, Any]]] = field(default_factory=list)
+    designs: list[tuple[Path, Any]] = field(default_factory=list)
     replays: list[tuple[Path, dict[str, Any]]] = field(default_factory=list)
+    identification: Any = None
+    loaded: dict[Path, Loaded] = field(default_factory=dict)
+
+    def memory(self, path: Path) -> Loaded | None:
+        """The object standing for ``path``, if the caller passed one."""
+        if not self.loaded:
+            return None
+        return self.loaded.get(Path(path).resolve())
 
     @property
     def skipped(self) -> list[InputFile]:
@@ -73,9 +109,16 @@ def json_kind(obj: Any) -> str | None:
     return None
 
 
-def _load_json(path: Path) -> Any:
+def _read_bytes(path: Path) -> bytes:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return path.read_bytes()
+    except OSError as exc:
+        raise DbbkitError(f"cannot read: {exc.strerror or exc}", path=path) from None
+
+
+def _parse_json(path: Path, raw: bytes) -> Any:
+    try:
+        return json.loads(raw.decode("utf-8"))
     except json.JSONDecodeError as exc:
         raise DbbkitError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
     except UnicodeDecodeError:
@@ -88,7 +131,8 @@ def _add_json(inp: Inputs, path: Path, obj: Any, kind: str, sha: str) -> None:
         inp.profiles.append((path, MachineProfile.from_json(obj, path=str(path))))
         note = str(obj.get("machine", ""))
     elif kind == "design":
-        inp.designs.append((path, obj))
+        from dbbkit.control.design import design_from_json
+        inp.designs.append((path, design_from_json(obj, path=str(path))))
         note = str(obj.get("machine", ""))
     elif kind == "replay":
         inp.replays.append((path.parent if path.name == "comparison.json" else path, obj))
@@ -101,11 +145,51 @@ def _add_json(inp: Inputs, path: Path, obj: Any, kind: str, sha: str) -> None:
     inp.files.append(InputFile(path, kind, sha, note))
 
 
+def _add_object(inp: Inputs, path: Path, held: Loaded) -> bool:
+    """Add a file the caller holds in memory, by the object's type; False if unknown."""
+    from dbbkit.control.design import ControllerDesign
+    from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
+    from dbbkit.ident.identify import IdentificationResult
+    from dbbkit.ident.profile import MachineProfile
+    obj = held.obj
+    if isinstance(obj, ServoLog):
+        _add_log(inp, path, obj, held.sha256 or obj.sha256 or "")
+    elif isinstance(obj, IdentificationResult):
+        inp.identification = obj
+        inp.profiles.append((path, obj.profile))
+        inp.files.append(InputFile(path, "profile", held.sha256 or "", obj.profile.machine))
+    elif isinstance(obj, MachineProfile):
+        inp.profiles.append((path, obj))
+        inp.files.append(InputFile(path, "profile", held.sha256 or "", obj.machine))
+    elif isinstance(obj, ControllerDesign):
+        inp.designs.append((path, obj))
+        inp.files.append(InputFile(path, "design", held.sha256 or "", obj.machine))
+    elif isinstance(obj, (CircleAnalysis, PathAnalysis)):
+        _add_json(inp, path, obj.to_json(), "analysis", held.sha256 or "")
+    else:
+        return False
+    return True
+
+
+def _add_log(inp: Inputs, path: Path, log: ServoLog, sha: str) -> None:
+    inp.logs.append(log)
+    md = log.metadata
+    bits = [md.test or "", md.controller or "",
+            f"F{md.feed_mm_min:g}" if md.feed_mm_min else "",
+            f"R{md.radius_mm:g}" if md.radius_mm else "", (md.direction or "").upper()]
+    inp.files.append(InputFile(path, "log", sha,
+                               f"{log.n_samples} samples; " + " ".join(b for b in bits if b)))
+
+
 def _add_file(inp: Inputs, path: Path, *, explicit: bool, map: str | None) -> None:
     from dbbkit.log.registry import read_log
-    sha = sha256_file(path)
+    held = inp.memory(path)
+    if held is not None and _add_object(inp, path, held):
+        return
     if path.suffix.lower() == ".json":
-        obj = _load_json(path)
+        raw = _read_bytes(path)
+        sha = hashlib.sha256(raw).hexdigest()
+        obj = _parse_json(path, raw)
         kind = json_kind(obj)
         if kind is None:
             if explicit:
@@ -116,40 +200,56 @@ def _add_file(inp: Inputs, path: Path, *, explicit: bool, map: str | None) -> No
         _add_json(inp, path, obj, kind, sha)
         return
     if not explicit and (path.suffix.lower() in _SKIP_SUFFIXES or path.name.startswith(".")):
-        inp.files.append(InputFile(path, "skipped", sha, "not a log"))
+        inp.files.append(InputFile(path, "skipped", sha256_file(path) or "", "not a log"))
         return
     try:
         log = read_log(path, map=map)
     except UnknownFormatError:
         if explicit:
             raise
-        inp.files.append(InputFile(path, "skipped", sha, "not a recognised log format"))
+        inp.files.append(InputFile(path, "skipped", sha256_file(path) or "",
+                                   "not a recognised log format"))
         return
-    inp.logs.append(log)
-    md = log.metadata
-    bits = [md.test or "", md.controller or "",
-            f"F{md.feed_mm_min:g}" if md.feed_mm_min else "",
-            f"R{md.radius_mm:g}" if md.radius_mm else "", (md.direction or "").upper()]
-    inp.files.append(InputFile(path, "log", sha,
-                               f"{log.n_samples} samples; " + " ".join(b for b in bits if b)))
+    _add_log(inp, path, log, log.sha256 or "")
 
 
 def _add_replay_folder(inp: Inputs, folder: Path) -> None:
     comp = folder / "comparison.json"
-    obj = _load_json(comp)
+    held = inp.memory(comp)
+    if held is not None:
+        obj, sha = held.obj, held.sha256 or ""
+    else:
+        raw = _read_bytes(comp)
+        obj, sha = _parse_json(comp, raw), hashlib.sha256(raw).hexdigest()
     inp.replays.append((folder, obj))
-    inp.files.append(InputFile(comp, "replay", sha256_file(comp), "replay comparison"))
+    inp.files.append(InputFile(comp, "replay", sha, "replay comparison"))
 
 
-def collect_inputs(paths: Iterable[str | os.PathLike], *, map: str | None = None) -> Inputs:
+def collect_inputs(paths: Iterable[str | os.PathLike], *, map: str | None = None,
+                   loaded: Mapping[str | os.PathLike, Any] | None = None) -> Inputs:
     """Load every input (see the module docstring) into an :class:`Inputs`.
+
+    Parameters
+    ----------
+    paths : iterable of path
+        Files and folders (module docstring).
+    map : path, optional
+        Column map for logs of a foreign layout.
+    loaded : mapping of path to object, optional
+        Objects standing for files (a :class:`Loaded`, or a bare object, e.g. a
+        ServoLog); those files are not read.
+
+    Returns
+    -------
+    Inputs
 
     Raises
     ------
     DbbkitError
         An input that does not exist, or an explicit file that is not usable.
     """
-    inp = Inputs()
+    inp = Inputs(loaded={Path(k).resolve(): (v if isinstance(v, Loaded) else Loaded(v))
+                         for k, v in (loaded or {}).items()})
     seen: set[Path] = set()
     paths = list(paths)
     if not paths:

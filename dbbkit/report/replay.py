@@ -55,9 +55,13 @@ def _sort_key(e: Mapping[str, Any]):
             str(md.get("direction") or ""), str(e.get("name")))
 
 
-def _read(folder: Path, rel: str | None) -> ServoLog | None:
+def _read(folder: Path, rel: str | None, held: Mapping[str, Any] | None = None
+          ) -> ServoLog | None:
+    """The replayed log ``folder/rel``: the caller's object if it holds one, else read."""
     if not rel:
         return None
+    if held and rel in held:
+        return held[rel]
     from dbbkit.log.registry import read_log
     p = folder / rel
     try:
@@ -66,10 +70,14 @@ def _read(folder: Path, rel: str | None) -> ServoLog | None:
         return None
 
 
-def _read_json(folder: Path, rel: str | None) -> Mapping[str, Any] | None:
-    """The analysis JSON written beside a replayed log, or None."""
+def _read_json(folder: Path, rel: str | None, held: Mapping[str, Any] | None = None
+               ) -> Mapping[str, Any] | None:
+    """The analysis JSON written beside a replayed log (or the caller's object), or None."""
     if not rel:
         return None
+    if held and rel in held:
+        obj = held[rel]
+        return obj.to_json() if hasattr(obj, "to_json") else obj
     import json
     try:
         data = json.loads((folder / rel).read_text(encoding="utf-8"))
@@ -273,10 +281,12 @@ def _bars(tables: Mapping[str, Any], machine: str | None = None) -> list[FigureB
 
 
 def _log_section(folder: Path, e: Mapping[str, Any], controllers: Sequence[str],
-                 recorded: ServoLog | None) -> Section:
+                 recorded: ServoLog | None, held: Mapping[str, Any] | None = None) -> Section:
+    """One recorded log's replay page; ``held`` maps the entry's relative file names to
+    objects the caller has in memory (then those files are not read)."""
     sec = Section(f"Replay · {_entry_label(e)} · {e.get('name')}", level=3)
     v = e.get("validation") or {}
-    vlog = _read(folder, (v.get("files") or {}).get("log"))
+    vlog = _read(folder, (v.get("files") or {}).get("log"), held)
     if recorded is not None and vlog is not None:
         panels = {}
         for axis in recorded.axes:
@@ -298,19 +308,21 @@ def _log_section(folder: Path, e: Mapping[str, Any], controllers: Sequence[str],
     series = []
     if recorded is not None and recorded.metadata.radius_mm:
         try:  # the validation replay shares the recording's samples and window
-            tr = circle_trace(recorded, _read_json(folder, (v.get("files") or {}).get("analysis")))
+            tr = circle_trace(recorded, _read_json(folder, (v.get("files") or {}).get("analysis"),
+                                                   held))
             series.append(plots.Series("recorded", tr.angle_deg, tr.radial_um, RECORDED_COLOR))
         except DbbkitError:
             pass
     missing = []
     for i, c in enumerate(controllers):
         conf = (e.get("configurations") or {}).get(c) or {}
-        lg = _read(folder, (conf.get("files") or {}).get("log"))
+        lg = _read(folder, (conf.get("files") or {}).get("log"), held)
         if lg is None:
             missing.append(c)
             continue
         try:
-            tr = circle_trace(lg, _read_json(folder, (conf.get("files") or {}).get("analysis")))
+            tr = circle_trace(lg, _read_json(folder, (conf.get("files") or {}).get("analysis"),
+                                             held))
         except DbbkitError:
             continue
         series.append(plots.Series(c, tr.angle_deg, tr.radial_um, plots.controller_color(c, i)))
@@ -329,15 +341,33 @@ def _log_section(folder: Path, e: Mapping[str, Any], controllers: Sequence[str],
     return sec
 
 
+def _held(folder: Path, e: Mapping[str, Any], loaded: Mapping[Path, Any] | None
+          ) -> dict[str, Any]:
+    """The entry's files (relative names) that the caller holds in memory."""
+    if not loaded:
+        return {}
+    rels = [rel for part in [e.get("validation") or {},
+                             *(e.get("configurations") or {}).values()]
+            for rel in ((part or {}).get("files") or {}).values() if rel]
+    out = {}
+    for rel in rels:
+        held = loaded.get((folder / rel).resolve())
+        if held is not None:
+            out[rel] = getattr(held, "obj", held)
+    return out
+
+
 def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
-                    by_sha: Mapping[str, ServoLog] | None = None, executor: Any = None
-                    ) -> list:
+                    by_sha: Mapping[str, ServoLog] | None = None, executor: Any = None,
+                    loaded: Mapping[Path, Any] | None = None) -> list:
     """The replay sections of every replay folder (see the module docstring).
 
     ``by_sha`` maps SHA-256 to the recorded logs among the report's inputs, so the
     validation figure can show the recording without reading it again. Each log's page
     is a task of ``executor`` (default in this process); the list then holds
     :class:`~concurrent.futures.Future` objects (:func:`dbbkit.report.parallel.resolve`).
+    ``loaded`` maps resolved paths to objects the caller holds
+    (:class:`dbbkit.report.inputs.Loaded`): those replayed logs and analyses are not read.
     """
     from dbbkit.report.parallel import Inline
     ex = executor if executor is not None else Inline()
@@ -377,5 +407,6 @@ def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
             rec = by_sha.get(e.get("sha256"))
             if rec is None and e.get("path"):
                 rec = _read(Path("."), str(e["path"]))
-            out.append(ex.submit(_log_section, folder, e, controllers, rec))
+            out.append(ex.submit(_log_section, folder, e, controllers, rec,
+                                 _held(folder, e, loaded)))
     return out

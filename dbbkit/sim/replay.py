@@ -839,7 +839,8 @@ def comparison_entry(result: ReplayResult, files: Mapping[str, Mapping[str, str]
     if result.validation is not None:
         val = {**result.validation.to_json(), "files": dict(files.get("__validation__", {}))}
     src = result.source
-    return {"name": result.name, "path": src.source_path, "sha256": sha256_file(src.source_path),
+    return {"name": result.name, "path": src.source_path,
+            "sha256": src.sha256 or sha256_file(src.source_path),
             "samples": src.n_samples, "metadata": src.metadata.to_mapping(),
             "recorded_controller": result.recorded_controller,
             "reference": dict(result.reference), "recorded": base, "validation": val,
@@ -915,7 +916,9 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
                      outdir: str | os.PathLike, *, controllers: Sequence[str] | None = None,
                      force: bool = False, design: ControllerDesign | str | None = None,
                      seed: int = 0, smooth_hz: float | None = None,
-                     jobs: int | None = 1, n_draws: int = 12) -> dict[str, Any]:
+                     jobs: int | None = 1, n_draws: int = 12,
+                     written: dict[Path, tuple[Any, str | None]] | None = None
+                     ) -> dict[str, Any]:
     """Replay every log and write the outputs into ``outdir`` (what ``dbbkit replay`` does).
 
     ``jobs`` replays that many logs at once in worker processes (``None``: one per core);
@@ -926,6 +929,11 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
     its analysis (``<slug>.json``, DESIGN.md keys), the validation run
     (``recorded-<slug>.*``), and ``OUTDIR/comparison.json`` (module docstring), every file
     atomically (:mod:`dbbkit._io`).
+
+    ``written``, when given, receives for every file written ``path -> (object, sha256)``:
+    the simulated :class:`ServoLog` (sha256 None), the run's analysis object, and the
+    comparison dict (sha256 of the JSON text), so that a caller (the main job's report)
+    uses them without reading the folder back.
 
     Returns
     -------
@@ -940,7 +948,7 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
     SimulationError, DesignError
         As :func:`replay`.
     """
-    from dbbkit._io import check_writable, write_text
+    from dbbkit._io import check_writable, sha256_text, write_text
     from dbbkit.errors import OutputError
     from dbbkit.log.registry import write_log
 
@@ -969,6 +977,7 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
     results = _replay_all(logs, profile, controllers, design=design, seed=seed,
                           smooth_hz=smooth_hz, jobs=jobs, n_draws=n_draws)
     plan: list[tuple[Path, Any]] = []          # (path, ServoLog or text)
+    objects: dict[Path, Any] = {}               # what a JSON text of the plan encodes
     files: list[dict[str, dict[str, str]]] = []
     for stem, r in zip(_stems(logs), results):
         fmap: dict[str, dict[str, str]] = {}
@@ -982,12 +991,14 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
             rel_log, rel_json = f"{stem}/{base}.mcap", f"{stem}/{base}.json"
             fmap[key] = {"log": rel_log, "analysis": rel_json}
             plan.append((out / rel_log, run.log))
+            objects[out / rel_json] = run.analysis
             plan.append((out / rel_json, json.dumps(run.analysis.to_json(), indent=1,
                                                     allow_nan=False) + "\n"))
         files.append(fmap)
     comparison = build_comparison(results, profile, files=files)
     plan.append((out / "comparison.json", json.dumps(comparison, indent=1, allow_nan=False)
                  + "\n"))
+    objects[out / "comparison.json"] = comparison
     if not force:
         for p, _ in plan:
             if p.exists():
@@ -1004,6 +1015,9 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
             write_log(what, p, force=force)
         else:
             write_text(p, what, force=force)
+        if written is not None:
+            written[p] = ((what, None) if isinstance(what, ServoLog)
+                          else (objects.get(p), sha256_text(what)))
     return comparison
 
 

@@ -203,3 +203,13 @@ def test_valid_random_logs_pass_validation_after_a_round_trip(tmp_path, log, nam
     back = read_log(p)  # validation on
     assert_same_log(log, back)
     assert back.warnings == ()
+
+
+@pytest.mark.parametrize("name", SNIFFED)
+def test_read_log_keeps_the_files_sha256(samples, name):
+    import hashlib
+    import pickle
+    log = read_log(samples[name])
+    assert log.sha256 == hashlib.sha256(samples[name].read_bytes()).hexdigest()
+    assert pickle.loads(pickle.dumps(log)).sha256 == log.sha256
+    assert read_log(samples[name], format=name).sha256 == log.sha256
