@@ -63,17 +63,17 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 # ---- analyze ---------------------------------------------------------------------------
 def _cmd_analyze(args: argparse.Namespace) -> int:
-    from dbbkit.dbb.analyze import analyze, format_summary, group_logs
+    from dbbkit.dbb.analyze import analyze, format_summary
+    from dbbkit.log.testkey import pair_directions
     from dbbkit.log.registry import read_log
     if args.ballbar_test or args.fuse:
         return _analyze_ballbar(args)
     logs = [read_log(p, map=args.map, allow_time_jumps=args.allow_time_jumps) for p in args.logs]
-    dirs = {lg.metadata.direction for lg in logs}
-    if len(logs) == 2 and dirs == {"ccw", "cw"} and all(
-            lg.metadata.test == "circle" for lg in logs):
-        groups = [[0, 1]]  # both directions of one circle: mismatches are errors, not splits
-    else:
-        groups = group_logs(logs)
+    pairing = pair_directions([lg.metadata for lg in logs], names=list(args.logs),
+                              explicit=True)
+    for w in pairing.warnings:
+        print(f"note: {w}", file=sys.stderr)
+    groups = pairing.groups
     results = [analyze([logs[i] for i in g], path_kind=args.path,
                        allow_partial_arc=args.allow_partial_arc) for g in groups]
     sweeps = []

@@ -36,6 +36,7 @@ from dbbkit.batch.execute import AnalysisFn, resolve_jobs, run_dask, run_local
 from dbbkit.batch.junit import junit_xml
 from dbbkit.batch.progress import Progress
 from dbbkit.errors import DbbkitError, OutputError, UsageError
+from dbbkit.log.testkey import pair_directions
 
 RESULTS_VERSION = 1
 GROUP_KEYS = ("machine", "test", "radius_mm", "feed_mm_min", "direction", "controller")
@@ -133,41 +134,34 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
     """CCW/CW pairs of the same circle (docs/batch.md, "Direction pairs").
 
     Two successfully read single-direction circle logs form a pair when they sit in the
-    same folder and agree on machine, controller, radius, feed, plane, centre and
-    feedback (the keys of :func:`dbbkit.dbb.analyze.group_logs`), and
-    each direction occurs exactly once among such logs. Ambiguous sets are not paired
-    (a warning says so).
+    same folder and :func:`dbbkit.log.testkey.pair_directions` pairs them (the same rule
+    as ``dbbkit analyze`` and the report: equal :class:`~dbbkit.log.testkey.TestKey`, one
+    log of each direction). Ambiguous sets are not paired (a warning says so).
 
     Returns
     -------
     pairs : list of (ccw id, cw id), sorted
     warnings : list of str
     """
-    buckets: dict[tuple, dict[str, list[str]]] = {}
+    cands = []
     for r in records:
         if r.get("error") or r["kind"] != "log":
             continue
-        md = r["metadata"][0]
-        direction = md.get("direction")
         circle = (r.get("analysis") or {}).get("circle") or {}
-        if md.get("test") != "circle" or direction not in ("ccw", "cw"):
-            continue
         if len(circle.get("directions") or []) > 1:  # one log holds both directions
             continue
-        key = (str(Path(r["id"]).parent), md.get("machine"), md.get("controller"),
-               md.get("radius_mm"), md.get("feed_mm_min"), md.get("plane"),
-               md.get("center_x_mm"), md.get("center_y_mm"), md.get("feedback"))
-        buckets.setdefault(key, {"ccw": [], "cw": []})[direction].append(r["id"])
-    pairs, warnings = [], []
-    for key in sorted(buckets, key=repr):
-        b = buckets[key]
-        if len(b["ccw"]) == 1 and len(b["cw"]) == 1:
-            pairs.append((b["ccw"][0], b["cw"][0]))
-        elif b["ccw"] and b["cw"]:
-            warnings.append(f"not paired (ambiguous: {len(b['ccw'])} ccw and {len(b['cw'])} cw "
-                            f"logs of one circle in '{key[0]}'): "
-                            f"{', '.join(sorted(b['ccw'] + b['cw']))}")
-    return sorted(pairs), warnings
+        cands.append(r)
+    pairing = pair_directions([r["metadata"][0] for r in cands],
+                              scopes=[str(Path(r["id"]).parent) for r in cands],
+                              names=[r["id"] for r in cands])
+    pairs = []
+    for grp in pairing.groups:
+        if len(grp) == 2:
+            a, b = (cands[k] for k in grp)
+            if a["metadata"][0].get("direction") == "cw":
+                a, b = b, a
+            pairs.append((a["id"], b["id"]))
+    return sorted(pairs), sorted(pairing.warnings)
 
 
 # ---- the run ---------------------------------------------------------------------------

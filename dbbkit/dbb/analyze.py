@@ -70,9 +70,9 @@ from dbbkit.errors import AnalysisError
 from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, fit_circle_lsq,
                              polyline_from_commands)
 from dbbkit.log.model import ServoLog
+from dbbkit.log.testkey import PLANE_AXES, pair_directions
 from dbbkit.metrics import MM_TO_UM, max_rms_um
 
-PLANE_AXES = {"xy": ("x", "y"), "yz": ("y", "z"), "zx": ("z", "x")}
 MIN_SAMPLES = 36
 ON_CIRCLE_FRACTION = 0.5
 RADIUS_MATCH_REL = 1e-4
@@ -250,32 +250,21 @@ def _non_circle_path(log: ServoLog, plane, path_kind: str | None):
 def group_logs(logs: Sequence[ServoLog]) -> list[list[int]]:
     """Indices of logs to analyse together: circles of the same test in opposite directions.
 
-    Two circle logs pair when their metadata agree on machine, controller, plane,
-    radius, centre and feed and their directions are ``ccw`` and ``cw``; every other
-    log is an analysis on its own. Order follows the input.
+    The groups of :func:`dbbkit.log.testkey.pair_directions` (equal
+    :class:`~dbbkit.log.testkey.TestKey`, one log per direction; ambiguous sets stay
+    single); every other log is an analysis on its own. Order follows the input.
+
+    Parameters
+    ----------
+    logs : sequence of ServoLog
+
+    Returns
+    -------
+    list of list of int
+        Indices into ``logs``, one list per analysis.
     """
-    def key(lg: ServoLog):
-        md = lg.metadata
-        return (md.machine, md.controller, md.plane or "xy", md.radius_mm,
-                md.center_x_mm, md.center_y_mm, md.feed_mm_min, md.feedback)
-    groups: list[list[int]] = []
-    used: set[int] = set()
-    for i, lg in enumerate(logs):
-        if i in used:
-            continue
-        used.add(i)
-        grp = [i]
-        md = lg.metadata
-        if md.test == "circle" and md.direction in ("ccw", "cw") and md.radius_mm is not None:
-            for j in range(i + 1, len(logs)):
-                o = logs[j].metadata
-                if (j not in used and o.test == "circle" and o.direction not in (None, md.direction)
-                        and key(logs[j]) == key(lg)):
-                    grp.append(j)
-                    used.add(j)
-                    break
-        groups.append(grp)
-    return groups
+    return pair_directions([lg.metadata for lg in logs],
+                           names=[_name(lg, i) for i, lg in enumerate(logs)]).groups
 
 
 # ---- the analysis -----------------------------------------------------------------------

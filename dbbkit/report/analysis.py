@@ -4,7 +4,7 @@
   used as they are, paired with the logs they name (by SHA-256 or path).
 - Every other test log (circle, line, path) is analysed with
   :func:`dbbkit.dbb.analyze.analyze_details`, logs of the same circle in
-  opposite directions together (:func:`dbbkit.dbb.analyze.group_logs`), for the
+  opposite directions together (:func:`dbbkit.log.testkey.pair_directions`), for the
   bi-directional ISO 230-4 numbers (G(b), H, D) and the diagnosis terms that
   need both directions. The controller comparison tabulates one result per log
   and direction: for a pair they are recomputed per direction from the pair's
@@ -24,6 +24,7 @@ from typing import Any
 
 from dbbkit.errors import DbbkitError
 from dbbkit.log.model import ServoLog
+from dbbkit.log.testkey import pair_directions
 from dbbkit.report.inputs import Inputs
 from dbbkit.report.runs import Run
 
@@ -89,7 +90,11 @@ def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
     rest = [lg for lg in test_logs if id(lg) not in covered]
     from dbbkit.report.parallel import Inline
     ex = executor if executor is not None else Inline()
-    groups = _pairs(rest)
+    pairing = pair_directions([lg.metadata for lg in rest],
+                              names=[lg.source_path or f"log {i + 1}"
+                                     for i, lg in enumerate(rest)])
+    plan.notes.extend(f"Bi-directional analysis: {w}" for w in pairing.warnings)
+    groups = [[rest[i] for i in g] for g in pairing.groups]
     futures = [ex.submit(_process_group, list(g), allow_partial_arc) for g in groups]
     for group, fut in zip(groups, futures):
         outcome = fut.result()
@@ -166,12 +171,6 @@ def _process_group(group: list[ServoLog], allow_partial_arc: bool = False
     if run.is_circle:
         circles.append(run)
     return summary, circles, notes, failed
-
-
-def _pairs(logs: Sequence[ServoLog]) -> list[list[ServoLog]]:
-    """Logs grouped as :func:`dbbkit.dbb.analyze.group_logs` pairs them (opposite directions)."""
-    from dbbkit.dbb.analyze import group_logs
-    return [[logs[i] for i in g] for g in group_logs(list(logs))]
 
 
 _PER_DIRECTION = ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")

@@ -22,8 +22,8 @@ import numpy as np
 
 from dbbkit.errors import AnalysisError
 from dbbkit.log.model import ServoLog
+from dbbkit.log.testkey import DEFAULT_PLANE, PLANE_AXES
 
-_PLANE_AXES = {"xy": ("x", "y"), "yz": ("y", "z"), "zx": ("z", "x")}
 
 
 @dataclass(frozen=True)
@@ -118,7 +118,7 @@ def circle_trace(log: ServoLog, analysis: Mapping[str, Any] | None = None) -> Ci
     AnalysisError
         No radius known, or the log lacks the plane's two axes.
     """
-    a1, a2 = _PLANE_AXES.get(log.metadata.plane or "xy", ("x", "y"))
+    a1, a2 = PLANE_AXES.get(log.metadata.plane or DEFAULT_PLANE, PLANE_AXES[DEFAULT_PLANE])
     if a1 not in log.axes or a2 not in log.axes:
         raise AnalysisError(f"circle plot needs '{a1}' and '{a2}' command and feedback signals",
                             path=log.source_path)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from dbbkit.errors import SimulationError
+from dbbkit.log.testkey import PLANE_AXES
 
 
 @dataclass(frozen=True)
@@ -163,10 +164,9 @@ def _closed_trajectory(pieces, feed_mm_min, ts, ramp_s, dwell_s, plane, metadata
 
 
 def _plane_axes(plane: str) -> tuple[str, str]:
-    planes = {"xy": ("x", "y"), "yz": ("y", "z"), "zx": ("z", "x")}
-    if plane not in planes:
+    if plane not in PLANE_AXES:
         raise SimulationError(f"plane must be one of xy, yz, zx, got {plane!r}", field="plane")
-    return planes[plane]
+    return PLANE_AXES[plane]
 
 
 def circle(radius_mm: float = 50.0, feed_mm_min: float = 3000.0, direction: str = "ccw", *,
