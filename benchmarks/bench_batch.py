@@ -1,4 +1,4 @@
-"""Benchmark of ``dbbkit batch`` (issue 9, item 6): files per second with --jobs 1 and
+"""Benchmark of ``dbbkit batch``: files per second with --jobs 1 and
 --jobs 2 in the same run, and the batch's own overhead per file.
 
 Usage::

@@ -1,4 +1,4 @@
-"""Ingest speed of every writable log format (foundation issue, item 8).
+"""Ingest speed of every writable log format (rows per second, read and write).
 
 Usage::
 

@@ -151,7 +151,7 @@ def _control_system(args):
     return ct, sys_, U, x_init
 
 
-# ---- replay timing (issue 7; the REPLAY engineer's section) ----------------------------------
+# ---- replay timing over the sample logs -------------------------------------------------------
 def replay_section(sample_dir="sample_logs"):
     """Replay every recorded P+VFF circle test of ``sample_dir`` through all six
     configurations (plus the validation run) with the profile identified from the sample
@@ -334,7 +334,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=1_000_000)
     p.add_argument("--no-replay", action="store_true",
-                   help="skip the replay timing over sample_logs/ (issue 7)")
+                   help="skip the replay timing over sample_logs/")
     p.add_argument("--sample-dir", default="sample_logs")
     p.add_argument("--py-samples", type=int, default=3000)
     p.add_argument("--control-samples", type=int, default=1000)

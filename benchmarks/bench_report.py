@@ -1,4 +1,4 @@
-"""Report size and render time (issue 8, item 6).
+"""Report size and render time.
 
 1. The report of every sample log (``sample_logs/``), plus, when given, a profile and a
    replay folder (the main job's report): ``--profile PROFILE.json --replay OUTDIR``.

@@ -1,4 +1,4 @@
-"""Tests of ``dbbkit batch`` (dbbkit/batch/, issue 9).
+"""Tests of ``dbbkit batch`` (dbbkit/batch/).
 
 Most tests inject a small, exact analysis function (:func:`exact_analysis`: tracking
 error per axis and radial contour error of a circle about its nominal centre), so
@@ -499,7 +499,6 @@ def with_backlash(log: ServoLog, axis: str, backlash_um: float) -> ServoLog:
     return log.replace(columns=cols)
 
 
-@pytest.mark.skipif(not FULL_F8000.exists(), reason="needs sample_logs/ (simulator issue)")
 def test_real_analysis_names_an_injected_backlash_regression(tmp_path):
     from dbbkit.log.registry import read_log
     src = tmp_path / "logs"

@@ -1,4 +1,4 @@
-"""The bad-input table of the foundation issue (item 7), through ``dbbkit.cli.main``:
+"""Bad input through ``dbbkit.cli.main`` (DESIGN.md, exit codes):
 each case exits 2 with exactly one stderr line naming the file and the line or field,
 and no traceback. Plus ``info`` and ``convert`` on good input."""
 from __future__ import annotations

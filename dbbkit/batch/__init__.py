@@ -1,4 +1,4 @@
-"""Batch regression over folders of logs (``dbbkit batch``, issue 9).
+"""Batch regression over folders of logs (``dbbkit batch``).
 
 >>> from dbbkit.batch import run_batch, format_batch      # doctest: +SKIP
 >>> result = run_batch("sample_logs", "out", baseline="sample_logs/baseline.json")

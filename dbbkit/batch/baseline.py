@@ -1,4 +1,4 @@
-"""Baseline files: the checked metrics per entry, keyed by a stable identity (issue 9, item 2).
+"""Baseline files: the checked metrics per entry, keyed by a stable identity.
 
 An *entry* is one unit of analysis: a single log (id = its path relative to the
 batch folder, POSIX separators) or a pair of opposite-direction logs of one

@@ -1,4 +1,4 @@
-"""Checked metrics, tolerances and the comparison with a baseline (issue 9, item 2).
+"""Checked metrics, tolerances and the comparison with a baseline.
 
 A *metric* is a dotted path into the analysis JSON of DESIGN.md ("JSON
 results"), e.g. ``contour_um.max``, ``tracking_um.x.rms``,

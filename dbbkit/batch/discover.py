@@ -1,4 +1,4 @@
-"""Finding the logs in a folder tree (issue 9, item 1).
+"""Finding the logs in a folder tree.
 
 Every regular file under the folder is sniffed with the format registry
 (:mod:`dbbkit.log.registry`), so a log is found by its content whatever its

@@ -1,5 +1,5 @@
 """Running the analysis of many entries: in-process, on a local process pool, or on
-a Dask cluster (issue 9, items 1, 5 and 6).
+a Dask cluster.
 
 A *task* is a plain dict ``{"id", "kind", "files": [{"rel", "path", "format"}],
 "report"}`` (``kind`` is ``"log"`` or ``"pair"``; ``report`` is the per-log HTML

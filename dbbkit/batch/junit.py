@@ -1,4 +1,4 @@
-"""JUnit XML for CI systems (issue 9, items 1 and 3).
+"""JUnit XML for CI systems.
 
 One ``<testcase>`` per entry x checked metric: ``classname`` is the entry id
 (the log's relative path, or ``pair:...``), ``name`` the metric. A regression is

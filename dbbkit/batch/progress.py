@@ -1,4 +1,4 @@
-"""Progress on stderr (issue 9, item 4): a bar on a terminal, plain lines otherwise.
+"""Progress on stderr: a bar on a terminal, plain lines otherwise.
 
 On an interactive terminal one line is redrawn in place (at most ten times a
 second): ``[#####-----] 12/52 files  3.4 files/s  ETA 0:12  current/file.mcap``.

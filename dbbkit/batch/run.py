@@ -1,4 +1,4 @@
-"""``dbbkit batch``: analyse a folder of logs, compare with a baseline (issue 9).
+"""``dbbkit batch``: analyse a folder of logs, compare with a baseline.
 
 :func:`run_batch` finds every log under a folder (:mod:`~dbbkit.batch.discover`),
 analyses each one in parallel (:mod:`~dbbkit.batch.execute`), analyses each

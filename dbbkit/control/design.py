@@ -62,7 +62,22 @@ class AxisDesign:
 
 @dataclass(frozen=True)
 class ControllerDesign:
-    """The integrated controller of the method paper for one machine."""
+    """The integrated controller of the method paper for one machine.
+
+    Attributes
+    ----------
+    machine : str
+    sample_period_s : float
+        Controller sample period [s].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+    ccc_gain : float
+        Cross-coupled compensator gain C at position-error level.
+    axes : mapping of axis to AxisDesign
+        Every block of each axis (gains, ZPETC, DDOB, friction compensator).
+    extra : mapping
+        Design-wide figures (ZPETC source, CCC margins, Kv mismatch).
+    """
 
     machine: str
     sample_period_s: float
@@ -306,8 +321,18 @@ def _cplx(zs) -> list[list[float]]:
 
 def design_to_json(d: "ControllerDesign") -> dict[str, Any]:
     """The design as a JSON-ready mapping (``dbbkit design -o``); inverse of
-    :func:`design_from_json`. Units: kp rpm/mm, vff_gain rpm per mm/s, torque in the
-    friction model's unit, filters as ascending z^-1 coefficient lists."""
+    :func:`design_from_json`.
+
+    Parameters
+    ----------
+    d : ControllerDesign
+
+    Returns
+    -------
+    dict
+        Units: kp rpm/mm, vff_gain rpm per mm/s, torque in the friction model's unit,
+        filters as ascending z^-1 coefficient lists.
+    """
     axes: dict[str, Any] = {}
     for name, ax in d.axes.items():
         z, q = ax.zpetc, ax.ddob
@@ -350,6 +375,17 @@ def design_to_json(d: "ControllerDesign") -> dict[str, Any]:
 def design_from_json(data: Mapping[str, Any], *, path: str | None = None
                      ) -> "ControllerDesign":
     """Rebuild a :class:`ControllerDesign` from :func:`design_to_json` output.
+
+    Parameters
+    ----------
+    data : mapping
+        The JSON object of ``dbbkit design -o``.
+    path : str, optional
+        The file it came from, for error messages.
+
+    Returns
+    -------
+    ControllerDesign
 
     Raises
     ------

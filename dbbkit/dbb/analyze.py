@@ -307,8 +307,18 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
                     timings: dict[str, float] | None = None) -> AnalysisDetails:
     """:func:`analyze` with the per-sample arrays behind the numbers (module docstring).
 
-    ``timings``, when given, receives the seconds spent per stage (``path``,
-    ``metrics``, ``iso230_4``, ``diagnosis``, ``result``) for the benchmark.
+    Parameters
+    ----------
+    logs, paths, path_kind, allow_partial_arc
+        As :func:`analyze`.
+    timings : dict, optional
+        Receives the seconds spent per stage (``path``, ``metrics``, ``iso230_4``,
+        ``diagnosis``, ``result``), for the benchmark.
+
+    Returns
+    -------
+    AnalysisDetails
+        ``.result`` is :func:`analyze`'s result; the rest are the arrays behind it.
     """
     clock = _Clock(timings)
     if isinstance(logs, ServoLog):

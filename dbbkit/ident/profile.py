@@ -164,7 +164,20 @@ class AxisProfile:
 
 @dataclass(frozen=True)
 class MachineProfile:
-    """Identified machine: sample period, lead and per-axis models."""
+    """Identified machine: sample period, lead and per-axis models.
+
+    Attributes
+    ----------
+    machine : str
+    sample_period_s : float
+        Sample period of the identification logs [s].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+    axes : mapping of axis to AxisProfile
+        Velocity model, friction model and drive model per axis.
+    extra : mapping
+        Other keys of the profile JSON (kept verbatim).
+    """
 
     machine: str
     sample_period_s: float
@@ -288,6 +301,15 @@ def _leading_zeros(num: tuple[float, ...]) -> int:
 def load_profile(path: str | os.PathLike) -> MachineProfile:
     """Read a profile JSON file, or a built-in machine by name (``'paper-vmc'``).
 
+    Parameters
+    ----------
+    path : str or path-like
+        A ``dbbkit identify`` JSON file, or a built-in machine's name.
+
+    Returns
+    -------
+    MachineProfile
+
     Raises
     ------
     ProfileError
@@ -321,6 +343,15 @@ PAPER_J_EFF = 8.6e-3
 
 def builtin_profile(name: str = "paper-vmc") -> MachineProfile:
     """The profile of a built-in machine.
+
+    Parameters
+    ----------
+    name : str
+        ``'paper-vmc'``.
+
+    Returns
+    -------
+    MachineProfile
 
     ``paper-vmc`` is the paper's Leadwell vertical machining centre (Yeh, Tsai, Hsu 2009,
     Sect. 4.1) with the corrections of NOTES.md: printed Vx/Vy, the corrected piecewise

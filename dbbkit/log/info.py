@@ -22,6 +22,19 @@ def file_info(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     the columns of a delimited text file (:func:`dbbkit.log.survey.survey`). Such a
     summary has ``needs_map`` True.
 
+    Parameters
+    ----------
+    path : str or path-like
+    map : str or path-like, optional
+        A TOML column map.
+    allow_time_jumps : bool
+        Accept gaps in the time base.
+
+    Returns
+    -------
+    dict
+        What ``dbbkit info --json`` prints.
+
     Raises
     ------
     DbbkitError

@@ -68,6 +68,14 @@ class Metadata:
 
     Unknown keys are kept verbatim, as strings, in :attr:`extra`, so that a
     read -> write round trip loses nothing.
+
+    Attributes
+    ----------
+    sample_period_s, machine, test, controller, feed_mm_min, radius_mm, center_x_mm, \
+center_y_mm, direction, plane, lead_mm, feedback, source, notes
+        The keys of DESIGN.md "Canonical signals and metadata" (units in the names).
+    extra : mapping of str to str
+        Every other key.
     """
 
     sample_period_s: float | None = None

@@ -224,6 +224,23 @@ def write_log(log: ServoLog, path: str | os.PathLike, *, format: str | None = No
               force: bool = False, **options: Any) -> Path:
     """Write ``log`` atomically; the format follows ``format`` or the suffix.
 
+    Parameters
+    ----------
+    log : ServoLog
+    path : str or path-like
+        The file to write.
+    format : str, optional
+        A writable registry name; default from the suffix.
+    force : bool
+        Overwrite an existing file.
+    **options
+        Passed to the format's writer.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
     Raises
     ------
     OutputError

@@ -1,4 +1,4 @@
-"""Validation applied to every log on read (issue: foundation, item 5).
+"""Validation applied to every log on read (bad values, time base, units).
 
 Policy
 ------

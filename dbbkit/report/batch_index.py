@@ -1,5 +1,5 @@
 """The batch index page: one self-contained HTML summary of a ``dbbkit batch`` run
-(issue 9, item 1), with links to the per-log reports.
+with links to the per-log reports.
 
 It renders the batch's ``results.json`` document (a plain dict, see
 ``docs/batch.md``), so it depends on nothing from :mod:`dbbkit.batch` (the

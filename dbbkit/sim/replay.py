@@ -921,6 +921,29 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
                      ) -> dict[str, Any]:
     """Replay every log and write the outputs into ``outdir`` (what ``dbbkit replay`` does).
 
+    Parameters
+    ----------
+    logs : ServoLog or sequence of ServoLog
+        Recorded tests with commands (``a_cmd``).
+    profile : MachineProfile
+        The identified machine.
+    outdir : str or path-like
+        The folder to write (created if absent).
+    controllers : sequence of str, optional
+        Configurations to replay (default: the six of DESIGN.md).
+    force : bool
+        Overwrite existing outputs.
+    design : ControllerDesign or str, optional
+        As :func:`replay`.
+    seed : int
+        Noise seed of the simulated plant.
+    smooth_hz : float, optional
+        Low-pass cut-off for a quantised command [Hz] (default: automatic).
+    jobs : int or None
+        Worker processes (see below).
+    written : dict, optional
+        Receives what was written (see below).
+
     ``jobs`` replays that many logs at once in worker processes (``None``: one per core);
     the results are the same as with ``jobs=1``. ``n_draws`` plant draws give every metric
     its 95 % prediction interval (:func:`prediction_intervals`; 0 = none).

@@ -519,6 +519,11 @@ def simulate(machine: str | os.PathLike | MachineProfile | PlantModel = "paper-v
         Passed to the trajectory function (``ramp_s``, ``settle_s``, ``start_angle_deg``,
         ``revolutions``, ``overshoot_deg``, ``levels_rpm``, ``duration_s``, ``offset_rpm``...).
 
+    Returns
+    -------
+    ServoLog
+        The simulated log (commands, feedback, velocities, currents; test metadata).
+
     Raises
     ------
     SimulationError

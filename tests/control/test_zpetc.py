@@ -50,7 +50,7 @@ def test_velocity_model_loop(a):
 
 @pytest.mark.parametrize("a", ["x", "y"])
 def test_velocity_model_zpetc_zero_phase_unity(a):
-    """ZPETC x loop: zero phase and unity gain to 1e-6 below 10 Hz (issue 3, item 4)."""
+    """ZPETC x loop: zero phase and unity gain to 1e-6 below 10 Hz (the paper's Eq. 5)."""
     _, T = _paper_loop(a)
     z = zpetc(T)
     assert z.preview == 3 and z.n_unacceptable_zeros == 0

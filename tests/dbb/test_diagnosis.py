@@ -1,4 +1,4 @@
-"""Error-source diagnosis against injected known truth (issue 5, item 6).
+"""Error-source diagnosis against injected known truth.
 
 Required accuracy: backlash within 10 % or 0.3 um, servo mismatch within 5 % or
 0.05 ms, squareness and scale mismatch within 5 %, centre offset within 0.1 um.

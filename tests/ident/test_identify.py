@@ -12,9 +12,8 @@ from dbbkit.ident.arx import freqresp
 from dbbkit.ident.identify import format_identification, identify
 from dbbkit.ident.profile import MachineProfile, paper_models
 from dbbkit.log.model import Metadata, ServoLog
-
-sim = pytest.importorskip("dbbkit.sim.simulate")
-machine = pytest.importorskip("dbbkit.sim.machine")
+from dbbkit.sim import machine
+from dbbkit.sim import simulate as sim
 
 TS = 1e-3
 F_TEST = np.linspace(0.5, 100.0, 300)
@@ -97,8 +96,8 @@ def test_profile_round_trips_and_design_accepts_it(identified, tmp_path):
     assert data["lead_mm"] == 10.0 and data["sample_period_s"] == TS
     again = MachineProfile.from_json(data)
     assert again.axes["x"].velocity_model.num == profile.axes["x"].velocity_model.num
-    design = pytest.importorskip("dbbkit.control.design")
-    result = design.design(again)
+    from dbbkit.control.design import design
+    result = design(again)
     assert set(result.axes) == {"x", "y"}
 
 
@@ -199,13 +198,14 @@ def _sample_ident_paths():
                   if p.is_file() and p.name.split("_")[0] in ("prbs", "chirp", "sweep"))
 
 
-@pytest.mark.skipif(not _sample_ident_paths(), reason="sample_logs/ has no identification logs")
 def test_sample_identification_logs():
     """sample_logs/ (the simulator's PMC6000 traces of the paper machine): the identified
     profile reproduces the machine's velocity models (1 %, 1 deg to 100 Hz), its friction
     (2 % for |v| >= 5 rpm) and its inertia (2 %)."""
     from dbbkit.log.registry import read_log
-    logs = [read_log(p) for p in _sample_ident_paths()]
+    paths = _sample_ident_paths()
+    assert len(paths) >= 4, "sample_logs/ must hold the sweep and PRBS logs of X and Y"
+    logs = [read_log(p) for p in paths]
     assert {lg.metadata.test for lg in logs} <= {"sweep", "prbs", "chirp"}
     report = identify(logs)
     profile = report.profile

@@ -1,4 +1,4 @@
-"""ServoLog and Metadata: the recording model (foundation issue, item 3)."""
+"""ServoLog and Metadata: the recording model of DESIGN.md."""
 from __future__ import annotations
 
 import numpy as np

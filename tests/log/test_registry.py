@@ -164,8 +164,8 @@ SAMPLE_LOGS = sorted(p for p in (ROOT / "sample_logs").glob("*")
                      if p.suffix in (".mcap", ".pmc", ".csv", ".parquet"))
 
 
-@pytest.mark.skipif(not SAMPLE_LOGS, reason="no sample_logs/ yet")
 def test_every_committed_sample_log_is_a_valid_servolog():
+    assert len(SAMPLE_LOGS) >= 40, "the committed sample_logs/ are missing"
     for path in SAMPLE_LOGS:
         log = read_log(path)
         assert log.axes and log.n_samples > 100, path.name

@@ -1,4 +1,4 @@
-"""The validation policy applied on every read (foundation issue, item 5)."""
+"""The validation policy applied on every read (bad values, time base, units)."""
 from __future__ import annotations
 
 import numpy as np

@@ -35,8 +35,6 @@ def test_replay_section(replay_dir, tmp_path):
     assert len(re.findall(r"<svg", html)) == 2  # predicted max and RMS bars
 
 
-@pytest.mark.skipif(not (SAMPLES / "circle_R50_F8000_CW_P-VFF.pmc").exists(),
-                    reason="sample logs not generated")
 def test_real_analysis_numbers_in_report(tmp_path):
     from dbbkit.dbb.analyze import analyze
     from dbbkit.log.registry import read_log
@@ -63,7 +61,6 @@ def test_design_and_profile_sections(tmp_path):
     assert len(re.findall(r"<svg", html)) >= 3  # friction + one Bode per axis
 
 
-@pytest.mark.skipif(not (SAMPLES / "sweep_X.pmc").exists(), reason="sample logs not generated")
 def test_identification_section(tmp_path):
     logs = [SAMPLES / f"{k}_{a}.pmc" for k in ("sweep", "prbs") for a in ("X", "Y")]
     html = render_report(logs, tmp_path / "r.html").read_text(encoding="utf-8")

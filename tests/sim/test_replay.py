@@ -333,9 +333,8 @@ def eval_metrics_um(log: ServoLog, window_of: ServoLog) -> tuple[float, float, f
 @pytest.fixture(scope="module")
 def identified():
     missing = [n for n in IDENT_LOGS + (E2E_LOG,) if not (SAMPLES / n).exists()]
-    if missing:
-        pytest.skip(f"sample_logs/ lacks {', '.join(missing)} (regenerate with "
-                    f"python -m dbbkit.sim.samples sample_logs)")
+    assert not missing, (f"sample_logs/ lacks {', '.join(missing)} (regenerate with "
+                         f"python -m dbbkit.sim.samples sample_logs)")
     return dbbkit.identify([read_log(SAMPLES / n) for n in IDENT_LOGS]).profile
 
 

@@ -1,4 +1,6 @@
 """paper-vmc against NOTES.md 3.2: neighbourhood of the table and the paper's directions."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -23,16 +25,26 @@ def circle_metrics_um(log):
     return max(tx, ty), np.abs(contour).max()
 
 
-@pytest.fixture(scope="module", params=["auto", "paper-printed"])
-def table(request):
+@functools.lru_cache(maxsize=None)
+def _table(name: str):
     plant = paper_vmc()
-    des = design_for(plant.extra["profile"], request.param)
+    des = design_for(plant.extra["profile"], name)
     out = {}
     for r, f in CASES:
         for c in CONFIGURATIONS:
             log = simulate(plant, feed_mm_min=f, radius_mm=r, controller=c, design=des)
             out[(r, f, c)] = circle_metrics_um(log)
-    return request.param, out
+    return name, out
+
+
+@pytest.fixture(scope="module", params=["auto", "paper-printed"])
+def table(request):
+    return _table(request.param)
+
+
+@pytest.fixture(scope="module")
+def printed_table():
+    return _table("paper-printed")
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -48,11 +60,9 @@ def test_paper_directions_hold_at_every_feed(table, case):
         assert cont[FULL] == min(cont.values())                 # and is the best of all
 
 
-def test_printed_design_lands_near_notes_table(table):
+def test_printed_design_lands_near_notes_table(printed_table):
     """NOTES.md 3.2 (printed ZPETC; its runs had no quantisation, ours have 1 um)."""
-    name, res = table
-    if name != "paper-printed":
-        pytest.skip("NOTES.md 3.2 is the printed-ZPETC table")
+    _, res = printed_table
     notes = {(50, 3000, "P"): 57.49, (50, 3000, "P+ZPETC"): 45.62,
              (50, 3000, "P+ZPETC+DDOB"): 19.00, (50, 3000, "P+ZPETC+DDOB+CCC"): 16.07,
              (50, 3000, FULL): 4.18, (50, 3000, "P+VFF"): 44.39,
