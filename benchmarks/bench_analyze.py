@@ -84,7 +84,7 @@ def run(path: Path) -> tuple[dict[str, float], dict]:
     stages["read"] = time.perf_counter() - t0
     details = analyze_details([log], timings=stages)
     t1 = time.perf_counter()
-    text = json.dumps(details.result, allow_nan=False)
+    text = json.dumps(details.result.to_json(), allow_nan=False)
     stages["json"] = time.perf_counter() - t1
     stages["total"] = time.perf_counter() - t0
     stages["total_cpu"] = time.process_time() - c0
@@ -107,7 +107,7 @@ def accuracy() -> dict[str, float]:
                      (150, 1000, 0.004), (150, 3000, 0.002), (150, 8000, 0.001)]:
         for seed in (0, 7):
             d = analyze(circle_pair(r, f, truth, sample_period_s=ts, seed=seed,
-                                    start_deg=13 * seed))["diagnosis"]
+                                    start_deg=13 * seed)).diagnosis
             err = {"backlash_um": max(abs(d["backlash_um"]["x"] - 4), abs(d["backlash_um"]["y"] - 2)),
                    "servo_mismatch_ms": abs(d["servo_mismatch_ms"] - 0.2),
                    "squareness_percent": abs(d["squareness_urad"] - 30) / 30 * 100,

@@ -1,7 +1,9 @@
 """The main job (``dbbkit pipeline sample_logs``): wall time per stage and file reads per input.
 
-Runs :func:`dbbkit.pipeline.run_pipeline` on ``sample_logs/`` into a temporary folder, with
-every way dbbkit opens a file for reading counted per path (``open``/``io.open`` -- which
+Runs :func:`dbbkit.pipeline.run_pipeline` on ``sample_logs/`` into a temporary folder (timed,
+as the CLI runs it), then once more with the report's worker pool made serial (same tasks,
+same files) and every way dbbkit opens a file for reading counted per path
+(``open``/``io.open`` -- which
 ``Path.read_bytes``/``read_text`` use --, ``pyarrow.OSFile``/``memory_map``, ``h5py.File``).
 A *read* is one opening of the file for reading, whatever part of it is read (a 64 KiB
 sniff counts as one, like a whole parse or a hash).
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import builtins
+import contextlib
 import io
 import json
 import statistics
@@ -35,7 +38,8 @@ SAMPLES = ROOT / "sample_logs"
 
 
 class ReadCounter:
-    """Counts openings for reading per resolved path while active."""
+    """Counts openings for reading per resolved path while active (this process only:
+    the counted run is made serial, see :func:`_serial`)."""
 
     def __init__(self) -> None:
         self.counts: Counter[str] = Counter()
@@ -81,6 +85,24 @@ class ReadCounter:
             setattr(owner, name, orig)
 
 
+@contextlib.contextmanager
+def _serial():
+    """The report's task pool replaced by in-process execution (same tasks, same files),
+    so that every opening happens in this process and is counted."""
+    from dbbkit.report import parallel
+
+    @contextlib.contextmanager
+    def inline(jobs, n_tasks):
+        yield parallel.Inline()
+
+    orig = parallel.executor
+    parallel.executor = inline
+    try:
+        yield
+    finally:
+        parallel.executor = orig
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
@@ -102,10 +124,11 @@ def main(argv=None) -> int:
         def progress(line: str) -> None:
             marks.append((line.split()[0], time.perf_counter()))
 
-        with ReadCounter() as rc:
-            t0 = time.perf_counter()
-            run_pipeline(SAMPLES, tmp / "out", jobs=args.jobs, progress=progress)
-            total = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        run_pipeline(SAMPLES, tmp / "out", jobs=args.jobs, progress=progress)
+        total = time.perf_counter() - t0
+        with _serial(), ReadCounter() as rc:  # the same job again, serial, counting reads
+            run_pipeline(SAMPLES, tmp / "counted", jobs=1)
     figures["main_job_seconds"] = total
     figures["ratio_vs_analyze_all"] = total / base
     prev = t0
@@ -118,7 +141,7 @@ def main(argv=None) -> int:
         prev = t
     samples = sorted(str(p.resolve()) for p in SAMPLES.iterdir() if p.is_file())
     per_input = [rc.counts.get(p, 0) for p in samples]
-    out_root = str((tmp / "out").resolve())
+    out_root = str((tmp / "counted").resolve())  # gone now; the path string stays
     written = {p: n for p, n in rc.counts.items() if p.startswith(out_root)}
     figures["sample_files"] = len(samples)
     figures["reads_per_input_median"] = statistics.median(per_input)
@@ -135,6 +158,9 @@ def main(argv=None) -> int:
           f"total {figures['reads_of_inputs_total']:g}")
     print(f"reads of files the job itself wrote (profile, design, replay/): "
           f"{figures['reads_of_own_outputs_total']:g}")
+    for p, n in sorted(written.items(), key=lambda kv: -kv[1])[:4]:
+        print(f"  {n:>3}  {Path(p).relative_to(out_root)}")
+    print("most-read inputs:")
     worst = sorted(zip(per_input, samples), reverse=True)[:3]
     for n, p in worst:
         print(f"  {n:>3}  {Path(p).name}")
