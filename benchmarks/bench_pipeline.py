@@ -10,7 +10,10 @@ sniff counts as one, like a whole parse or a hash).
 
 Stages are timed from the pipeline's progress lines (read, identify, design, replay,
 report). The baseline, measured in the same process, is analysing every sample log once
-(no figures, no replay); ``ratio_vs_analyze_all`` is the main job's time over it. BLAS runs
+(no figures, no replay); ``ratio_vs_analyze_all`` is the main job's time over it. A second
+baseline is the same report rendered from the job's files alone (``render_report(paths)``,
+reading and hashing every log, identifying again, reading the replay folder back):
+``report_from_memory_ratio_vs_from_files`` is what the hand-over saves. BLAS runs
 single-threaded, as in the CLI.
 
 Usage::
@@ -127,6 +130,15 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         run_pipeline(SAMPLES, tmp / "out", jobs=args.jobs, progress=progress)
         total = time.perf_counter() - t0
+        # the same report from the files alone (every log read, hashed and the machine
+        # identified again, the replay folder read back): what the job did before it
+        # handed its objects over
+        from dbbkit.report.html import render_report
+        out = tmp / "out"
+        t1 = time.perf_counter()
+        render_report([SAMPLES, out / "profile.json", out / "design.json", out / "replay"],
+                      tmp / "from_files.html")
+        figures["report_from_files_seconds"] = time.perf_counter() - t1
         with _serial(), ReadCounter() as rc:  # the same job again, serial, counting reads
             run_pipeline(SAMPLES, tmp / "counted", jobs=1)
     figures["main_job_seconds"] = total
@@ -143,6 +155,8 @@ def main(argv=None) -> int:
     per_input = [rc.counts.get(p, 0) for p in samples]
     out_root = str((tmp / "counted").resolve())  # gone now; the path string stays
     written = {p: n for p, n in rc.counts.items() if p.startswith(out_root)}
+    figures["report_from_memory_ratio_vs_from_files"] = (
+        figures["stage_report_seconds"] / figures["report_from_files_seconds"])
     figures["sample_files"] = len(samples)
     figures["reads_per_input_median"] = statistics.median(per_input)
     figures["reads_per_input_max"] = max(per_input)
@@ -153,6 +167,9 @@ def main(argv=None) -> int:
         print(f"{name:<12}{sec:>10.2f}")
     print(f"{'total':<12}{total:>10.2f}   ({total / base:.2f}x analysing every sample log "
           f"once: {base:.2f} s)")
+    print(f"report from memory {figures['stage_report_seconds']:.2f} s vs the same report "
+          f"from the files {figures['report_from_files_seconds']:.2f} s: "
+          f"{figures['report_from_memory_ratio_vs_from_files']:.2f}x")
     print(f"file reads per input ({len(samples)} files in sample_logs/): median "
           f"{figures['reads_per_input_median']:g}, max {figures['reads_per_input_max']:g}, "
           f"total {figures['reads_of_inputs_total']:g}")
