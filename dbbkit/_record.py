@@ -7,7 +7,10 @@ numpy scalars to Python numbers, NaN and infinity to ``None``);
 :meth:`JsonRecord.from_json` rebuilds the record from such a mapping, converting nested
 values by the field's type annotation. A field's JSON key is its name unless its
 ``metadata`` names another (``field(metadata={"json": "key"})``); a field with
-``metadata={"omit_none": True}`` is left out of the JSON when it is ``None``.
+``metadata={"omit_none": True}`` is left out of the JSON when it is ``None``. Keys that
+:meth:`JsonRecord.from_json` does not know (written by a newer dbbkit) are kept with the
+record and written back by :meth:`JsonRecord.to_json` after its own keys, so reading and
+writing a result never loses a value.
 """
 from __future__ import annotations
 
@@ -107,6 +110,8 @@ class JsonRecord:
             if value is None and f.metadata.get("omit_none"):
                 continue
             out[_key(f)] = plain(value)
+        for key, value in getattr(self, "_unknown_json", {}).items():
+            out.setdefault(key, plain(value))
         return out
 
     @classmethod
@@ -134,6 +139,7 @@ class JsonRecord:
                               f"{type(data).__name__}", field=_where or None)
         hints = _hints(cls)
         kw: dict[str, Any] = {}
+        known = {_key(f) for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
         for f in dataclasses.fields(cls):  # type: ignore[arg-type]
             key = _key(f)
             where = f"{_where}.{key}" if _where else key
@@ -143,4 +149,8 @@ class JsonRecord:
                     raise DbbkitError(f"missing key '{where}' ({cls.__name__})", field=where)
                 continue
             kw[f.name] = _convert(hints[f.name], data[key], where)
-        return cls(**kw)
+        obj = cls(**kw)
+        unknown = {k: v for k, v in data.items() if k not in known}
+        if unknown:  # keys of a newer writer: kept, and written back after the known ones
+            object.__setattr__(obj, "_unknown_json", unknown)
+        return obj

@@ -65,7 +65,7 @@ from dbbkit.dbb import arc as arcmod
 from dbbkit.dbb import glitches
 from dbbkit.dbb import iso230_4 as iso
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
-from dbbkit.dbb.result import CircleAnalysis, CommandGlitches, PathAnalysis
+from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
 from dbbkit.errors import AnalysisError
 from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, fit_circle_lsq,
                              polyline_from_commands)
@@ -383,8 +383,9 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     clock.lap("path")
     out = _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,
                    clock)
-    return replace(out, result=replace(out.result, command_glitches=tuple(
-        CommandGlitches.from_json(g) for g in json_safe(glitch_json))))
+    res = out.result
+    res = type(res).from_json({**res.to_json(), "command_glitches": json_safe(glitch_json)})
+    return replace(out, result=res)
 
 
 def _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,

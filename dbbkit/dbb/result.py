@@ -96,6 +96,8 @@ class CircleFigures(JsonRecord):
         default=None, metadata={"omit_none": True})
     bidirectional_lsc_center_mm: tuple[float, ...] | None = None
     partial_arc: bool = False
+    #: 95 % intervals of the figures, mirroring their paths (``{"ci95": [lo, hi]}``)
+    uncertainty: Mapping[str, Any] | None = field(default=None, metadata={"omit_none": True})
 
 
 @dataclass(frozen=True)
@@ -161,6 +163,8 @@ class CircleAnalysis(JsonRecord):
     details: Mapping[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     command_glitches: tuple[CommandGlitches, ...] = ()
+    #: the joint feed-sweep model when this circle was analysed at several feeds
+    feed_sweep: Mapping[str, Any] | None = field(default=None, metadata={"omit_none": True})
 
     @property
     def is_circle(self) -> bool:
