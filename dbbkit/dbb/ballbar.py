@@ -39,7 +39,7 @@ class BallbarAnalysis:
     fusion: FusionResult | None = None
 
     def to_json(self) -> dict[str, Any]:
-        out = dict(self.details.result)
+        out = self.details.result.to_json()
         out["ballbar_test"] = json_safe({
             **self.test.to_json(),
             "located": {"how": self.located.how, "uncertainty_s": self.located.uncertainty_s,

@@ -81,7 +81,7 @@ def ballbar_sections(analyses: Sequence[Any]) -> list[Section]:
     top = Section("Ballbar tests", level=2)
     out = [top]
     for ba in analyses:
-        run = Run(ba.details.result, list(ba.logs), ba.details)
+        run = Run(ba.details.result.to_json(), list(ba.logs), ba.details)
         out.append(circle_section(run, "Ballbar · " + circle_title(run)))
         if ba.fusion is not None:
             out.append(fusion_section(ba.fusion))

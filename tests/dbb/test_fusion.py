@@ -98,8 +98,8 @@ def test_one_direction_separates_squareness_from_servo_mismatch(tmp_path):
     logs, offsets = encoder_logs(tr, mot)
     ba = analyze_ballbar(read_capture(tmp_path / "ballbar.csv"), test, logs)
     # a one-direction analysis of either instrument alone cannot split them ...
-    assert ba.details.result["diagnosis"]["squareness_urad"] is None
-    assert ba.details.result["diagnosis"]["servo_mismatch_ms"] is None
+    assert ba.details.result.to_json()["diagnosis"]["squareness_urad"] is None
+    assert ba.details.result.to_json()["diagnosis"]["servo_mismatch_ms"] is None
     # ... fusion can
     _check(tr, ba.fusion, offsets, both=False)
     js = ba.to_json()
@@ -244,7 +244,7 @@ def test_batch_and_report_accept_a_capture_with_its_description(two_way, tmp_pat
     # lead-in = lead-out: the whole-test log evaluates the same data arcs
     for dd in ("ccw", "cw"):
         assert entry["metrics"][f"circle.G_lsc_um.{dd}"] == pytest.approx(
-            direct.details.result["circle"]["G_lsc_um"][dd], rel=1e-3)
+            direct.details.result.to_json()["circle"]["G_lsc_um"][dd], rel=1e-3)
     logs, _ = encoder_logs(tr, mot)
     enc = tmp_path / "encoder.csv"
     write_log(logs[0], enc)
