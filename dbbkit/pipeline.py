@@ -179,7 +179,6 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     loaded: dict[Path, Loaded] = {
         Path(lg.source_path): Loaded(lg) for lg in logs if lg.source_path}
     loaded[paths["profile"]] = Loaded(identification, sha256_text(profile_text))
-    loaded[paths["design"]] = Loaded(d, sha256_text(design_text))
 
     existing = recorded
     recorded = [lg for lg in logs if is_recorded_test(lg, existing)]

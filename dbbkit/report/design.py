@@ -46,9 +46,11 @@ def _section(d: Any, source: str) -> Section:
 
 def design_sections(inp: Any) -> list[Section]:
     """One section per design JSON input, else one per profile input."""
-    from dbbkit.control.design import design
+    from dbbkit.control.design import ControllerDesign, design, design_from_json
     out = []
-    for path, d in inp.designs:
+    for path, d in inp.designs:  # a design object, or the JSON of a design file
+        if not isinstance(d, ControllerDesign):
+            d = design_from_json(d, path=str(path))
         out.append(_section(d, f"From {path.name}."))
     if out:
         return out

@@ -131,8 +131,7 @@ def _add_json(inp: Inputs, path: Path, obj: Any, kind: str, sha: str) -> None:
         inp.profiles.append((path, MachineProfile.from_json(obj, path=str(path))))
         note = str(obj.get("machine", ""))
     elif kind == "design":
-        from dbbkit.control.design import design_from_json
-        inp.designs.append((path, design_from_json(obj, path=str(path))))
+        inp.designs.append((path, obj))
         note = str(obj.get("machine", ""))
     elif kind == "replay":
         inp.replays.append((path.parent if path.name == "comparison.json" else path, obj))
