@@ -194,7 +194,7 @@ def test_jittered_time_stamps_against_truth(tmp_path):
     assert r["diagnosis"]["radius_change_um"]["ccw"] == pytest.approx(5.0, abs=0.3)
     assert any("own time stamps" in n for n in r["notes"])
     # built in memory (no reader, so no reader warning): the analysis warns itself
-    r2 = analyze(log, allow_partial_arc=True)
+    r2 = analyze(log, allow_partial_arc=True).to_json()
     assert any("sample-time jitter up to" in n and "own time stamps" in n for n in r2["notes"])
     ev2 = r2["iso230_4"]["evaluation"]["ccw"]
     assert (ev2["start"], ev2["stop"]) == (ev["start"], ev["stop"])

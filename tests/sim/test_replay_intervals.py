@@ -14,7 +14,7 @@ SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 @pytest.fixture(scope="module")
 def comparison(tmp_path_factory):
     paths = sorted(SAMPLES.glob("prbs_*.pmc")) + sorted(SAMPLES.glob("sweep_*.pmc"))
-    profile = identify([read_log(p) for p in paths])
+    profile = identify([read_log(p) for p in paths]).profile
     log = read_log(SAMPLES / "circle_R50_F5000_CCW_P-VFF.pmc")
     out = tmp_path_factory.mktemp("rp")
     return replay_to_folder([log], profile, out, controllers=["P", "P+ZPETC+DDOB+CCC+NC"],
