@@ -48,6 +48,15 @@ _API = {
     "replay": "dbbkit.sim.replay",
     "render_report": "dbbkit.report.html",
     "run_batch": "dbbkit.batch",
+    "format_info": "dbbkit.report.text",
+    "format_summary": "dbbkit.report.text",
+    "format_feed_sweep": "dbbkit.report.text",
+    "format_fusion": "dbbkit.report.text",
+    "format_identification": "dbbkit.report.text",
+    "format_design": "dbbkit.report.text",
+    "format_comparison": "dbbkit.report.text",
+    "format_tuning": "dbbkit.report.text",
+    "format_batch": "dbbkit.report.text",
 }
 
 __all__ = ["__version__", *_API]

@@ -31,7 +31,8 @@ def _emit_json(obj: object, dest: str, *, force: bool) -> None:
 
 # ---- info / convert ------------------------------------------------------------------
 def _cmd_info(args: argparse.Namespace) -> int:
-    from dbbkit.log.info import file_info, format_info
+    from dbbkit.log.info import file_info
+    from dbbkit.report.text import format_info
     if args.suggest_map:
         from dbbkit.log.survey import suggest_for
         text, note = suggest_for(args.log)
@@ -63,7 +64,8 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 # ---- analyze ---------------------------------------------------------------------------
 def _cmd_analyze(args: argparse.Namespace) -> int:
-    from dbbkit.dbb.analyze import analyze, format_summary
+    from dbbkit.dbb.analyze import analyze
+    from dbbkit.report.text import format_summary
     from dbbkit.log.testkey import pair_directions
     from dbbkit.log.registry import read_log
     if args.ballbar_test or args.fuse:
@@ -78,7 +80,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                        allow_partial_arc=args.allow_partial_arc) for g in groups]
     sweeps = []
     if len(results) > 1:  # the same circle at several feeds: the joint feed model
-        from dbbkit.dbb.feed_sweep import (feed_sweep, format_feed_sweep, group_sweeps,
+        from dbbkit.report.text import format_feed_sweep
+        from dbbkit.dbb.feed_sweep import (feed_sweep, group_sweeps,
                                            with_feed_sweep)
         for idx in group_sweeps(results):
             sw = feed_sweep([results[i] for i in idx])
@@ -118,8 +121,7 @@ def _ballbar_analysis(args: argparse.Namespace, capture_path: str):
 
 
 def _analyze_ballbar(args: argparse.Namespace) -> int:
-    from dbbkit.dbb.analyze import format_summary
-    from dbbkit.dbb.ballbar import format_fusion
+    from dbbkit.report.text import format_fusion, format_summary
     from dbbkit.errors import UsageError
     if len(args.logs) != 1:
         raise UsageError(f"--ballbar-test takes one capture (ballbar.csv), got {len(args.logs)} "
@@ -141,7 +143,8 @@ def _analyze_ballbar(args: argparse.Namespace) -> int:
 
 # ---- identify / design -----------------------------------------------------------------
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from dbbkit.ident.identify import format_identification, identify
+    from dbbkit.ident.identify import identify
+    from dbbkit.report.text import format_identification
     from dbbkit.log.registry import read_log
     from dbbkit.errors import UsageError
     orders = None
@@ -163,7 +166,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from dbbkit.control.design import design, design_to_json, format_design
+    from dbbkit.control.design import design, design_to_json
+    from dbbkit.report.text import format_design
     from dbbkit.ident.profile import load_profile
     if (args.profile is None) == (args.machine is None):
         from dbbkit.errors import UsageError
@@ -208,7 +212,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from dbbkit.ident.profile import load_profile
     from dbbkit.log.registry import read_log
-    from dbbkit.sim.replay import format_comparison, replay_to_folder
+    from dbbkit.sim.replay import replay_to_folder
+    from dbbkit.report.text import format_comparison
     profile = load_profile(args.profile)
     logs = [read_log(p, map=args.map) for p in args.logs]
     controllers = [c for c in args.controllers.split(",") if c.strip()] \
@@ -231,7 +236,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from dbbkit.control.tune import TuningConstraints, TuningSpace
     from dbbkit.ident.profile import load_profile
     from dbbkit.log.registry import read_log
-    from dbbkit.sim.tuning import format_tuning, tune
+    from dbbkit.sim.tuning import tune
+    from dbbkit.report.text import format_tuning
     check_writable(args.output, force=args.force)        # fail before the search
     profile = load_profile(args.profile)
     logs = [read_log(p, map=args.map) for p in args.logs]
@@ -287,7 +293,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_batch(args: argparse.Namespace) -> int:
-    from dbbkit.batch import format_batch, run_batch
+    from dbbkit.batch import run_batch
+    from dbbkit.report.text import format_batch
     result = run_batch(args.dir, args.output, baseline=args.baseline,
                        update_baseline=args.update_baseline, tolerance=args.tolerance,
                        junit=args.junit, jobs=args.jobs, dask=args.dask, force=args.force,

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dbbkit.batch import BatchResult, format_batch, run_batch
+from dbbkit.batch import BatchResult, run_batch
+from dbbkit.report.text import format_batch
 from dbbkit.batch.baseline import load_baseline
 from dbbkit.batch.checks import (Tolerance, checked_metrics, compare_metrics, parse_tolerances,
                                  stable_float, tolerance_for)

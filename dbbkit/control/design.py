@@ -26,7 +26,7 @@ Computing u[n] from x[n-1] instead adds one sample of loop delay: the printed ZP
 no longer matches the loop (tests/control/_circle_sim.py is a reference implementation).
 
 Entry points: :func:`design`, :func:`paper_design`, :func:`design_to_json`,
-:func:`design_from_json`, :func:`format_design`. docs/method.md explains every block.
+:func:`design_from_json`, :func:`dbbkit.report.text.format_design` prints it. docs/method.md explains every block.
 """
 from __future__ import annotations
 
@@ -479,110 +479,3 @@ def load_design(path) -> "ControllerDesign":
         raise DesignError("not a dbbkit design (no 'dbbkit_design' key); write one with "
                           "'dbbkit design' or 'dbbkit tune'", path=p, field="dbbkit_design")
     return design_from_json(data, path=str(p))
-
-
-# ---- the paper's printed form (Sect. 4.1) -------------------------------------------------
-def _g(c: float, sig: int = 8) -> str:
-    return f"{c:.{sig}g}"
-
-
-def format_poly(c, *, start_power: int = 0, sig: int = 8, var: str = "z",
-                step: int = -1) -> str:
-    """``c[i] z^(start_power + step i)`` joined as the paper prints polynomials (zeros
-    skipped); ``step = +1`` prints ordinary polynomials ``c0 + c1 v + c2 v^2``."""
-    terms = []
-    for i, ci in enumerate(np.asarray(c, float)):
-        if ci == 0.0:
-            continue
-        pw = start_power + step * i
-        mono = "" if pw == 0 else (var if pw == 1 else f"{var}^{pw}")
-        mag = abs(ci)
-        body = _g(mag, sig) if (mono == "" or mag != 1.0) else ""
-        t = (body + (" " if body and mono else "") + mono) or "1"
-        terms.append(("-" if ci < 0 else "+", t))
-    if not terms:
-        return "0"
-    s = ("-" if terms[0][0] == "-" else "") + terms[0][1]
-    for sign, t in terms[1:]:
-        s += f" {sign} {t}"
-    return s
-
-
-def _ratio(num, den, sig=8) -> str:
-    return f"[{format_poly(num, sig=sig)}] / [{format_poly(den, sig=sig)}]"
-
-
-def format_design(d: "ControllerDesign") -> str:
-    """Human-readable design in the paper's Sect. 4.1 order: V, Kp, P, Z, LPF, Q, C, friction.
-
-    Polynomials print in powers of z as the paper does (``z^-3`` ...), so a reader can
-    compare line by line with the paper (NOTES.md 1 lists the printed values and fixes).
-    """
-    L: list[str] = []
-    ex = d.extra
-    L.append(f"dbbkit design for machine '{d.machine}' (Ts = {d.sample_period_s * 1e3:g} ms, "
-             f"lead = {d.lead_mm:g} mm; ZPETC from {ex.get('zpetc_source', '?')})")
-    for name, ax in d.axes.items():
-        A = name.upper()
-        e = ax.extra
-        L.append("")
-        L.append(f"--- {A} axis ---")
-        pl = e.get("position_loop")
-        L.append(f"Kp{name} = {ax.kp_rpm_per_mm:.6g} rpm/mm   (Kv = {e.get('kv_per_s', float('nan')):.4f}"
-                 f" 1/s; {e.get('kp_rule', '')})")
-        if "kp_paper_rpm_per_mm" in e:
-            L.append(f"         paper: Kp = 0.035 vu/um = {e['kp_paper_rpm_per_mm']:.6g} rpm/mm")
-        inv = e.get("zpetc_inverted_loop")
-        if inv is not None:
-            L.append(f"P{name}(z^-1) = {_ratio(inv['num'], inv['den'])}")
-            if pl is not None:
-                L.append(f"         (closed loop kp V g/(1 - z^-1 + kp V g): lag "
-                         f"{pl['lag_ms']:.2f} ms, largest pole {pl['max_pole_radius']:.4f})")
-        z = ax.zpetc
-        L.append(f"ZPETC (preview {z.preview}, unacceptable zeros {z.n_unacceptable_zeros}, "
-                 f"{len(z.coef)} taps, sum = {float(np.sum(z.coef)):.12g}):")
-        if len(z.coef) <= 12:
-            L.append(f"Z{name}(z^-1) = {format_poly(z.coef, start_power=z.preview)}")
-        else:
-            L.append(f"Z{name}(z^-1) = z^{z.preview} {_ratio(z.num, z.den)}")
-            L.append(f"         first taps: {format_poly(z.coef[:6], start_power=z.preview)} ...")
-        q = ax.ddob
-        L.append(f"DDOB (cut-off {q.cutoff_hz:g} Hz, order {q.order}, b0 = {q.b0:.6g}, 1/b0 = {1 / q.b0:.6g}, "
-                 f"all-pass zeros {q.n_mirrored_zeros}):")
-        L.append(f"LPF(z^-1) = {_ratio(q.lpf_num, q.lpf_den)}")
-        if q.q_den is not None and q.b0:
-            nbar = _nbar_of(q)
-            L.append(f"Q{name}(z^-1) = (1/{q.b0:.6g}) LPF(z^-1) / [{format_poly(nbar, sig=8)}]")
-            L.append("         (the paper prints Q without the 1/b0 factor, NOTES.md 1.3)")
-        fc = ax.friction_comp
-        if fc is not None:
-            L.append(f"friction compensation [{fc.torque_unit}] on the reference velocity v "
-                     f"[rpm] (joints blended over {fc.blend_rpm:g} rpm, zero below "
-                     f"{fc.standstill_rpm:g} rpm):")
-            for s in reversed(fc.segments):
-                lo = "" if s.lo is None else f"{_g(s.lo, 6)} {'<=' if s.lo_incl else '<'} "
-                hi = "" if s.hi is None else f" {'<=' if s.hi_incl else '<'} {_g(s.hi, 6)}"
-                L.append(f"  tau(v) = {format_poly(s.coef, sig=6, var='v', step=1)}"
-                         f",   {lo}v{hi}")
-        L.append(f"VFF gain (P+VFF) = {ax.vff_gain:.6g} rpm per mm/s")
-    L.append("")
-    m = ex.get("ccc_margins", {})
-    L.append(f"CCC: C = {d.ccc_gain:g} at position-error level (u = Kp (e + C Cx,y eps), "
-             f"NOTES.md 1.6)")
-    if m:
-        def num(v, spec):   # inf (no crossover) is null in a design file
-            return "inf" if v is None or v == math.inf else format(v, spec)
-        L.append(f"     CETF gain margin on C {num(m.get('gain_margin'), '.2f')} (on the normal "
-                 f"gain Kp(1+C): {num(m.get('normal_gain_margin'), '.2f')}), phase margin "
-                 f"{num(m.get('phase_margin_deg'), '.1f')} deg, low-frequency contour error x "
-                 f"{num(m.get('lf_attenuation'), '.3f')}")
-    if "kv_mismatch_percent" in ex:
-        L.append(f"Kv mismatch between axes: {ex['kv_mismatch_percent']:.2f} %")
-    return "\n".join(L)
-
-
-def _nbar_of(q: "DdobFilter") -> np.ndarray:
-    """The normalised numerator factor of Q's denominator (q_den / lpf_den), for printing."""
-    from scipy.signal import deconvolve
-    quot, _ = deconvolve(np.asarray(q.q_den) * (q.b0 or 1.0), np.asarray(q.lpf_den))
-    return quot / quot[0]

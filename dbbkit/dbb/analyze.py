@@ -12,8 +12,6 @@ Public API
     analyses.
 ``analyze_details(...) -> AnalysisDetails``
     The same analysis with the per-sample arrays behind it, for plots.
-``format_summary(result) -> str``
-    A compact human table.
 
 :class:`AnalysisDetails` (for the report and batch code)
     ``result``: the result object above; ``path``: the commanded path (:mod:`dbbkit.geometry`
@@ -78,7 +76,7 @@ ON_CIRCLE_FRACTION = 0.5
 RADIUS_MATCH_REL = 1e-4
 FEED_MATCH_REL = 0.02
 
-__all__ = ["analyze", "analyze_details", "format_summary", "group_logs", "AnalysisDetails",
+__all__ = ["analyze", "analyze_details", "group_logs", "AnalysisDetails",
            "RunDetails", "Evaluation", "evaluation_of"]
 
 
@@ -686,74 +684,6 @@ def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) ->
     return out
 
 
-# ---- the human summary ------------------------------------------------------------------
-def _f(v: Any, fmt: str = "{:.3f}") -> str:
-    return "-" if v is None else fmt.format(v)
-
-
-def format_summary(result: Any) -> str:
-    """A compact table of one analysis result (or a list of them) for stdout.
-
-    Parameters
-    ----------
-    result : CircleAnalysis, PathAnalysis, their JSON dict, or a list of these
-
-    Returns
-    -------
-    str
-        Lines of text, errors in µm.
-    """
-    if isinstance(result, list):
-        return "\n\n".join(format_summary(r) for r in result)
-    if hasattr(result, "to_json"):
-        result = result.to_json()
-    lines = []
-    for e in result["logs"]:
-        md = e.get("metadata", {})
-        bits = [f"{k}={md[k]}" for k in ("machine", "controller", "test", "feed_mm_min",
-                                         "radius_mm", "direction") if k in md]
-        lines.append(f"log {e['path']}: {e['samples']} samples" + (f" ({', '.join(bits)})"
-                                                                    if bits else ""))
-    lines.append(f"{'metric':<28}{'max um':>12}{'rms um':>12}")
-    for a, v in result["tracking_um"].items():
-        lines.append(f"{'tracking error ' + a:<28}{_f(v['max']):>12}{_f(v['rms']):>12}")
-    c = result["contour_um"]
-    lines.append(f"{'contour error (' + (c['path'] or 'n/a') + ')':<28}{_f(c['max']):>12}"
-                 f"{_f(c['rms']):>12}")
-    circ = result.get("circle")
-    if circ:
-        iso_b = result.get("iso230_4", {})
-        lines.append(f"{iso_b.get('edition', 'ISO 230-4')} circle R {circ['radius_mm']:g} mm, "
-                     f"F {circ['feed_mm_min']:.6g} mm/min"
-                     + (" [partial arc]" if circ.get("partial_arc") else "")
-                     + (" [Annex E feedback test]" if iso_b.get("annex_e_feedback_test") else ""))
-        ds = circ["directions"]
-        lines.append(f"{'':<28}" + "".join(f"{d:>12}" for d in ds))
-        for key, label in (("G_lsc_um", "G (LSC) um"), ("G_mz_um", "G (min zone) um"),
-                           ("F_max_um", "F max um"), ("F_min_um", "F min um")):
-            lines.append(f"{label:<28}" + "".join(f"{_f(circ[key][d]):>12}" for d in ds))
-        for key, label in (("G_b_um", "G(b) um"), ("H_um", "H um"), ("D_um", "D um")):
-            lines.append(f"{label:<28}{_f(circ[key]):>12}")
-        cu = circ.get("uncertainty") or {}
-        if cu:
-            lines.append("95 % intervals (AR-sieve bootstrap: repeat tests under this noise)")
-            for key, label in (("G_lsc_um", "G (LSC)"), ("G_mz_um", "G (min zone)"),
-                               ("F_max_um", "F max"), ("F_min_um", "F min")):
-                per = cu.get(key) or {}
-                lines.append(f"  {label:<26}" + "".join(
-                    f"{_ci(per.get(d)):>20}" for d in ds))
-            for key, label in (("G_b_um", "G(b)"), ("H_um", "H"), ("D_um", "D")):
-                if cu.get(key):
-                    lines.append(f"  {label:<26}{_ci(cu[key]):>20}")
-    dg = result.get("diagnosis")
-    if dg:
-        lines.append("diagnosis (95 % intervals; * = significant, family-wise 5 %)")
-        lines.extend(_diagnosis_lines(dg))
-    for note in result.get("notes", []):
-        lines.append(f"note: {note}")
-    return "\n".join(lines)
-
-
 # ---- the evaluation geometry alone ------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class Evaluation:
@@ -845,81 +775,3 @@ def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
             windows = tuple(arcs[d].mask(n) for d in ("ccw", "cw") if d in arcs)
             return Evaluation(circle, tuple(plane), windows, tracking_axes)
     return Evaluation(_non_circle_path(log, plane, kind), tuple(plane), every, tracking_axes)
-
-
-def _ci(unc: Any) -> str:
-    """'[lo, hi]' of an uncertainty entry, or '-'."""
-    if not isinstance(unc, dict) or not unc.get("ci95"):
-        return "-"
-    lo, hi = unc["ci95"]
-    return f"[{lo:.3f}, {hi:.3f}]"
-
-
-def _pm(value: Any, unc: Any, fmt: str) -> str:
-    """'v +- h *' (h the 95 % half-width, * when significant) or 'v' or '-'."""
-    if value is None:
-        return "-"
-    text = fmt.format(value)
-    if isinstance(unc, dict) and unc.get("ci95"):
-        lo, hi = unc["ci95"]
-        text += " +- " + fmt.format((hi - lo) / 2)
-    if isinstance(unc, dict) and "significant" in unc:
-        text += " *" if unc["significant"] else "  "
-    return text
-
-
-def _diagnosis_lines(dg: dict[str, Any]) -> list[str]:
-    """Diagnosis rows of :func:`format_summary`: value +- half-width, significance,
-    "not observable (why)" for the sources the log cannot see."""
-    u = dg.get("uncertainty") or {}
-    why = dg.get("not_observable") or {}
-    obs = dg.get("observable", {})
-    out = []
-
-    def row(label: str, key: str, fmt: str = "{:.3f}", src: str | None = None,
-            axes=("x", "y")) -> None:
-        src = src or key.rsplit("_", 1)[0]
-        val, unc = dg.get(key), u.get(key)
-        if isinstance(val, dict):
-            cells = []
-            for a in axes:
-                reason = why.get(f"{src}_{a}") or why.get(src)
-                cells.append(f"not observable ({reason})" if val.get(a) is None and reason
-                             else _pm(val.get(a), (unc or {}).get(a), fmt))
-            out.append(f"  {label:<26}" + "".join(f"{c:>22}" for c in cells))
-        else:
-            reason = why.get(src)
-            cell = (f"not observable ({reason})" if val is None and reason
-                    else _pm(val, unc, fmt))
-            out.append(f"  {label:<26}{cell:>22}")
-    row("backlash x / y um", "backlash_um", src="backlash")
-    if not obs.get("backlash", True):
-        out[-1] += "  (servo lost motion: the encoder cannot see mechanical backlash)"
-    row("reversal spike x / y um", "reversal_spike_um", src="reversal_spike")
-    row("centre offset x / y um", "center_offset_um", src="center_offset")
-    if dg.get("sin2theta_um") is not None:
-        row("sin 2theta (one dir.) um", "sin2theta_um", src="squareness_or_servo_mismatch")
-    else:
-        row("servo mismatch ms", "servo_mismatch_ms", "{:.4f}", src="servo_mismatch")
-        row("squareness urad", "squareness_urad", "{:.2f}", src="squareness")
-    row("scale mismatch ppm", "scale_mismatch_ppm", "{:.2f}", src="scale_mismatch")
-    row("cyclic error x / y um", "cyclic_error_um", src="cyclic_error")
-    vib = dg.get("vibration") or {}
-    vu = (u.get("vibration") or {})
-    if vib.get("frequency_hz") is not None:
-        f = _pm(vib["frequency_hz"], {"ci95": (vu.get("frequency_hz") or {}).get("ci95")},
-                "{:.3f}")
-        a = _pm(vib.get("amplitude_um"), vu.get("amplitude_um"), "{:.3f}")
-        kind = vib.get("kind") or "vibration"
-        out.append(f"  {'vibration Hz / um':<26}{f:>22}{a:>22}  ({kind})")
-    else:
-        out.append(f"  {'vibration':<26}{'none found':>22}")
-    if dg.get("periodic_residual") and dg["periodic_residual"] not in ("vibration",):
-        out.append(f"  periodic residual: {dg['periodic_residual']}")
-    contrib = dg.get("contributions") or []
-    if contrib:
-        out.append("  contributions to G (G after removing the source):")
-        for c_ in contrib[:6]:
-            out.append(f"    {c_['source']:<24}{_f(c_['percent'], '{:.1f}'):>8} %"
-                       f"{_f(c_['G_after_um']):>12} um")
-    return out

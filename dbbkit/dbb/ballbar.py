@@ -20,7 +20,7 @@ from dbbkit.log.ballbar import BallbarTest, Located, ballbar_logs, locate_test
 from dbbkit.log.ballbar_capture import BallbarCapture
 from dbbkit.log.model import ServoLog
 
-__all__ = ["BallbarAnalysis", "analyze_ballbar", "format_fusion"]
+__all__ = ["BallbarAnalysis", "analyze_ballbar"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,25 +71,3 @@ def analyze_ballbar(capture: BallbarCapture, test: BallbarTest,
         fused = fuse(capture, test, list(encoder_logs), located=loc,
                      allow_partial_arc=allow_partial_arc or test.data_deg < 360)
     return BallbarAnalysis(det, tuple(logs), loc, test, fused)
-
-
-def _f(v: Any, fmt: str = "{:.3f}") -> str:
-    return "-" if v is None else fmt.format(v)
-
-
-def format_fusion(fusion: dict[str, Any]) -> str:
-    """A compact table of the ``fusion`` JSON section for stdout."""
-    lines = ["fusion (ballbar + encoder log)"]
-    for a in fusion["alignment"]:
-        lo, hi = a["ci95"]
-        lines.append(f"  clock offset {a['path'] or 'log ' + str(a['log'] + 1)} "
-                     f"({','.join(a['directions'])}): {a['time_offset_s']:.6f} s "
-                     f"(95 % {lo:.6f} .. {hi:.6f})")
-    lines.append(f"  agreement (RMS ballbar - encoder): {_f(fusion['agreement'])} um")
-    lines.append(f"  {'source':<44}{'loop':>8}{'value':>18}  unit")
-    for row in fusion["sources"]:
-        v = row["value"]
-        text = (" / ".join(_f(x, "{:.3f}") for x in v) if isinstance(v, list)
-                else _f(v, "{:.3f}"))
-        lines.append(f"  {row['source']:<44}{row['loop']:>8}{text:>18}  {row['unit']}")
-    return "\n".join(lines)

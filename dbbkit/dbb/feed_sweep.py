@@ -199,7 +199,19 @@ def _mean_of(per: list[dict], key: str, axis: str | None = None) -> dict | None:
     return _fig(m, s)
 
 
-def _significant(fig: Mapping[str, Any] | None) -> bool:
+def is_significant(fig: Mapping[str, Any] | None) -> bool:
+    """Whether a feed-sweep figure's 95 % interval excludes zero.
+
+    Parameters
+    ----------
+    fig : mapping or None
+        A figure of the ``feed_sweep`` section (``value``, ``ci95``).
+
+    Returns
+    -------
+    bool
+        True when ``ci95`` is present and lies wholly above or below 0.
+    """
     return bool(fig and fig.get("ci95") and (fig["ci95"][0] > 0 or fig["ci95"][1] < 0))
 
 
@@ -303,7 +315,7 @@ def verdict(sweep: Mapping[str, Any]) -> str:
     geo, servo = [], []
 
     def add(lst, label, fig, unit, fmt="{:.3g}"):
-        if _significant(fig):
+        if is_significant(fig):
             half = (fig["ci95"][1] - fig["ci95"][0]) / 2
             lst.append(f"{label} {fmt.format(fig['value'])} ± {fmt.format(half)} {unit}")
     add(geo, "squareness", st.get("squareness_urad"), "µrad")
@@ -329,43 +341,3 @@ def verdict(sweep: Mapping[str, Any]) -> str:
     g = "; ".join(geo) if geo else "none significant"
     s = "; ".join(servo) if servo else "none significant"
     return f"geometry (fix by compensation): {g} | servo (fix by tuning): {s}"
-
-
-def format_feed_sweep(sweep: Mapping[str, Any]) -> str:
-    """A compact text table of a feed sweep."""
-    def cell(fig) -> str:
-        if not fig:
-            return "-"
-        if not fig.get("ci95"):
-            return f"{fig['value']:.4g}"
-        half = (fig["ci95"][1] - fig["ci95"][0]) / 2
-        sig = fig["significant"] if "significant" in fig else _significant(fig)
-        return f"{fig['value']:.4g} +- {half:.2g}" + (" *" if sig else "")
-    lines = ["feed sweep: F " + ", ".join(f"{f:g}" for f in sweep["feeds_mm_min"])
-             + " mm/min (95 % intervals; * = significant: per feed as diagnosed, joint "
-             "figures when the interval excludes 0)"]
-    st, dy = sweep["static"], sweep["dynamic"]
-    for key, label in (("center_offset_um", "centre offset x / y um"),
-                       ("backlash_um", "backlash x / y um"),
-                       ("cyclic_error_um", "cyclic error x / y um")):
-        v = st.get(key) or {}
-        lines.append(f"  static {label:<28}{cell(v.get('x')):>22} {cell(v.get('y')):>22}")
-    for key, label in (("squareness_urad", "squareness urad"),
-                       ("scale_mismatch_ppm", "scale mismatch ppm"),
-                       ("radius_change_um", "radius change (F->0) um")):
-        lines.append(f"  static {label:<28}{cell(st.get(key)):>22}")
-    lines.append(f"  dynamic {'servo mismatch ms':<27}{cell(dy.get('servo_mismatch_ms')):>22}")
-    lines.append(f"  dynamic {'radius change um/(m/min)^2':<27}"
-                 f"{cell(dy.get('radius_change_um_per_mpm2')):>22}")
-    for p in sweep["per_feed"]:
-        vib = p.get("vibration") or {}
-        sp = p.get("reversal_spike_um") or {}
-        vtxt = (f"vibration {cell(vib.get('frequency_hz'))} Hz {cell(vib.get('amplitude_um'))}"
-                f" um" if vib.get("frequency_hz") else "no vibration")
-        lines.append(f"  F {p['feed_mm_min']:>7g}: spikes x {cell(sp.get('x'))}, "
-                     f"y {cell(sp.get('y'))} um; {vtxt}")
-    per = sweep.get("periodic_residual")
-    if per:
-        lines.append(f"  periodic residual across feeds: {per['kind']}")
-    lines.append("  " + sweep["verdict"])
-    return "\n".join(lines)

@@ -39,7 +39,7 @@ Result: :func:`identify` returns an :class:`IdentificationResult` holding the
   (:class:`~dbbkit.ident.friction.FrictionFit` with the comparison table);
 * ``drive`` (:class:`~dbbkit.ident.profile.DriveModel` or None) and ``notes``.
 
-:func:`format_identification` renders the report as the CLI's summary.
+:func:`dbbkit.report.text.format_identification` renders it as the CLI's summary.
 """
 from __future__ import annotations
 
@@ -665,59 +665,3 @@ def identify(logs, *, machine: str | None = None,
                              {"identified_from": [u.path for u in uses if u.role != "unused"]})
     return IdentificationResult(profile, mname, ts, lead, lead_source, tuple(uses), reports,
                                 tuple(notes))
-
-
-def format_identification(report: IdentificationResult) -> str:
-    """Plain-text summary: logs used, orders, fit %, residual verdicts, friction levels."""
-    lines = [f"machine {report.machine}: Ts = {report.sample_period_s * 1e3:g} ms, lead = "
-             f"{report.lead_mm:g} mm ({report.lead_source})"]
-    for u in report.logs:
-        lines.append(f"  {u.path}: {u.role} ({u.reason})")
-    for a, ar in report.axes.items():
-        lines.append(f"axis {a}:")
-        x = ar.arx
-        if x is not None:
-            lines.append(f"  velocity model ARX na={x.na} nb={x.nb} nk={x.nk} from "
-                         f"{x.n_experiments} log(s): fit {x.fit_percent_simulation:.2f} % "
-                         f"(simulation), {x.fit_percent_prediction:.2f} % (one-step); "
-                         f"DC gain {_dc(x.model):.4f}")
-            lines.append(f"    order choice: {x.reason}")
-            if x.band is not None and x.band.n_draws:
-                b = x.band
-                pts = [fq for fq in (1.0, 10.0, 50.0, 100.0) if b.f_hz[0] <= fq <= b.f_hz[-1]]
-                txt = ", ".join(
-                    f"{fq:g} Hz +-{100 * float(np.interp(fq, b.f_hz, b.rel_halfwidth)):.2g} % / "
-                    f"+-{0.5 * float(np.interp(fq, b.f_hz, b.phase_deg_hi - b.phase_deg_lo)):.2g}"
-                    " deg" for fq in pts)
-                lines.append(f"    95 % band of the frequency response (parameter covariance, "
-                             f"{b.n_draws} draws): {txt}")
-            lines.append(f"    {x.residuals.verdict}")
-        f = ar.friction
-        if f is not None:
-            fit = f.fit
-            moving = [p for p in f.plateaus if not p.standstill]
-            lines.append(f"  friction from {len(moving)} plateaus "
-                         f"({min(p.v_mean_rpm for p in moving):.1f} .. "
-                         f"{max(p.v_mean_rpm for p in moving):.1f} rpm, "
-                         f"{len(f.plateaus) - len(moving)} standstill dropped)")
-            cv = fit.coulomb_viscous
-            lines.append(f"    Coulomb + viscous: +{cv.positive['coulomb']:.4f} "
-                         f"{f.torque_unit} + {cv.positive['viscous_per_rpm']:.3e}/rpm v "
-                         f"(v > 0), {-cv.negative['coulomb']:.4f} {f.torque_unit} + "
-                         f"{cv.negative['viscous_per_rpm']:.3e}/rpm v (v < 0)")
-            for r in fit.comparison:
-                lines.append(f"    {r['model']:<26s} {r['n_params']:3d} params  rms "
-                             f"{r['rms_residual']:.4f} {f.torque_unit}  AICc {r['aicc']:.1f}")
-            lines.append(f"    lowest AICc: {fit.recommended} (the profile stores the "
-                         "piecewise model)")
-        if ar.drive is not None:
-            d = ar.drive
-            lines.append(f"  drive: J = {d.inertia_A_s2_per_rad:.3e} {f.torque_unit if f else 'A'}"
-                         f"/(rad/s^2) (R^2 {d.extra.get('inertia_r2', float('nan')):.2f}), "
-                         f"P loop g = {d.loop_gain:.3f}, p = {d.lag_pole:.3f} (max error "
-                         f"{d.extra.get('loop_fit_max_error', float('nan')):.3f})")
-        for n in ar.notes:
-            lines.append(f"  note: {n}")
-    for n in report.notes:
-        lines.append(f"note: {n}")
-    return "\n".join(lines)

@@ -4,7 +4,7 @@ A design JSON among the inputs (``dbbkit design -o``) is read back with
 :func:`dbbkit.control.design.design_from_json`; a machine profile without a
 design JSON is designed with :func:`dbbkit.control.design.design` (default
 options, as ``dbbkit design`` does). Either way the text is
-:func:`dbbkit.control.design.format_design`, so it reads line by line like the
+:func:`dbbkit.report.text.format_design`, so it reads line by line like the
 paper, after a table of the main gains.
 """
 from __future__ import annotations
@@ -34,7 +34,7 @@ def _gains_table(d: Any) -> Table:
 
 
 def _section(d: Any, source: str) -> Section:
-    from dbbkit.control.design import format_design
+    from dbbkit.report.text import format_design
     sec = Section(f"Controller design · {d.machine}")
     sec.blocks.append(Paragraph(source, kind="note"))
     sec.blocks.append(_gains_table(d))

@@ -123,7 +123,7 @@ from dbbkit.ident.profile import MachineProfile
 from dbbkit.log.model import AXES, ServoLog
 from dbbkit.sim.simulate import CONFIGURATIONS, FULL, parse_controller, run_closed_loop
 
-__all__ = ["replay", "replay_to_folder", "format_comparison", "ReplayResult",
+__all__ = ["replay", "replay_to_folder", "ReplayResult",
            "ConfigurationRun", "Validation", "prepare_reference", "command_quantum_mm",
            "fit_recorded_gains", "comparison_entry", "METRICS", "NRMSE_MAX",
            "CONTOUR_DIFF_ABS_UM", "CONTOUR_DIFF_REL", "SMOOTH_HZ"]
@@ -1128,44 +1128,3 @@ def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesi
     return ReplayCase(name, log, axes, reference, plant, md, geom, window, path, rec_max,
                       fbn, veln, log.metadata.feed_mm_min, log.metadata.direction,
                       float(quantum or 0.0))
-
-
-
-# ---- human summary ------------------------------------------------------------------------
-def _fmt(v: Any, spec: str = "{:.2f}") -> str:
-    return "-" if v is None else spec.format(v)
-
-
-def format_comparison(comparison: Mapping[str, Any]) -> str:
-    """A compact table of comparison.json: per log the recorded and predicted errors, the
-    max-contour improvement in both conventions, and the validation verdict."""
-    lines = []
-    for e in comparison.get("logs", []):
-        lines.append(f"{e['name']}  (recorded: {e.get('recorded_controller') or 'unknown'})")
-        v = e.get("validation")
-        if v is not None:
-            nr = ", ".join(f"{a.upper()} {x:.3f}" for a, x in v["nrmse"].items())
-            lines.append(f"  validation ({v['controller']}, {v['gains']} gains): NRMSE {nr}; "
-                         f"max contour {_fmt(v['max_contour_replayed_um'])} vs recorded "
-                         f"{_fmt(v['max_contour_recorded_um'])} um -> "
-                         f"{'ok' if v['ok'] else 'NOT VALIDATED'}")
-        lines.append(f"  {'controller':<22}{'trk max x':>10}{'trk max y':>10}"
-                     f"{'cont max':>10}{'cont rms':>10}{'G':>9}{'dmax %bef':>11}"
-                     f"{'dmax %aft':>11}")
-        rec = e.get("recorded") or {}
-        lines.append(f"  {'recorded':<22}{_fmt(rec.get('tracking_x_max_um')):>10}"
-                     f"{_fmt(rec.get('tracking_y_max_um')):>10}"
-                     f"{_fmt(rec.get('contour_max_um')):>10}{_fmt(rec.get('contour_rms_um')):>10}"
-                     f"{_fmt(rec.get('G_um')):>9}")
-        for c, d in e["configurations"].items():
-            m, imp = d["metrics"], d["improvement_percent"].get("contour_max_um", {})
-            lines.append(f"  {c:<22}{_fmt(m.get('tracking_x_max_um')):>10}"
-                         f"{_fmt(m.get('tracking_y_max_um')):>10}"
-                         f"{_fmt(m.get('contour_max_um')):>10}{_fmt(m.get('contour_rms_um')):>10}"
-                         f"{_fmt(m.get('G_um')):>9}{_fmt(imp.get('pct_of_before'), '{:.0f}'):>11}"
-                         f"{_fmt(imp.get('pct_of_after'), '{:.0f}'):>11}")
-        for n in e.get("notes", []):
-            lines.append(f"  note: {n}")
-    lines.append("errors in um; dmax = max contour improvement over the recorded test: "
-                 "%bef = (before-after)/before, %aft = (before-after)/after")
-    return "\n".join(lines)

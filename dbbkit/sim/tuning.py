@@ -5,13 +5,13 @@ with the constraints of :class:`~dbbkit.control.tune.TuningConstraints`, scored 
 worst predicted max contour error over all given tests (fast objective replays of
 :mod:`dbbkit.sim.prediction` on cases prepared by :func:`dbbkit.sim.replay.replay_case`),
 then computes the prediction intervals of the final and the paper design.
-:func:`format_tuning` is the CLI's summary. docs/tuning.md explains the method.
+:func:`dbbkit.report.text.format_tuning` is the CLI's summary. docs/tuning.md explains the method.
 """
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -27,7 +27,7 @@ from dbbkit.sim.simulate import FULL, parse_controller
 #: :func:`dbbkit.sim.replay.replay_case` under its name in this module's first release
 make_case = replay_case
 
-__all__ = ["tune", "TuneResult", "format_tuning", "make_case", "objective_metrics",
+__all__ = ["tune", "TuneResult", "make_case", "objective_metrics",
            "draw_plants", "predict_intervals", "ReplayCase", "OBJECTIVE_METRICS",
            "noise_levels"]
 
@@ -293,40 +293,6 @@ def _satisfied(value: float, limit: Sequence[Any]) -> bool:
 
 def _improvement_pct(before: float, after: float) -> float | None:
     return None if not before else 100.0 * (before - after) / before
-
-
-def format_tuning(record: Mapping[str, Any]) -> str:
-    """Plain-text summary of a ``tuning`` record (what ``dbbkit tune`` prints)."""
-    p, pp = record["parameters"], record["paper_parameters"]
-    lines = ["parameter            paper      tuned"]
-    for k in p:
-        lines.append(f"  {k:<18}{pp.get(k, float('nan')):>9.4g}{p[k]:>11.4g}")
-    lines.append("margins (tuned; paper):")
-    for k, m in record["margins"].items():
-        q = record["paper_margins"].get(k, {})
-        lines.append(f"  {k:<8} GM {_num(m['gain_margin_db'])} dB ({_num(q.get('gain_margin_db'))})"
-                     f"  PM {_num(m['phase_margin_deg'])} deg ({_num(q.get('phase_margin_deg'))})"
-                     f"  robust peak {_num(m.get('robust_peak'), '{:.3f}')}")
-    lines.append("per test: max contour error [um] paper -> tuned (95 % interval)")
-    for t in record["tests"]:
-        a, b = t["paper"], t["predicted"]
-        lo, hi = b["metrics_ci95"]["contour_max_um"]
-        lines.append(f"  {t['name']:<36} {a['metrics']['contour_max_um']:7.3f} -> "
-                     f"{b['metrics']['contour_max_um']:7.3f} [{lo:.3f}, {hi:.3f}]"
-                     f"  ({_num(t['improvement_percent'], '{:.0f}')} %)")
-    o = record["optimizer"]
-    lines.append(f"{o['evaluations']} candidates ({o['feasible_evaluations']} feasible) in "
-                 f"{o['seconds']:.1f} s; worst max contour {record['objective']['paper_value_um']:.3f}"
-                 f" -> {record['objective']['value_um']:.3f} um")
-    return "\n".join(lines)
-
-
-def _num(v: Any, spec: str = "{:.1f}") -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, str):
-        return v
-    return spec.format(v)
 
 
 def stderr_progress(line: str) -> None:

@@ -7,7 +7,7 @@ import pytest
 
 from dbbkit.cli import main
 from dbbkit.control.design import (DEFAULT_KV_PER_S, design, design_from_json, design_to_json,
-                                   format_design, paper_design)
+                                   paper_design)
 from dbbkit.errors import DesignError
 from dbbkit.ident.profile import MachineProfile, builtin_profile, paper_models
 
@@ -67,18 +67,6 @@ def test_json_round_trip():
     np.testing.assert_array_equal(back.axes["x"].zpetc.coef, d.axes["x"].zpetc.coef)
     with pytest.raises(DesignError, match="malformed"):
         design_from_json({"dbbkit_design": 1, "axes": {"x": {}}})
-
-
-def test_format_design_has_the_papers_lines():
-    text = format_design(paper_design())
-    assert "Zx(z^-1) = 382.87771 z^3 - 652.10966 z^2 + 68.492993 z + 187.73834" in text
-    assert "Zy(z^-1) = 392.07998 z^3 - 679.50088 z^2" in text
-    assert "LPF(z^-1) = [0.00069934965 + 0.0020980489 z^-1" in text
-    assert "Qx(z^-1) = (1/0.174324) LPF(z^-1) / [1 + 0.3172" in text
-    assert "Qy(z^-1) = (1/0.186132) LPF(z^-1) / [1 + 0.15182" in text
-    assert "C = 1.3" in text
-    assert "3.95e-12 v^5" in text
-    assert "Px(z^-1) = [0.0026118 z^-3] / [1 - 1.70318 z^-1" in text
 
 
 def test_design_with_unacceptable_and_mirrored_zeros():

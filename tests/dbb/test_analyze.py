@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dbbkit.cli import main
-from dbbkit.dbb.analyze import analyze, analyze_details, format_summary, group_logs
+from dbbkit.dbb.analyze import analyze, analyze_details, group_logs
+from dbbkit.report.text import format_summary
 from dbbkit.errors import AnalysisError
 from dbbkit.log.model import Metadata, ServoLog
 from dbbkit.log.registry import write_log

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from dbbkit.dbb.analyze import analyze as _analyze
-from dbbkit.dbb.feed_sweep import feed_sweep, format_feed_sweep, group_sweeps, weighted_mean
+from dbbkit.dbb.feed_sweep import feed_sweep, group_sweeps, weighted_mean
+from dbbkit.report.text import format_feed_sweep
 
 from .synth import Errors, circle_pair
 

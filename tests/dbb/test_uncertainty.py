@@ -128,7 +128,7 @@ def test_report_table_shows_intervals_vibration_and_greys_non_significant(null_c
 
 
 def test_text_summary_shows_half_widths_and_not_observable():
-    from dbbkit.dbb.analyze import format_summary
+    from dbbkit.report.text import format_summary
     logs = circle_pair(50.0, 6000.0, Errors(backlash_x_mm=0.003, noise_mm=2e-4),
                        feedback="encoder")
     text = format_summary(analyze(logs))

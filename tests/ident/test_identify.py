@@ -9,7 +9,8 @@ import pytest
 
 from dbbkit.errors import IdentificationError
 from dbbkit.ident.arx import freqresp
-from dbbkit.ident.identify import format_identification, identify
+from dbbkit.ident.identify import identify
+from dbbkit.report.text import format_identification
 from dbbkit.ident.profile import MachineProfile, paper_models
 from dbbkit.log.model import Metadata, ServoLog
 from dbbkit.sim import machine
