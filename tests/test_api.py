@@ -1,21 +1,547 @@
-"""The public API: everything in ``dbbkit.__all__`` resolves and is documented."""
+"""The public API: ``dbbkit.__all__`` resolves, and every public callable is documented.
+
+The numpydoc check walks every ``dbbkit`` module whose name has no part starting with
+``_`` (plus the private modules in ``DOCUMENTED_PRIVATE_MODULES``, whose names the other
+modules import) and checks each public callable *defined there*:
+
+* module-level functions and classes whose names do not start with ``_``;
+* the public methods, static methods and class methods that a public class defines in
+  its own body (inherited and dunder methods are not checked again);
+* properties (``property`` and ``functools.cached_property``).
+
+Each needs a summary line. A function or method with parameters (``self``/``cls``
+excepted) has a ``Parameters`` (or ``Other Parameters``) section naming every one of them,
+and nothing else (``*args``/``**kwargs`` are named as such, with or without the stars).
+A function that returns something (a return annotation other than ``None``; without an
+annotation, a ``return`` with a value in its body) has a ``Returns`` section, or
+``Yields`` for a generator. A dataclass has an ``Attributes`` section naming every field;
+another class that defines its own ``__init__`` documents its parameters under
+``Parameters`` in the class docstring (numpydoc's convention). Properties need only a
+summary. The docstring is parsed by numpydoc's own parser (``numpydoc.docscrape``), so a
+misspelt section heading fails too.
+
+Exception classes of ``dbbkit/errors.py`` that do not define ``__init__`` share their
+constructor's documentation with :class:`dbbkit.errors.DbbkitError`: they need only their
+own summary line saying when they are raised.
+
+``EXEMPT`` lists what is still undocumented, as module -> names (``"Class.method"`` for a
+method, ``"*"`` for a whole module). It only shrinks: a test fails when an exempted name no
+longer exists or is now documented, so remove the name from the list when you document it.
+Never add to it; document the new callable instead.
+"""
+from __future__ import annotations
+
+import ast
+import dataclasses
+import functools
+import importlib
 import inspect
+import pkgutil
+import textwrap
+import warnings
 
 import pytest
+from numpydoc.docscrape import NumpyDocString
 
 import dbbkit
 
 PUBLIC = [n for n in dbbkit.__all__ if n != "__version__"]
 
+#: private modules whose public names other modules use; they are checked like public ones
+DOCUMENTED_PRIVATE_MODULES = ("dbbkit._io", "dbbkit._record")
+
+#: module -> names still undocumented ("Class.method" for methods, "*" for the whole module).
+#: It only shrinks.
+EXEMPT: dict[str, tuple[str, ...]] = {
+    "dbbkit._io": (
+        "atomic_path", "check_writable", "json_safe", "sha256_file", "sha256_text",
+        "write_bytes", "write_text",
+    ),
+    "dbbkit._record": (
+        "JsonRecord.from_json",
+    ),
+    "dbbkit.batch.baseline": (
+        "BaselineEntry", "BaselineEntry.to_json", "Match", "baseline_text", "is_baseline_file",
+        "load_baseline", "match_entries",
+    ),
+    "dbbkit.batch.checks": (
+        "Comparison", "Comparison.to_json", "Tolerance", "Tolerance.allowed", "Tolerance.spec",
+        "checked_metrics", "compare_metrics", "flatten", "parse_tolerances", "stable",
+        "stable_float", "tolerance_for",
+    ),
+    "dbbkit.batch.discover": (
+        "Discovery",
+    ),
+    "dbbkit.batch.execute": (
+        "chunk_size", "chunks", "resolve_jobs", "run_chunk", "run_dask", "run_local",
+        "run_task",
+    ),
+    "dbbkit.batch.junit": (
+        "junit_xml",
+    ),
+    "dbbkit.batch.progress": (
+        "Progress.eta_s", "Progress.rate", "Progress.update",
+    ),
+    "dbbkit.batch.reports": (
+        "full_report_available", "write_log_report",
+    ),
+    "dbbkit.batch.run": (
+        "BatchResult", "BatchResult.improvements", "BatchResult.regressions", "feed_sweeps",
+        "find_pairs", "group_key", "readable_name", "results_document", "results_json",
+    ),
+    "dbbkit.cli": (
+        "build_parser", "main",
+    ),
+    "dbbkit.control.ccc": (
+        "ccc_gains", "cetf", "cetf_margins", "contour_error_estimate",
+    ),
+    "dbbkit.control.ddob": (
+        "DdobFilter", "butter_lpf",
+    ),
+    "dbbkit.control.design": (
+        "AxisDesign", "kp_for_kv", "load_design", "paper_design", "paper_kp_rpm_per_mm",
+        "velocity_constant_per_s",
+    ),
+    "dbbkit.control.friction_comp": (
+        "FrictionCompensator", "friction_compensator",
+    ),
+    "dbbkit.control.lti": (
+        "DiscreteTF", "DiscreteTF.dc_gain", "DiscreteTF.feedback", "DiscreteTF.freqresp",
+        "DiscreteTF.freqresp_hz", "DiscreteTF.impulse", "DiscreteTF.is_stable",
+        "DiscreteTF.lfilter", "DiscreteTF.max_pole_radius", "DiscreteTF.mean_delay",
+        "DiscreteTF.normalized", "DiscreteTF.parallel", "DiscreteTF.poles",
+        "DiscreteTF.scaled", "DiscreteTF.series", "DiscreteTF.step", "DiscreteTF.to_json",
+        "DiscreteTF.zeros", "leading_zeros", "poly_add", "reverse", "trim",
+    ),
+    "dbbkit.control.margins": (
+        "AxisLoops", "AxisLoops.closed_loop", "AxisLoops.max_pole_radius",
+        "AxisLoops.responses", "AxisLoops.ts", "LoopMargins", "LoopMargins.to_json",
+        "axis_loops", "ccc_loop_margins", "design_margins", "loop_margins",
+        "model_band_weight", "standstill_vcmd_rms_rpm", "uncertainty_weight",
+        "unmodelled_weight",
+    ),
+    "dbbkit.control.tune": (
+        "OptimisationResult", "TuningConstraints", "TuningConstraints.to_json", "TuningSpace",
+        "TuningSpace.bounds", "TuningSpace.decode", "TuningSpace.encode",
+        "TuningSpace.integrality", "TuningSpace.names", "TuningSpace.to_json",
+        "candidate_design", "linear_constraints", "optimise", "paper_parameters",
+    ),
+    "dbbkit.control.zpetc": (
+        "ZpetcFilter", "mm_per_rpm_sample", "open_position_plant", "position_loop",
+        "unacceptable_zeros", "zpetc_response",
+    ),
+    "dbbkit.dbb.analyze": (
+        "AnalysisDetails", "RunDetails", "evaluation_of",
+    ),
+    "dbbkit.dbb.arc": (
+        "EvaluationArc", "EvaluationArc.mask", "EvaluationArc.n_samples",
+        "find_evaluation_arcs", "on_circle_tolerance_mm", "plateau_speed", "unwrap_rad",
+    ),
+    "dbbkit.dbb.ballbar": (
+        "BallbarAnalysis", "BallbarAnalysis.to_json", "analyze_ballbar",
+    ),
+    "dbbkit.dbb.diagnosis": (
+        "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
+    ),
+    "dbbkit.dbb.feed_sweep": (
+        "feed_sweep", "group_sweeps", "sweep_key", "verdict", "weighted_line", "weighted_mean",
+        "with_feed_sweep",
+    ),
+    "dbbkit.dbb.fusion": (
+        "Alignment", "Alignment.offset_for", "Alignment.to_json", "FusedTrace", "FusionResult",
+        "FusionResult.time_offset_s", "FusionResult.to_json", "servo_mismatch_ms_from_sin2",
+        "squareness_urad_from_sin2",
+    ),
+    "dbbkit.dbb.glitches": (
+        "CommandGlitches.describe", "repair_command", "repair_log",
+    ),
+    "dbbkit.dbb.iso230_4": (
+        "BidirectionalFigures", "DirectionFigures", "MinimumZone", "MinimumZone.zone_um",
+        "bidirectional_figures", "direction_figures", "figure_intervals", "minimum_zone",
+    ),
+    "dbbkit.dbb.noise": (
+        "NoiseModel", "NoiseModel.coefficient_covariance", "NoiseModel.effective_samples",
+        "NoiseModel.order", "NoiseModel.simulate", "NoiseModel.spectrum", "fit_ar",
+        "running_mean_sigma",
+    ),
+    "dbbkit.dbb.result": (
+        "CircleAnalysis", "CircleFigures", "ContourStats", "EvaluationWindow", "MaxRms",
+    ),
+    "dbbkit.dbb.uncertainty": (
+        "chi2_2dof_p", "holm", "interval", "normal_isf", "normal_sf", "two_sided_p",
+    ),
+    "dbbkit.geometry": (
+        "CirclePath", "CirclePath.contour_error_mm", "LinePath", "LinePath.contour_error_mm",
+        "PolylinePath", "PolylinePath.contour_error_mm", "circle_from_points",
+        "contour_error_mm", "fit_circle_lsq", "polyline_from_commands", "radial_distance_mm",
+    ),
+    "dbbkit.ident.arx": (
+        "ArxModel.fit", "ArxModel.freqresp", "ArxModel.get_params", "ArxModel.n_params",
+        "ArxModel.predict", "ArxModel.residual_test", "ArxModel.residuals",
+        "ArxModel.simulate", "FrequencyBand", "H1Estimate", "OrderCandidate", "OrderSelection",
+        "ResidualTest", "draw_parameters", "freqresp", "frequency_band", "h1_estimate",
+        "information_criteria", "nrmse_fit_percent", "residual_test", "select_order",
+    ),
+    "dbbkit.ident.drive": (
+        "InertiaEstimate", "LoopFit", "drive_model", "estimate_inertia", "fit_p_loop",
+        "p_loop_tf",
+    ),
+    "dbbkit.ident.friction": (
+        "FrictionFit", "PiecewiseFit", "Plateau", "PlateauCriteria", "SegmentFit", "SidedFit",
+        "SidedFit.torque", "detect_plateaus", "fit_coulomb_viscous", "fit_friction",
+        "fit_piecewise", "fit_stribeck",
+    ),
+    "dbbkit.ident.identify": (
+        "ArxReport", "AxisReport", "FrictionReport", "LogUse", "simulate_velocity_rpm",
+        "validate_friction_correction",
+    ),
+    "dbbkit.ident.profile": (
+        "AxisProfile", "DriveModel", "DriveModel.h0_rpm_per_torque", "DriveModel.to_json",
+        "FrictionModel", "FrictionModel.to_json", "FrictionModel.torque", "FrictionSegment",
+        "FrictionSegment.contains", "FrictionSegment.evaluate", "MachineProfile.from_json",
+        "MachineProfile.save", "MachineProfile.to_json", "VelocityModel",
+        "VelocityModel.to_json", "paper_models",
+    ),
+    "dbbkit.log.ballbar": (
+        "BallbarTest", "BallbarTest.arc_s", "BallbarTest.schedule", "BallbarTest.to_json",
+        "DirectionSchedule", "DirectionSchedule.sign", "ballbar_logs", "load_ballbar_test",
+        "locate_test", "nominal_angle_rad", "radial_deviation_um", "stretches_on_circle",
+        "whole_test_log",
+    ),
+    "dbbkit.log.ballbar_capture": (
+        "BallbarCapture.n_samples", "BallbarCapture.sample_period_s", "read_capture", "sniff",
+        "write_capture",
+    ),
+    "dbbkit.log.formats.dbbcsv": (
+        "read", "sniff", "write",
+    ),
+    "dbbkit.log.formats.dspace": (
+        "Capture", "Signal.parts", "capture", "clean_name", "find_signal", "read", "sniff",
+    ),
+    "dbbkit.log.formats.mapped": (
+        "ColumnMap", "ColumnMap.absent", "load_map", "read", "shipped_maps", "text_layout",
+    ),
+    "dbbkit.log.formats.mcapfmt": (
+        "read", "sniff", "write",
+    ),
+    "dbbkit.log.formats.parquet": (
+        "read", "sniff", "write",
+    ),
+    "dbbkit.log.formats.pmc6000": (
+        "PmcLayout", "read", "sniff", "write",
+    ),
+    "dbbkit.log.formats.polar": (
+        "read", "sniff", "write",
+    ),
+    "dbbkit.log.formats.qc20": (
+        "read",
+    ),
+    "dbbkit.log.info": (
+        "log_info",
+    ),
+    "dbbkit.log.model": (
+        "Metadata.from_mapping", "Metadata.replace", "Metadata.to_mapping", "ServoLog",
+        "ServoLog.get", "ServoLog.replace", "ServoLog.slice", "ServoLog.tracking_error_mm",
+        "ServoLog.velocity_rpm", "is_sealed", "seal_array", "unit_of",
+    ),
+    "dbbkit.log.registry": (
+        "format_for_output", "sniff_format",
+    ),
+    "dbbkit.log.survey": (
+        "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",
+        "survey",
+    ),
+    "dbbkit.log.validate": (
+        "Timing.to_dict", "timing", "validate_log",
+    ),
+    "dbbkit.metrics": (
+        "max_abs", "max_abs_um", "max_rms_um", "peak_to_valley", "rms", "rms_um",
+        "tracking_error_um",
+    ),
+    "dbbkit.pipeline": (
+        "PipelineResult", "discover_logs", "is_recorded_test",
+    ),
+    "dbbkit.report.analysis": (
+        "Plan", "build_runs", "direction_runs",
+    ),
+    "dbbkit.report.batch_index": (
+        "fmt_value", "group_label", "render_batch_index", "render_log_page",
+    ),
+    "dbbkit.report.circle": (
+        "circle_section", "circle_sections", "circle_title", "diagnosis_tables", "iso_table",
+    ),
+    "dbbkit.report.design": (
+        "design_sections",
+    ),
+    "dbbkit.report.feed_sweep": (
+        "feed_sweep_sections", "sweep_figure", "sweep_table",
+    ),
+    "dbbkit.report.fusion": (
+        "ballbar_sections", "fusion_section", "render_ballbar_report",
+    ),
+    "dbbkit.report.html": (
+        "Report.add_figure", "Report.add_preformatted", "Report.add_section",
+        "Report.add_table", "Report.add_text", "Report.n_figures", "Report.render",
+        "Report.save", "build_report",
+    ),
+    "dbbkit.report.identification": (
+        "identification_sections", "identified_sections",
+    ),
+    "dbbkit.report.inputs": (
+        "InputFile", "Inputs", "Inputs.memory", "Inputs.skipped", "json_kind",
+    ),
+    "dbbkit.report.parallel": (
+        "Inline.submit", "executor", "resolve",
+    ),
+    "dbbkit.report.plots": (
+        "FrictionPanel", "PolarTrace", "Series", "bode_with_h1", "contour_vs_angle",
+        "controller_color", "correlation_test", "dbb_polar", "friction_fit", "grouped_bars",
+        "lines_xy", "nice_step", "signals_vs_time",
+    ),
+    "dbbkit.report.records": (
+        "Cell", "FigureBlock", "Paragraph", "Preformatted", "Section", "Section.n_figures",
+        "Table", "fmt_num", "slug",
+    ),
+    "dbbkit.report.replay": (
+        "heldout_blocks", "improvement_table", "prediction_table", "replay_sections", "table1",
+        "validation_table",
+    ),
+    "dbbkit.report.runs": (
+        "Run", "Run.controller", "Run.direction_label", "Run.directions", "Run.is_circle",
+        "Run.key", "Run.meta", "Run.metric", "TestKey", "TestKey.label", "order_controllers",
+    ),
+    "dbbkit.report.summary": (
+        "best_flags", "comparison_sections", "headline_table", "summary_table",
+    ),
+    "dbbkit.report.svg": (
+        "figure_to_svg", "new_figure", "style",
+    ),
+    "dbbkit.report.traces": (
+        "CircleTrace.windowed", "circle_trace", "traces_from_details",
+    ),
+    "dbbkit.report.tuning": (
+        "tuning_section", "tuning_sections",
+    ),
+    "dbbkit.sim.kernel": (
+        "closed_loop", "jit", "specialise", "zpetc_command",
+    ),
+    "dbbkit.sim.machine": (
+        "AxisPlant.check", "CoulombViscousFriction", "CoulombViscousFriction.fit",
+        "CoulombViscousFriction.torque", "CuttingForce", "CuttingForce.torque", "MachineModel",
+        "MachineModel.from_profile", "MachineModel.linearised_velocity_model",
+        "MachineModel.with_axes", "MachineModel.without_friction", "PlantModel",
+        "PlantModel.from_profile", "PlantModel.linearised_velocity_model",
+        "PlantModel.with_axes", "PlantModel.without_friction", "drive_path", "fit_p_drive",
+        "paper_vmc",
+    ),
+    "dbbkit.sim.objective": (
+        "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
+    ),
+    "dbbkit.sim.prediction": (
+        "ReplayCase", "ReplayCase.label", "draw_plants", "objective_metric_names",
+        "objective_metrics", "predict_intervals",
+    ),
+    "dbbkit.sim.replay": (
+        "ConfigurationRun", "ReplayResult", "Validation", "Validation.to_json",
+        "build_comparison", "command_quantum_mm", "comparison_entry", "design_with_gains",
+        "fit_recorded_gains", "improvement", "metric_names", "noise_levels",
+        "prediction_intervals", "replay_case", "replay_to_folder", "slug",
+    ),
+    "dbbkit.sim.samples": (
+        "SampleSpec", "SampleSpec.kwargs", "generate", "main", "specs",
+    ),
+    "dbbkit.sim.simulate": (
+        "design_for", "kernel_inputs", "paper_printed_design", "parse_controller",
+        "plant_torque_unit", "resolve_machine", "round_to_recorder", "run_closed_loop",
+        "simulate",
+    ),
+    "dbbkit.sim.tables": (
+        "contour_by_feed", "paper_tables", "table1",
+    ),
+    "dbbkit.sim.trajectories": (
+        "PathGeometry", "chirp_excitation", "circle", "circle_geometry", "feed_profile",
+        "line", "prbs_excitation", "prbs_sequence", "rounded_rectangle", "sampled_geometry",
+        "velocity_sweep",
+    ),
+    "dbbkit.sim.tuning": (
+        "TuneResult", "limit_bases", "objective_batch", "stderr_progress", "tune",
+    ),
+}
+
+
+def _module_names() -> list[str]:
+    names = []
+    for info in pkgutil.walk_packages(dbbkit.__path__, "dbbkit."):
+        parts = info.name.split(".")[1:]
+        if not any(p.startswith("_") for p in parts) or info.name in DOCUMENTED_PRIVATE_MODULES:
+            names.append(info.name)
+    return sorted(names)
+
+
+MODULES = _module_names()
+
+
+# ---------------------------------------------------------------- what a docstring says
+
+def _parse(doc: str | None) -> tuple[NumpyDocString | None, list[str]]:
+    """The parsed docstring and the problems met while parsing it."""
+    if not doc or not doc.strip():
+        return None, ["no docstring"]
+    problems = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            parsed = NumpyDocString(inspect.cleandoc(doc))
+        except Exception as exc:  # numpydoc raises ValueError on a malformed section
+            return None, [f"numpydoc cannot parse it: {exc}"]
+    for w in caught:
+        problems.append(f"numpydoc: {w.message}")
+    if not "".join(parsed["Summary"]).strip():
+        problems.append("no summary line")
+    return parsed, problems
+
+
+def _documented_names(parsed: NumpyDocString, *sections: str) -> set[str]:
+    names = set()
+    for section in sections:
+        for entry in parsed[section]:
+            for name in entry.name.split(","):
+                name = name.strip()
+                if name:
+                    names.add(name.lstrip("*"))
+    return names
+
+
+def _returns_something(func) -> tuple[bool, bool]:
+    """(returns a value, is a generator) from the annotation, else from the source."""
+    is_generator = inspect.isgeneratorfunction(func)
+    annotation = inspect.signature(func).return_annotation
+    if annotation is not inspect.Signature.empty:
+        return annotation not in (None, "None", type(None)), is_generator
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(func)))
+    except (OSError, TypeError, SyntaxError):
+        return False, is_generator
+    body = tree.body[0]
+
+    def walk(node):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda,
+                                  ast.ClassDef)):
+                continue
+            yield child
+            yield from walk(child)
+
+    returns = any(isinstance(n, ast.Return) and n.value is not None
+                  and not (isinstance(n.value, ast.Constant) and n.value.value is None)
+                  for n in walk(body))
+    return returns, is_generator
+
+
+def _function_problems(func, *, drop_first: bool) -> list[str]:
+    func = inspect.unwrap(func)
+    parsed, problems = _parse(func.__doc__)
+    if parsed is None:
+        return problems
+    params = list(inspect.signature(func).parameters.values())
+    if drop_first and params:
+        params = params[1:]
+    wanted = {p.name for p in params}
+    documented = _documented_names(parsed, "Parameters", "Other Parameters")
+    if wanted and not parsed["Parameters"] and not parsed["Other Parameters"]:
+        problems.append("no Parameters section")
+    else:
+        missing = [p.name for p in params if p.name not in documented]
+        if missing:
+            problems.append(f"Parameters lacks {', '.join(missing)}")
+    extra = sorted(documented - wanted)
+    if extra:
+        problems.append(f"Parameters names {', '.join(extra)}, not parameters")
+    returns, is_generator = _returns_something(func)
+    if is_generator and not parsed["Yields"]:
+        problems.append("no Yields section")
+    elif returns and not is_generator and not parsed["Returns"]:
+        problems.append("no Returns section")
+    return problems
+
+
+def _class_problems(module, cls) -> list[str]:
+    own_doc = cls.__dict__.get("__doc__")
+    if dataclasses.is_dataclass(cls):
+        parsed, problems = _parse(own_doc)
+        if parsed is None:
+            return problems
+        documented = _documented_names(parsed, "Attributes")
+        fields = [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
+        if fields and not parsed["Attributes"]:
+            problems.append("dataclass without an Attributes section")
+        else:
+            missing = [f for f in fields if f not in documented]
+            if missing:
+                problems.append(f"Attributes lacks {', '.join(missing)}")
+        extra = sorted(n for n in documented if n not in fields and not hasattr(cls, n))
+        if extra:
+            problems.append(f"Attributes names {', '.join(extra)}, not attributes")
+        return problems
+    if (module.__name__ == "dbbkit.errors" and issubclass(cls, BaseException)
+            and "__init__" not in cls.__dict__):
+        # shares DbbkitError's constructor documentation; needs its own summary
+        return _parse(own_doc)[1]
+    parsed, problems = _parse(own_doc)
+    if parsed is None:
+        return problems
+    init = cls.__dict__.get("__init__")
+    if inspect.isfunction(init):
+        params = list(inspect.signature(init).parameters.values())[1:]
+        documented = _documented_names(parsed, "Parameters", "Other Parameters")
+        if params and not parsed["Parameters"] and not parsed["Other Parameters"]:
+            problems.append("defines __init__ but has no Parameters section")
+        else:
+            missing = [p.name for p in params if p.name not in documented]
+            if missing:
+                problems.append(f"Parameters lacks {', '.join(missing)}")
+        extra = sorted(documented - {p.name for p in params})
+        if extra:
+            problems.append(f"Parameters names {', '.join(extra)}, not parameters")
+    return problems
+
+
+def _members(module) -> dict[str, list[str]]:
+    """Public name (``Class.method`` for methods) -> its documentation problems."""
+    found: dict[str, list[str]] = {}
+    for name, obj in vars(module).items():
+        if name.startswith("_"):
+            continue
+        if hasattr(obj, "py_func"):  # a numba dispatcher: check the Python function
+            obj = obj.py_func
+        if getattr(obj, "__module__", None) != module.__name__:
+            continue
+        if inspect.isfunction(obj):
+            found[name] = _function_problems(obj, drop_first=False)
+        elif inspect.isclass(obj):
+            found[name] = _class_problems(module, obj)
+            for attr, member in vars(obj).items():
+                if attr.startswith("_"):
+                    continue
+                qual = f"{name}.{attr}"
+                if isinstance(member, property):
+                    found[qual] = _parse(member.fget.__doc__ if member.fget else None)[1]
+                elif isinstance(member, functools.cached_property):
+                    found[qual] = _parse(member.func.__doc__)[1]
+                elif isinstance(member, staticmethod):
+                    found[qual] = _function_problems(member.__func__, drop_first=False)
+                elif isinstance(member, classmethod):
+                    found[qual] = _function_problems(member.__func__, drop_first=True)
+                elif inspect.isfunction(member):
+                    found[qual] = _function_problems(member, drop_first=True)
+    return found
+
+
+# ---------------------------------------------------------------- the tests
 
 @pytest.mark.parametrize("name", PUBLIC)
-def test_public_name_resolves_and_has_numpydoc_sections(name):
-    obj = getattr(dbbkit, name)
-    doc = inspect.getdoc(obj) or ""
-    if inspect.isclass(obj):
-        assert "Attributes" in doc or "Parameters" in doc, name
-    else:
-        assert "Parameters" in doc and "Returns" in doc, name
+def test_public_name_resolves(name):
+    assert getattr(dbbkit, name) is not None
 
 
 def test_what_the_cli_does_is_exported():
@@ -23,3 +549,130 @@ def test_what_the_cli_does_is_exported():
                  "pair_directions", "identify", "design", "simulate", "replay",
                  "replay_to_folder", "render_report", "run_batch", "run_pipeline"):
         assert name in dbbkit.__all__, name
+
+
+def test_the_walk_finds_every_module_and_the_exemptions_name_real_ones():
+    assert len(MODULES) > 80
+    for required in ("dbbkit.cli", "dbbkit.dbb.iso230_4", "dbbkit.log.formats.mcapfmt",
+                     "dbbkit._io"):
+        assert required in MODULES
+    stale = sorted(set(EXEMPT) - set(MODULES))
+    assert not stale, f"EXEMPT names modules that do not exist (remove them): {stale}"
+
+
+@pytest.mark.parametrize("module_name", MODULES)
+def test_every_public_callable_has_a_numpydoc_docstring(module_name):
+    module = importlib.import_module(module_name)
+    members = _members(module)
+    exempt = EXEMPT.get(module_name, ())
+    errors = []
+    if "*" in exempt:
+        if not any(members.values()):
+            errors.append(f"{module_name} is exempt as a whole but fully documented: "
+                          f"remove it from EXEMPT")
+    else:
+        for name in exempt:
+            if name not in members:
+                errors.append(f"{name}: exempt but no longer exists: remove it from EXEMPT")
+            elif not members[name]:
+                errors.append(f"{name}: exempt but now documented: remove it from EXEMPT")
+        for name, problems in sorted(members.items()):
+            if problems and name not in exempt:
+                errors.append(f"{name}: {'; '.join(problems)}")
+    assert not errors, f"{module_name}:\n  " + "\n  ".join(errors)
+
+
+# ---------------------------------------------------------------- the checker itself
+
+def _good(radius_mm: float, *values, scale=1.0, **options) -> float:
+    """Scale a radius.
+
+    Parameters
+    ----------
+    radius_mm : float
+        Radius [mm].
+    *values : float
+        Ignored.
+    scale : float
+        Factor.
+    **options
+        Ignored.
+
+    Returns
+    -------
+    float
+        The scaled radius [mm].
+    """
+    return radius_mm * scale
+
+
+def _no_returns(radius_mm):
+    """Scale a radius.
+
+    Parameters
+    ----------
+    radius_mm : float
+        Radius [mm].
+    """
+    return radius_mm
+
+
+def _stale_and_missing(a, b) -> None:
+    """Do nothing.
+
+    Parameters
+    ----------
+    a, c : float
+        Two numbers.
+    """
+
+
+def _generator(n: int):
+    """Count.
+
+    Parameters
+    ----------
+    n : int
+        How far.
+
+    Returns
+    -------
+    int
+        Wrong section for a generator.
+    """
+    yield from range(n)
+
+
+def _bad_heading(n: int) -> None:
+    """Count.
+
+    Paramters
+    ---------
+    n : int
+        How far.
+    """
+
+
+@dataclasses.dataclass(frozen=True)
+class _Record:
+    """A record.
+
+    Attributes
+    ----------
+    x_mm : float
+        Position [mm].
+    """
+
+    x_mm: float
+    y_mm: float
+
+
+def test_the_checker_flags_what_it_should():
+    assert _function_problems(_good, drop_first=False) == []
+    assert _function_problems(_no_returns, drop_first=False) == ["no Returns section"]
+    assert _function_problems(_stale_and_missing, drop_first=False) == [
+        "Parameters lacks b", "Parameters names c, not parameters"]
+    assert _function_problems(_generator, drop_first=False) == ["no Yields section"]
+    assert any("Paramters" in p for p in _function_problems(_bad_heading, drop_first=False))
+    assert _class_problems(dbbkit, _Record) == ["Attributes lacks y_mm"]
+    assert _function_problems(lambda x: x, drop_first=False) == ["no docstring"]
