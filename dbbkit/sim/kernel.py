@@ -34,8 +34,9 @@ else it slides, ``vel[n+1] = (v* - h0 c) / (1 + h0 b)`` with the side's Coulomb 
 viscous ``b`` (friction evaluated at the new velocity, so it never reverses the motion).
 
 Filters are direct form with 32-sample ring buffers (orders up to 31); every recursion
-adds its most recent output term last, which keeps the loop-carried dependency chain
-short. The longest chain per sample is the drive-path/Karnopp recursion
+adds its most recent terms last, which keeps the loop-carried dependency chain short, and
+the two-axis loop skips the numerators' dead-time zeros (:func:`_loop2`). The longest
+chain per sample is the drive-path/Karnopp recursion
 ``vel_t[n] -> * gd[1] -> - -> - h0 c -> * 1/(1 + h0 b) -> - yv -> vel_t[n+1]``: about
 :data:`CRITICAL_CHAIN_OPS` dependent floating-point operations (the feedback through
 ``w`` closes only after V's 3-sample delay, and the axes are independent chains).
@@ -128,10 +129,12 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     """The loop of :func:`closed_loop`, specialised on its configuration and filter orders.
 
     ``dims`` is a tuple of tuples whose lengths are the number of axes and the filter
-    lengths ``f1n, f1d, f2n, f2d, vn, vd, gn, gd`` (:func:`_tag`): numba compiles (and
-    caches on disk) one version per combination, with every filter loop of constant trip
-    count (unrolled). Optional inputs are ``None`` to switch a block off; numba removes
-    the dead branches at compile time, so no configuration is tested per sample:
+    lengths ``f1n, f1d, f2n, f2d, vn, vd, gn, gd`` (:func:`_tag`), then the first
+    delays with a non-zero coefficient of ``f1n, f2n, vn, gn`` (:func:`_delay`, used by
+    :func:`_loop2`): numba compiles (and caches on disk) one version per combination,
+    with every filter loop of constant trip count (unrolled). Optional inputs are
+    ``None`` to switch a block off; numba removes the dead branches at compile time, so
+    no configuration is tested per sample:
 
     * ``ff is None``: no feedforward (adds 0.0, as the generic kernel did);
       ``kp is None``: open loop, ``w = ff`` (then ``ff`` is required);
@@ -307,11 +310,24 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
            fb, vcmd, vel_out, cur, pos):
     """:func:`_loop` for exactly two axes, every per-axis quantity a scalar (registers).
 
-    The statements of the two axes alternate (the body is :func:`_loop`'s written out for
-    axes 0 and 1), so LLVM's SLP vectoriser packs the two axes' filter arithmetic into
-    two-lane vector instructions; the Karnopp, backlash and quantiser branches are
-    selects between values computed on both sides. Same arithmetic, same results as
-    :func:`_loop` (bit for bit).
+    The statements of the two axes alternate, so LLVM's SLP vectoriser packs the two
+    axes' arithmetic into two-lane vector instructions; the Karnopp, backlash and
+    quantiser branches are selects between values computed on both sides. The filters
+    are evaluated for speed, with the same terms as :func:`_loop` in another order
+    (results equal to rounding, about 1e-14 relative; no contraction or fast-math, so
+    the numbers do not depend on the CPU):
+
+    * rings are flat, slot ``j`` of axis ``a`` at ``2 j + a``, so the older terms of a
+      filter (all but the newest one or two) are a contiguous window of both axes and
+      two samples, summed in four lanes (one four-wide vector multiply-add per two
+      delays; the four partial sums are stored to a scratch array, which is what makes
+      the vectoriser use four lanes) and reduced pairwise;
+    * the newest terms (``y[n-1]``, ``vm[n]``, and of the drive path ``tau[n-1]`` and
+      ``vt[n]``, kept in registers) are added last, one each, which keeps the
+      loop-carried dependency chains short;
+    * the leading zero coefficients of the numerators (dead times; ``dims[9:13]``) are
+      skipped, so a value enters no chain it cannot affect;
+    * every coefficient sits in a local array at a constant offset (no strides to load).
     """
     L1N = len(dims[1])
     L1D = len(dims[2])
@@ -321,15 +337,86 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     LVD = len(dims[6])
     LGN = len(dims[7])
     LGD = len(dims[8])
+    # the first delay of each numerator with a non-zero coefficient (the terms before
+    # it are exact zeros and are skipped)
+    K1N = max(len(dims[9]), 1)      # F1's k = 0 term (vm[n]) is added on its own
+    K2N = max(len(dims[10]), 1)
+    KVN = max(len(dims[11]), 1)
+    KGN = max(len(dims[12]), 2)
+    # the older terms of each filter as pair-of-samples windows (four lanes: x, y of two
+    # samples); P* windows of two delays each, the oldest delay padded with a zero
+    P2N = (max(L2N - K2N, 0) + 1) // 2
+    P2D = (max(L2D - 2, 0) + 1) // 2
+    P1N = (max(L1N - K1N, 0) + 1) // 2
+    P1D = (max(L1D - 2, 0) + 1) // 2
+    PVN = (max(LVN - KVN, 0) + 1) // 2
+    PVD = (max(LVD - 2, 0) + 1) // 2
+    O2N = 0
+    O2D = O2N + 4 * P2N
+    O1N = O2D + 4 * P2D
+    O1D = O1N + 4 * P1N
+    OVN = O1D + 4 * P1D
+    OVD = OVN + 4 * PVN
+    cf = np.zeros(OVD + 4 * PVD + 4)
+    for a in range(2):
+        if f1n is not None:
+            for i in range(2 * P2N):
+                k = K2N + 2 * P2N - 1 - i
+                if k < L2N:
+                    cf[O2N + 2 * i + a] = f2n[k, a]
+            for i in range(2 * P2D):
+                k = 2 + 2 * P2D - 1 - i
+                if k < L2D:
+                    cf[O2D + 2 * i + a] = -f2d[k, a]
+            for i in range(2 * P1N):
+                k = K1N + 2 * P1N - 1 - i
+                if k < L1N:
+                    cf[O1N + 2 * i + a] = f1n[k, a]
+            for i in range(2 * P1D):
+                k = 2 + 2 * P1D - 1 - i
+                if k < L1D:
+                    cf[O1D + 2 * i + a] = -f1d[k, a]
+        for i in range(2 * PVN):
+            k = KVN + 2 * PVN - 1 - i
+            if k < LVN:
+                cf[OVN + 2 * i + a] = vn[k, a]
+        for i in range(2 * PVD):
+            k = 2 + 2 * PVD - 1 - i
+            if k < LVD:
+                cf[OVD + 2 * i + a] = -vd[k, a]
+    # the newest terms (added last, on their own) and the drive path G_d
+    f1n0_0 = _at(f1n, 0, 0) if len(dims[9]) == 0 else 0.0
+    f1n0_1 = _at(f1n, 0, 1) if len(dims[9]) == 0 else 0.0
+    f1d1_0 = _at(f1d, 1, 0) if L1D > 1 else 0.0
+    f1d1_1 = _at(f1d, 1, 1) if L1D > 1 else 0.0
+    f2d1_0 = _at(f2d, 1, 0) if L2D > 1 else 0.0
+    f2d1_1 = _at(f2d, 1, 1) if L2D > 1 else 0.0
+    vd1_0 = vd[1, 0] if LVD > 1 else 0.0
+    vd1_1 = vd[1, 1] if LVD > 1 else 0.0
+    cg = np.zeros((LGN + LGD, 2))
+    for a in range(2):
+        for k in range(LGN):
+            cg[k, a] = gn[k, a]
+        for k in range(LGD):
+            cg[LGN + k, a] = gd[k, a]
+    gn2_0 = cg[2, 0] if LGN > 2 else 0.0
+    gn2_1 = cg[2, 1] if LGN > 2 else 0.0
+    gd1_0 = cg[LGN + 1, 0] if LGD > 1 else 0.0
+    gd1_1 = cg[LGN + 1, 1] if LGD > 1 else 0.0
+    tau_0 = 0.0                 # tau[n-1] and vt[n] of the drive path (ring values too)
+    tau_1 = 0.0
+    vt_0 = 0.0
+    vt_1 = 0.0
     n_s = ref.shape[1]
-    r2 = 2 * RING
-    rw = np.zeros((r2, 2))
-    rvw = np.zeros((r2, 2))
-    rvt = np.zeros((r2, 2))
-    rtau = np.zeros((r2, 2))
-    rvm = np.zeros((r2, 2))
-    ry1 = np.zeros((r2, 2))
-    ry2 = np.zeros((r2, 2))
+    acc = np.zeros(24)          # scratch for the four-lane partial sums (see above)
+    r4 = 4 * RING               # rings: slot j of axis a at 2 j + a, each value twice
+    rw = np.zeros(r4)
+    rvw = np.zeros(r4)
+    rvt = np.zeros(r4)
+    rtau = np.zeros(r4)
+    rvm = np.zeros(r4)
+    ry1 = np.zeros(r4)
+    ry2 = np.zeros(r4)
     xm_0 = x0[0]
     xm_1 = x0[1]
     xt_0 = x0[0]
@@ -338,16 +425,24 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     vel_1 = 0.0
     h0_0 = gn[1, 0]
     h0_1 = gn[1, 1]
-    hcp_0 = gn[1, 0] * fric[0, 0]
-    hcp_1 = gn[1, 1] * fric[1, 0]
-    hcn_0 = gn[1, 0] * fric[0, 2]
-    hcn_1 = gn[1, 1] * fric[1, 2]
-    inv_pos_0 = 1.0 / (1.0 + gn[1, 0] * fric[0, 1])
-    inv_pos_1 = 1.0 / (1.0 + gn[1, 1] * fric[1, 1])
-    inv_neg_0 = 1.0 / (1.0 + gn[1, 0] * fric[0, 3])
-    inv_neg_1 = 1.0 / (1.0 + gn[1, 1] * fric[1, 3])
-    inv_h0_0 = 1.0 / gn[1, 0]
-    inv_h0_1 = 1.0 / gn[1, 1]
+    fr0_0 = fric[0, 0]
+    fr1_0 = fric[0, 1]
+    fr2_0 = fric[0, 2]
+    fr3_0 = fric[0, 3]
+    fr0_1 = fric[1, 0]
+    fr1_1 = fric[1, 1]
+    fr2_1 = fric[1, 2]
+    fr3_1 = fric[1, 3]
+    hcp_0 = h0_0 * fr0_0
+    hcp_1 = h0_1 * fr0_1
+    hcn_0 = h0_0 * fr2_0
+    hcn_1 = h0_1 * fr2_1
+    inv_pos_0 = 1.0 / (1.0 + h0_0 * fr1_0)
+    inv_pos_1 = 1.0 / (1.0 + h0_1 * fr1_1)
+    inv_neg_0 = 1.0 / (1.0 + h0_0 * fr3_0)
+    inv_neg_1 = 1.0 / (1.0 + h0_1 * fr3_1)
+    inv_h0_0 = 1.0 / h0_0
+    inv_h0_1 = 1.0 / h0_1
     kp_0 = _at1(kp, 0)
     kp_1 = _at1(kp, 1)
     half_0 = 0.5 * _at1(backlash, 0)
@@ -392,10 +487,10 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
             vm_1 = vm_1 + nvel[1, n]
         vel_out[0, n] = vm_0
         vel_out[1, n] = vm_1
-        rvm[m, 0] = vm_0
-        rvm[m, 1] = vm_1
-        rvm[mr, 0] = vm_0
-        rvm[mr, 1] = vm_1
+        rvm[2 * m] = vm_0
+        rvm[2 * m + 1] = vm_1
+        rvm[2 * mr] = vm_0
+        rvm[2 * mr + 1] = vm_1
         if kp is None:
             u_0 = _at(ff, 0, n)
             u_1 = _at(ff, 1, n)
@@ -416,86 +511,168 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
             w_0 = u_0
             w_1 = u_1
         else:
-            y2_0 = 0.0
-            y2_1 = 0.0
-            for k in range(L2D - 1, 0, -1):
-                y2_0 -= f2d[k, 0] * ry2[mr - k, 0]
-                y2_1 -= f2d[k, 1] * ry2[mr - k, 1]
-            for k in range(L2N - 1, 0, -1):
-                y2_0 += f2n[k, 0] * rw[mr - k, 0]
-                y2_1 += f2n[k, 1] * rw[mr - k, 1]
-            y1_0 = 0.0
-            y1_1 = 0.0
-            for k in range(L1D - 1, 0, -1):
-                y1_0 -= f1d[k, 0] * ry1[mr - k, 0]
-                y1_1 -= f1d[k, 1] * ry1[mr - k, 1]
-            for k in range(L1N - 1, -1, -1):
-                y1_0 += f1n[k, 0] * rvm[mr - k, 0]
-                y1_1 += f1n[k, 1] * rvm[mr - k, 1]
-            ry1[m, 0] = y1_0
-            ry1[m, 1] = y1_1
-            ry1[mr, 0] = y1_0
-            ry1[mr, 1] = y1_1
-            ry2[m, 0] = y2_0
-            ry2[m, 1] = y2_1
-            ry2[mr, 0] = y2_0
-            ry2[mr, 1] = y2_1
+            # F2 (strictly proper): older inputs and outputs in four lanes, then y2[n-1]
+            b = 2 * (mr - (K2N + 2 * P2N - 1))
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            for j in range(0, 4 * P2N, 4):
+                a0 += cf[O2N + j] * rw[b + j]
+                a1 += cf[O2N + j + 1] * rw[b + j + 1]
+                a2 += cf[O2N + j + 2] * rw[b + j + 2]
+                a3 += cf[O2N + j + 3] * rw[b + j + 3]
+            b = 2 * (mr - (2 * P2D + 1))
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            c3 = 0.0
+            for j in range(0, 4 * P2D, 4):
+                c0 += cf[O2D + j] * ry2[b + j]
+                c1 += cf[O2D + j + 1] * ry2[b + j + 1]
+                c2 += cf[O2D + j + 2] * ry2[b + j + 2]
+                c3 += cf[O2D + j + 3] * ry2[b + j + 3]
+            acc[0] = a0
+            acc[1] = a1
+            acc[2] = a2
+            acc[3] = a3
+            acc[4] = c0
+            acc[5] = c1
+            acc[6] = c2
+            acc[7] = c3
+            y2_0 = (acc[0] + acc[2]) + (acc[4] + acc[6]) - f2d1_0 * ry2[2 * mr - 2]
+            y2_1 = (acc[1] + acc[3]) + (acc[5] + acc[7]) - f2d1_1 * ry2[2 * mr - 1]
+            # F1: older inputs and outputs in four lanes, then y1[n-1], then vm[n]
+            b = 2 * (mr - (K1N + 2 * P1N - 1))
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            for j in range(0, 4 * P1N, 4):
+                a0 += cf[O1N + j] * rvm[b + j]
+                a1 += cf[O1N + j + 1] * rvm[b + j + 1]
+                a2 += cf[O1N + j + 2] * rvm[b + j + 2]
+                a3 += cf[O1N + j + 3] * rvm[b + j + 3]
+            b = 2 * (mr - (2 * P1D + 1))
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            c3 = 0.0
+            for j in range(0, 4 * P1D, 4):
+                c0 += cf[O1D + j] * ry1[b + j]
+                c1 += cf[O1D + j + 1] * ry1[b + j + 1]
+                c2 += cf[O1D + j + 2] * ry1[b + j + 2]
+                c3 += cf[O1D + j + 3] * ry1[b + j + 3]
+            acc[8] = a0
+            acc[9] = a1
+            acc[10] = a2
+            acc[11] = a3
+            acc[12] = c0
+            acc[13] = c1
+            acc[14] = c2
+            acc[15] = c3
+            y1_0 = (((acc[8] + acc[10]) + (acc[12] + acc[14]) - f1d1_0 * ry1[2 * mr - 2])
+                    + f1n0_0 * vm_0)
+            y1_1 = (((acc[9] + acc[11]) + (acc[13] + acc[15]) - f1d1_1 * ry1[2 * mr - 1])
+                    + f1n0_1 * vm_1)
+            ry1[2 * m] = y1_0
+            ry1[2 * m + 1] = y1_1
+            ry1[2 * mr] = y1_0
+            ry1[2 * mr + 1] = y1_1
+            ry2[2 * m] = y2_0
+            ry2[2 * m + 1] = y2_1
+            ry2[2 * mr] = y2_0
+            ry2[2 * mr + 1] = y2_1
             w_0 = u_0 - (y1_0 - y2_0)
             w_1 = u_1 - (y1_1 - y2_1)
-        rw[m, 0] = w_0
-        rw[m, 1] = w_1
-        rw[mr, 0] = w_0
-        rw[mr, 1] = w_1
+        rw[2 * m] = w_0
+        rw[2 * m + 1] = w_1
+        rw[2 * mr] = w_0
+        rw[2 * mr + 1] = w_1
         vcmd[0, n] = w_0
         vcmd[1, n] = w_1
         m1 = (n + 1) & _MASK
         mr1 = m1 + RING
-        yv_0 = 0.0
-        yv_1 = 0.0
-        for k in range(LVN - 1, 0, -1):
-            yv_0 += vn[k, 0] * rw[mr1 - k, 0]
-            yv_1 += vn[k, 1] * rw[mr1 - k, 1]
-        for k in range(LVD - 1, 0, -1):
-            yv_0 -= vd[k, 0] * rvw[mr1 - k, 0]
-            yv_1 -= vd[k, 1] * rvw[mr1 - k, 1]
-        rvw[m1, 0] = yv_0
-        rvw[m1, 1] = yv_1
-        rvw[mr1, 0] = yv_0
-        rvw[mr1, 1] = yv_1
+        # V: older inputs and outputs in four lanes, then yv[n]
+        b = 2 * (mr1 - (KVN + 2 * PVN - 1))
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(0, 4 * PVN, 4):
+            a0 += cf[OVN + j] * rw[b + j]
+            a1 += cf[OVN + j + 1] * rw[b + j + 1]
+            a2 += cf[OVN + j + 2] * rw[b + j + 2]
+            a3 += cf[OVN + j + 3] * rw[b + j + 3]
+        b = 2 * (mr1 - (2 * PVD + 1))
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        for j in range(0, 4 * PVD, 4):
+            c0 += cf[OVD + j] * rvw[b + j]
+            c1 += cf[OVD + j + 1] * rvw[b + j + 1]
+            c2 += cf[OVD + j + 2] * rvw[b + j + 2]
+            c3 += cf[OVD + j + 3] * rvw[b + j + 3]
+        acc[16] = a0
+        acc[17] = a1
+        acc[18] = a2
+        acc[19] = a3
+        acc[20] = c0
+        acc[21] = c1
+        acc[22] = c2
+        acc[23] = c3
+        yv_0 = (acc[16] + acc[18]) + (acc[20] + acc[22]) - vd1_0 * rvw[2 * mr1 - 2]
+        yv_1 = (acc[17] + acc[19]) + (acc[21] + acc[23]) - vd1_1 * rvw[2 * mr1 - 1]
+        rvw[2 * m1] = yv_0
+        rvw[2 * m1 + 1] = yv_1
+        rvw[2 * mr1] = yv_0
+        rvw[2 * mr1 + 1] = yv_1
+        # G_d and Karnopp friction
         known_0 = _at(tk, 0, n)
         known_1 = _at(tk, 1, n)
+        # the older terms first; the newest, tau[n-1] and vt[n] (the previous sample's
+        # results, kept in registers), last: they close the loop-carried chain
         yt_0 = h0_0 * known_0 + yv_0
         yt_1 = h0_1 * known_1 + yv_1
-        for k in range(LGN - 1, 1, -1):
-            yt_0 += gn[k, 0] * rtau[mr1 - k, 0]
-            yt_1 += gn[k, 1] * rtau[mr1 - k, 1]
-        for k in range(LGD - 1, 0, -1):
-            yt_0 -= gd[k, 0] * rvt[mr1 - k, 0]
-            yt_1 -= gd[k, 1] * rvt[mr1 - k, 1]
+        for k in range(LGN - 1, max(KGN, 3) - 1, -1):
+            yt_0 += cg[k, 0] * rtau[2 * (mr1 - k)]
+            yt_1 += cg[k, 1] * rtau[2 * (mr1 - k) + 1]
+        for k in range(LGD - 1, 1, -1):
+            yt_0 -= cg[LGN + k, 0] * rvt[2 * (mr1 - k)]
+            yt_1 -= cg[LGN + k, 1] * rvt[2 * (mr1 - k) + 1]
+        if KGN == 2 and LGN > 2:
+            yt_0 += gn2_0 * tau_0
+            yt_1 += gn2_1 * tau_1
+        if LGD > 1:
+            yt_0 -= gd1_0 * vt_0
+            yt_1 -= gd1_1 * vt_1
         vp_0 = (yt_0 - hcp_0) * inv_pos_0
         vp_1 = (yt_1 - hcp_1) * inv_pos_1
         vq_0 = (yt_0 - hcn_0) * inv_neg_0
         vq_1 = (yt_1 - hcn_1) * inv_neg_1
         vnext_0 = vp_0 if yt_0 > hcp_0 else (vq_0 if yt_0 < hcn_0 else 0.0)
         vnext_1 = vp_1 if yt_1 > hcp_1 else (vq_1 if yt_1 < hcn_1 else 0.0)
-        tp_0 = fric[0, 0] + fric[0, 1] * vp_0
-        tp_1 = fric[1, 0] + fric[1, 1] * vp_1
-        tq_0 = fric[0, 2] + fric[0, 3] * vq_0
-        tq_1 = fric[1, 2] + fric[1, 3] * vq_1
+        tp_0 = fr0_0 + fr1_0 * vp_0
+        tp_1 = fr0_1 + fr1_1 * vp_1
+        tq_0 = fr2_0 + fr3_0 * vq_0
+        tq_1 = fr2_1 + fr3_1 * vq_1
         ts_0 = yt_0 * inv_h0_0
         ts_1 = yt_1 * inv_h0_1
         tf_0 = tp_0 if yt_0 > hcp_0 else (tq_0 if yt_0 < hcn_0 else ts_0)
         tf_1 = tp_1 if yt_1 > hcp_1 else (tq_1 if yt_1 < hcn_1 else ts_1)
         tau_0 = known_0 - tf_0
         tau_1 = known_1 - tf_1
-        rtau[m, 0] = tau_0
-        rtau[m, 1] = tau_1
-        rtau[mr, 0] = tau_0
-        rtau[mr, 1] = tau_1
-        rvt[m1, 0] = vnext_0 - yv_0
-        rvt[m1, 1] = vnext_1 - yv_1
-        rvt[mr1, 0] = vnext_0 - yv_0
-        rvt[mr1, 1] = vnext_1 - yv_1
+        rtau[2 * m] = tau_0
+        rtau[2 * m + 1] = tau_1
+        rtau[2 * mr] = tau_0
+        rtau[2 * mr + 1] = tau_1
+        vt_0 = vnext_0 - yv_0
+        vt_1 = vnext_1 - yv_1
+        rvt[2 * m1] = vt_0
+        rvt[2 * m1 + 1] = vt_1
+        rvt[2 * mr1] = vt_0
+        rvt[2 * mr1 + 1] = vt_1
         c_0 = (vnext_0 - vel_0) * inv_h0_0 - tau_0
         c_1 = (vnext_1 - vel_1) * inv_h0_1 - tau_1
         if ncur is not None:
@@ -506,6 +683,22 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         vel_0 = vnext_0
         vel_1 = vnext_1
     return 0
+
+
+def _trim(coef, keep):
+    """``coef`` (A, L) without its trailing columns that are zero on every axis (at least
+    ``keep`` columns stay): those terms add exact zeros."""
+    coef = np.asarray(coef, dtype=float)
+    nz = np.flatnonzero(np.any(coef != 0.0, axis=0))
+    return coef[:, :max(keep, nz[-1] + 1 if nz.size else 0)]
+
+
+def _delay(num, first):
+    """The first delay ``k >= first`` at which numerator ``num`` (A, L) is non-zero on some
+    axis (``L`` if none): the kernel skips the leading zero terms (a dead time), which
+    removes them from the loop-carried dependency chains."""
+    nz = np.flatnonzero(np.any(num[:, first:] != 0.0, axis=0))
+    return first + (int(nz[0]) if nz.size else num.shape[1] - first)
 
 
 def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, use_ccc,
@@ -537,9 +730,12 @@ def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, u
     noise = [None if nmask == 0 and not np.any(x) else per_sample(x, nmask, False)
              for x in (noise_fb, noise_vel, noise_cur)]
     c = np.ascontiguousarray
+    f1n, f1d, f2n, f2d, vn, vd, gn, gd = (_trim(x, keep) for x, keep in (
+        (f1n, 1), (f1d, 1), (f2n, 1), (f2d, 1), (vn, 1), (vd, 1), (gn, 2), (gd, 1)))
     dims = (_tag(n_ax), _tag(f1n.shape[1]), _tag(f1d.shape[1]), _tag(f2n.shape[1]),
             _tag(f2d.shape[1]), _tag(vn.shape[1]), _tag(vd.shape[1]), _tag(gn.shape[1]),
-            _tag(gd.shape[1]))
+            _tag(gd.shape[1]), _tag(_delay(f1n, 0)), _tag(_delay(f2n, 1)),
+            _tag(_delay(vn, 1)), _tag(_delay(gn, 2)))
     return (dims, ref, c(rz, dtype=float), c(kp, dtype=float) if closed else None, ffa,
             float(ccc_gain), c(sin_t, dtype=float) if ccc else None,
             c(cos_t, dtype=float) if ccc else None, c(kappa, dtype=float) if ccc else None,
@@ -723,7 +919,8 @@ def closed_loop_batch(runs, *, threads=None):
     cols = list(zip(*specs))
     out = list(first)
     out[0] = (first[0][0],) + tuple(_tag(max(len(sp[0][j]) for sp in specs))
-                                    for j in range(1, 9))
+                                    for j in range(1, 9)) + tuple(
+        _tag(min(len(sp[0][j]) for sp in specs)) for j in range(9, 13))
 
     def stack(rows, width=None):
         if width is None:
