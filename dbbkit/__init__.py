@@ -8,7 +8,7 @@ The library API (everything the CLI does):
 - :func:`design` -- the integrated controller (P, ZPETC, DDOB, CCC, NC, VFF)
 - :func:`simulate` -- closed-loop simulation of a built-in or identified machine
 - :func:`replay` -- what-if: recorded commands through every controller configuration
-- :func:`render_report` -- self-contained HTML report
+- :func:`render_report` -- self-contained HTML report of files; :class:`Report` of objects
 - :func:`run_batch` -- folders of logs against a baseline
 """
 from __future__ import annotations
@@ -47,6 +47,7 @@ _API = {
     "simulate": "dbbkit.sim.simulate",
     "replay": "dbbkit.sim.replay",
     "render_report": "dbbkit.report.html",
+    "Report": "dbbkit.report.report",
     "run_batch": "dbbkit.batch",
     "format_info": "dbbkit.report.text",
     "format_summary": "dbbkit.report.text",

@@ -135,7 +135,7 @@ def _analyze_ballbar(args: argparse.Namespace) -> int:
     if args.json:
         _emit_json(result, args.json, force=args.force)
     if args.html:
-        from dbbkit.report.fusion import render_ballbar_report
+        from dbbkit.report.html import render_ballbar_report
         render_ballbar_report([*(args.fuse or [])], args.html, [ba], force=args.force,
                               command_line=_command_line(), map=args.map)
     return 0
@@ -280,7 +280,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         ballbar = [_ballbar_analysis(args, p) for p in captures]
         inputs = [p for p in inputs if p not in captures]
     if ballbar:
-        from dbbkit.report.fusion import render_ballbar_report
+        from dbbkit.report.html import render_ballbar_report
         out = render_ballbar_report(inputs, args.output, ballbar, force=args.force,
                                     command_line=_command_line(), title=args.title,
                                     map=args.map, allow_partial_arc=args.allow_partial_arc)

@@ -15,11 +15,12 @@ Steps, each a library call that also has its own command:
    ``tuned_design.json`` (the report's "Tuning" section compares it with the paper design);
 6. **report**: the logs (analysed, ISO 230-4 and diagnosis), the profile, the design and the
    replay in one self-contained HTML file -> ``report.html``
-   (:func:`dbbkit.report.html.render_report`).
+   (:class:`dbbkit.report.report.Report`).
 
-Each step hands its objects to the next: the report gets the logs, the identification,
-the design and the replayed runs from memory (``render_report(..., loaded=...)``), so no
-file the job has read or written is read again.
+Each step hands its objects to the next: the report is built from the logs, the
+identification, the design(s) and the replay in memory (``Report.add_logs``,
+``add_identification``, ``add_design``, ``add_replay``), so no file the job has read or
+written is read again.
 
 Nothing existing is overwritten without ``force``; every file is written atomically.
 """
@@ -139,8 +140,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     """
     from dbbkit.control.design import design, design_to_json
     from dbbkit.ident.identify import identify
-    from dbbkit.report.html import render_report
-    from dbbkit.report.inputs import Loaded
+    from dbbkit.report.report import Report
     from dbbkit.sim.replay import replay_to_folder
 
     say = progress or (lambda line: None)
@@ -176,9 +176,13 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     say(f"designed the integrated controller -> {paths['design']}")
 
     # everything the report needs is in memory: it reads none of these files back
-    loaded: dict[Path, Loaded] = {
-        Path(lg.source_path): Loaded(lg) for lg in logs if lg.source_path}
-    loaded[paths["profile"]] = Loaded(identification, sha256_text(profile_text))
+    report = Report(command_line=command_line, jobs=None,
+                    allow_partial_arc=allow_partial_arc)
+    report.add_skipped(skipped)
+    report.add_logs(logs)
+    report.add_identification(identification, source=paths["profile"],
+                              sha256=sha256_text(profile_text))
+    report.add_design(d, source=paths["design"], sha256=sha256_text(design_text))
 
     existing = recorded
     recorded = [lg for lg in logs if is_recorded_test(lg, existing)]
@@ -186,9 +190,12 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     if recorded:
         replay_dir = out / "replay"
         written: dict[Path, tuple] = {}
-        replay_to_folder(recorded, profile, replay_dir, controllers=controllers, force=force,
-                         design=d, jobs=jobs, written=written)
-        loaded.update({p: Loaded(obj, sha) for p, (obj, sha) in written.items()})
+        comparison = replay_to_folder(recorded, profile, replay_dir, controllers=controllers,
+                                      force=force, design=d, jobs=jobs, written=written)
+        comp_path = replay_dir / "comparison.json"
+        replay_args = dict(folder=replay_dir, source=comp_path, sha256=written[comp_path][1],
+                           files={p.relative_to(replay_dir).as_posix(): obj
+                                  for p, (obj, _) in written.items() if p != comp_path})
         say(f"replayed {len(recorded)} recorded tests through "
             f"{len(controllers) if controllers else 6} configurations -> {replay_dir}")
     else:
@@ -203,20 +210,18 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         else:
             res = run_tune(circles, profile, progress=say, **PIPELINE_TUNE_BUDGET)
             tuned_path = paths["tuned_design"]
-            write_text(tuned_path, json.dumps(design_to_json(res.design), indent=1,
-                                              allow_nan=False) + "\n", force=force)
+            tuned_text = json.dumps(design_to_json(res.design), indent=1,
+                                    allow_nan=False) + "\n"
+            write_text(tuned_path, tuned_text, force=force)
+            report.add_tuning(res, source=tuned_path, sha256=sha256_text(tuned_text))
             o = res.record["objective"]
             say(f"tuned on {len(circles)} recorded circles: worst max contour "
                 f"{o['paper_value_um']:.2f} -> {o['value_um']:.2f} um (predicted) -> "
                 f"{tuned_path}")
 
-    inputs = [Path(folder), paths["profile"], paths["design"]]
-    if tuned_path is not None:
-        inputs.append(tuned_path)
     if replay_dir is not None:
-        inputs.append(replay_dir)
-    render_report(inputs, paths["report"], force=force, command_line=command_line,
-                  allow_partial_arc=allow_partial_arc, loaded=loaded)
+        report.add_replay(comparison, **replay_args)
+    report.save(paths["report"], force=force)
     say(f"wrote the report -> {paths['report']}")
     return PipelineResult(out, paths["report"], paths["profile"], paths["design"], replay_dir,
                           [lg.source_path or "" for lg in logs],

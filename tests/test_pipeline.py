@@ -75,10 +75,8 @@ def result(folder, tmp_path_factory, opened):
 def test_pipeline_reads_each_input_once_and_none_of_its_outputs(folder, result, opened):
     counts = opened.counts()
     mine = {p: n for p, n in counts.items() if p.startswith(str(result.outdir.resolve()))}
-    # the report gets the logs, identification and replay from memory; it reads the design
-    # file once (it may carry the tuning record, which the design object does not hold)
-    assert set(mine) <= {str((result.outdir / "design.json").resolve())}
-    assert sum(mine.values()) <= 1
+    # the report is built from the logs, identification, design and replay in memory
+    assert mine == {}
     for name in SUBSET:
         if name.endswith((".pmc", ".mcap")):
             # discovery's sniff, the read's head (streamed on into the SHA-256), the parse

@@ -1,7 +1,9 @@
 """Which analyses a report shows, and running the ones that are missing.
 
-- Analysis results given by the caller (``analyses=``) or as JSON inputs are
-  used as they are, paired with the logs they name (by SHA-256 or path).
+- Analysis results added to the report (:meth:`dbbkit.report.report.Report.add_analysis`,
+  from the caller or from JSON inputs) are used as they are, paired with the logs they
+  name (by SHA-256 or path); an :class:`~dbbkit.dbb.analyze.AnalysisDetails` brings its
+  logs and per-sample arrays, so its circle page is drawn without analysing again.
 - Every other test log (circle, line, path) is analysed with
   :func:`dbbkit.dbb.analyze.analyze_details`, logs of the same circle in
   opposite directions together (:func:`dbbkit.log.testkey.pair_directions`), for the
@@ -46,7 +48,8 @@ def _analyze(logs: Sequence[ServoLog], allow_partial_arc: bool = False
              ) -> tuple[dict[str, Any], Any]:
     """(result dict, :class:`~dbbkit.dbb.analyze.AnalysisDetails`) of one analysis."""
     from dbbkit.dbb.analyze import analyze_details
-    details = analyze_details(list(logs), paths=[lg.source_path for lg in logs],
+    paths = [lg.source_path for lg in logs]
+    details = analyze_details(list(logs), paths=paths if all(paths) else None,
                               allow_partial_arc=allow_partial_arc)
     return details.result.to_json(), details
 
@@ -58,17 +61,28 @@ def _matches(entry: Mapping[str, Any], log: ServoLog, sha: str | None) -> bool:
     return bool(p and log.source_path and Path(p).resolve() == Path(log.source_path).resolve())
 
 
-def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
-               executor: Any = None, allow_partial_arc: bool = False) -> Plan:
-    """Pair given analyses with their logs, analyse the rest (see the module docstring).
+def build_runs(inp: Inputs, *, executor: Any = None, allow_partial_arc: bool = False) -> Plan:
+    """Pair the given analyses with their logs, analyse the rest (module docstring).
 
-    Each group is analysed, and its circle page drawn, as one task of ``executor``
-    (:mod:`dbbkit.report.parallel`; default in this process). ``allow_partial_arc``:
-    circles with less than 360 deg at constant feed are evaluated (flagged).
-    ``Plan.failed`` lists ``(log path, reason)`` of every log that could not be analysed.
+    Parameters
+    ----------
+    inp : Inputs
+        The report's logs and analyses (CircleAnalysis / PathAnalysis objects, paired
+        with the logs they name by SHA-256 or path; AnalysisDetails, which hold their
+        logs and arrays).
+    executor : concurrent.futures.Executor, optional
+        Each group of logs is analysed, and its circle page drawn, as one task
+        (:mod:`dbbkit.report.parallel`; default in this process).
+    allow_partial_arc : bool
+        Evaluate circles with less than 360 deg at constant feed (flagged).
+
+    Returns
+    -------
+    Plan
+        ``Plan.failed`` lists ``(log path, reason)`` of every log not analysed.
     """
+    from dbbkit.dbb.analyze import AnalysisDetails
     plan = Plan()
-    sha_of = {str(f.path): f.sha256 for f in inp.files if f.kind == "log"}
     test_logs = []
     for lg in inp.logs:
         if lg.metadata.test in IDENT_TESTS:
@@ -76,12 +90,20 @@ def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
         else:
             test_logs.append(lg)
     covered: set[int] = set()
-    for a in [*analyses, *inp.analyses]:
-        if hasattr(a, "to_json"):  # a CircleAnalysis / PathAnalysis object
-            a = a.to_json()
+    for a in inp.analyses:
+        if isinstance(a, AnalysisDetails):  # analysed by the caller, arrays included
+            covered.update(id(lg) for lg in a.logs)
+            group = list(a.logs)
+            summary, circles = _runs_of(group, a.result.to_json(), a)
+            for r in summary + circles:
+                r.logs = [group[i] for i in r.log_indices]
+            plan.summary_runs.extend(summary)
+            plan.circle_runs.extend(circles)
+            continue
+        a = a.to_json()
         entries = a.get("logs") or []
         mine = [lg for lg in test_logs
-                if any(_matches(e, lg, sha_of.get(str(lg.source_path))) for e in entries)]
+                if any(_matches(e, lg, lg.sha256) for e in entries)]
         covered.update(id(lg) for lg in mine)
         run = Run(a, mine)
         plan.summary_runs.append(run)
@@ -108,29 +130,48 @@ def build_runs(inp: Inputs, *, analyses: Sequence[Mapping[str, Any]] = (),
     return plan
 
 
+def _finish(run: Run, idx: list[int]) -> Run:
+    """Draw a circle run's page, and drop what a worker should not send back."""
+    from dbbkit.report.circle import circle_section, circle_title
+    if run.is_circle:
+        run.section = circle_section(run, circle_title(run))
+    run.details = None
+    run.logs = []
+    run.log_indices = idx
+    return run
+
+
+def _runs_of(group: list[ServoLog], result: dict[str, Any], details: Any
+             ) -> tuple[list[Run], list[Run]]:
+    """(summary runs, circle runs) of one analysis of ``group`` with its details: one
+    summary run per direction of a pair, the circle page drawn."""
+    summary: list[Run] = []
+    circles: list[Run] = []
+    run = Run(result, list(group), details)
+    if len(group) == 1:
+        summary.append(run)
+    elif details is not None:
+        for dr in direction_runs(details):
+            dr.logs = []
+            summary.append(dr)
+    _finish(run, list(range(len(group))))
+    if run.is_circle:
+        circles.append(run)
+    return summary, circles
 
 
 def _process_group(group: list[ServoLog], allow_partial_arc: bool = False
                    ) -> tuple[list[Run], list[Run], list[str], list[tuple[str, str]]]:
     """Analyse one group (a log, or a circle in both directions) and build its circle page.
 
-    Returns (summary runs, circle runs, notes, (path, reason) of the logs not analysed). The circle page (figures included) is
-    built here, so that a worker process sends back only the page and the result dicts:
-    the runs carry ``log_indices`` into ``group`` instead of the logs, and no arrays.
+    Returns (summary runs, circle runs, notes, (path, reason) of the logs not analysed).
+    The circle page (figures included) is built here, so that a worker process sends back
+    only the page and the result dicts: the runs carry ``log_indices`` into ``group``
+    instead of the logs, and no arrays.
     """
-    from dbbkit.report.circle import circle_section, circle_title
     summary: list[Run] = []
     circles: list[Run] = []
     notes: list[str] = []
-
-    def finish(run: Run, idx: list[int]) -> Run:
-        if run.is_circle:
-            run.section = circle_section(run, circle_title(run))
-        run.details = None
-        run.logs = []
-        run.log_indices = idx
-        return run
-
     failed: list[tuple[str, str]] = []
 
     def reason(exc: DbbkitError, lg: ServoLog) -> tuple[str, str]:
@@ -151,26 +192,20 @@ def _process_group(group: list[ServoLog], allow_partial_arc: bool = False
                 notes.append(f"Not analysed: {exc1}")
                 failed.append(reason(exc1, lg))
                 continue
-            run = finish(Run(r, [lg], d), [i])
+            run = _finish(Run(r, [lg], d), [i])
             summary.append(run)
             if run.is_circle:
                 circles.append(run)
         return summary, circles, notes, failed
-    run = Run(result, list(group), details)
-    if len(group) == 1:
-        summary.append(run)
-    elif details is not None:
-        for dr in direction_runs(details):
-            dr.logs = []
-            summary.append(dr)
-    else:  # no per-sample arrays to split by direction: analyse each log alone
+    if len(group) > 1 and details is None:
+        # no per-sample arrays to split by direction: analyse each log alone
         for i, lg in enumerate(group):
             r, d = _analyze([lg], allow_partial_arc)
-            summary.append(finish(Run(r, [lg], d), [i]))
-    finish(run, list(range(len(group))))
-    if run.is_circle:
-        circles.append(run)
-    return summary, circles, notes, failed
+            summary.append(_finish(Run(r, [lg], d), [i]))
+        run = _finish(Run(result, list(group), details), list(range(len(group))))
+        return summary, [run] if run.is_circle else [], notes, failed
+    s, c = _runs_of(group, result, details)
+    return s, c, notes, failed
 
 
 _PER_DIRECTION = ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")

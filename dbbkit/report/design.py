@@ -1,9 +1,9 @@
 """Controller design section: the coefficients in the paper's printed form (Sect. 4.1).
 
-A design JSON among the inputs (``dbbkit design -o``) is read back with
-:func:`dbbkit.control.design.design_from_json`; a machine profile without a
-design JSON is designed with :func:`dbbkit.control.design.design` (default
-options, as ``dbbkit design`` does). Either way the text is
+Each design added to the report (a :class:`~dbbkit.control.design.ControllerDesign`;
+the loader reads a design JSON with :func:`dbbkit.control.design.design_from_json`) gets a
+section; a machine profile without a design is designed with
+:func:`dbbkit.control.design.design` (default options, as ``dbbkit design`` does). Either way the text is
 :func:`dbbkit.report.text.format_design`, so it reads line by line like the
 paper, after a table of the main gains.
 """
@@ -44,24 +44,41 @@ def _section(d: Any, source: str) -> Section:
     return sec
 
 
+def _name(path: Any, what: str) -> str:
+    """The file name of ``path``, or what was passed in memory."""
+    return path.name if path is not None else what
+
+
 def design_sections(inp: Any) -> list[Section]:
-    """One section per design JSON input, else one per profile input."""
-    from dbbkit.control.design import ControllerDesign, design, design_from_json
+    """The controller design sections of a report.
+
+    Parameters
+    ----------
+    inp : Inputs
+        ``inp.designs``: (file or None, ControllerDesign); ``inp.profiles``: (file or
+        None, MachineProfile).
+
+    Returns
+    -------
+    list of Section
+        One per design; without designs, one per profile, designed with the default
+        options of ``dbbkit design`` (a warning section when that fails).
+    """
+    from dbbkit.control.design import design
     out = []
-    for path, d in inp.designs:  # a design object, or the JSON of a design file
-        if not isinstance(d, ControllerDesign):
-            d = design_from_json(d, path=str(path))
-        out.append(_section(d, f"From {path.name}."))
+    for path, d in inp.designs:
+        out.append(_section(d, f"From {_name(path, 'the design passed in')}."))
     if out:
         return out
     for path, profile in inp.profiles:
+        name = _name(path, "the profile passed in")
         try:
             d = design(profile)
         except DbbkitError as exc:
             sec = Section(f"Controller design · {profile.machine}")
-            sec.blocks.append(Paragraph(f"No design from {path.name}: {exc}", kind="warning"))
+            sec.blocks.append(Paragraph(f"No design from {name}: {exc}", kind="warning"))
             out.append(sec)
             continue
-        out.append(_section(d, f"Designed from the profile {path.name} with the default "
+        out.append(_section(d, f"Designed from the profile {name} with the default "
                                "options of 'dbbkit design'."))
     return out

@@ -86,35 +86,3 @@ def ballbar_sections(analyses: Sequence[Any]) -> list[Section]:
         if ba.fusion is not None:
             out.append(fusion_section(ba.fusion))
     return out
-
-
-def render_ballbar_report(inputs: Sequence[Any], output: Any, ballbar: Sequence[Any], *,
-                          force: bool = False, command_line: str | None = None,
-                          title: str | None = None, **options: Any) -> Any:
-    """:func:`dbbkit.report.html.render_report` of ``inputs`` (may be empty) with the ballbar
-    pages of ``ballbar`` (:class:`~dbbkit.dbb.ballbar.BallbarAnalysis`) appended.
-
-    ``options`` go to :func:`dbbkit.report.html.build_report` (``map``, ``jobs``...).
-    Returns the path written.
-    """
-    from dbbkit._io import check_writable
-    from dbbkit.report.html import Report, build_report
-    check_writable(output, force=force)
-    if inputs:
-        rep = build_report(list(inputs), command_line=command_line, title=title, **options)
-    else:
-        machines = sorted({ba.test.machine for ba in ballbar if ba.test.machine})
-        rep = Report(title or ("Ballbar test · " + ", ".join(machines) if machines
-                               else "Ballbar test"), command_line=command_line)
-    files = []
-    for ba in ballbar:
-        files.append(str(ba.logs[0].source_path))
-        files.append(str(ba.test.path))
-        if ba.fusion is not None:
-            files.extend(str(a.path) for a in ba.fusion.alignments if a.path)
-    secs = ballbar_sections(ballbar)
-    if secs:
-        secs[0].blocks.append(Paragraph("Inputs: " + ", ".join(files) + ".", kind="note"))
-    for sec in secs:
-        rep.add_section(sec)
-    return rep.save(output, force=force)

@@ -136,7 +136,8 @@ def _report_sections(report: Any) -> list[Section]:
 def _profile_sections(path, profile: Any) -> list[Section]:
     from dbbkit.ident.arx import freqresp
     sec = Section(f"Machine profile · {profile.machine}")
-    sec.blocks.append(Paragraph(f"From {path.name}: the identified models (no identification "
+    name = path.name if path is not None else "the profile passed in"
+    sec.blocks.append(Paragraph(f"From {name}: the identified models (no identification "
                                 "logs among the inputs, so no measured data is shown).",
                                 kind="note"))
     panels = []
@@ -179,16 +180,31 @@ def identified_sections(logs: list) -> list[Section]:
 
 
 def identification_sections(inp: Any, ident_logs: list, executor: Any = None) -> list:
-    """The identification section from identification logs, else from a profile.
+    """The identification section of a report.
 
-    With an ``executor`` the identification runs as one of its tasks and the list
-    holds a :class:`~concurrent.futures.Future` of the sections
-    (:func:`dbbkit.report.parallel.resolve`).
+    Parameters
+    ----------
+    inp : Inputs
+        ``inp.identification`` (an IdentificationResult, shown as it is) and
+        ``inp.profiles`` (shown when there is neither an identification nor
+        identification logs).
+    ident_logs : list of ServoLog
+        The identification runs among the report's logs: identified here when no
+        identification was given.
+    executor : concurrent.futures.Executor, optional
+        The identification then runs as one of its tasks and the list holds a
+        :class:`~concurrent.futures.Future` of the sections
+        (:func:`dbbkit.report.parallel.resolve`).
+
+    Returns
+    -------
+    list
+        Sections (or futures of lists of sections).
     """
     from dbbkit.report.parallel import Inline
     ex = executor if executor is not None else Inline()
-    if ident_logs and getattr(inp, "identification", None) is not None:
-        # the caller identified the machine from these logs already
+    if getattr(inp, "identification", None) is not None:
+        # the caller identified the machine already
         return [ex.submit(_report_sections, inp.identification)]
     if ident_logs:
         return [ex.submit(identified_sections, list(ident_logs))]

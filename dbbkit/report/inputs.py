@@ -1,112 +1,157 @@
-"""What a report is made from: classify and load the inputs of ``dbbkit report``.
+"""What a report is made from: the files of ``dbbkit report``, loaded into a :class:`Report`.
 
-An input is a log file (any registered format), a folder (searched
-recursively), an analysis JSON (``dbbkit analyze --json``), a machine profile
-(``dbbkit identify``), a design JSON (``dbbkit design -o``) or a replay output
-folder (one holding ``comparison.json``). Each file is listed in the report
-with its SHA-256.
+:func:`load_inputs` is the thin loader under :func:`dbbkit.report.html.render_report`:
+it reads each input once and hands the object to the matching ``add_*`` method of
+:class:`dbbkit.report.report.Report`. An input is
+
+- a folder: every file under it, recursively (a folder holding ``comparison.json`` is
+  a replay folder, see below);
+- a log, in any format of the log registry (:func:`dbbkit.log.registry.read_log`
+  finds the format by sniffing the content) -> :meth:`Report.add_logs`;
+- a dbbkit JSON document, whose kind is the version key it declares (never a guess from
+  the other keys):
+
+  ========================  =====================================  ========================
+  declared key              written by                             goes to
+  ========================  =====================================  ========================
+  ``dbbkit_profile``        ``dbbkit identify``                    :meth:`Report.add_profile`
+  ``dbbkit_design``         ``dbbkit design``, ``dbbkit tune``     :meth:`Report.add_design`
+  ``dbbkit_replay``         ``dbbkit replay`` (``comparison.json``) :meth:`Report.add_replay`
+  ``dbbkit_baseline``       ``dbbkit batch --update-baseline``     not a report input
+  ``dbbkit_batch``          ``dbbkit batch`` (``results.json``)    not a report input
+  ========================  =====================================  ========================
+
+  ``dbbkit analyze --json`` writes the one dbbkit document without a kind key of its
+  own (its keys are a stable interface that this loader does not change): an object
+  with ``dbbkit_version`` and none of the keys above, a list of such objects, or an
+  object whose ``results`` is such a list, is an analysis (read with
+  :func:`dbbkit.dbb.result.analysis_from_json`, which checks it) ->
+  :meth:`Report.add_analysis`. Any other JSON is not a dbbkit document.
+- a replay folder (``dbbkit replay -o``, holding ``comparison.json``): the comparison,
+  whose simulated logs the replay section reads from the folder as it needs them.
 
 A file named explicitly must be usable (else :class:`~dbbkit.errors.DbbkitError`
-naming it); inside a folder, files that are no log and no known JSON (a
-README, a batch baseline) are listed as skipped, not fatal.
+naming it: exit 2 and one line from the CLI); inside a folder, files that are no log and
+no report input (a README, a batch baseline) are listed as skipped, not fatal.
 
-Objects a caller already holds (the main job's logs, profile, design and replay) are
-passed as ``loaded``, keyed by the file they were read from or written to: such a file
-is not read again, and its kind is the object's type, not a guess from JSON keys.
+:class:`Inputs` is what a :class:`~dbbkit.report.report.Report` holds, by kind, in the
+order added; :class:`InputFile` is one line of the report's *Inputs* table.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dbbkit._io import sha256_file
 from dbbkit.errors import DbbkitError, UnknownFormatError, UsageError
 from dbbkit.log.model import ServoLog
 
 _SKIP_SUFFIXES = {".md", ".txt~", ".rst", ".html", ".png", ".svg", ".toml", ".py", ".gitignore"}
 
+#: declared version key -> the kind of dbbkit document it declares
+DECLARED_KINDS = {"dbbkit_profile": "profile", "dbbkit_design": "design",
+                  "dbbkit_replay": "replay", "dbbkit_baseline": "baseline",
+                  "dbbkit_batch": "batch results"}
+#: kinds a report does not show (a file of such a kind in a folder is skipped)
+NOT_REPORT_INPUTS = ("baseline", "batch results")
+
 
 @dataclass(frozen=True)
 class InputFile:
-    """One file the report used (or skipped)."""
+    """One line of the report's *Inputs* table: a file the report used (or skipped).
 
-    path: Path
-    kind: str  # 'log' | 'analysis' | 'profile' | 'design' | 'replay' | 'skipped'
+    Attributes
+    ----------
+    path : Path or None
+        The file (None: an object held in memory, written nowhere).
+    kind : str
+        ``'log'``, ``'analysis'``, ``'profile'``, ``'design'``, ``'replay'`` or
+        ``'skipped'``.
+    sha256 : str
+        SHA-256 of the file's bytes ('' when unknown).
+    note : str
+        What it holds (samples and test of a log, the machine of a profile...), or why
+        it was skipped.
+    """
+
+    path: Path | None
+    kind: str
     sha256: str
     note: str = ""
 
 
-@dataclass(frozen=True)
-class Loaded:
-    """An object already in memory standing for the file it came from or was written to.
+@dataclass
+class Inputs:
+    """Everything a report holds, by kind, in the order added.
 
     Attributes
     ----------
-    obj : object
-        A ServoLog, MachineProfile, IdentificationResult, ControllerDesign, analysis
-        result, or the JSON object of the file (a replay's ``comparison.json``, a
-        replayed run's analysis).
-    sha256 : str, optional
-        SHA-256 of the file's bytes (a ServoLog carries its own).
-    """
-
-    obj: Any
-    sha256: str | None = None
-
-
-@dataclass
-class Inputs:
-    """Everything loaded from the inputs, by kind, in input order.
-
-    ``identification`` is the :class:`~dbbkit.ident.identify.IdentificationResult`
-    the caller passed with the profile (then the report does not identify again);
-    ``loaded`` maps resolved file paths to the objects standing for them.
+    files : list of InputFile
+        The *Inputs* table (skipped files included).
+    logs : list of ServoLog
+    analyses : list
+        CircleAnalysis, PathAnalysis or AnalysisDetails objects.
+    profiles : list of (Path or None, MachineProfile)
+    designs : list of (Path or None, ControllerDesign)
+    replays : list of (Path or None, dict, dict)
+        (replay folder, comparison.json object, relative name -> object held in memory).
+    identification : IdentificationResult or None
+        When given, the identification logs are not identified again.
     """
 
     files: list[InputFile] = field(default_factory=list)
     logs: list[ServoLog] = field(default_factory=list)
-    analyses: list[dict[str, Any]] = field(default_factory=list)
-    profiles: list[tuple[Path, Any]] = field(default_factory=list)
-    designs: list[tuple[Path, Any]] = field(default_factory=list)
-    replays: list[tuple[Path, dict[str, Any]]] = field(default_factory=list)
+    analyses: list[Any] = field(default_factory=list)
+    profiles: list[tuple[Path | None, Any]] = field(default_factory=list)
+    designs: list[tuple[Path | None, Any]] = field(default_factory=list)
+    replays: list[tuple[Path | None, dict[str, Any], dict[str, Any]]] = field(
+        default_factory=list)
     identification: Any = None
-    loaded: dict[Path, Loaded] = field(default_factory=dict)
-
-    def memory(self, path: Path) -> Loaded | None:
-        """The object standing for ``path``, if the caller passed one."""
-        if not self.loaded:
-            return None
-        return self.loaded.get(Path(path).resolve())
 
     @property
     def skipped(self) -> list[InputFile]:
+        """The files listed as skipped."""
         return [f for f in self.files if f.kind == "skipped"]
 
 
 def json_kind(obj: Any) -> str | None:
-    """The kind of a dbbkit JSON document, or None if it is none of them."""
-    if isinstance(obj, list) and obj and all(isinstance(o, dict) for o in obj):
-        return "analysis" if all(json_kind(o) == "analysis" for o in obj) else None
+    """The kind of a dbbkit JSON document, from the version key it declares.
+
+    Parameters
+    ----------
+    obj : object
+        A parsed JSON document.
+
+    Returns
+    -------
+    str or None
+        ``'profile'``, ``'design'``, ``'replay'``, ``'baseline'``, ``'batch results'``
+        (the declared keys of :data:`DECLARED_KINDS`), ``'analysis'`` (``dbbkit
+        analyze --json``: ``dbbkit_version`` and no declared key, alone, in a list or
+        under ``results``), or None for a JSON that is no dbbkit document.
+    """
+    if isinstance(obj, list):
+        return "analysis" if obj and all(_is_analysis(o) for o in obj) else None
     if not isinstance(obj, dict):
         return None
-    if "dbbkit_profile" in obj:
-        return "profile"
-    if "dbbkit_replay" in obj or "dbbkit_comparison" in obj or (
-            "rows" in obj and "configurations" in obj):
-        return "replay"
-    if "dbbkit_design" in obj or ("axes" in obj and "ccc_gain" in obj):
-        return "design"
-    if "contour_um" in obj or "tracking_um" in obj:
+    for key, kind in DECLARED_KINDS.items():
+        if key in obj:
+            return kind
+    if _is_analysis(obj):
         return "analysis"
-    if isinstance(obj.get("results"), list) and obj["results"] and all(
-            json_kind(r) == "analysis" for r in obj["results"] if isinstance(r, dict)):
+    res = obj.get("results")
+    if isinstance(res, list) and res and all(_is_analysis(r) for r in res):
         return "analysis"
     return None
+
+
+def _is_analysis(obj: Any) -> bool:
+    return (isinstance(obj, dict) and "dbbkit_version" in obj
+            and not any(k in obj for k in DECLARED_KINDS))
 
 
 def _read_bytes(path: Path) -> bytes:
@@ -125,130 +170,99 @@ def _parse_json(path: Path, raw: bytes) -> Any:
         raise DbbkitError("not a UTF-8 JSON file", path=path) from None
 
 
-def _add_json(inp: Inputs, path: Path, obj: Any, kind: str, sha: str) -> None:
-    if kind == "profile":
+def _analyses(path: Path, obj: Any) -> list[Any]:
+    from dbbkit.dbb.result import analysis_from_json
+    docs = obj if isinstance(obj, list) else obj.get("results", [obj])
+    out = []
+    for i, d in enumerate(docs):
+        try:
+            out.append(analysis_from_json(d))
+        except DbbkitError as exc:
+            raise DbbkitError(f"not a valid analysis ({exc.message})", path=path,
+                              field=exc.field if len(docs) == 1 else f"[{i}]") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise DbbkitError(f"not a valid analysis ({type(exc).__name__}: {exc})",
+                              path=path) from None
+    return out
+
+
+def _add_json(report: Any, path: Path, *, explicit: bool) -> None:
+    raw = _read_bytes(path)
+    sha = hashlib.sha256(raw).hexdigest()
+    obj = _parse_json(path, raw)
+    kind = json_kind(obj)
+    if kind is None or kind in NOT_REPORT_INPUTS:
+        if explicit:
+            what = (f"a {kind} file, not a report input" if kind else
+                    "not a dbbkit JSON document (none of dbbkit_profile, dbbkit_design, "
+                    "dbbkit_replay, nor an analysis with dbbkit_version)")
+            raise DbbkitError(what, path=path)
+        report.add_skipped(path, f"JSON: {kind}" if kind else "JSON of another kind")
+    elif kind == "profile":
         from dbbkit.ident.profile import MachineProfile
-        inp.profiles.append((path, MachineProfile.from_json(obj, path=str(path))))
-        note = str(obj.get("machine", ""))
+        report.add_profile(MachineProfile.from_json(obj, path=str(path)), source=path,
+                           sha256=sha)
     elif kind == "design":
-        inp.designs.append((path, obj))
-        note = str(obj.get("machine", ""))
+        from dbbkit.control.design import design_from_json
+        report.add_design(design_from_json(obj, path=str(path)), source=path, sha256=sha)
     elif kind == "replay":
-        inp.replays.append((path.parent if path.name == "comparison.json" else path, obj))
-        note = "replay comparison"
+        report.add_replay(obj, folder=path.parent, source=path, sha256=sha)
     else:
-        docs = obj if isinstance(obj, list) else obj.get("results", [obj])
-        docs = [d for d in docs if isinstance(d, dict)]
-        inp.analyses.extend(docs)
-        note = f"{len(docs)} analysis result(s)"
-    inp.files.append(InputFile(path, kind, sha, note))
+        report.add_analysis(_analyses(path, obj), source=path, sha256=sha)
 
 
-def _add_object(inp: Inputs, path: Path, held: Loaded) -> bool:
-    """Add a file the caller holds in memory, by the object's type; False if unknown."""
-    from dbbkit.control.design import ControllerDesign
-    from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
-    from dbbkit.ident.identify import IdentificationResult
-    from dbbkit.ident.profile import MachineProfile
-    obj = held.obj
-    if isinstance(obj, ServoLog):
-        _add_log(inp, path, obj, held.sha256 or obj.sha256 or "")
-    elif isinstance(obj, IdentificationResult):
-        inp.identification = obj
-        inp.profiles.append((path, obj.profile))
-        inp.files.append(InputFile(path, "profile", held.sha256 or "", obj.profile.machine))
-    elif isinstance(obj, MachineProfile):
-        inp.profiles.append((path, obj))
-        inp.files.append(InputFile(path, "profile", held.sha256 or "", obj.machine))
-    elif isinstance(obj, ControllerDesign):
-        inp.designs.append((path, obj))
-        inp.files.append(InputFile(path, "design", held.sha256 or "", obj.machine))
-    elif isinstance(obj, (CircleAnalysis, PathAnalysis)):
-        _add_json(inp, path, obj.to_json(), "analysis", held.sha256 or "")
-    else:
-        return False
-    return True
-
-
-def _add_log(inp: Inputs, path: Path, log: ServoLog, sha: str) -> None:
-    inp.logs.append(log)
-    md = log.metadata
-    bits = [md.test or "", md.controller or "",
-            f"F{md.feed_mm_min:g}" if md.feed_mm_min else "",
-            f"R{md.radius_mm:g}" if md.radius_mm else "", (md.direction or "").upper()]
-    inp.files.append(InputFile(path, "log", sha,
-                               f"{log.n_samples} samples; " + " ".join(b for b in bits if b)))
-
-
-def _add_file(inp: Inputs, path: Path, *, explicit: bool, map: str | None) -> None:
+def _add_file(report: Any, path: Path, *, explicit: bool, map: str | None) -> None:
     from dbbkit.log.registry import read_log
-    held = inp.memory(path)
-    if held is not None and _add_object(inp, path, held):
-        return
     if path.suffix.lower() == ".json":
-        raw = _read_bytes(path)
-        sha = hashlib.sha256(raw).hexdigest()
-        obj = _parse_json(path, raw)
-        kind = json_kind(obj)
-        if kind is None:
-            if explicit:
-                raise DbbkitError("JSON is not a dbbkit analysis, profile, design or replay "
-                                  "comparison", path=path)
-            inp.files.append(InputFile(path, "skipped", sha, "JSON of another kind"))
-            return
-        _add_json(inp, path, obj, kind, sha)
+        _add_json(report, path, explicit=explicit)
         return
     if not explicit and (path.suffix.lower() in _SKIP_SUFFIXES or path.name.startswith(".")):
-        inp.files.append(InputFile(path, "skipped", sha256_file(path) or "", "not a log"))
+        report.add_skipped(path, "not a log")
         return
     try:
         log = read_log(path, map=map)
     except UnknownFormatError:
         if explicit:
             raise
-        inp.files.append(InputFile(path, "skipped", sha256_file(path) or "",
-                                   "not a recognised log format"))
+        report.add_skipped(path, "not a recognised log format")
         return
-    _add_log(inp, path, log, log.sha256 or "")
+    report.add_logs([log])
 
 
-def _add_replay_folder(inp: Inputs, folder: Path) -> None:
+def _add_replay_folder(report: Any, folder: Path) -> None:
     comp = folder / "comparison.json"
-    held = inp.memory(comp)
-    if held is not None:
-        obj, sha = held.obj, held.sha256 or ""
-    else:
-        raw = _read_bytes(comp)
-        obj, sha = _parse_json(comp, raw), hashlib.sha256(raw).hexdigest()
-    inp.replays.append((folder, obj))
-    inp.files.append(InputFile(comp, "replay", sha, "replay comparison"))
+    raw = _read_bytes(comp)
+    obj = _parse_json(comp, raw)
+    if json_kind(obj) != "replay":
+        raise DbbkitError("not a replay comparison (no dbbkit_replay key)", path=comp)
+    report.add_replay(obj, folder=folder, source=comp, sha256=hashlib.sha256(raw).hexdigest())
 
 
-def collect_inputs(paths: Iterable[str | os.PathLike], *, map: str | None = None,
-                   loaded: Mapping[str | os.PathLike, Any] | None = None) -> Inputs:
-    """Load every input (see the module docstring) into an :class:`Inputs`.
+def load_inputs(report: Any, paths: Iterable[str | os.PathLike], *,
+                map: str | None = None) -> Any:
+    """Read every input (module docstring) once and add it to ``report``.
 
     Parameters
     ----------
+    report : Report
+        A :class:`dbbkit.report.report.Report` (its ``add_*`` methods are called).
     paths : iterable of path
-        Files and folders (module docstring).
+        Files and folders.
     map : path, optional
-        Column map for logs of a foreign layout.
-    loaded : mapping of path to object, optional
-        Objects standing for files (a :class:`Loaded`, or a bare object, e.g. a
-        ServoLog); those files are not read.
+        Column map for logs of a foreign layout (docs/formats.md).
 
     Returns
     -------
-    Inputs
+    Report
+        ``report``.
 
     Raises
     ------
     DbbkitError
         An input that does not exist, or an explicit file that is not usable.
+    UsageError
+        No inputs.
     """
-    inp = Inputs(loaded={Path(k).resolve(): (v if isinstance(v, Loaded) else Loaded(v))
-                         for k, v in (loaded or {}).items()})
     seen: set[Path] = set()
     paths = list(paths)
     if not paths:
@@ -259,12 +273,12 @@ def collect_inputs(paths: Iterable[str | os.PathLike], *, map: str | None = None
             raise DbbkitError("no such file or folder", path=p)
         if p.is_dir():
             if (p / "comparison.json").is_file():
-                _add_replay_folder(inp, p)
+                _add_replay_folder(report, p)
                 continue
             found = sorted(q for q in p.rglob("*") if q.is_file())
             replay_dirs = {q.parent for q in found if q.name == "comparison.json"}
             for rd in sorted(replay_dirs):
-                _add_replay_folder(inp, rd)
+                _add_replay_folder(report, rd)
             for q in found:
                 if any(rd in q.parents or q.parent == rd for rd in replay_dirs):
                     continue
@@ -272,11 +286,11 @@ def collect_inputs(paths: Iterable[str | os.PathLike], *, map: str | None = None
                 if rq in seen:
                     continue
                 seen.add(rq)
-                _add_file(inp, q, explicit=False, map=map)
+                _add_file(report, q, explicit=False, map=map)
         else:
             rp = p.resolve()
             if rp in seen:
                 continue
             seen.add(rp)
-            _add_file(inp, p, explicit=True, map=map)
-    return inp
+            _add_file(report, p, explicit=True, map=map)
+    return report

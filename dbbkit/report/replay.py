@@ -55,13 +55,15 @@ def _sort_key(e: Mapping[str, Any]):
             str(md.get("direction") or ""), str(e.get("name")))
 
 
-def _read(folder: Path, rel: str | None, held: Mapping[str, Any] | None = None
+def _read(folder: Path | None, rel: str | None, held: Mapping[str, Any] | None = None
           ) -> ServoLog | None:
     """The replayed log ``folder/rel``: the caller's object if it holds one, else read."""
     if not rel:
         return None
     if held and rel in held:
         return held[rel]
+    if folder is None:
+        return None
     from dbbkit.log.registry import read_log
     p = folder / rel
     try:
@@ -70,7 +72,7 @@ def _read(folder: Path, rel: str | None, held: Mapping[str, Any] | None = None
         return None
 
 
-def _read_json(folder: Path, rel: str | None, held: Mapping[str, Any] | None = None
+def _read_json(folder: Path | None, rel: str | None, held: Mapping[str, Any] | None = None
                ) -> Mapping[str, Any] | None:
     """The analysis JSON written beside a replayed log (or the caller's object), or None."""
     if not rel:
@@ -78,6 +80,8 @@ def _read_json(folder: Path, rel: str | None, held: Mapping[str, Any] | None = N
     if held and rel in held:
         obj = held[rel]
         return obj.to_json() if hasattr(obj, "to_json") else obj
+    if folder is None:
+        return None
     import json
     try:
         data = json.loads((folder / rel).read_text(encoding="utf-8"))
@@ -280,7 +284,7 @@ def _bars(tables: Mapping[str, Any], machine: str | None = None) -> list[FigureB
     return out
 
 
-def _log_section(folder: Path, e: Mapping[str, Any], controllers: Sequence[str],
+def _log_section(folder: Path | None, e: Mapping[str, Any], controllers: Sequence[str],
                  recorded: ServoLog | None, held: Mapping[str, Any] | None = None) -> Section:
     """One recorded log's replay page; ``held`` maps the entry's relative file names to
     objects the caller has in memory (then those files are not read)."""
@@ -341,39 +345,43 @@ def _log_section(folder: Path, e: Mapping[str, Any], controllers: Sequence[str],
     return sec
 
 
-def _held(folder: Path, e: Mapping[str, Any], loaded: Mapping[Path, Any] | None
-          ) -> dict[str, Any]:
-    """The entry's files (relative names) that the caller holds in memory."""
-    if not loaded:
-        return {}
+def _held(e: Mapping[str, Any], files: Mapping[str, Any]) -> dict[str, Any]:
+    """The entry's files (relative names) among the objects held in memory."""
     rels = [rel for part in [e.get("validation") or {},
                              *(e.get("configurations") or {}).values()]
             for rel in ((part or {}).get("files") or {}).values() if rel]
-    out = {}
-    for rel in rels:
-        held = loaded.get((folder / rel).resolve())
-        if held is not None:
-            out[rel] = getattr(held, "obj", held)
-    return out
+    return {rel: files[rel] for rel in rels if rel in files}
 
 
-def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
-                    by_sha: Mapping[str, ServoLog] | None = None, executor: Any = None,
-                    loaded: Mapping[Path, Any] | None = None) -> list:
-    """The replay sections of every replay folder (see the module docstring).
+def replay_sections(replays: Sequence[tuple[Path | None, Mapping[str, Any],
+                                            Mapping[str, Any]]],
+                    by_sha: Mapping[str, ServoLog] | None = None,
+                    executor: Any = None) -> list:
+    """The replay sections of every replay (see the module docstring).
 
-    ``by_sha`` maps SHA-256 to the recorded logs among the report's inputs, so the
-    validation figure can show the recording without reading it again. Each log's page
-    is a task of ``executor`` (default in this process); the list then holds
-    :class:`~concurrent.futures.Future` objects (:func:`dbbkit.report.parallel.resolve`).
-    ``loaded`` maps resolved paths to objects the caller holds
-    (:class:`dbbkit.report.inputs.Loaded`): those replayed logs and analyses are not read.
+    Parameters
+    ----------
+    replays : sequence of (Path or None, mapping, mapping)
+        Per replay: its folder (None: nothing to read from disk), the
+        ``comparison.json`` object, and the simulated logs and analyses held in memory
+        by their names relative to the folder (those are not read).
+    by_sha : mapping of str to ServoLog, optional
+        The recorded logs among the report's logs by SHA-256, so the validation
+        figure shows the recording without reading it again.
+    executor : concurrent.futures.Executor, optional
+        Each log's page is one of its tasks (default in this process).
+
+    Returns
+    -------
+    list
+        Sections, and :class:`~concurrent.futures.Future` objects of the per-log pages
+        (:func:`dbbkit.report.parallel.resolve`).
     """
     from dbbkit.report.parallel import Inline
     ex = executor if executor is not None else Inline()
     out: list = []
     by_sha = dict(by_sha or {})
-    for folder, comp in replays:
+    for folder, comp, files in replays:
         entries = sorted(comp.get("logs") or [], key=_sort_key)
         controllers = order_controllers(list(comp.get("controllers") or []))
         prof = comp.get("profile") or {}
@@ -381,7 +389,8 @@ def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
         sec.blocks.append(Paragraph(
             f"{len(entries)} recorded log(s) replayed through {len(controllers)} "
             f"configuration(s) on the identified model of '{prof.get('machine', '?')}' "
-            f"(design: {comp.get('design', '?')}), from {folder}. Predictions are "
+            f"(design: {comp.get('design', '?')})"
+            + (f", from {folder}" if folder is not None else "") + ". Predictions are "
             "simulations, not measurements; trust them where the model validation below "
             "passes.", kind="note"))
         flagged = [e for e in entries if (e.get("validation") or {}).get("ok") is False]
@@ -408,5 +417,5 @@ def replay_sections(replays: Sequence[tuple[Path, Mapping[str, Any]]],
             if rec is None and e.get("path"):
                 rec = _read(Path("."), str(e["path"]))
             out.append(ex.submit(_log_section, folder, e, controllers, rec,
-                                 _held(folder, e, loaded)))
+                                 _held(e, files)))
     return out

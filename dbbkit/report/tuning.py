@@ -1,8 +1,7 @@
 """Tuning section: the paper design against the tuned design (``dbbkit tune``).
 
-A design JSON among the inputs that carries a ``tuning`` record (written by
-``dbbkit tune`` or ``dbbkit pipeline --tune``; the record's layout is in
-:mod:`dbbkit.sim.tuning`) gets a section with
+A design that carries a ``tuning`` record (written by ``dbbkit tune`` or ``dbbkit
+pipeline --tune``; the record's layout is in :mod:`dbbkit.sim.tuning`) gets a section with
 
 - the parameters, paper against tuned, and the bounds searched;
 - the constraints with their values and limits, and the margins of every loop
@@ -146,11 +145,44 @@ def tuning_section(path: Any, rec: Mapping[str, Any]) -> Section:
     return sec
 
 
+def tuning_record(design: Any) -> Mapping[str, Any] | None:
+    """The tuning record a tuned design carries (``dbbkit tune``), in its JSON form.
+
+    Parameters
+    ----------
+    design : ControllerDesign
+
+    Returns
+    -------
+    mapping or None
+        The record as the design JSON holds it (:func:`dbbkit._io.json_safe`: an
+        unlimited margin is null), or None for a design that was not tuned.
+    """
+    from dbbkit._io import json_safe
+    rec = getattr(design, "tuning", None)
+    if rec is None:
+        rec = (getattr(design, "extra", None) or {}).get("tuning")
+    if not isinstance(rec, Mapping) or rec.get("tests") is None:
+        return None
+    return json_safe(dict(rec))
+
+
 def tuning_sections(inp: Any) -> list[Section]:
-    """One section per design input that carries a tuning record."""
+    """The tuning sections of a report.
+
+    Parameters
+    ----------
+    inp : Inputs
+        ``inp.designs``: (file or None, ControllerDesign).
+
+    Returns
+    -------
+    list of Section
+        One per tuned design (one carrying a tuning record).
+    """
     out = []
-    for path, obj in getattr(inp, "designs", []):
-        rec = obj.get("tuning") if isinstance(obj, Mapping) else None
-        if isinstance(rec, Mapping) and rec.get("tests") is not None:
-            out.append(tuning_section(path, rec))
+    for path, d in getattr(inp, "designs", []):
+        rec = tuning_record(d)
+        if rec is not None:
+            out.append(tuning_section(path if path is not None else "the tuned design", rec))
     return out
