@@ -262,7 +262,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "PipelineResult", "discover_logs", "is_recorded_test",
     ),
     "dbbkit.report.analysis": (
-        "Plan", "build_runs", "direction_runs",
+        "Plan", "direction_runs",
     ),
     "dbbkit.report.batch_index": (
         "fmt_value", "group_label", "render_batch_index", "render_log_page",
@@ -270,25 +270,14 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.report.circle": (
         "circle_section", "circle_sections", "circle_title", "diagnosis_tables", "iso_table",
     ),
-    "dbbkit.report.design": (
-        "design_sections",
-    ),
     "dbbkit.report.feed_sweep": (
         "feed_sweep_sections", "sweep_figure", "sweep_table",
     ),
     "dbbkit.report.fusion": (
-        "ballbar_sections", "fusion_section", "render_ballbar_report",
-    ),
-    "dbbkit.report.html": (
-        "Report.add_figure", "Report.add_preformatted", "Report.add_section",
-        "Report.add_table", "Report.add_text", "Report.n_figures", "Report.render",
-        "Report.save", "build_report",
+        "ballbar_sections", "fusion_section",
     ),
     "dbbkit.report.identification": (
-        "identification_sections", "identified_sections",
-    ),
-    "dbbkit.report.inputs": (
-        "InputFile", "Inputs", "Inputs.memory", "Inputs.skipped", "json_kind",
+        "identified_sections",
     ),
     "dbbkit.report.parallel": (
         "Inline.submit", "executor", "resolve",
@@ -303,8 +292,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "Table", "fmt_num", "slug",
     ),
     "dbbkit.report.replay": (
-        "heldout_blocks", "improvement_table", "prediction_table", "replay_sections", "table1",
-        "validation_table",
+        "heldout_blocks", "improvement_table", "prediction_table", "table1", "validation_table",
     ),
     "dbbkit.report.runs": (
         "Run", "Run.controller", "Run.direction_label", "Run.directions", "Run.is_circle",
@@ -320,7 +308,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "CircleTrace.windowed", "circle_trace", "traces_from_details",
     ),
     "dbbkit.report.tuning": (
-        "tuning_section", "tuning_sections",
+        "tuning_section",
     ),
     "dbbkit.sim.kernel": (
         "closed_loop", "jit", "specialise", "zpetc_command",

@@ -51,13 +51,14 @@ def _css() -> Markup:
 
 
 class Document:
-    """An HTML report built from sections of figures, tables and text.
+    """An HTML page built from sections of figures, tables and text.
 
     Parameters
     ----------
     title : str
         The report's title (escaped).
     subtitle : str, optional
+        A line under the title.
     meta : sequence of (str, str), optional
         Header fields shown under the title (machine, date...).
     command_line : str, optional
@@ -65,7 +66,7 @@ class Document:
 
     Examples
     --------
-    >>> rep = Report("Circle tests, machine 3")                    # doctest: +SKIP
+    >>> rep = Document("Circle tests, machine 3")                  # doctest: +SKIP
     >>> sec = rep.add_section("Results")
     >>> rep.add_figure(fig, "Polar plot", section=sec)
     >>> rep.save("reports/machine3.html")
@@ -82,7 +83,20 @@ class Document:
 
     # ---- building ---------------------------------------------------------------------
     def add_section(self, title: str | Section, *, level: int = 2) -> Section:
-        """Append a section (a new one titled ``title``, or a :class:`Section` record)."""
+        """Append a section (a new one titled ``title``, or a :class:`Section` record).
+
+        Parameters
+        ----------
+        title : str or Section
+            The new section's title, or a section record to append as it is.
+        level : int
+            2 for a top-level section (listed in the contents), 3 for a subsection.
+
+        Returns
+        -------
+        Section
+            The appended section (add blocks to it, or pass it as ``section=``).
+        """
         sec = title if isinstance(title, Section) else Section(str(title), level=level)
         self.sections.append(sec)
         return sec
@@ -103,7 +117,31 @@ class Document:
 
     def add_figure(self, fig: Any, caption: str = "", *, section: Section | str | None = None,
                    width: str = "full") -> FigureBlock:
-        """Append a figure: a matplotlib Figure or an SVG string from :mod:`dbbkit.report.svg`."""
+        """Append a figure: a matplotlib Figure or an SVG string from :mod:`dbbkit.report.svg`.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure or str
+            The figure (converted with :func:`dbbkit.report.svg.figure_to_svg`), or SVG
+            markup made by that function.
+        caption : str
+            Shown under the figure (escaped).
+        section : Section or str, optional
+            The section (by record or title; a new title appends a section); default the
+            last section.
+        width : str
+            ``'full'``, ``'half'`` or ``'third'`` of the page width.
+
+        Returns
+        -------
+        FigureBlock
+            The appended block.
+
+        Raises
+        ------
+        TypeError
+            ``fig`` is neither a Figure nor SVG markup.
+        """
         from matplotlib.figure import Figure
         from dbbkit.report.svg import figure_to_svg
         if isinstance(fig, Figure):
@@ -119,7 +157,23 @@ class Document:
 
     def add_table(self, table: Table | Mapping[str, Sequence[Any]], caption: str = "", *,
                   section: Section | str | None = None) -> Table:
-        """Append a :class:`Table`, or a table built from ``{column: values}``."""
+        """Append a :class:`Table`, or a table built from ``{column: values}``.
+
+        Parameters
+        ----------
+        table : Table or mapping of str to sequence
+            A table record, or columns of values (numbers are formatted with
+            :func:`dbbkit.report.records.fmt_num`; short columns are padded).
+        caption : str
+            Shown above the table (escaped).
+        section : Section or str, optional
+            As :meth:`add_figure`.
+
+        Returns
+        -------
+        Table
+            The appended table.
+        """
         if not isinstance(table, Table):
             cols = list(table)
             n = max((len(v) for v in table.values()), default=0)
@@ -132,14 +186,44 @@ class Document:
 
     def add_text(self, text: str, *, section: Section | str | None = None,
                  kind: str = "text") -> Paragraph:
-        """Append a paragraph (escaped; ``kind`` 'text', 'note' or 'warning')."""
+        """Append a paragraph (escaped).
+
+        Parameters
+        ----------
+        text : str
+            The paragraph.
+        section : Section or str, optional
+            As :meth:`add_figure`.
+        kind : str
+            ``'text'``, ``'note'`` or ``'warning'`` (styled as such).
+
+        Returns
+        -------
+        Paragraph
+            The appended block.
+        """
         block = Paragraph(str(text), kind=kind)
         self._target(section).blocks.append(block)
         return block
 
     def add_preformatted(self, text: str, caption: str = "", *,
                          section: Section | str | None = None) -> Preformatted:
-        """Append monospace text shown verbatim (escaped)."""
+        """Append monospace text shown verbatim (escaped).
+
+        Parameters
+        ----------
+        text : str
+            The text, line breaks kept.
+        caption : str
+            Shown above it (escaped).
+        section : Section or str, optional
+            As :meth:`add_figure`.
+
+        Returns
+        -------
+        Preformatted
+            The appended block.
+        """
         block = Preformatted(str(text), caption=caption)
         self._target(section).blocks.append(block)
         return block
@@ -147,10 +231,17 @@ class Document:
     # ---- output -----------------------------------------------------------------------
     @property
     def n_figures(self) -> int:
+        """The number of figures in the sections added so far."""
         return sum(s.n_figures for s in self.sections)
 
     def render(self) -> str:
-        """The HTML document as a string."""
+        """The HTML document as a string.
+
+        Returns
+        -------
+        str
+            One self-contained HTML document (inline CSS and SVG, no script).
+        """
         taken: set[str] = set()
         for s in self.sections:
             s.anchor = s.anchor if s.anchor and s.anchor not in taken else slug(s.title, taken)
@@ -163,7 +254,25 @@ class Document:
                                toc=toc, version=__version__, date=self.date, css=_css())
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
-        """Write the report atomically; refuses to overwrite unless ``force``."""
+        """Write the page to ``path`` atomically (:mod:`dbbkit._io`).
+
+        Parameters
+        ----------
+        path : path
+            The HTML file.
+        force : bool
+            Overwrite an existing file.
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        OutputError
+            ``path`` exists and ``force`` is False, or it cannot be written.
+        """
         check_writable(path, force=force)
         return write_text(path, self.render(), force=force)
 
