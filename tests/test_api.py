@@ -261,55 +261,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.pipeline": (
         "PipelineResult", "discover_logs", "is_recorded_test",
     ),
-    "dbbkit.report.analysis": (
-        "Plan", "direction_runs",
-    ),
-    "dbbkit.report.batch_index": (
-        "fmt_value", "group_label", "render_batch_index", "render_log_page",
-    ),
-    "dbbkit.report.circle": (
-        "circle_section", "circle_sections", "circle_title", "diagnosis_tables", "iso_table",
-    ),
-    "dbbkit.report.feed_sweep": (
-        "feed_sweep_sections", "sweep_figure", "sweep_table",
-    ),
-    "dbbkit.report.fusion": (
-        "ballbar_sections", "fusion_section",
-    ),
-    "dbbkit.report.identification": (
-        "identified_sections",
-    ),
-    "dbbkit.report.parallel": (
-        "Inline.submit", "executor", "resolve",
-    ),
-    "dbbkit.report.plots": (
-        "FrictionPanel", "PolarTrace", "Series", "bode_with_h1", "contour_vs_angle",
-        "controller_color", "correlation_test", "dbb_polar", "friction_fit", "grouped_bars",
-        "lines_xy", "nice_step", "signals_vs_time",
-    ),
-    "dbbkit.report.records": (
-        "Cell", "FigureBlock", "Paragraph", "Preformatted", "Section", "Section.n_figures",
-        "Table", "fmt_num", "slug",
-    ),
-    "dbbkit.report.replay": (
-        "heldout_blocks", "improvement_table", "prediction_table", "table1", "validation_table",
-    ),
-    "dbbkit.report.runs": (
-        "Run", "Run.controller", "Run.direction_label", "Run.directions", "Run.is_circle",
-        "Run.key", "Run.meta", "Run.metric", "TestKey", "TestKey.label", "order_controllers",
-    ),
-    "dbbkit.report.summary": (
-        "best_flags", "comparison_sections", "headline_table", "summary_table",
-    ),
-    "dbbkit.report.svg": (
-        "figure_to_svg", "new_figure", "style",
-    ),
-    "dbbkit.report.traces": (
-        "CircleTrace.windowed", "circle_trace", "traces_from_details",
-    ),
-    "dbbkit.report.tuning": (
-        "tuning_section",
-    ),
     "dbbkit.sim.kernel": (
         "closed_loop", "jit", "specialise", "zpetc_command",
     ),

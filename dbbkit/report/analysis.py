@@ -35,7 +35,21 @@ IDENT_TESTS = ("sweep", "prbs", "chirp")
 
 @dataclass
 class Plan:
-    """What the report shows: runs for the comparison, runs for the circle pages."""
+    """What the report shows: runs for the comparison, runs for the circle pages.
+
+    Attributes
+    ----------
+    summary_runs : list of Run
+        One per log and direction, for the controller comparison.
+    circle_runs : list of Run
+        One per circle test (both directions together), with its page.
+    ident_logs : list of ServoLog
+        Identification runs (not analysed).
+    notes : list of str
+        Warnings shown in the report's Notes.
+    failed : list of (str, str)
+        (log path, reason) of each log that could not be analysed.
+    """
 
     summary_runs: list[Run] = field(default_factory=list)
     circle_runs: list[Run] = field(default_factory=list)
@@ -219,6 +233,16 @@ def direction_runs(details: Any) -> list[Run]:
     function the analysis uses), and the per-direction ISO numbers are copied, so
     the result equals a single-direction analysis of that log without running
     the evaluation twice.
+
+    Parameters
+    ----------
+    details : AnalysisDetails
+        A bi-directional analysis.
+
+    Returns
+    -------
+    list of Run
+        One per direction (``split_from_bidirectional`` set), without per-sample arrays.
     """
     from dbbkit.metrics import max_rms_um
     res = details.result.to_json()

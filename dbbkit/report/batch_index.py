@@ -43,7 +43,20 @@ def _env() -> jinja2.Environment:
 
 
 def fmt_value(value: Any, digits: int = 4) -> str:
-    """A number for a table cell (``–`` when absent)."""
+    """A number for a table cell.
+
+    Parameters
+    ----------
+    value : object
+        A number (``digits`` significant figures), a bool (``true``/``false``), None or a
+        non-finite number (``–``), or anything else (its text).
+    digits : int
+        Significant figures.
+
+    Returns
+    -------
+    str
+    """
     if value is None:
         return "–"
     if isinstance(value, bool):
@@ -85,7 +98,20 @@ def _row_values(entry: Mapping[str, Any]) -> list[Any]:
 
 
 def group_label(key: Mapping[str, Any]) -> str:
-    """``paper-vmc · circle · R50 mm · F3000 mm/min · ccw · P+VFF`` (absent parts left out)."""
+    """The label of a batch group, absent parts left out.
+
+    Parameters
+    ----------
+    key : mapping
+        ``machine``, ``test``, ``radius_mm``, ``feed_mm_min``, ``direction``,
+        ``controller`` (any may be absent).
+
+    Returns
+    -------
+    str
+        E.g. ``paper-vmc · circle · R50 mm · F3000 mm/min · ccw · P+VFF``, or
+        ``no metadata``.
+    """
     parts = [key.get("machine"), key.get("test"),
              None if key.get("radius_mm") is None else f"R{fmt_value(key['radius_mm'])} mm",
              None if key.get("feed_mm_min") is None else f"F{fmt_value(key['feed_mm_min'])} mm/min",
@@ -103,6 +129,11 @@ def render_batch_index(doc: Mapping[str, Any]) -> str:
         The batch's ``results.json`` content: ``entries`` (with ``id``, ``name``,
         ``kind``, ``status``, ``report``, ``metadata``, ``analysis``), ``groups``,
         ``errors``, ``comparisons``, ``missing``, ``skipped``, ``summary``.
+
+    Returns
+    -------
+    str
+        One self-contained HTML page.
     """
     entries = {e["id"]: e for e in doc.get("entries", [])}
     groups = []
@@ -128,7 +159,20 @@ def render_batch_index(doc: Mapping[str, Any]) -> str:
 
 
 def render_log_page(entry: Mapping[str, Any], *, title: str | None = None) -> str:
-    """HTML text of a plain per-log page: metadata and every analysis value."""
+    """HTML text of a plain per-log page: metadata and every analysis value.
+
+    Parameters
+    ----------
+    entry : mapping
+        A batch entry (``metadata``, ``analysis``, ``name``/``id``).
+    title : str, optional
+        Default the entry's name.
+
+    Returns
+    -------
+    str
+        One self-contained HTML page.
+    """
     md = (entry.get("metadata") or [{}])
     return _env().get_template("batch_index.html.jinja").render(
         page="log", title=title or entry.get("name", entry.get("id", "log")), entry=entry,

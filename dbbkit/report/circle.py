@@ -52,7 +52,19 @@ def _dir_value(d: Any, direction: str) -> float | None:
 
 
 def iso_table(run: Run) -> Table:
-    """ISO 230-4 numbers per direction (and the bi-directional ones)."""
+    """ISO 230-4 numbers per direction (and the bi-directional ones).
+
+    Parameters
+    ----------
+    run : Run
+        A circle test's analysis.
+
+    Returns
+    -------
+    Table
+        G (least-squares and minimum-zone centres), F max/min, G(b), H, D [µm], with
+        their 95 % intervals where the analysis has them.
+    """
     circ = run.analysis.get("circle") or {}
     dirs = list(run.directions) or ["ccw"]
     cu = circ.get("uncertainty") or {}
@@ -120,7 +132,18 @@ def _obs_text(obs: Any, key: str = "", feedback: str | None = None) -> str:
 
 
 def diagnosis_tables(run: Run) -> list[Table]:
-    """Ranked contributions to G, and the diagnosed values with their observability."""
+    """Ranked contributions to G, and the diagnosed values with their observability.
+
+    Parameters
+    ----------
+    run : Run
+        A circle test's analysis (its ``diagnosis`` block).
+
+    Returns
+    -------
+    list of Table
+        Empty when the analysis has no diagnosis.
+    """
     diag = run.analysis.get("diagnosis")
     if not isinstance(diag, Mapping):
         return []
@@ -233,7 +256,22 @@ def _legend_notes(run: Run) -> list[str]:
 
 
 def circle_section(run: Run, title: str) -> Section:
-    """The subsection of one circle test (one or both directions)."""
+    """The subsection of one circle test (one or both directions).
+
+    Parameters
+    ----------
+    run : Run
+        The test's analysis, with its details (per-sample arrays) or its logs for the
+        figures.
+    title : str
+        The subsection's title (:func:`circle_title`).
+
+    Returns
+    -------
+    Section
+        Polar plot, contour error against angle, tracking error against time, the ISO
+        230-4 table and the diagnosis tables.
+    """
     sec = Section(title, level=3)
     traces = traces_from_details(run.details) if run.details is not None else []
     if not traces:
@@ -286,14 +324,35 @@ def circle_section(run: Run, title: str) -> Section:
 
 
 def circle_title(run: Run) -> str:
-    """'R50 F3000 · P+VFF · CCW+CW · machine'."""
+    """The title of a circle test's page.
+
+    Parameters
+    ----------
+    run : Run
+
+    Returns
+    -------
+    str
+        E.g. ``'R50 F3000 · P+VFF · CCW+CW · machine'``.
+    """
     k = run.key
     title = f"R{k.radius_mm:g} F{k.feed_mm_min:g} · {run.controller} · {run.direction_label}"
     return title + (f" · {k.machine}" if k.machine else "")
 
 
 def circle_sections(runs: Sequence[Run]) -> list[Section]:
-    """One "Circle tests" section with a subsection per test (ordered by radius, feed, controller)."""
+    """One "Circle tests" section with a subsection per test.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        Circle runs (others are ignored), ordered here by radius, feed and controller.
+
+    Returns
+    -------
+    list of Section
+        The index section and one page per test (empty without circle runs).
+    """
     from dbbkit.report.runs import CONTROLLER_ORDER
     circ = [r for r in runs if r.is_circle]
     if not circ:

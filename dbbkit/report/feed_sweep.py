@@ -57,7 +57,20 @@ def _fit_curve(sweep: Mapping[str, Any], key: str, axis: str | None, feeds: np.n
 
 def sweep_figure(sweep: Mapping[str, Any], title: str) -> str:
     """Small multiples: each source against feed, error bars = 95 % intervals, and the
-    joint model (constant for geometry, a time constant, static + k F^2 for radius)."""
+    joint model (constant for geometry, a time constant, static + k F^2 for radius).
+
+    Parameters
+    ----------
+    sweep : mapping
+        A ``feed_sweep`` block of an analysis (:mod:`dbbkit.dbb.feed_sweep`).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    str
+        Inline SVG.
+    """
     per = sweep["per_feed"]
     panels = [pn for pn in PANELS if any(_get(p, pn[0], pn[1]) for p in per)]
     if not panels:
@@ -106,7 +119,17 @@ def _txt(fig: Any) -> tuple[str, bool]:
 
 
 def sweep_table(sweep: Mapping[str, Any]) -> Table:
-    """The joint figures: static (feed-invariant) and dynamic parts."""
+    """The joint figures: static (feed-invariant) and dynamic parts.
+
+    Parameters
+    ----------
+    sweep : mapping
+        A ``feed_sweep`` block of an analysis.
+
+    Returns
+    -------
+    Table
+    """
     rows = []
     st, dy = sweep["static"], sweep["dynamic"]
     items = [("static", "centre offset X [µm]", (st.get("center_offset_um") or {}).get("x")),
@@ -132,7 +155,17 @@ def sweep_table(sweep: Mapping[str, Any]) -> Table:
 
 
 def feed_sweep_sections(runs: Sequence[Run]) -> list[Section]:
-    """One section per circle tested at two or more feeds (none when there is no sweep)."""
+    """One section per circle tested at two or more feeds (none when there is no sweep).
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        The report's circle runs.
+
+    Returns
+    -------
+    list of Section
+    """
     circ = [r for r in runs if r.is_circle and isinstance(r.analysis, Mapping)]
     results = [r.analysis for r in circ]
     groups = group_sweeps(results)

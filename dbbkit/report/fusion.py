@@ -28,7 +28,19 @@ def _value(v: Any) -> str:
 
 
 def fusion_section(fusion: Any) -> Section:
-    """The fusion page of one :class:`~dbbkit.dbb.fusion.FusionResult`."""
+    """The fusion page of one ballbar capture with its encoder log(s).
+
+    Parameters
+    ----------
+    fusion : FusionResult
+        :class:`~dbbkit.dbb.fusion.FusionResult`.
+
+    Returns
+    -------
+    Section
+        Alignment, polar plots of ballbar, encoder and their difference per direction,
+        and the error sources split by what the loop could see.
+    """
     js = fusion.to_json()
     sec = Section("Ballbar and encoders: inside and outside the loop", level=3)
     bits = []
@@ -73,7 +85,17 @@ def fusion_section(fusion: Any) -> Section:
 
 
 def ballbar_sections(analyses: Sequence[Any]) -> list[Section]:
-    """A "Ballbar tests" section: per analysis its circle page and, if fused, the fusion page."""
+    """A "Ballbar tests" section: per analysis its circle page and, if fused, the fusion page.
+
+    Parameters
+    ----------
+    analyses : sequence of BallbarAnalysis
+
+    Returns
+    -------
+    list of Section
+        Empty without analyses.
+    """
     if not analyses:
         return []
     from dbbkit.report.circle import circle_section, circle_title

@@ -168,7 +168,18 @@ def _profile_sections(path, profile: Any) -> list[Section]:
 
 
 def identified_sections(logs: list) -> list[Section]:
-    """Identify the machine from identification logs and build the section."""
+    """Identify the machine from identification logs and build the section.
+
+    Parameters
+    ----------
+    logs : list of ServoLog
+        Identification runs (sweep, prbs, chirp).
+
+    Returns
+    -------
+    list of Section
+        The identification section (a warning section when identification fails).
+    """
     from dbbkit.ident.identify import identify
     try:
         report = identify(list(logs))

@@ -27,6 +27,20 @@ class Inline(Executor):
     """An executor that runs each task immediately, in this process."""
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        """Run ``fn(*args, **kwargs)`` now.
+
+        Parameters
+        ----------
+        fn : callable
+            The task.
+        *args, **kwargs
+            Its arguments.
+
+        Returns
+        -------
+        Future
+            Done: holding the result, or the exception (re-raised by ``.result()``).
+        """
         fut: Future = Future()
         try:
             fut.set_result(fn(*args, **kwargs))
@@ -39,7 +53,20 @@ class Inline(Executor):
 def executor(jobs: int | None, n_tasks: int) -> Iterator[Executor]:
     """A process pool of ``jobs`` workers (None: one per core), or :class:`Inline` when
     there is one worker, few tasks, no ``fork``, or this is itself a daemonic pool worker
-    (such as a ``dbbkit batch`` worker rendering per-log reports)."""
+    (such as a ``dbbkit batch`` worker rendering per-log reports).
+
+    Parameters
+    ----------
+    jobs : int or None
+        Worker processes (None: one per core).
+    n_tasks : int
+        How many tasks will be submitted.
+
+    Yields
+    ------
+    Executor
+        The pool (shut down on exit) or an :class:`Inline`.
+    """
     n = (os.cpu_count() or 1) if jobs is None else int(jobs)
     n = min(n, max(n_tasks, 1))
     if (n <= 1 or n_tasks < MIN_TASKS or "fork" not in multiprocessing.get_all_start_methods()
@@ -52,5 +79,16 @@ def executor(jobs: int | None, n_tasks: int) -> Iterator[Executor]:
 
 
 def resolve(items: list) -> list:
-    """Replace every :class:`~concurrent.futures.Future` in ``items`` by its result."""
+    """Replace every :class:`~concurrent.futures.Future` in ``items`` by its result.
+
+    Parameters
+    ----------
+    items : list
+        Results and futures.
+
+    Returns
+    -------
+    list
+        The results, in order (a task's exception is raised here).
+    """
     return [x.result() if isinstance(x, Future) else x for x in items]

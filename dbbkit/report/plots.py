@@ -37,15 +37,39 @@ DIRECTION_COLORS = {"ccw": "#1d4ed8", "cw": "#dc2626"}
 
 
 def controller_color(name: str, index: int = 0) -> str:
-    """The colour of a controller configuration (a stable fallback for unknown names;
-    a measured "recorded ..." series is near-black)."""
+    """The colour of a controller configuration, the same in every figure.
+
+    Parameters
+    ----------
+    name : str
+        A configuration (``'P+ZPETC'``...); a measured ``'recorded ...'`` series is
+        near-black.
+    index : int
+        Position of an unknown name among the series (picks a stable fallback colour).
+
+    Returns
+    -------
+    str
+        A ``#rrggbb`` colour.
+    """
     if name.startswith("recorded"):
         return "#374151"
     return CONTROLLER_COLORS.get(name, _EXTRA_COLORS[index % len(_EXTRA_COLORS)])
 
 
 def nice_step(span: float) -> float:
-    """A 1-2-5 step giving about four divisions of ``span`` (> 0)."""
+    """A 1-2-5 step giving about four divisions of ``span``.
+
+    Parameters
+    ----------
+    span : float
+        The range to divide (> 0; otherwise the step is 1).
+
+    Returns
+    -------
+    float
+        1, 2 or 5 times a power of ten.
+    """
     if not np.isfinite(span) or span <= 0:
         return 1.0
     raw = span / 4.0
@@ -63,11 +87,28 @@ def grouped_bars(groups: Sequence[str], series: Mapping[str, Sequence[float | No
                  ) -> str:
     """Grouped bar chart: one group per ``groups`` entry (e.g. feed), one bar per series.
 
-    ``series`` maps a controller name to one value per group (None = not measured);
-    ``intervals`` optionally maps a name to one ``[lo, hi]`` (or None) per group, drawn as
-    error bars (the 95 % prediction intervals).
     Values are printed above the bars (paper Figs. 15/16, 19/20). The title and the
     legend sit above the axes, each on its own rows, so nothing overlaps.
+
+    Parameters
+    ----------
+    groups : sequence of str
+        Group labels along x (e.g. ``'F3000'``).
+    series : mapping of str to sequence of float or None
+        Controller name -> one value per group, in the unit of ``ylabel`` (None = not
+        measured).
+    ylabel, title : str
+        Axis label (with its unit) and title.
+    width_in, height_in : float
+        Figure size [inch].
+    intervals : mapping of str to sequence, optional
+        Name -> one ``[lo, hi]`` (or None) per group, drawn as error bars (the 95 %
+        prediction intervals).
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
     """
     with style():
         names = list(series)
@@ -120,8 +161,16 @@ def grouped_bars(groups: Sequence[str], series: Mapping[str, Sequence[float | No
 class PolarTrace:
     """One direction of a circle test for :func:`dbb_polar`.
 
-    ``angle_deg`` is the polar angle of each feedback sample about the nominal
-    centre; ``radial_um`` its radial deviation from the nominal radius.
+    Attributes
+    ----------
+    label : str
+        Legend text.
+    angle_deg : ndarray
+        Polar angle of each feedback sample about the nominal centre [deg].
+    radial_um : ndarray
+        Its radial deviation from the nominal radius [µm].
+    color : str
+        Line colour.
     """
 
     label: str
@@ -138,6 +187,24 @@ def dbb_polar(traces: Sequence[PolarTrace], *, radius_mm: float, title: str,
     ``1 + d / s`` with ``s`` chosen so the largest deviation takes 40 % of the
     radius. Dotted rings mark multiples of the scale step, and a scale bar
     states the step in µm (the magnification is the figure's only scale).
+
+    Parameters
+    ----------
+    traces : sequence of PolarTrace
+        One per direction.
+    radius_mm : float
+        Nominal radius [mm] (stated in the legend).
+    title : str
+        Figure title.
+    legend_notes : sequence of str
+        Extra legend lines (e.g. the ISO 230-4 numbers).
+    size_in : float
+        Width of the (square) plot [inch].
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
     """
     with style():
         n_leg = 2 + len(traces) + len(legend_notes)
@@ -205,7 +272,19 @@ def dbb_polar(traces: Sequence[PolarTrace], *, radius_mm: float, title: str,
 
 @dataclass(frozen=True)
 class Series:
-    """A labelled signal ``y(x)`` for the line figures."""
+    """A labelled signal ``y(x)`` for the line figures.
+
+    Attributes
+    ----------
+    label : str
+        Legend text.
+    x, y : ndarray
+        The samples (units as the figure's axis labels).
+    color : str or None
+        Line colour (None: matplotlib's cycle).
+    linestyle : str
+        matplotlib line style (``'-'``, ``'--'``...).
+    """
 
     label: str
     x: np.ndarray
@@ -217,8 +296,24 @@ class Series:
 def lines_xy(series: Sequence[Series], *, xlabel: str, ylabel: str, title: str,
              width_in: float = 4.8, height_in: float = 3.0,
              bands: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> str:
-    """Lines with markers ``y(x)`` (few points, e.g. one per feed); ``bands`` maps a
-    series label to ``(lo, hi)`` shaded around it (e.g. a 95 % interval)."""
+    """Lines with markers ``y(x)`` (few points, e.g. one per feed).
+
+    Parameters
+    ----------
+    series : sequence of Series
+        The lines.
+    xlabel, ylabel, title : str
+        Axis labels (with units) and title.
+    width_in, height_in : float
+        Figure size [inch].
+    bands : mapping of str to (ndarray, ndarray), optional
+        Series label -> ``(lo, hi)`` shaded around it (e.g. a 95 % interval).
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
+    """
     with style():
         fig = new_figure(width_in, height_in)
         ax = fig.add_subplot()
@@ -239,7 +334,23 @@ def lines_xy(series: Sequence[Series], *, xlabel: str, ylabel: str, title: str,
 
 def contour_vs_angle(series: Sequence[Series], *, title: str,
                      width_in: float = 4.6, height_in: float = 3.0) -> str:
-    """Contour error [µm] against the polar angle [deg], one line per direction."""
+    """Contour error [µm] against the polar angle [deg], one line per series.
+
+    Parameters
+    ----------
+    series : sequence of Series
+        ``x`` the angle [deg], ``y`` the contour error [µm]; long ones are drawn as
+        their angular min/max envelope.
+    title : str
+        Figure title.
+    width_in, height_in : float
+        Figure size [inch].
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
+    """
     with style():
         fig = new_figure(width_in, height_in)
         ax = fig.add_subplot()
@@ -265,6 +376,24 @@ def signals_vs_time(panels: Mapping[str, Sequence[Series]], *, ylabel: str, titl
 
     Signals longer than :data:`MAX_POINTS` are min/max decimated, and the panel
     says so, so the envelope of every excursion is kept.
+
+    Parameters
+    ----------
+    panels : mapping of str to sequence of Series
+        Panel name (prefixed to ``ylabel``, e.g. the axis) -> its lines.
+    ylabel, title, xlabel : str
+        The y label's unit part (``'[µm]'``), the title, and the x label.
+    width_in : float
+        Figure width [inch].
+    panel_height_in : float
+        Height of each panel [inch].
+    spans : sequence of (float, float)
+        x ranges shaded in every panel (e.g. the evaluation arc) [s].
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
     """
     with style():
         n = max(len(panels), 1)
@@ -297,7 +426,24 @@ def signals_vs_time(panels: Mapping[str, Sequence[Series]], *, ylabel: str, titl
 # ---- identification -----------------------------------------------------------------
 @dataclass(frozen=True)
 class FrictionPanel:
-    """One axis of :func:`friction_fit` (paper Fig. 8)."""
+    """One axis of :func:`friction_fit` (paper Fig. 8).
+
+    Attributes
+    ----------
+    axis : str
+        Axis name.
+    plateau_rpm, plateau_torque : ndarray
+        Mean motor velocity [rpm] and friction torque (``torque_unit``) of each steady
+        plateau (empty: no measured data).
+    plateau_spread : ndarray or None
+        Standard deviation of the torque on each plateau.
+    model_rpm, model_torque : ndarray
+        The fitted model's curve.
+    torque_unit : str
+        Unit of the torque (motor current ``'A'``, or ``'Nm'``).
+    other_models : mapping of str to (ndarray, ndarray), optional
+        Alternative models' curves (velocity [rpm], torque) by name.
+    """
 
     axis: str
     plateau_rpm: np.ndarray
@@ -311,7 +457,22 @@ class FrictionPanel:
 
 def friction_fit(panels: Sequence[FrictionPanel], *, title: str, width_in: float = 7.2,
                  height_in: float = 3.0) -> str:
-    """Steady-state plateaus (mean ± spread) and the fitted friction model per axis."""
+    """Steady-state plateaus (mean ± spread) and the fitted friction model per axis.
+
+    Parameters
+    ----------
+    panels : sequence of FrictionPanel
+        One per axis, side by side.
+    title : str
+        Figure title.
+    width_in, height_in : float
+        Figure size [inch].
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
+    """
     with style():
         fig = new_figure(width_in, height_in, top=0.55, wspace=0.28)
         axes = fig.subplots(1, max(len(panels), 1), squeeze=False)[0]
@@ -342,8 +503,28 @@ def bode_with_h1(f_hz: np.ndarray, model: np.ndarray, *, title: str,
                  height_in: float = 4.4, band: Any = None) -> str:
     """Bode magnitude and phase of a model beside the nonparametric H1 estimate (+ coherence).
 
-    ``band`` (an object with ``f_hz``, ``mag_db_lo/hi``, ``phase_deg_lo/hi``, e.g.
-    :class:`dbbkit.ident.arx.FrequencyBand`) is shaded as the model's 95 % band.
+    Parameters
+    ----------
+    f_hz : ndarray
+        Frequencies of the model's response [Hz].
+    model : ndarray of complex
+        The model's frequency response at ``f_hz``.
+    title : str
+        Figure title.
+    f_h1_hz, h1 : ndarray, optional
+        The H1 estimate's frequencies [Hz] and complex values.
+    coherence : ndarray, optional
+        Coherence at ``f_h1_hz`` (a third panel).
+    width_in, height_in : float
+        Figure size [inch].
+    band : object, optional
+        With ``f_hz``, ``mag_db_lo/hi``, ``phase_deg_lo/hi`` (e.g.
+        :class:`dbbkit.ident.arx.FrequencyBand`): shaded as the model's 95 % band.
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
     """
     with style():
         rows = 3 if coherence is not None else 2
@@ -391,8 +572,21 @@ def correlation_test(lags: np.ndarray, panels: Mapping[str, tuple[np.ndarray, fl
                      title: str, width_in: float = 4.8, height_in: float = 3.2) -> str:
     """Residual tests: stems of correlation against lag with the confidence band.
 
-    ``panels`` maps a label (e.g. "residual autocorrelation") to
-    ``(values per lag, confidence bound)``.
+    Parameters
+    ----------
+    lags : ndarray
+        Lags [samples].
+    panels : mapping of str to (ndarray, float)
+        Label (e.g. "residual autocorrelation") -> (values per lag, confidence bound).
+    title : str
+        Figure title.
+    width_in, height_in : float
+        Figure size [inch].
+
+    Returns
+    -------
+    str
+        The figure as inline SVG (:func:`dbbkit.report.svg.figure_to_svg`).
     """
     with style():
         n = max(len(panels), 1)

@@ -19,7 +19,14 @@ from markupsafe import Markup
 
 @dataclass(frozen=True)
 class Paragraph:
-    """Plain text (escaped); ``kind`` is ``'text'``, ``'note'`` or ``'warning'``."""
+    """Plain text (escaped).
+
+    Attributes
+    ----------
+    text : str
+    kind : str
+        ``'text'``, ``'note'`` or ``'warning'``.
+    """
 
     text: str
     kind: str = "text"
@@ -27,7 +34,16 @@ class Paragraph:
 
 @dataclass(frozen=True)
 class FigureBlock:
-    """An inline SVG figure. ``svg`` must come from :func:`dbbkit.report.svg.figure_to_svg`."""
+    """An inline SVG figure.
+
+    Attributes
+    ----------
+    svg : Markup
+        From :func:`dbbkit.report.svg.figure_to_svg` (inserted as markup).
+    caption : str
+    width : str
+        ``'full'``, ``'half'`` or ``'third'`` of the page width.
+    """
 
     svg: Markup
     caption: str = ""
@@ -42,7 +58,23 @@ class FigureBlock:
 
 @dataclass(frozen=True)
 class Cell:
-    """One table cell: text (escaped), ``best`` marks the best value of its row."""
+    """One table cell.
+
+    Attributes
+    ----------
+    text : str
+        Escaped.
+    best : bool
+        The best value of its row (highlighted and marked ◆).
+    numeric : bool
+        Right-aligned, tabular figures.
+    title : str or None
+        Hover text.
+    href : str or None
+        An in-page anchor (``'#...'``) only.
+    muted : bool
+        Greyed out (e.g. a source that is not significant).
+    """
 
     text: str
     best: bool = False
@@ -54,7 +86,20 @@ class Cell:
 
 @dataclass(frozen=True)
 class Table:
-    """A table: column headers, rows of cells; the first column is the row header."""
+    """A table: column headers, rows of cells; the leading column(s) are row headers.
+
+    Attributes
+    ----------
+    columns : sequence of str
+    rows : sequence of sequence of Cell
+    caption : str
+    notes : sequence of str
+        Lines under the table.
+    group_rows : sequence of int
+        Indices of rows that start a new group (ruled above).
+    label_columns : int
+        Leading columns rendered as row headers.
+    """
 
     columns: Sequence[str]
     rows: Sequence[Sequence[Cell]]
@@ -66,7 +111,13 @@ class Table:
 
 @dataclass(frozen=True)
 class Preformatted:
-    """Monospace text shown verbatim (escaped)."""
+    """Monospace text shown verbatim (escaped).
+
+    Attributes
+    ----------
+    text : str
+    caption : str
+    """
 
     text: str
     caption: str = ""
@@ -77,7 +128,17 @@ Block = Union[Paragraph, FigureBlock, Table, Preformatted]
 
 @dataclass
 class Section:
-    """A titled part of the report; ``level`` 2 for top-level sections, 3 for subsections."""
+    """A titled part of the report.
+
+    Attributes
+    ----------
+    title : str
+    blocks : list of Paragraph, FigureBlock, Table or Preformatted
+    level : int
+        2 for top-level sections (in the contents), 3 for subsections.
+    anchor : str
+        Its HTML id (made unique when the page is rendered).
+    """
 
     title: str
     blocks: list[Block] = field(default_factory=list)
@@ -90,11 +151,23 @@ class Section:
 
     @property
     def n_figures(self) -> int:
+        """The number of figures among the blocks."""
         return sum(isinstance(b, FigureBlock) for b in self.blocks)
 
 
 def slug(text: str, taken: set[str]) -> str:
-    """A unique HTML id made from ``text`` (ASCII letters, digits and dashes)."""
+    """A unique HTML id made from ``text`` (ASCII letters, digits and dashes).
+
+    Parameters
+    ----------
+    text : str
+    taken : set of str
+        Ids used already; the new one is added.
+
+    Returns
+    -------
+    str
+    """
     base = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "section"
     out, k = base, 2
     while out in taken:
@@ -104,7 +177,18 @@ def slug(text: str, taken: set[str]) -> str:
 
 
 def fmt_num(value: float | None, digits: int = 3) -> str:
-    """A number for a table: ``digits`` significant figures, '—' when missing or not finite."""
+    """A number for a table: ``digits`` significant figures, '—' when missing or not finite.
+
+    Parameters
+    ----------
+    value : float or None
+    digits : int
+        Significant figures (large numbers are written whole, with thousands commas).
+
+    Returns
+    -------
+    str
+    """
     if value is None:
         return "—"
     try:

@@ -96,6 +96,18 @@ def _pct(d: Mapping[str, Any] | None, key: str) -> str:
 
 
 def validation_table(entries: Sequence[Mapping[str, Any]]) -> Table:
+    """The model validation per replayed log: fit per axis, max contour recorded against
+    replayed, the verdict with its reasons.
+
+    Parameters
+    ----------
+    entries : sequence of mapping
+        The ``logs`` entries of a ``comparison.json``.
+
+    Returns
+    -------
+    Table
+    """
     rows = []
     for e in entries:
         v = e.get("validation")
@@ -124,6 +136,23 @@ def validation_table(entries: Sequence[Mapping[str, Any]]) -> Table:
 
 def prediction_table(entries: Sequence[Mapping[str, Any]], controllers: Sequence[str],
                      metric: str, what: str) -> Table:
+    """A metric per replayed log and configuration beside the recording (best marked).
+
+    Parameters
+    ----------
+    entries : sequence of mapping
+        The ``logs`` entries of a ``comparison.json``.
+    controllers : sequence of str
+        The columns, in order.
+    metric : str
+        A replay metric name (``'contour_max_um'``...).
+    what : str
+        Its name in the caption.
+
+    Returns
+    -------
+    Table
+    """
     rows = []
     for e in entries:
         rec = (e.get("recorded") or {}).get(metric)
@@ -140,6 +169,24 @@ def prediction_table(entries: Sequence[Mapping[str, Any]], controllers: Sequence
 
 def improvement_table(entries: Sequence[Mapping[str, Any]], controllers: Sequence[str],
                       metric: str, conventions: Mapping[str, str]) -> Table:
+    """The improvement of ``metric`` over the recording per log and configuration, in
+    both of the paper's conventions.
+
+    Parameters
+    ----------
+    entries : sequence of mapping
+        The ``logs`` entries of a ``comparison.json``.
+    controllers : sequence of str
+        The columns, in order.
+    metric : str
+        A replay metric name.
+    conventions : mapping of str to str
+        The comparison's ``conventions`` (stated under the table).
+
+    Returns
+    -------
+    Table
+    """
     rows = []
     for e in entries:
         confs = e.get("configurations") or {}
@@ -167,7 +214,18 @@ def heldout_blocks(entries: Sequence[Mapping[str, Any]]) -> list[Any]:
     """Held-out prediction error per feed: the replay of the recorded configuration is a
     prediction of a test not used for identification; its error (replayed - recorded) per
     metric, as a table and a plot against feed, shows how far the predictions can be
-    trusted at each feed."""
+    trusted at each feed.
+
+    Parameters
+    ----------
+    entries : sequence of mapping
+        The ``logs`` entries of a ``comparison.json``.
+
+    Returns
+    -------
+    list of Table and FigureBlock
+        Empty when no entry has a held-out error.
+    """
     rows = []
     by_group: dict[str, dict[str, list]] = {}
     for e in entries:
@@ -229,7 +287,18 @@ def _mark_cell(col: Mapping[str, Any]) -> Cell:
 
 
 def table1(tables: Mapping[str, Any]) -> Table | None:
-    """The paper's Table 1 computed: marks and median improvement, the printed marks beside."""
+    """The paper's Table 1 computed: marks and median improvement, the printed marks beside.
+
+    Parameters
+    ----------
+    tables : mapping
+        The comparison's ``tables`` (:mod:`dbbkit.sim.tables`).
+
+    Returns
+    -------
+    Table or None
+        None when there is no ``table1``.
+    """
     t1 = (tables or {}).get("table1")
     if not t1 or not t1.get("rows"):
         return None

@@ -16,7 +16,17 @@ from dbbkit.log.model import ServoLog
 
 @dataclass(frozen=True, order=True)
 class TestKey:
-    """Identity of a test, without the controller and the direction."""
+    """Identity of a test, without the controller and the direction.
+
+    Attributes
+    ----------
+    machine : str
+    test : str
+    radius_mm : float
+        Nominal radius [mm] (0 for no circle).
+    feed_mm_min : float
+        Nominal feed [mm/min].
+    """
 
     machine: str
     test: str
@@ -25,6 +35,7 @@ class TestKey:
 
     @property
     def label(self) -> str:
+        """The test and radius, e.g. ``'circle R50 mm'``."""
         bits = [self.test]
         if self.radius_mm:
             bits.append(f"R{self.radius_mm:g} mm")
@@ -33,7 +44,20 @@ class TestKey:
 
 @dataclass
 class Run:
-    """One analysis result and the logs behind it (possibly none, for JSON inputs)."""
+    """One analysis result and the logs behind it (possibly none, for JSON inputs).
+
+    Attributes
+    ----------
+    analysis : mapping
+        The result's DESIGN.md JSON.
+    logs : sequence of ServoLog
+    details : AnalysisDetails or None
+        The per-sample arrays, when analysed here.
+    section : Section or None
+        The prebuilt circle-test page.
+    log_indices : list of int or None
+        Into the analysed group, while the logs travel apart (worker processes).
+    """
 
     analysis: Mapping[str, Any]
     logs: Sequence[ServoLog] = field(default_factory=list)
@@ -48,6 +72,19 @@ class Run:
         return metas or [{}]
 
     def meta(self, key: str, default: Any = None) -> Any:
+        """The first non-empty metadata value ``key`` of the run's logs.
+
+        Parameters
+        ----------
+        key : str
+            A metadata key (``'controller'``, ``'feed_mm_min'``...).
+        default : object
+            When no log has it.
+
+        Returns
+        -------
+        object
+        """
         for m in self._meta():
             if m.get(key) not in (None, ""):
                 return m[key]
@@ -55,10 +92,12 @@ class Run:
 
     @property
     def controller(self) -> str:
+        """The controller configuration (``'unknown'`` without metadata)."""
         return str(self.meta("controller", "unknown"))
 
     @property
     def directions(self) -> tuple[str, ...]:
+        """The directions analysed (``'ccw'``, ``'cw'``)."""
         circ = self.analysis.get("circle") or {}
         dirs = circ.get("directions")
         if dirs:
@@ -72,11 +111,13 @@ class Run:
 
     @property
     def direction_label(self) -> str:
+        """The directions for display, e.g. ``'CCW+CW'`` (``'—'`` when none)."""
         d = self.directions
         return "+".join(x.upper() for x in d) if d else "—"
 
     @property
     def key(self) -> TestKey:
+        """The test's identity (nominal radius and feed from the metadata first)."""
         circ = self.analysis.get("circle") or {}
         # nominal values (metadata) first: the analysis may report the measured ones
         radius = self.meta("radius_mm") or circ.get("radius_mm") or 0.0
@@ -86,10 +127,22 @@ class Run:
 
     @property
     def is_circle(self) -> bool:
+        """True for a circle analysis (one with a ``circle`` block)."""
         return bool(self.analysis.get("circle"))
 
     def metric(self, name: str) -> float | None:
-        """A summary metric by name (see :data:`SUMMARY_METRICS`), None when absent."""
+        """A summary metric by name.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`SUMMARY_METRICS` (``'contour_max'``, ``'G'``...).
+
+        Returns
+        -------
+        float or None
+            In µm; None when absent.
+        """
         a = self.analysis
         try:
             if name.startswith("tracking_"):
@@ -128,7 +181,17 @@ CONTROLLER_ORDER = ("P", "P+ZPETC", "P+ZPETC+DDOB", "P+ZPETC+DDOB+CCC", "P+ZPETC
 
 
 def order_controllers(names: Sequence[str]) -> list[str]:
-    """``names`` deduplicated, in :data:`CONTROLLER_ORDER`, unknown names after, sorted."""
+    """Controller names in the paper's order.
+
+    Parameters
+    ----------
+    names : sequence of str
+
+    Returns
+    -------
+    list of str
+        ``names`` deduplicated, in :data:`CONTROLLER_ORDER`, unknown names after, sorted.
+    """
     uniq = list(dict.fromkeys(names))
     known = [c for c in CONTROLLER_ORDER if c in uniq]
     return known + sorted(c for c in uniq if c not in CONTROLLER_ORDER)

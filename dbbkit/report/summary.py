@@ -46,7 +46,17 @@ def _title(machine: str, test: str, radius: float) -> str:
 
 def best_flags(values: Sequence[float | None]) -> list[bool]:
     """True where a value is the row's minimum as displayed (:func:`fmt_num`), so that
-    equal-looking numbers are marked alike; None never; nothing marked if < 2 values."""
+    equal-looking numbers are marked alike; None never; nothing marked if < 2 values.
+
+    Parameters
+    ----------
+    values : sequence of float or None
+
+    Returns
+    -------
+    list of bool
+        One per value.
+    """
     finite = [v for v in values if v is not None and np.isfinite(v)]
     if len(finite) < 2:
         return [False] * len(values)
@@ -55,7 +65,21 @@ def best_flags(values: Sequence[float | None]) -> list[bool]:
 
 
 def summary_table(runs: Sequence[Run], caption: str) -> tuple[Table, dict[tuple[float, str], str]]:
-    """The table of one group, and the best controller per (feed, direction) for max contour."""
+    """The table of one group, and the best controller per (feed, direction) for max contour.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        One machine, test and radius.
+    caption : str
+
+    Returns
+    -------
+    Table
+        One row per feed, direction and metric, one column per controller.
+    dict
+        (feed [mm/min], direction) -> the controller with the lowest max contour error.
+    """
     controllers = order_controllers([r.controller for r in runs])
     cells: dict[tuple[float, str], dict[str, Run]] = defaultdict(dict)
     for r in runs:
@@ -84,7 +108,18 @@ def summary_table(runs: Sequence[Run], caption: str) -> tuple[Table, dict[tuple[
 
 
 def headline_table(runs: Sequence[Run], caption: str) -> Table:
-    """Max contour error [µm]: one row per feed rate and direction, one column per controller."""
+    """Max contour error [µm]: one row per feed rate and direction, one column per controller.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        One machine, test and radius.
+    caption : str
+
+    Returns
+    -------
+    Table
+    """
     controllers = order_controllers([r.controller for r in runs])
     cells: dict[tuple[float, str], dict[str, Run]] = defaultdict(dict)
     for r in runs:
@@ -111,7 +146,18 @@ def _bar_series(runs: Sequence[Run], metric: str, direction: str
 
 
 def comparison_sections(runs: Sequence[Run]) -> list[Section]:
-    """The "Summary" section (tables and findings) and the "Controller comparison" charts."""
+    """The "Summary" section (tables and findings) and the "Controller comparison" charts.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        One per log and direction.
+
+    Returns
+    -------
+    list of Section
+        Empty without runs.
+    """
     if not runs:
         return []
     summary = Section("Summary by feed rate and controller")

@@ -90,7 +90,12 @@ def _compact(svg: str) -> str:
 
 @contextlib.contextmanager
 def style() -> Iterator[None]:
-    """Apply :data:`STYLE` for the duration of the block (rcParams restored afterwards)."""
+    """Apply :data:`STYLE` for the duration of the block (rcParams restored afterwards).
+
+    Yields
+    ------
+    None
+    """
     with matplotlib.rc_context(STYLE):
         yield
 
@@ -102,6 +107,19 @@ def new_figure(width_in: float = 7.2, height_in: float = 3.2, *, left: float = 0
 
     Margins are fixed in inches (not a layout engine: constrained layout costs more
     than the drawing itself), so text has the same room whatever the figure size.
+
+    Parameters
+    ----------
+    width_in, height_in : float
+        Figure size [inch].
+    left, right, top, bottom : float
+        Margins [inch].
+    hspace, wspace : float
+        Space between subplots (fraction of the mean axes height, width).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig = Figure(figsize=(width_in, height_in))
     fig.subplots_adjust(left=left / width_in, right=1 - right / width_in,
@@ -115,6 +133,15 @@ def figure_to_svg(fig: Figure) -> str:
 
     The XML declaration and DOCTYPE are dropped, ids are made unique, and the
     fixed width/height are removed so CSS can scale the figure by its viewBox.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+
+    Returns
+    -------
+    str
+        The ``<svg>`` element.
     """
     token = f"f{next(_counter)}"
     buf = io.StringIO()

@@ -52,11 +52,23 @@ class CircleTrace:
 
     @property
     def windowed(self) -> bool:
+        """True when the arrays cover the evaluation window only."""
         return self.window_s is not None
 
 
 def traces_from_details(details: Any) -> list[CircleTrace]:
-    """Traces from :class:`dbbkit.dbb.analyze.AnalysisDetails` (one per circle run)."""
+    """The traces of an analysis, from its per-sample arrays.
+
+    Parameters
+    ----------
+    details : AnalysisDetails
+        :class:`dbbkit.dbb.analyze.AnalysisDetails`.
+
+    Returns
+    -------
+    list of CircleTrace
+        One per circle run (direction).
+    """
     out = []
     for run in getattr(details, "runs", ()):
         if run.angle_rad is None or run.radial_deviation_um is None:
@@ -112,6 +124,10 @@ def circle_trace(log: ServoLog, analysis: Mapping[str, Any] | None = None) -> Ci
     analysis : dict, optional
         The analysis result (DESIGN.md JSON); its fitted circle parameters and
         evaluation window take precedence over the metadata.
+
+    Returns
+    -------
+    CircleTrace
 
     Raises
     ------

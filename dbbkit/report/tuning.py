@@ -42,7 +42,21 @@ def _test_label(t: Mapping[str, Any]) -> str:
 
 
 def tuning_section(path: Any, rec: Mapping[str, Any]) -> Section:
-    """The section of one tuning record (module docstring)."""
+    """The section of one tuning record (module docstring).
+
+    Parameters
+    ----------
+    path : Path or str
+        The tuned design file (its name is quoted), or a description.
+    rec : mapping
+        The tuning record, in its JSON form (:func:`tuning_record`).
+
+    Returns
+    -------
+    Section
+        Parameters, margins, constraints and predicted contour errors, paper against
+        tuned.
+    """
     name = getattr(path, "name", str(path))
     prof = rec.get("profile") or {}
     sec = Section(f"Tuning · {prof.get('machine', '')}".rstrip(" ·"))
