@@ -61,23 +61,70 @@ def timing(t: np.ndarray, period_s: float | None = None, *,
            dt: np.ndarray | None = None) -> Timing:
     """Jitter and dropped samples of the time base ``t`` (strictly increasing, >= 2 samples).
 
-    ``dt`` may pass ``numpy.diff(t)`` when the caller has it already.
+    Parameters
+    ----------
+    t : array of float
+        Sample times [s].
+    period_s : float, optional
+        Reference period [s] (metadata ``sample_period_s``); default the median step.
+    dt : array of float, optional
+        ``numpy.diff(t)`` [s] when the caller has it already (it is not modified).
+
+    Returns
+    -------
+    Timing
     """
-    if dt is None:
+    own = dt is None
+    if own:
         dt = np.diff(np.asarray(t, dtype=np.float64))
-    median = float(np.median(dt))
-    ref = float(period_s) if period_s is not None else median
+    if period_s is None:
+        median = float(np.median(dt))
+        return _steps(dt, median, median)
+    ref = float(period_s)
+    tb = _steps(dt, ref, float("nan"))
+    # the median last: a private step array is partitioned in place (no copy)
+    median = float(np.median(dt, overwrite_input=own))
+    return Timing(**{**tb.to_dict(), "median_step_s": median})
+
+
+#: steps per block of the jitter's sum of squares (a cache-sized scratch array instead of a
+#: second full-length one)
+_BLOCK = 1 << 16
+
+
+def _steps(dt: np.ndarray, ref: float, median: float) -> Timing:
+    """:class:`Timing` of the steps ``dt`` [s] against the period ``ref`` [s]."""
     jumps = np.flatnonzero(dt > JUMP_FACTOR * ref)
     dropped = int(np.round(dt[jumps] / ref).sum() - jumps.size) if jumps.size else 0
-    dev = (np.delete(dt, jumps) if jumps.size else dt) - ref
-    if dev.size:
-        jitter_max = float(max(dev.max(), -dev.min()))
-        jitter_rms = float(np.sqrt(dev @ dev / dev.size))
+    keep = np.delete(dt, jumps) if jumps.size else dt
+    if keep.size:
+        # max |step - ref| from the extreme steps: rounding of ``x - ref`` is monotonic, so
+        # this is exactly the max of the deviations
+        jitter_max = max(float(keep.max()) - ref, ref - float(keep.min()))
+        scratch = np.empty(min(_BLOCK, keep.size))
+        sumsq = 0.0
+        for i in range(0, keep.size, _BLOCK):
+            d = scratch[:min(_BLOCK, keep.size - i)]
+            np.subtract(keep[i:i + _BLOCK], ref, out=d)
+            sumsq += float(np.einsum("i,i->", d, d))  # not BLAS: no threads spun up
+        jitter_rms = float(np.sqrt(sumsq / keep.size))
     else:
         jitter_max = jitter_rms = 0.0
     return Timing(period_s=ref, median_step_s=median, jitter_max_s=jitter_max,
                   jitter_rms_s=jitter_rms, jumps=int(jumps.size), dropped_samples=dropped,
                   first_jump_sample=int(jumps[0]) + 2 if jumps.size else None)
+
+
+def _median_near(dt: np.ndarray, period: float, tolerance: float) -> bool:
+    """True when the median of ``dt`` is certainly within ``tolerance`` (relative) of
+    ``period``, decided by counting (no sort): both middle order statistics lie inside the
+    band narrowed by 0.1 %, so no rounding can put the median outside. False means
+    "compute the median" (it may still be inside)."""
+    m = dt.size
+    inner = 0.999 * tolerance * period
+    below = int(np.count_nonzero(dt < period - inner))
+    above = int(np.count_nonzero(dt > period + inner))
+    return below <= (m - 1) // 2 and above <= m - 1 - m // 2
 
 
 def validate_log(log: ServoLog, *, allow_time_jumps: bool = False) -> ServoLog:
@@ -119,18 +166,23 @@ def validate_log(log: ServoLog, *, allow_time_jumps: bool = False) -> ServoLog:
                                      f"does not fill gaps", path=path, field=name)
     t = cols["t"]
     dt = np.diff(t)
-    if (dt <= 0).any():
+    if not dt.min() > 0:
         i = int(np.argmax(dt <= 0))
         what = "duplicate" if dt[i] == 0 else "decreasing"
         raise LogValidationError(f"{what} timestamp at sample {i + 2} (t = {t[i + 1]!r} after "
                                  f"{t[i]!r}); time must strictly increase", path=path, field="t")
     warnings = list(log.warnings)
     period = log.metadata.sample_period_s
-    tb = timing(t, period, dt=dt)
-    if period is not None and abs(period - tb.median_step_s) > PERIOD_TOLERANCE * period:
-        raise LogValidationError(f"metadata sample_period_s = {period} s disagrees with the "
-                                 f"time column (median step {tb.median_step_s:.9g} s)",
-                                 path=path, field="sample_period_s")
+    if period is None:
+        tb = timing(t, dt=dt)
+    else:
+        tb = _steps(dt, float(period), float("nan"))
+        if not _median_near(dt, period, PERIOD_TOLERANCE):
+            median = float(np.median(dt, overwrite_input=True))  # dt is not used after this
+            if abs(period - median) > PERIOD_TOLERANCE * period:
+                raise LogValidationError(f"metadata sample_period_s = {period} s disagrees "
+                                         f"with the time column (median step {median:.9g} s)",
+                                         path=path, field="sample_period_s")
     if tb.jumps:
         i = tb.first_jump_sample - 2
         msg = (f"time base jumps {tb.jumps} time(s) (first at sample {i + 2}: "

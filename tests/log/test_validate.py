@@ -6,7 +6,7 @@ import pytest
 
 from dbbkit.errors import LogValidationError
 from dbbkit.log.model import Metadata, ServoLog
-from dbbkit.log.validate import timing, validate_log
+from dbbkit.log.validate import PERIOD_TOLERANCE, _median_near, timing, validate_log
 
 
 def _log(t, **cols) -> ServoLog:
@@ -98,3 +98,84 @@ def test_metadata_types_and_ranges(key, value, match):
     with pytest.raises(LogValidationError, match=match) as info:
         Metadata.from_mapping({key: value})
     assert info.value.field == key
+
+
+def _timing_reference(t, period_s=None):
+    """The time-base figures computed the plain way (full-length temporaries, BLAS dot)."""
+    dt = np.diff(t)
+    median = float(np.median(dt))
+    ref = float(period_s) if period_s is not None else median
+    jumps = np.flatnonzero(dt > 1.5 * ref)
+    dropped = int(np.round(dt[jumps] / ref).sum() - jumps.size) if jumps.size else 0
+    dev = np.delete(dt, jumps) - ref
+    jmax = float(max(dev.max(), -dev.min())) if dev.size else 0.0
+    rms = float(np.sqrt(dev @ dev / dev.size)) if dev.size else 0.0
+    return median, ref, jmax, rms, int(jumps.size), dropped, \
+        (int(jumps[0]) + 2 if jumps.size else None)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+
+@st.composite
+def _time_bases(draw):
+    """Increasing time bases: regular steps with jitter, gaps, long runs (several of the
+    jitter's blocks) and odd or even step counts."""
+    n = draw(st.integers(2, 200_000)) if draw(st.booleans()) else draw(st.integers(2, 60))
+    period = draw(st.sampled_from([1e-4, 1e-3, 0.004, 0.1]))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    jitter = draw(st.sampled_from([0.0, 1e-4, 0.02, 0.3]))
+    dt = period * (1 + jitter * rng.uniform(-1, 1, n - 1))
+    for _ in range(draw(st.integers(0, 3))):
+        dt[rng.integers(0, n - 1)] *= draw(st.sampled_from([2.0, 3.7, 20.0]))
+    t = draw(st.floats(-1e3, 1e3)) + np.concatenate([[0.0], np.cumsum(dt)])
+    scale = draw(st.sampled_from([None, 1.0, 1.0 + 0.99 * PERIOD_TOLERANCE, 0.5, 1.0015]))
+    return t, None if scale is None else period * scale
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=_time_bases())
+def test_timing_matches_the_plain_computation(case):
+    t, period = case
+    ref = _timing_reference(t, period)
+    tb = timing(t, period)
+    dt = np.diff(t)
+    given_dt = timing(t, period, dt=dt)
+    assert np.array_equal(dt, np.diff(t))  # a caller's steps are not modified
+    for got in (tb, given_dt):
+        assert (got.median_step_s, got.period_s, got.jitter_max_s) == ref[:3]
+        assert got.jitter_rms_s == pytest.approx(ref[3], rel=1e-12, abs=0)
+        assert (got.jumps, got.dropped_samples, got.first_jump_sample) == ref[4:]
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=_time_bases())
+def test_period_check_agrees_with_the_median_rule(case):
+    """validate_log decides by counting where it can; the decision is the median rule's."""
+    t, period = case
+    if period is None:
+        period = float(np.median(np.diff(t)))
+    median = float(np.median(np.diff(t)))
+    disagrees = abs(period - median) > PERIOD_TOLERANCE * period
+    log = _log(t, meta={"sample_period_s": period})
+    try:
+        validate_log(log, allow_time_jumps=True)
+    except LogValidationError as exc:
+        assert exc.field == "sample_period_s" and disagrees
+        assert f"median step {median:.9g} s" in str(exc)
+    else:
+        assert not disagrees
+
+
+@settings(max_examples=200, deadline=None)
+@given(dt=arrays(np.float64, st.integers(1, 40),
+                 elements=st.sampled_from([0.98, 0.989, 0.98999, 0.99, 0.99001, 1.0, 1.00999,
+                                           1.01, 1.01001, 1.02, 5.0])),
+       period=st.sampled_from([1.0, 1e-3]))
+def test_counting_never_passes_a_median_outside_the_band(dt, period):
+    dt = dt * period
+    if _median_near(dt, period, PERIOD_TOLERANCE):
+        assert abs(period - np.median(dt)) <= PERIOD_TOLERANCE * period
