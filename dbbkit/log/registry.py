@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -112,23 +113,95 @@ def _sniff(head: bytes, p: Path) -> LogFormat:
                              f"pass a column map with --map)", path=p)
 
 
-def _head(p: Path, *, digest: Any = None) -> bytes:
-    """The first :data:`SNIFF_BYTES` of the file; with ``digest`` (a hashlib object), the
-    rest of the file is streamed into it through the same opening."""
+def _open(p: Path):
+    """``p`` opened for binary reading; a missing or unreadable file is a DbbkitError."""
     try:
-        with open(p, "rb") as fh:
-            head = fh.read(SNIFF_BYTES)
-            if digest is not None:
-                digest.update(head)
-                for chunk in iter(lambda: fh.read(1 << 22), b""):
-                    digest.update(chunk)
-            return head
+        return open(p, "rb")
     except FileNotFoundError:
         raise DbbkitError("no such file", path=p) from None
     except IsADirectoryError:
         raise DbbkitError("is a directory, not a log file", path=p) from None
     except OSError as exc:
         raise DbbkitError(f"cannot read: {exc.strerror}", path=p) from None
+
+
+def _head(p: Path) -> bytes:
+    """The first :data:`SNIFF_BYTES` of the file."""
+    with _open(p) as fh:
+        try:
+            return fh.read(SNIFF_BYTES)
+        except OSError as exc:
+            raise DbbkitError(f"cannot read: {exc.strerror}", path=p) from None
+
+
+#: files of at least this many bytes are hashed in a second thread while they are parsed
+#: and validated (file reads and hashlib release the GIL); smaller ones at once, where a
+#: thread would cost more than it overlaps
+OVERLAP_BYTES = 4 << 20
+#: read block of the hash [bytes]: it stays in the core's cache between the copy out of
+#: the page cache and the hash, and is reused (no fresh pages per block)
+HASH_BLOCK_BYTES = 1 << 18
+
+
+class _FileHash:
+    """The head of a file for sniffing and the SHA-256 of all its bytes, from one opening.
+
+    The bytes after the head are hashed at once for a small file, else in a thread that
+    runs while the caller parses; :meth:`hexdigest` waits for it, :meth:`cancel` stops it.
+    """
+
+    def __init__(self, p: Path) -> None:
+        self.path = p
+        self._sha = hashlib.sha256()
+        self._error: OSError | None = None
+        self._stop = False
+        self._thread: threading.Thread | None = None
+        fh = _open(p)
+        try:
+            self.head = fh.read(SNIFF_BYTES)
+            self._sha.update(self.head)
+            big = len(self.head) == SNIFF_BYTES and os.fstat(fh.fileno()).st_size >= OVERLAP_BYTES
+        except OSError as exc:
+            fh.close()
+            raise DbbkitError(f"cannot read: {exc.strerror}", path=p) from None
+        if big:
+            self._thread = threading.Thread(target=self._run, args=(fh,), daemon=True,
+                                            name="dbbkit-sha256")
+            self._thread.start()
+        else:
+            self._run(fh)
+            self._raise()
+
+    def _run(self, fh: Any) -> None:
+        try:
+            with fh:
+                block = memoryview(bytearray(HASH_BLOCK_BYTES))
+                while not self._stop:
+                    n = fh.readinto(block)
+                    if not n:
+                        break
+                    self._sha.update(block[:n])
+        except OSError as exc:
+            self._error = exc
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise DbbkitError(f"cannot read: {self._error.strerror}", path=self.path)
+
+    def hexdigest(self) -> str:
+        """The hex SHA-256 of the file's bytes (waits for the hashing thread)."""
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        self._raise()
+        return self._sha.hexdigest()
+
+    def cancel(self) -> None:
+        """Stop hashing (the read failed) and wait for the thread to end."""
+        self._stop = True
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
 
 
 def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
@@ -152,8 +225,10 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     Returns
     -------
     ServoLog
-        With ``sha256`` set to the SHA-256 of the file's bytes (hashed in the same pass
-        that reads the head for sniffing, so no part of the program hashes it again).
+        With ``sha256`` set to the SHA-256 of the file's bytes, hashed from the same
+        opening that reads the head for sniffing (a file of :data:`OVERLAP_BYTES` or more
+        in a second thread while it is parsed and validated), so no part of the program
+        hashes it again.
 
     Raises
     ------
@@ -163,13 +238,12 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     """
     p = Path(path)
     fmts = formats()
-    digest = hashlib.sha256()
+    options: dict[str, Any] = {}
     if map is not None:
         fmt = fmts.get("mapped")
         if fmt is None:
             raise UnknownFormatError("no column-map reader is registered", path=p)
-        _head(p, digest=digest)
-        options: dict[str, Any] = {"map_path": Path(map)}
+        options = {"map_path": Path(map)}
     elif format is not None:
         if format not in fmts or fmts[format].read is None:
             readable = ", ".join(n for n, f in fmts.items() if f.read is not None)
@@ -179,13 +253,24 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
         if fmt.needs_map:
             raise UsageError(f"format '{format}' reads only through a column map; pass "
                              f"map= (--map MAP.toml)", field="map")
-        _head(p, digest=digest)
-        options = {}
-    else:
-        fmt = _sniff(_head(p, digest=digest), p)
-        options = {}
+    digest = _FileHash(p)
     try:
-        log = fmt.read(p, **options)
+        if map is None and format is None:
+            fmt = _sniff(digest.head, p)
+        log = _parse(fmt, p, options)
+        if validate:
+            log = validate_log(log, allow_time_jumps=allow_time_jumps)
+        sha256 = digest.hexdigest()
+    except BaseException:
+        digest.cancel()
+        raise
+    return log.replace(sha256=sha256)
+
+
+def _parse(fmt: LogFormat, p: Path, options: dict[str, Any]) -> ServoLog:
+    """``fmt.read(p, **options)``; an unexpected exception becomes a LogParseError."""
+    try:
+        return fmt.read(p, **options)
     except DbbkitError as exc:
         if exc.path is None:
             exc.path = str(p)
@@ -195,9 +280,6 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     except Exception as exc:  # a parser bug or exotic corruption: still one clear line
         raise LogParseError(f"cannot parse as {fmt.name}: {type(exc).__name__}: {exc}",
                             path=p) from exc
-    if validate:
-        log = validate_log(log, allow_time_jumps=allow_time_jumps)
-    return log.replace(sha256=digest.hexdigest())
 
 
 def format_for_output(path: str | os.PathLike, format: str | None = None) -> LogFormat:

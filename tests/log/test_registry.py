@@ -213,3 +213,97 @@ def test_read_log_keeps_the_files_sha256(samples, name):
     assert log.sha256 == hashlib.sha256(samples[name].read_bytes()).hexdigest()
     assert pickle.loads(pickle.dumps(log)).sha256 == log.sha256
     assert read_log(samples[name], format=name).sha256 == log.sha256
+
+
+def _hash_threads() -> list:
+    import threading
+    return [t for t in threading.enumerate() if t.name == "dbbkit-sha256" and t.is_alive()]
+
+
+@pytest.mark.parametrize("name", ["parquet", "mcap", "dbbkit-csv"])
+def test_a_large_file_is_hashed_in_a_thread_while_it_is_parsed(tmp_path, monkeypatch, name):
+    import hashlib
+    import threading
+
+    from dbbkit.log import registry
+    started = []
+
+    class Spy(threading.Thread):
+        def start(self):
+            if self.name == "dbbkit-sha256":  # (threading.Thread is patched for all users)
+                started.append(self.name)
+            super().start()
+
+    monkeypatch.setattr(registry.threading, "Thread", Spy)
+    p = tmp_path / f"big{formats()[name].suffixes[0]}"
+    write_log(circle_log(20_000), p, format=name)
+    assert p.stat().st_size > SNIFF_BYTES
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", p.stat().st_size + 1)
+    small = read_log(p)
+    assert started == []  # below the threshold: hashed in the sniffing pass
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    big = read_log(p)
+    assert started == ["dbbkit-sha256"]
+    assert big.sha256 == small.sha256 == hashlib.sha256(p.read_bytes()).hexdigest()
+    assert_same_log(small, big)
+    assert _hash_threads() == []
+
+
+def test_a_failed_parse_stops_the_hash_thread(tmp_path, monkeypatch):
+    from dbbkit.errors import LogParseError
+    from dbbkit.log import registry
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    p = tmp_path / "cut.parquet"
+    write_log(circle_log(20_000), p)
+    p.write_bytes(p.read_bytes()[:-100])
+    with pytest.raises(LogParseError, match="Parquet"):
+        read_log(p)
+    bad = tmp_path / "bad.parquet"
+    write_log(circle_log(20_000).replace(metadata=metadata_with_period(2e-3)), bad)
+    with pytest.raises(DbbkitError, match="disagrees"):  # validation fails: same
+        read_log(bad)
+    assert _hash_threads() == []
+
+
+def metadata_with_period(period_s: float):
+    from dbbkit.log.model import Metadata
+    return Metadata.from_mapping({"sample_period_s": period_s})
+
+
+@pytest.mark.parametrize("overlap", [False, True])
+def test_a_read_error_while_hashing_is_one_dbbkit_error(tmp_path, monkeypatch, overlap):
+    import errno
+
+    from dbbkit.log import registry
+    p = tmp_path / "x.parquet"
+    write_log(circle_log(20_000), p)
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1 if overlap else 1 << 40)
+    real_open = registry._open
+
+    class Failing:
+        def __init__(self, fh):
+            self.fh = fh
+
+        def read(self, n):
+            return self.fh.read(n)
+
+        def fileno(self):
+            return self.fh.fileno()
+
+        def readinto(self, buf):
+            raise OSError(errno.EIO, "Input/output error")
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.fh.close()
+
+        def close(self):
+            self.fh.close()
+
+    monkeypatch.setattr(registry, "_open", lambda path: Failing(real_open(path)))
+    with pytest.raises(DbbkitError, match="cannot read: Input/output error") as info:
+        read_log(p)
+    assert info.value.path == str(p)
+    assert _hash_threads() == []
