@@ -28,50 +28,42 @@ def sniff(head: bytes, path: Path) -> bool:
 
 
 def read(path: Path) -> ServoLog:
-    """Read a Parquet log written by dbbkit (or any with canonical column names)."""
+    """Read a Parquet log written by dbbkit (or any with canonical column names).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    ServoLog
+        Its signals are the Arrow buffers the columns were decoded into (sealed read-only
+        views, no copy) when a column is float64 in one row group; others are converted.
+
+    Raises
+    ------
+    LogParseError
+        Corrupt or truncated file, bad ``dbbkit`` metadata, an unknown, repeated,
+        non-numeric or null-holding column (the message names the field).
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
     try:
-        # streamed column chunks (no pre-buffering of the whole compressed file): the
-        # Arrow memory of a read peaks near the decoded arrays alone
+        # column chunks streamed in 1 MiB reads (no pre-buffering of the compressed file)
         pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
-        schema = pf.schema_arrow
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
-    kv = schema.metadata or {}
-    info: dict = {}
-    if KEY in kv:
+    try:
         try:
-            info = json.loads(kv[KEY].decode("utf-8"))
-        except (ValueError, UnicodeDecodeError):
-            raise LogParseError("Parquet key-value metadata 'dbbkit' is not valid JSON",
-                                path=path, field="dbbkit") from None
-        if not isinstance(info, dict) or not isinstance(info.get("metadata", {}), dict):
-            raise LogParseError("Parquet key-value metadata 'dbbkit' must be a JSON object",
-                                path=path, field="dbbkit")
-    names = [n for n in schema.names if not n.startswith("__index_level_")]  # pandas index
-    for name in names:
-        if name not in CANONICAL_COLUMNS:
-            raise LogParseError(f"unknown column '{name}' (canonical names: "
-                                f"{', '.join(CANONICAL_COLUMNS)})", path=path, field=name)
-        typ = schema.field(name).type
-        if not pa.types.is_floating(typ) and not pa.types.is_integer(typ):
-            raise LogParseError(f"column must be numeric, got {typ}", path=path, field=name)
-    try:  # all columns at once: decoded in parallel threads
-        table = pf.read(columns=names, use_threads=True)
-    except (pa.ArrowException, OSError, ValueError) as exc:
-        raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
-    columns: dict[str, np.ndarray] = {}
-    for _ in range(table.num_columns):
-        name = table.column_names[0]
-        col = table.column(0)
-        table = table.remove_column(0)  # a converted column frees its Arrow copy at once
-        if col.null_count:
-            raise LogParseError(f"column has {col.null_count} null value(s); dbbkit does not "
-                                f"fill gaps", path=path, field=name)
-        # the signal is the Arrow buffer itself (sealed read-only view, no copy)
-        columns[name] = sealed_column(col, name)
-        del col
+            schema = pf.schema_arrow
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
+        kv = schema.metadata or {}
+        info = _info(kv, path)
+        columns = _read_columns(pf, schema, path)
+    finally:
+        pf.close()
     metadata = Metadata.from_mapping(info.get("metadata", {}), path=str(path))
     units = info.get("units", {})
     if not isinstance(units, dict):
@@ -81,6 +73,53 @@ def read(path: Path) -> ServoLog:
                     source_format="parquet", source_path=str(path),
                     header={k.decode("utf-8", "replace"): v.decode("utf-8", "replace")
                             for k, v in kv.items()})
+
+
+def _info(kv: dict, path: Path) -> dict:
+    """The ``dbbkit`` JSON object of the key-value metadata ``kv`` (empty if absent)."""
+    if KEY not in kv:
+        return {}
+    try:
+        info = json.loads(kv[KEY].decode("utf-8"))
+    except (ValueError, UnicodeDecodeError):
+        raise LogParseError("Parquet key-value metadata 'dbbkit' is not valid JSON",
+                            path=path, field="dbbkit") from None
+    if not isinstance(info, dict) or not isinstance(info.get("metadata", {}), dict):
+        raise LogParseError("Parquet key-value metadata 'dbbkit' must be a JSON object",
+                            path=path, field="dbbkit")
+    return info
+
+
+def _read_columns(pf, schema, path: Path) -> dict[str, np.ndarray]:
+    """``{name: sealed float64 array}`` of the open ``ParquetFile`` ``pf``."""
+    import pyarrow as pa
+    names = [n for n in schema.names if not n.startswith("__index_level_")]  # pandas index
+    for name in names:
+        if name not in CANONICAL_COLUMNS:
+            raise LogParseError(f"unknown column '{name}' (canonical names: "
+                                f"{', '.join(CANONICAL_COLUMNS)})", path=path, field=name)
+        if names.count(name) > 1:
+            raise LogParseError(f"column '{name}' appears {names.count(name)} times",
+                                path=path, field=name)
+        typ = schema.field(name).type
+        if not pa.types.is_floating(typ) and not pa.types.is_integer(typ):
+            raise LogParseError(f"column must be numeric, got {typ}", path=path, field=name)
+    columns: dict[str, np.ndarray] = {}
+    for name in names:
+        # one column at a time in this thread: the memory of a read peaks near the decoded
+        # arrays plus one column's pages, and read_log hashes the file meanwhile in another
+        try:
+            col = pf.read(columns=[name], use_threads=False).column(0)
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path,
+                                field=name) from None
+        if col.null_count:
+            raise LogParseError(f"column has {col.null_count} null value(s); dbbkit does not "
+                                f"fill gaps", path=path, field=name)
+        # the signal is the Arrow buffer itself (sealed read-only view, no copy)
+        columns[name] = sealed_column(col, name)
+        del col
+    return columns
 
 
 def write(log: ServoLog, path: Path, *, compression: str = "lz4") -> None:

@@ -95,3 +95,35 @@ def test_read_imports_no_pandas(tmp_path):
     out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "False"
+
+
+def test_a_repeated_column_is_named(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    p = tmp_path / "dup.parquet"
+    cols = [pa.array([0.0, 0.001, 0.002]), pa.array([1.0, 2, 3]), pa.array([1.0, 2, 3]),
+            pa.array([5.0, 6, 7])]
+    pq.write_table(pa.table(cols, names=["t", "x_cmd", "x_fb", "x_fb"]), p)
+    with pytest.raises(LogParseError, match="'x_fb' appears 2 times") as info:
+        read_log(p)
+    assert info.value.field == "x_fb"
+
+
+def test_several_row_groups_and_float32_are_joined_into_sealed_arrays(tmp_path):
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from dbbkit.log.model import is_sealed
+    log = circle_log(5000)
+    p = tmp_path / "groups.parquet"
+    table = pa.table({n: log.columns[n] for n in log.columns})
+    table = table.set_column(table.schema.get_field_index("x_cur"), "x_cur",
+                             pa.array(log["x_cur"].astype(np.float32)))
+    pq.write_table(table, p, row_group_size=700)
+    assert pq.ParquetFile(p).num_row_groups == 8
+    back = read_log(p)
+    for name in log.columns:
+        want = log[name].astype(np.float32).astype(np.float64) if name == "x_cur" else log[name]
+        assert np.array_equal(back[name], want), name
+        assert is_sealed(back[name]) and back[name].dtype == np.float64
