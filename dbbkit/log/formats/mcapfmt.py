@@ -408,10 +408,12 @@ def _iter_blocks(fh: Any, reader: Any, summary: Any, channel_id: int):
             yield first, count, fields
 
 
-def _prefetch(fn, items: list, window: int = 4):
+def _prefetch(fn, items: list, window: int = 3):
     """``map(fn, items)`` in order, with up to ``window`` calls running ahead in threads
     (zstd and lz4 release the GIL, so chunks decompress on all cores while the caller
-    copies the previous one); memory stays bounded by the window."""
+    copies the previous one); memory stays bounded by the window (3 keeps both workers
+    busy with one chunk ready; the traced peak of a 200 000-sample read is 1.37x the raw
+    arrays, against 1.43x with 4)."""
     workers = min(2, os.cpu_count() or 1)
     if workers < 2 or len(items) < 2:
         yield from map(fn, items)
