@@ -21,6 +21,14 @@ Reads are repeated ``--repeat`` times and the fastest kept (the machine is share
 Readers hand their arrays to the ServoLog without a copy (Parquet and CSV: the Arrow
 buffers themselves, sealed read-only), so a read's peak is about the raw arrays once.
 
+What each side does. ``read_log`` sniffs the content, parses, validates (finite values,
+time base, sample period) and computes the SHA-256 of the file's bytes (in a second
+thread while it parses, for files of 4 MiB or more); ``pandas.read_parquet`` only decodes
+into a DataFrame. So the Parquet row is timed in rotation with pandas (same load) and
+printed twice: the whole ``read_log`` and, for the comparison of like with like, parse +
+validation without the hash; the hash alone is printed too (it bounds the first figure
+from below on a loaded machine: SHA-256 runs at about 1.3 GB/s per core).
+
 Targets on the 2-core machine: MCAP read >= 10 M rows/s, Parquet read >= 0.9x
 ``pandas.read_parquet`` (the baseline, timed in the same run; ``pyarrow.parquet.read_table``
 is printed too), dbbkit CSV >= 2 M rows/s, peak memory of an MCAP or Parquet read <= 1.5x
@@ -42,6 +50,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dbbkit import read_log, write_log  # noqa: E402
+from dbbkit.log.registry import formats  # noqa: E402
+from dbbkit.log.validate import validate_log  # noqa: E402
 from dbbkit.log.model import Metadata, ServoLog  # noqa: E402
 
 FORMATS = [("mcap", ".mcap", {}), ("mcap-zstd", ".mcap", {"compression": "zstd"}),
@@ -135,6 +145,32 @@ def best_time(fn, repeat: int) -> tuple[float, float]:
     return best_wall, best_cpu
 
 
+def best_times(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
+    """Fastest wall-clock and process-CPU time [s] of each of ``fns``, called in rotation
+    (one call of each per round) so that every one sees the same load."""
+    best = {k: [float("inf"), float("inf")] for k in fns}
+    for _ in range(repeat):
+        for key, fn in fns.items():
+            gc.collect()
+            c0, t0 = time.process_time(), time.perf_counter()
+            out = fn()
+            best[key][0] = min(best[key][0], time.perf_counter() - t0)
+            best[key][1] = min(best[key][1], time.process_time() - c0)
+            del out
+    return {k: (w, c) for k, (w, c) in best.items()}
+
+
+def sha256_only(path: Path) -> str:
+    """The SHA-256 of a file as read_log computes it (256 KiB blocks), nothing else."""
+    import hashlib
+    digest = hashlib.sha256()
+    block = memoryview(bytearray(1 << 18))
+    with open(path, "rb") as fh:
+        while n := fh.readinto(block):
+            digest.update(block[:n])
+    return digest.hexdigest()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
@@ -164,14 +200,30 @@ def main(argv=None) -> int:
             write_s = time.perf_counter() - t0
             paths[name] = p
             read_log(p)  # warm-up: imports, page cache
-            read_s, read_cpu = best_time(lambda: read_log(p), args.repeat)
+            if name == "parquet":  # in rotation with the baselines: the same load for all
+                import pyarrow.parquet as pq
+                parse = formats()["parquet"].read
+                rotation = {
+                    "read_log": lambda: read_log(p),
+                    "pandas": lambda: pd.read_parquet(p),
+                    "no_hash": lambda: validate_log(parse(p)),
+                    "sha256": lambda: sha256_only(p),
+                    "arrow": lambda: pq.read_table(p),
+                }
+                for fn in rotation.values():
+                    fn()
+                timed = best_times(rotation, args.repeat)
+                read_s, read_cpu = timed["read_log"]
+            else:
+                read_s, read_cpu = best_time(lambda: read_log(p), args.repeat)
             peak, method = peak_bytes(p, fmt, tmp)
             rows.append((name, p.stat().st_size / 1e6, n / write_s, n / read_s, peak / raw_bytes,
                          n / read_cpu))
-        import pyarrow.parquet as pq
-        pd.read_parquet(paths["parquet"])
-        pandas_s, _ = best_time(lambda: pd.read_parquet(paths["parquet"]), args.repeat)
-        arrow_s, _ = best_time(lambda: pq.read_table(paths["parquet"]), args.repeat)
+        pandas_s = timed["pandas"][0]
+        arrow_s = timed["arrow"][0]
+        nohash_s, nohash_cpu = timed["no_hash"]
+        sha_s = timed["sha256"][0]
+        parquet_mb = paths["parquet"].stat().st_size / 1e6
     pandas_rate = n / pandas_s
     print(f"{'format':<11} {'MB':>8} {'write rows/s':>14} {'read rows/s':>14} "
           f"{'vs pandas':>10} {'peak/raw':>9} {'targets':>20} {'rows/CPU-s':>12}")
@@ -195,7 +247,12 @@ def main(argv=None) -> int:
         figures[f"{key}_ratio_vs_pandas_read_parquet"] = round(rr / pandas_rate, 3)
         figures[f"{key}_peak_memory_ratio_vs_raw"] = round(mem, 3)
     print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file; the "
-          f"baseline)")
+          f"baseline, timed in rotation with the parquet row)")
+    print(f"{'parquet without hash':<20} {n / nohash_s:14,.0f} rows/s ({pandas_s / nohash_s:.2f}x "
+          f"pandas; {n / nohash_cpu:,.0f} rows/CPU-s): parse + validation, what read_log does "
+          f"apart from the SHA-256")
+    print(f"{'SHA-256 of the file':<20} {n / sha_s:14,.0f} rows/s ({pandas_s / sha_s:.2f}x pandas; "
+          f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing")
     print(f"{'pyarrow read_table':<20} {n / arrow_s:14,.0f} rows/s ({n / arrow_s / pandas_rate:.2f}x "
           f"pandas; Arrow table only, no numpy arrays, no validation)")
     print("rows/s: wall clock, best of --repeat; rows/CPU-s: per second of this process's "
@@ -208,6 +265,9 @@ def main(argv=None) -> int:
     figures["load_average"] = round(load, 2)
     figures["pandas_read_parquet_rows_per_s"] = round(pandas_rate)
     figures["pyarrow_read_table_rows_per_s"] = round(n / arrow_s)
+    figures["parquet_no_hash_read_rows_per_s"] = round(n / nohash_s)
+    figures["parquet_no_hash_ratio_vs_pandas_read_parquet"] = round(pandas_s / nohash_s, 3)
+    figures["sha256_mb_per_s"] = round(parquet_mb / sha_s, 1)
     print(json.dumps({"benchmark": "ingest", "figures": figures}))
     return 0
 
