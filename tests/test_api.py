@@ -224,9 +224,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.log.formats.mcapfmt": (
         "read", "sniff", "write",
     ),
-    "dbbkit.log.formats.parquet": (
-        "read", "sniff", "write",
-    ),
     "dbbkit.log.formats.pmc6000": (
         "PmcLayout", "read", "sniff", "write",
     ),
@@ -244,15 +241,9 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "ServoLog.get", "ServoLog.replace", "ServoLog.slice", "ServoLog.tracking_error_mm",
         "ServoLog.velocity_rpm", "is_sealed", "seal_array", "unit_of",
     ),
-    "dbbkit.log.registry": (
-        "format_for_output", "sniff_format",
-    ),
     "dbbkit.log.survey": (
         "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",
         "survey",
-    ),
-    "dbbkit.log.validate": (
-        "Timing.to_dict", "timing", "validate_log",
     ),
     "dbbkit.metrics": (
         "max_abs", "max_abs_um", "max_rms_um", "peak_to_valley", "rms", "rms_um",

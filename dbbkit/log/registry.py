@@ -86,6 +86,16 @@ def formats() -> dict[str, LogFormat]:
 def sniff_format(path: str | os.PathLike) -> LogFormat:
     """The format whose ``sniff`` accepts the file's head.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    LogFormat
+        The first format, in sniffing order, that recognises the content.
+
     Raises
     ------
     UnknownFormatError
@@ -283,7 +293,24 @@ def _parse(fmt: LogFormat, p: Path, options: dict[str, Any]) -> ServoLog:
 
 
 def format_for_output(path: str | os.PathLike, format: str | None = None) -> LogFormat:
-    """The writable format named ``format``, or the one owning the path's suffix."""
+    """The writable format named ``format``, or the one owning the path's suffix.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write.
+    format : str, optional
+        A writable registry name; default from the suffix of ``path``.
+
+    Returns
+    -------
+    LogFormat
+
+    Raises
+    ------
+    UsageError
+        The name is not a writable format, or the suffix belongs to none.
+    """
     fmts = formats()
     p = Path(path)
     if format is not None:

@@ -54,6 +54,12 @@ class Timing:
     first_jump_sample: int | None
 
     def to_dict(self) -> dict:
+        """The fields as a plain dict (``dbbkit info --json`` key ``timing``).
+
+        Returns
+        -------
+        dict
+        """
         return asdict(self)
 
 
@@ -129,6 +135,18 @@ def _median_near(dt: np.ndarray, period: float, tolerance: float) -> bool:
 
 def validate_log(log: ServoLog, *, allow_time_jumps: bool = False) -> ServoLog:
     """Check ``log`` against the policy above; return it with warnings attached.
+
+    Parameters
+    ----------
+    log : ServoLog
+        The log as a reader returned it.
+    allow_time_jumps : bool
+        Accept gaps in the time base (a warning instead of an error).
+
+    Returns
+    -------
+    ServoLog
+        ``log``, with the jitter and time-jump warnings added to ``warnings``.
 
     Raises
     ------

@@ -24,6 +24,19 @@ KEY = b"dbbkit"
 
 
 def sniff(head: bytes, path: Path) -> bool:
+    """True when the file starts with the Parquet magic ``PAR1``.
+
+    Parameters
+    ----------
+    head : bytes
+        The file's first bytes.
+    path : Path
+        The file (unused).
+
+    Returns
+    -------
+    bool
+    """
     return head.startswith(MAGIC)
 
 
@@ -127,6 +140,15 @@ def write(log: ServoLog, path: Path, *, compression: str = "lz4") -> None:
 
     LZ4 without dictionary encoding: on servo data it is within 15 % of zstd's size
     and reads 2-3x faster than snappy with dictionaries (benchmarks/bench_ingest.py).
+
+    Parameters
+    ----------
+    log : ServoLog
+        The log; metadata and units go to the key-value metadata ``dbbkit``.
+    path : Path
+        The file to write (the registry handles atomicity and ``force``).
+    compression : str
+        A Parquet codec name (``'lz4'``, ``'zstd'``, ``'snappy'``, ``'none'``...).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
