@@ -221,9 +221,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.log.formats.mapped": (
         "ColumnMap", "ColumnMap.absent", "load_map", "read", "shipped_maps", "text_layout",
     ),
-    "dbbkit.log.formats.mcapfmt": (
-        "read", "sniff", "write",
-    ),
     "dbbkit.log.formats.pmc6000": (
         "PmcLayout", "read", "sniff", "write",
     ),
@@ -235,11 +232,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     ),
     "dbbkit.log.info": (
         "log_info",
-    ),
-    "dbbkit.log.model": (
-        "Metadata.from_mapping", "Metadata.replace", "Metadata.to_mapping", "ServoLog",
-        "ServoLog.get", "ServoLog.replace", "ServoLog.slice", "ServoLog.tracking_error_mm",
-        "ServoLog.velocity_rpm", "is_sealed", "seal_array", "unit_of",
     ),
     "dbbkit.log.survey": (
         "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",

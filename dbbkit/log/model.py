@@ -52,7 +52,23 @@ METADATA_KEYS: tuple[str, ...] = tuple(_META_SPEC)
 
 
 def unit_of(column: str) -> str:
-    """Canonical unit of a canonical column name (``'t'`` -> ``'s'``, ``'x_fb'`` -> ``'mm'``)."""
+    """Canonical unit of a canonical column name (``'t'`` -> ``'s'``, ``'x_fb'`` -> ``'mm'``).
+
+    Parameters
+    ----------
+    column : str
+        A canonical column name.
+
+    Returns
+    -------
+    str
+        Its unit (DESIGN.md, "Canonical signals and metadata").
+
+    Raises
+    ------
+    LogValidationError
+        ``column`` is not canonical.
+    """
     if column == "t":
         return "s"
     axis, _, suffix = column.partition("_")
@@ -98,6 +114,17 @@ center_y_mm, direction, plane, lead_mm, feedback, source, notes
     def from_mapping(cls, values: Mapping[str, Any], *, path: str | None = None) -> "Metadata":
         """Parse and check a ``{key: value}`` mapping (values may be strings).
 
+        Parameters
+        ----------
+        values : mapping of str to object
+            Metadata keys and values; unknown keys go to :attr:`extra` as strings.
+        path : str, optional
+            The file the values came from, for error messages.
+
+        Returns
+        -------
+        Metadata
+
         Raises
         ------
         LogValidationError
@@ -137,7 +164,12 @@ center_y_mm, direction, plane, lead_mm, feedback, source, notes
         return cls(**kwargs, extra=extra)
 
     def to_mapping(self) -> dict[str, Any]:
-        """Set keys only, canonical keys first (in DESIGN.md order), then :attr:`extra`."""
+        """Set keys only, canonical keys first (in DESIGN.md order), then :attr:`extra`.
+
+        Returns
+        -------
+        dict of str to object
+        """
         out: dict[str, Any] = {}
         for key in METADATA_KEYS:
             val = getattr(self, key)
@@ -147,7 +179,17 @@ center_y_mm, direction, plane, lead_mm, feedback, source, notes
         return out
 
     def replace(self, **changes: Any) -> "Metadata":
-        """A copy with ``changes`` applied (validated like :meth:`from_mapping`)."""
+        """A copy with ``changes`` applied (validated like :meth:`from_mapping`).
+
+        Parameters
+        ----------
+        **changes
+            Keys and new values; a value of None removes the key.
+
+        Returns
+        -------
+        Metadata
+        """
         merged = {**self.to_mapping(), **changes}
         merged = {k: v for k, v in merged.items() if v is not None}
         return Metadata.from_mapping(merged)
@@ -173,7 +215,17 @@ class _SealedMemory:
 
 def is_sealed(arr: Any) -> bool:
     """True when ``arr`` views memory sealed by :func:`seal_array` (numpy can never make
-    it writeable again)."""
+    it writeable again).
+
+    Parameters
+    ----------
+    arr : object
+        Anything; only a read-only numpy array can be sealed.
+
+    Returns
+    -------
+    bool
+    """
     if not isinstance(arr, np.ndarray) or arr.flags.writeable:
         return False
     base: Any = arr
@@ -190,6 +242,18 @@ def seal_array(arr: np.ndarray, name: str = "signal") -> np.ndarray:
     array up: it must keep no other reference through which the memory could be written
     (a reader's private buffer, the Arrow buffer of a table it drops). Arrays that are
     not float64 or not contiguous are converted (one copy).
+
+    Parameters
+    ----------
+    arr : numpy.ndarray
+        The array given up.
+    name : str
+        Signal name, for the error message.
+
+    Returns
+    -------
+    numpy.ndarray
+        A sealed read-only float64 view.
 
     Raises
     ------
@@ -223,22 +287,25 @@ def _freeze(arr: Any, name: str) -> np.ndarray:
 class ServoLog:
     """A servo recording: canonical signals, metadata and provenance.
 
-    Parameters
+    Every signal is read-only for good: numpy refuses ``setflags(write=True)`` on it
+    and on any view of it, and no public path leads to a writable alias of its memory.
+    Arrays passed in are copied and sealed, except arrays a reader handed over with
+    :func:`seal_array`, which are held as they are (no copy).
+
+    Attributes
     ----------
     columns : mapping of str to array
         Canonical column name -> 1-D float64 array, all of the same length,
-        ``'t'`` included. Arrays are copied and made read-only, except arrays a reader
-        handed over with :func:`seal_array`, which are held as they are (no copy).
-
-    Every signal is read-only for good: numpy refuses ``setflags(write=True)`` on it
-    and on any view of it, and no public path leads to a writable alias of its memory.
+        ``'t'`` included, in canonical order.
     metadata : Metadata
-    units : mapping of str to str, optional
+        The test metadata.
+    units : mapping of str to str
         Unit per column; defaults to the canonical units. ``a_cur`` may carry
         the drive's torque-command unit instead of A.
     source_format : str
         Registry name of the format it was read from (``'memory'`` if built).
     source_path : str, optional
+        The file it was read from.
     header : mapping of str to str
         The raw vendor header, verbatim (like ObsPy's ``stats.sac``).
     warnings : tuple of str
@@ -303,7 +370,19 @@ class ServoLog:
                                      field=name) from None
 
     def get(self, name: str, default: Any = None) -> Any:
-        """The signal ``name`` or ``default`` when absent."""
+        """The signal ``name`` or ``default`` when absent.
+
+        Parameters
+        ----------
+        name : str
+            Canonical column name.
+        default : object
+            Returned when the log has no such signal.
+
+        Returns
+        -------
+        numpy.ndarray or object
+        """
         return self.columns.get(name, default)
 
     @property
@@ -332,7 +411,18 @@ class ServoLog:
 
     # ---- derived signals ---------------------------------------------------------
     def tracking_error_mm(self, axis: str) -> np.ndarray:
-        """Tracking error ``a_cmd - a_fb`` [mm] (DESIGN.md sign convention)."""
+        """Tracking error ``a_cmd - a_fb`` [mm] (DESIGN.md sign convention).
+
+        Parameters
+        ----------
+        axis : str
+            ``'x'``, ``'y'`` or ``'z'``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Per sample [mm].
+        """
         return self[f"{axis}_cmd"] - self[f"{axis}_fb"]
 
     def velocity_rpm(self, axis: str, *, lead_mm: float | None = None) -> np.ndarray:
@@ -341,6 +431,23 @@ class ServoLog:
         The difference is scaled by the lead (table travel per motor revolution,
         metadata ``lead_mm`` unless given): ``rpm = dx/dt [mm/s] * 60 / lead``.
         The first sample repeats the second.
+
+        Parameters
+        ----------
+        axis : str
+            ``'x'``, ``'y'`` or ``'z'``.
+        lead_mm : float, optional
+            Lead [mm per revolution]; default the metadata ``lead_mm``.
+
+        Returns
+        -------
+        numpy.ndarray
+            Per sample [rpm].
+
+        Raises
+        ------
+        LogValidationError
+            No ``a_vel`` signal and no lead to derive it.
         """
         name = f"{axis}_vel"
         if name in self.columns:
@@ -408,11 +515,32 @@ class ServoLog:
         return cls(columns=cols, metadata=metadata, **kwargs)
 
     def replace(self, **changes: Any) -> "ServoLog":
-        """A copy with dataclass fields replaced (``columns=``, ``metadata=``...)."""
+        """A copy with dataclass fields replaced (``columns=``, ``metadata=``...).
+
+        Parameters
+        ----------
+        **changes
+            :class:`ServoLog` fields and their new values.
+
+        Returns
+        -------
+        ServoLog
+        """
         return dataclasses.replace(self, **changes)
 
     def slice(self, start: int | None = None, stop: int | None = None) -> "ServoLog":
-        """The samples ``start:stop`` as a new log (same metadata)."""
+        """The samples ``start:stop`` as a new log (same metadata).
+
+        Parameters
+        ----------
+        start, stop : int, optional
+            Python slice bounds (0-based sample indices).
+
+        Returns
+        -------
+        ServoLog
+            Its signals are views of this log's (no copy; still sealed).
+        """
         return self.replace(columns={k: v[start:stop] for k, v in self.columns.items()})
 
     def __repr__(self) -> str:

@@ -56,6 +56,19 @@ PREFIX = "dbbkit."
 
 
 def sniff(head: bytes, path: Path) -> bool:
+    """True when the file starts with the MCAP magic.
+
+    Parameters
+    ----------
+    head : bytes
+        The file's first bytes.
+    path : Path
+        The file (unused).
+
+    Returns
+    -------
+    bool
+    """
     return head.startswith(MAGIC)
 
 
@@ -204,6 +217,10 @@ def write(log: ServoLog, path: Path, *, block_samples: int = BLOCK_SAMPLES,
 
     Parameters
     ----------
+    log : ServoLog
+        The log (at least ``t``); metadata and units go to the ``dbbkit`` metadata record.
+    path : Path
+        The file to write (the registry handles atomicity and ``force``).
     block_samples : int
         Samples per bulk message.
     preview_hz : float or None
@@ -436,7 +453,25 @@ def _prefetch(fn, items: list, window: int = 3):
 
 
 def read(path: Path) -> ServoLog:
-    """Read a dbbkit MCAP file (bulk channel and metadata record)."""
+    """Read a dbbkit MCAP file (bulk channel and metadata record).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    ServoLog
+        Its signals are the arrays this reader filled from the blocks, handed over sealed
+        (no copy).
+
+    Raises
+    ------
+    LogParseError
+        Truncated or corrupt file, no ``dbbkit`` metadata record or bulk channel, blocks
+        that disagree with the announced sample count (the message names the field).
+    """
     from mcap.reader import SeekingReader
     with open(path, "rb") as fh:
         _check_footer(fh, path)
