@@ -24,10 +24,11 @@ buffers themselves, sealed read-only), so a read's peak is about the raw arrays 
 What each side does. ``read_log`` sniffs the content, parses, validates (finite values,
 time base, sample period) and computes the SHA-256 of the file's bytes (in a second
 thread while it parses, for files of 4 MiB or more); ``pandas.read_parquet`` only decodes
-into a DataFrame. So the Parquet row is timed in rotation with pandas (same load) and
-printed twice: the whole ``read_log`` and, for the comparison of like with like, parse +
-validation without the hash; the hash alone is printed too (it bounds the first figure
-from below on a loaded machine: SHA-256 runs at about 1.3 GB/s per core).
+into a DataFrame. Every read is timed in rotation with pandas (one call of each per
+round, so all see the same load), and the Parquet read is printed twice: the whole
+``read_log`` and, to compare like with like, parse + validation without the hash; the hash
+alone is printed too (on a loaded machine it bounds the first figure from below: SHA-256
+runs at about 1.3 GB/s per core).
 
 Targets on the 2-core machine: MCAP read >= 10 M rows/s, Parquet read >= 0.9x
 ``pandas.read_parquet`` (the baseline, timed in the same run; ``pyarrow.parquet.read_table``
@@ -132,19 +133,6 @@ def peak_bytes(path: Path, fmt: str, tmp: str) -> tuple[float, str]:
     return float(res["peak_bytes"]), res["method"]
 
 
-def best_time(fn, repeat: int) -> tuple[float, float]:
-    """Fastest wall-clock and fastest process-CPU time of ``repeat`` calls [s]."""
-    best_wall = best_cpu = float("inf")
-    for _ in range(repeat):
-        gc.collect()
-        c0, t0 = time.process_time(), time.perf_counter()
-        out = fn()
-        best_wall = min(best_wall, time.perf_counter() - t0)
-        best_cpu = min(best_cpu, time.process_time() - c0)
-        del out
-    return best_wall, best_cpu
-
-
 def best_times(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
     """Fastest wall-clock and process-CPU time [s] of each of ``fns``, called in rotation
     (one call of each per round) so that every one sees the same load."""
@@ -191,39 +179,39 @@ def main(argv=None) -> int:
     figures: dict[str, float] = {"samples": n, "raw_mb": round(raw_bytes / 1e6, 3)}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {}
+        import pyarrow.parquet as pq
+        paths, write_rates = {}, {}
         for name, suffix, options in FORMATS:
-            fmt = name.split("-zstd")[0]
             p = Path(tmp) / f"bench_{name}{suffix}"
             t0 = time.perf_counter()
-            write_log(log, p, format=fmt, **options)
-            write_s = time.perf_counter() - t0
+            write_log(log, p, format=name.split("-zstd")[0], **options)
+            write_rates[name] = n / (time.perf_counter() - t0)
             paths[name] = p
-            read_log(p)  # warm-up: imports, page cache
-            if name == "parquet":  # in rotation with the baselines: the same load for all
-                import pyarrow.parquet as pq
-                parse = formats()["parquet"].read
-                rotation = {
-                    "read_log": lambda: read_log(p),
-                    "pandas": lambda: pd.read_parquet(p),
-                    "no_hash": lambda: validate_log(parse(p)),
-                    "sha256": lambda: sha256_only(p),
-                    "arrow": lambda: pq.read_table(p),
-                }
-                for fn in rotation.values():
-                    fn()
-                timed = best_times(rotation, args.repeat)
-                read_s, read_cpu = timed["read_log"]
-            else:
-                read_s, read_cpu = best_time(lambda: read_log(p), args.repeat)
-            peak, method = peak_bytes(p, fmt, tmp)
-            rows.append((name, p.stat().st_size / 1e6, n / write_s, n / read_s, peak / raw_bytes,
-                         n / read_cpu))
+        pqt = paths["parquet"]
+        parse = formats()["parquet"].read
+        # every read and the baselines in rotation (one call of each per round), so that all
+        # see the same load and the ratios to pandas compare like with like
+        rotation = {name: (lambda p=p: read_log(p)) for name, p in paths.items()}
+        rotation.update({
+            "pandas": lambda: pd.read_parquet(pqt),
+            "no_hash": lambda: validate_log(parse(pqt)),
+            "sha256": lambda: sha256_only(pqt),
+            "arrow": lambda: pq.read_table(pqt),
+        })
+        for fn in rotation.values():
+            fn()  # warm-up: imports, page cache
+        timed = best_times(rotation, args.repeat)
+        for name, suffix, options in FORMATS:
+            p = paths[name]
+            read_s, read_cpu = timed[name]
+            peak, method = peak_bytes(p, name.split("-zstd")[0], tmp)
+            rows.append((name, p.stat().st_size / 1e6, write_rates[name], n / read_s,
+                         peak / raw_bytes, n / read_cpu))
         pandas_s = timed["pandas"][0]
         arrow_s = timed["arrow"][0]
         nohash_s, nohash_cpu = timed["no_hash"]
         sha_s = timed["sha256"][0]
-        parquet_mb = paths["parquet"].stat().st_size / 1e6
+        parquet_mb = pqt.stat().st_size / 1e6
     pandas_rate = n / pandas_s
     print(f"{'format':<11} {'MB':>8} {'write rows/s':>14} {'read rows/s':>14} "
           f"{'vs pandas':>10} {'peak/raw':>9} {'targets':>20} {'rows/CPU-s':>12}")
@@ -247,7 +235,7 @@ def main(argv=None) -> int:
         figures[f"{key}_ratio_vs_pandas_read_parquet"] = round(rr / pandas_rate, 3)
         figures[f"{key}_peak_memory_ratio_vs_raw"] = round(mem, 3)
     print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file; the "
-          f"baseline, timed in rotation with the parquet row)")
+          f"baseline, timed in rotation with every read)")
     print(f"{'parquet without hash':<20} {n / nohash_s:14,.0f} rows/s ({pandas_s / nohash_s:.2f}x "
           f"pandas; {n / nohash_cpu:,.0f} rows/CPU-s): parse + validation, what read_log does "
           f"apart from the SHA-256")
