@@ -21,6 +21,16 @@ Reads are repeated ``--repeat`` times and the fastest kept (the machine is share
 Readers hand their arrays to the ServoLog without a copy (Parquet and CSV: the Arrow
 buffers themselves, sealed read-only), so a read's peak is about the raw arrays once.
 
+What each side does. ``read_log`` sniffs the content, parses, validates (finite values,
+time base, sample period) and computes the SHA-256 of the file's bytes (in a second
+thread while it parses, for files of 4 MiB or more); ``pandas.read_parquet`` only decodes
+into a DataFrame. Every read is timed in rotation with pandas (one call of each per
+round, so all see the same load; the baseline is the faster of pandas in the rotation
+and pandas alone right after), and the Parquet read is printed twice: the whole
+``read_log`` and, to compare like with like, parse + validation without the hash; the hash
+alone is printed too (on a loaded machine it bounds the first figure from below: SHA-256
+runs at about 1.3 GB/s per core).
+
 Targets on the 2-core machine: MCAP read >= 10 M rows/s, Parquet read >= 0.9x
 ``pandas.read_parquet`` (the baseline, timed in the same run; ``pyarrow.parquet.read_table``
 is printed too), dbbkit CSV >= 2 M rows/s, peak memory of an MCAP or Parquet read <= 1.5x
@@ -42,6 +52,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dbbkit import read_log, write_log  # noqa: E402
+from dbbkit.log.registry import formats  # noqa: E402
+from dbbkit.log.validate import validate_log  # noqa: E402
 from dbbkit.log.model import Metadata, ServoLog  # noqa: E402
 
 FORMATS = [("mcap", ".mcap", {}), ("mcap-zstd", ".mcap", {"compression": "zstd"}),
@@ -122,17 +134,30 @@ def peak_bytes(path: Path, fmt: str, tmp: str) -> tuple[float, str]:
     return float(res["peak_bytes"]), res["method"]
 
 
-def best_time(fn, repeat: int) -> tuple[float, float]:
-    """Fastest wall-clock and fastest process-CPU time of ``repeat`` calls [s]."""
-    best_wall = best_cpu = float("inf")
+def best_times(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
+    """Fastest wall-clock and process-CPU time [s] of each of ``fns``, called in rotation
+    (one call of each per round) so that every one sees the same load."""
+    best = {k: [float("inf"), float("inf")] for k in fns}
     for _ in range(repeat):
-        gc.collect()
-        c0, t0 = time.process_time(), time.perf_counter()
-        out = fn()
-        best_wall = min(best_wall, time.perf_counter() - t0)
-        best_cpu = min(best_cpu, time.process_time() - c0)
-        del out
-    return best_wall, best_cpu
+        for key, fn in fns.items():
+            gc.collect()
+            c0, t0 = time.process_time(), time.perf_counter()
+            out = fn()
+            best[key][0] = min(best[key][0], time.perf_counter() - t0)
+            best[key][1] = min(best[key][1], time.process_time() - c0)
+            del out
+    return {k: (w, c) for k, (w, c) in best.items()}
+
+
+def sha256_only(path: Path) -> str:
+    """The SHA-256 of a file as read_log computes it (256 KiB blocks), nothing else."""
+    import hashlib
+    digest = hashlib.sha256()
+    block = memoryview(bytearray(1 << 18))
+    with open(path, "rb") as fh:
+        while n := fh.readinto(block):
+            digest.update(block[:n])
+    return digest.hexdigest()
 
 
 def main(argv=None) -> int:
@@ -155,23 +180,42 @@ def main(argv=None) -> int:
     figures: dict[str, float] = {"samples": n, "raw_mb": round(raw_bytes / 1e6, 3)}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {}
+        import pyarrow.parquet as pq
+        paths, write_rates = {}, {}
         for name, suffix, options in FORMATS:
-            fmt = name.split("-zstd")[0]
             p = Path(tmp) / f"bench_{name}{suffix}"
             t0 = time.perf_counter()
-            write_log(log, p, format=fmt, **options)
-            write_s = time.perf_counter() - t0
+            write_log(log, p, format=name.split("-zstd")[0], **options)
+            write_rates[name] = n / (time.perf_counter() - t0)
             paths[name] = p
-            read_log(p)  # warm-up: imports, page cache
-            read_s, read_cpu = best_time(lambda: read_log(p), args.repeat)
-            peak, method = peak_bytes(p, fmt, tmp)
-            rows.append((name, p.stat().st_size / 1e6, n / write_s, n / read_s, peak / raw_bytes,
-                         n / read_cpu))
-        import pyarrow.parquet as pq
-        pd.read_parquet(paths["parquet"])
-        pandas_s, _ = best_time(lambda: pd.read_parquet(paths["parquet"]), args.repeat)
-        arrow_s, _ = best_time(lambda: pq.read_table(paths["parquet"]), args.repeat)
+        pqt = paths["parquet"]
+        parse = formats()["parquet"].read
+        # every read and the baselines in rotation (one call of each per round), so that all
+        # see the same load and the ratios to pandas compare like with like
+        rotation = {name: (lambda p=p: read_log(p)) for name, p in paths.items()}
+        rotation.update({
+            "pandas": lambda: pd.read_parquet(pqt),
+            "no_hash": lambda: validate_log(parse(pqt)),
+            "sha256": lambda: sha256_only(pqt),
+            "arrow": lambda: pq.read_table(pqt),
+        })
+        for fn in rotation.values():
+            fn()  # warm-up: imports, page cache
+        timed = best_times(rotation, args.repeat)
+        for name, suffix, options in FORMATS:
+            p = paths[name]
+            read_s, read_cpu = timed[name]
+            peak, method = peak_bytes(p, name.split("-zstd")[0], tmp)
+            rows.append((name, p.stat().st_size / 1e6, write_rates[name], n / read_s,
+                         peak / raw_bytes, n / read_cpu))
+        # pandas once more on its own: the baseline is the faster of the two figures, so
+        # the rotation can only make the comparison harder for dbbkit
+        pandas_alone_s = best_times({"pandas": rotation["pandas"]}, args.repeat)["pandas"][0]
+        pandas_s = min(timed["pandas"][0], pandas_alone_s)
+        arrow_s = timed["arrow"][0]
+        nohash_s, nohash_cpu = timed["no_hash"]
+        sha_s = timed["sha256"][0]
+        parquet_mb = pqt.stat().st_size / 1e6
     pandas_rate = n / pandas_s
     print(f"{'format':<11} {'MB':>8} {'write rows/s':>14} {'read rows/s':>14} "
           f"{'vs pandas':>10} {'peak/raw':>9} {'targets':>20} {'rows/CPU-s':>12}")
@@ -195,19 +239,30 @@ def main(argv=None) -> int:
         figures[f"{key}_ratio_vs_pandas_read_parquet"] = round(rr / pandas_rate, 3)
         figures[f"{key}_peak_memory_ratio_vs_raw"] = round(mem, 3)
     print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file; the "
-          f"baseline)")
+          f"baseline: the faster of {n / timed['pandas'][0]:,.0f} in rotation with every read "
+          f"and {n / pandas_alone_s:,.0f} alone)")
+    print(f"{'parquet without hash':<20} {n / nohash_s:14,.0f} rows/s ({pandas_s / nohash_s:.2f}x "
+          f"pandas; {n / nohash_cpu:,.0f} rows/CPU-s): parse + validation, what read_log does "
+          f"apart from the SHA-256")
+    print(f"{'SHA-256 of the file':<20} {n / sha_s:14,.0f} rows/s ({pandas_s / sha_s:.2f}x pandas; "
+          f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing")
     print(f"{'pyarrow read_table':<20} {n / arrow_s:14,.0f} rows/s ({n / arrow_s / pandas_rate:.2f}x "
           f"pandas; Arrow table only, no numpy arrays, no validation)")
     print("rows/s: wall clock, best of --repeat; rows/CPU-s: per second of this process's "
           "CPU time (all its threads), the figure to read when the machine is shared")
     print(f"peak memory: extra {method} high-water mark of one read in a fresh process; "
-          f"every read includes sniffing and validation")
+          f"every read includes sniffing, validation and the SHA-256")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average during the run: {load:.2f} on {os.cpu_count()} cores "
           f"(other processes share the CPU; figures are wall-clock)")
     figures["load_average"] = round(load, 2)
     figures["pandas_read_parquet_rows_per_s"] = round(pandas_rate)
+    figures["pandas_read_parquet_alone_rows_per_s"] = round(n / pandas_alone_s)
+    figures["pandas_read_parquet_in_rotation_rows_per_s"] = round(n / timed["pandas"][0])
     figures["pyarrow_read_table_rows_per_s"] = round(n / arrow_s)
+    figures["parquet_no_hash_read_rows_per_s"] = round(n / nohash_s)
+    figures["parquet_no_hash_ratio_vs_pandas_read_parquet"] = round(pandas_s / nohash_s, 3)
+    figures["sha256_mb_per_s"] = round(parquet_mb / sha_s, 1)
     print(json.dumps({"benchmark": "ingest", "figures": figures}))
     return 0
 

@@ -56,6 +56,19 @@ PREFIX = "dbbkit."
 
 
 def sniff(head: bytes, path: Path) -> bool:
+    """True when the file starts with the MCAP magic.
+
+    Parameters
+    ----------
+    head : bytes
+        The file's first bytes.
+    path : Path
+        The file (unused).
+
+    Returns
+    -------
+    bool
+    """
     return head.startswith(MAGIC)
 
 
@@ -204,6 +217,10 @@ def write(log: ServoLog, path: Path, *, block_samples: int = BLOCK_SAMPLES,
 
     Parameters
     ----------
+    log : ServoLog
+        The log (at least ``t``); metadata and units go to the ``dbbkit`` metadata record.
+    path : Path
+        The file to write (the registry handles atomicity and ``force``).
     block_samples : int
         Samples per bulk message.
     preview_hz : float or None
@@ -408,10 +425,12 @@ def _iter_blocks(fh: Any, reader: Any, summary: Any, channel_id: int):
             yield first, count, fields
 
 
-def _prefetch(fn, items: list, window: int = 4):
+def _prefetch(fn, items: list, window: int = 3):
     """``map(fn, items)`` in order, with up to ``window`` calls running ahead in threads
     (zstd and lz4 release the GIL, so chunks decompress on all cores while the caller
-    copies the previous one); memory stays bounded by the window."""
+    copies the previous one); memory stays bounded by the window (3 keeps both workers
+    busy with one chunk ready; the traced peak of a 200 000-sample read is 1.37x the raw
+    arrays, against 1.43x with 4)."""
     workers = min(2, os.cpu_count() or 1)
     if workers < 2 or len(items) < 2:
         yield from map(fn, items)
@@ -434,7 +453,25 @@ def _prefetch(fn, items: list, window: int = 4):
 
 
 def read(path: Path) -> ServoLog:
-    """Read a dbbkit MCAP file (bulk channel and metadata record)."""
+    """Read a dbbkit MCAP file (bulk channel and metadata record).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    ServoLog
+        Its signals are the arrays this reader filled from the blocks, handed over sealed
+        (no copy).
+
+    Raises
+    ------
+    LogParseError
+        Truncated or corrupt file, no ``dbbkit`` metadata record or bulk channel, blocks
+        that disagree with the announced sample count (the message names the field).
+    """
     from mcap.reader import SeekingReader
     with open(path, "rb") as fh:
         _check_footer(fh, path)
