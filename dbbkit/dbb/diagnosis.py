@@ -67,11 +67,13 @@ with feedback signals the ``cos 2t`` term is then a servo gain mismatch.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from dbbkit.dbb.arc import unwrap_rad
 from dbbkit.errors import AnalysisError
 
 MAX_FIT_ROWS = 10000
@@ -459,18 +461,26 @@ def _smoothed(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, int, float
     """Smoothed residual of the spike search (3-sample median, then a running mean over
     ``SPIKE_SMOOTH_DEG``); returns ``(sm, w, deg_per_sample, span)``, ``w`` the running
     mean's length and ``span`` the search window after a reversal [samples]."""
-    from scipy.ndimage import median_filter
-
     n = res.size
-    ang = np.unwrap(d.angle_rad)
+    ang = unwrap_rad(d.angle_rad)
     deg_per_sample = float(np.degrees(abs(ang[-1] - ang[0])) / max(n - 1, 1))
     deg_per_sample = max(deg_per_sample, 1e-9)
     w = max(1, int(round(SPIKE_SMOOTH_DEG / deg_per_sample)))
     # a 3-sample median first: a step placed one sample off (the reversal falls between
     # samples) must not read as a spike; then the running mean against noise
-    sm = _running_mean(median_filter(res, size=3, mode="nearest"), w)
+    sm = _running_mean(_median3(res), w)
     span = max(2, int(round(SPIKE_SEARCH_DEG / deg_per_sample)))
     return sm, w, deg_per_sample, span
+
+
+def _median3(x: np.ndarray) -> np.ndarray:
+    """3-sample running median, the ends repeated (``scipy.ndimage.median_filter(x,
+    size=3, mode="nearest")``): ``max(min(a, b), min(max(a, b), c))``, exact."""
+    if x.size < 2:
+        return x.copy()
+    a = np.concatenate([x[:1], x[:-1]])
+    c = np.concatenate([x[1:], x[-1:]])
+    return np.maximum(np.minimum(a, x), np.minimum(np.maximum(a, x), c))
 
 
 def _spikes(d: DirectionData, sm: np.ndarray, w: int, deg_per_sample: float, span: int,
@@ -535,21 +545,41 @@ def _cyclic_spectrum(data: list[DirectionData], res: dict[str, np.ndarray], axis
     f = np.arange(1 / lam_max, 1 / lam_min, 1 / (8 * radius_mm))
     w = proj * proj
     denom = float(w.sum()) / 2
-    yp = y * proj
-    z = np.exp(-2j * np.pi * f[0] * pos)
-    step = np.exp(-2j * np.pi * (f[1] - f[0] if f.size > 1 else 0.0) * pos)
-    ypc = yp.astype(complex)  # complex once, not per frequency
-    spec = np.empty(f.size, complex)
-    for k in range(f.size):  # recurrence over the uniform frequency grid
-        spec[k] = ypc @ z
-        z *= step
+    spec = _dft_uniform_grid(pos, y * proj, float(f[0]),
+                             float(f[1] - f[0]) if f.size > 1 else 0.0, f.size)
     return 1 / f, np.abs(spec) / denom
+
+
+def _dft_uniform_grid(x: np.ndarray, w: np.ndarray, f0: float, df: float, nf: int
+                      ) -> np.ndarray:
+    """``sum_n w_n exp(-2 pi i (f0 + k df) x_n)`` for ``k = 0..nf-1`` (non-uniform points
+    ``x``, a uniform frequency grid), as one complex matrix product.
+
+    With ``k = i b + j`` (``b ~ sqrt(nf)``, ``j < b``) the exponential splits into
+    ``exp(-2 pi i j df x)`` (``b`` rows, by powers of one step) times
+    ``exp(-2 pi i (f0 + i b df) x)`` (``nf / b`` rows, by powers of a ``b``-fold step),
+    so the sums are the ``b x nf/b`` entries of one product of those two matrices
+    (weights in the second): ``nf n`` multiply-adds in BLAS instead of a loop over the
+    frequencies. The phase of every term comes from at most ``2 sqrt(nf)``
+    multiplications (a recurrence over all ``nf`` frequencies takes ``nf``).
+    """
+    b = max(1, int(np.ceil(np.sqrt(nf))))
+    nb = -(-nf // b)
+    step = np.exp(-2j * np.pi * df * x)
+    e = np.empty((b, x.size), complex)
+    e[0] = 1.0
+    for j in range(1, b):
+        np.multiply(e[j - 1], step, out=e[j])
+    step_b = np.exp(-2j * np.pi * (b * df) * x)
+    v = np.empty((nb, x.size), complex)
+    np.multiply(np.exp(-2j * np.pi * f0 * x), w, out=v[0])
+    for i in range(1, nb):
+        np.multiply(v[i - 1], step_b, out=v[i])
+    return (e @ v.T).T.ravel()[:nf]  # [j, i] -> frequency i b + j
 
 
 def _vibration_spectrum(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hann-windowed amplitude spectrum [µm] of the residual against frequency [Hz]."""
-    from scipy.fft import next_fast_len, rfft, rfftfreq
-
     if res.size < 16:
         return np.zeros(0), np.zeros(0)
     t = np.asarray(d.t_s, float)
@@ -562,10 +592,10 @@ def _vibration_spectrum(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, 
         res = np.interp(t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1), t, res)
     n = res.size
     win = np.hanning(n)
-    nfft = next_fast_len(n, real=True)  # zero padding to a fast length
-    spec = rfft((res - res.mean()) * win, nfft)
+    nfft = _next_fast_len(n)  # zero padding to a fast length
+    spec = np.fft.rfft((res - res.mean()) * win, nfft)
     amp = 2 * np.abs(spec) / win.sum()
-    freq = rfftfreq(nfft, dt)
+    freq = np.fft.rfftfreq(nfft, dt)
     return freq, amp
 
 
@@ -622,14 +652,51 @@ def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
     return out
 
 
-def _background(power: np.ndarray, half: int) -> np.ndarray:
+def _next_fast_len(n: int) -> int:
+    """Smallest ``2^a 3^b 5^c >= n`` (``scipy.fft.next_fast_len(n, real=True)``)."""
+    if n <= 1:
+        return 1
+    best = 2 * n
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            q = p35
+            while q < n:
+                q *= 2
+            best = min(best, q)
+            if p35 >= n:
+                break
+            p35 *= 3
+        if p5 >= n:
+            break
+        p5 *= 5
+    return best
+
+
+def _running_median(x: np.ndarray, size: int, at: int | None = None) -> np.ndarray | float:
+    """Running median over ``size`` samples, the ends repeated (``scipy.ndimage.
+    median_filter(x, size=size, mode="nearest")``, the same element of each window: rank
+    ``size // 2``); with ``at``, only the value at that index (one window)."""
+    h = size // 2
+    if at is not None:
+        idx = np.clip(np.arange(at - h, at - h + size), 0, x.size - 1)
+        return float(np.partition(x[idx], h)[h])
+    xp = np.concatenate([np.full(h, x[0]), x, np.full(size - 1 - h, x[-1])])
+    return np.partition(np.lib.stride_tricks.sliding_window_view(xp, size), h, axis=-1)[:, h]
+
+
+def _background(power: np.ndarray, half: int, at: int | None = None
+                ) -> np.ndarray | float:
     """Local noise level of a periodogram: running median over ``2 half + 1`` bins / ln 2
-    (the median of an exponential variable is its mean times ln 2)."""
-    from scipy.ndimage import median_filter
+    (the median of an exponential variable is its mean times ln 2); with ``at``, only
+    the level at that bin."""
     if power.size == 0:
         return power
     size = int(min(2 * half + 1, max(1, power.size)))
-    return np.maximum(median_filter(power, size=size, mode="nearest") / np.log(2.0), 1e-300)
+    if at is not None:
+        return max(_running_median(power, size, at) / np.log(2.0), 1e-300)
+    return np.maximum(_running_median(power, size) / np.log(2.0), 1e-300)
 
 
 def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
@@ -644,8 +711,6 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
     ``(frequency_hz, p_value, M)``; the frequency is the padded peak, refined by a
     parabola through the log-power of the three bins around it.
     """
-    from scipy.fft import next_fast_len, rfft, rfftfreq
-
     best = (None, 1.0, 0)
     m_total = 0
     cands = []
@@ -664,9 +729,9 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
                           t, r)
         n = r.size
         win = np.hanning(n)
-        nfft = next_fast_len(4 * n, real=True)
-        spec = np.abs(rfft((r - r.mean()) * win, nfft)) ** 2
-        freq = rfftfreq(nfft, dt)
+        nfft = _next_fast_len(4 * n)
+        spec = np.abs(np.fft.rfft((r - r.mean()) * win, nfft)) ** 2
+        freq = np.fft.rfftfreq(nfft, dt)
         pad = nfft / n
         coarse = spec[::int(max(1, round(pad)))]
         fc = freq[::int(max(1, round(pad)))]
@@ -948,9 +1013,9 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             j = int(np.argmax(power))
             # the peak against the spectrum's level over a window wider than the
             # peak's own leakage (which spreads over tens of grid steps)
-            ratio = power / _background(power, 100)
+            ratio_j = float(power[j] / _background(power, 100, at=j))
             cyc_m[axis] = max(1, amp.size // 4)
-            cyc_p[axis] = min(1.0, cyc_m[axis] * float(np.exp(-ratio[j])))
+            cyc_p[axis] = min(1.0, cyc_m[axis] * float(np.exp(-ratio_j)))
             cyc_peak[axis] = float(amp[j])
             cyc_lambda[axis] = float(lam[j])
             if cyc_p[axis] < alpha_m and cyc_peak[axis] > best_amp:
@@ -1004,13 +1069,12 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
 
     def quad_p(members: list[str], m_search: int) -> float:
         """Look-elsewhere-corrected chi-square p-value of a group of coefficients."""
-        from scipy.special import chdtrc
         ii = [idx[k] for k in members if k in idx]
         if not ii:
             return 1.0
         b = coef[ii]
         q = min(float(b @ np.linalg.pinv(cv[np.ix_(ii, ii)]) @ b) for cv in covs)
-        return float(min(1.0, m_search * chdtrc(len(ii), q)))
+        return float(min(1.0, m_search * unc.chi2_sf(len(ii), q)))
 
     to_ratio = 1.0 / (1000.0 * radius_mm)  # µm coefficient -> fraction of R
     est: dict[str, tuple[float | None, float | None]] = {}  # source -> (value, sd)
@@ -1344,8 +1408,6 @@ def _refine_wavelength(data: list[DirectionData], both: bool, cfg: dict,
     bounded 1-D search on the sum of squares of the **whole** model refitted with the
     cyclic terms at that wavelength (on block means, <= 4096 rows per direction).
     """
-    from scipy.optimize import minimize_scalar
-
     small = [_decimated(d, SPECTRUM_ROWS) for d in data]
     excl = {}
     for d, sd in zip(data, small):
@@ -1378,9 +1440,81 @@ def _refine_wavelength(data: list[DirectionData], both: bool, cfg: dict,
 
     df = 1 / (8 * radius_mm)
     f0 = 1 / lam0
-    r = minimize_scalar(sse, bounds=(f0 - df, f0 + df), method="bounded",
-                        options={"xatol": df * 1e-4})
-    return float(1 / r.x)
+    return float(1 / _fminbound(sse, f0 - df, f0 + df, xatol=df * 1e-4))
+
+
+def _fminbound(func, lo: float, hi: float, *, xatol: float, maxfun: int = 500) -> float:
+    """Minimiser of ``func`` on ``[lo, hi]``: Brent's golden-section and parabolic search
+    (Brent 1973, ch. 5; Forsythe, Malcolm and Moler 1977, ``fmin``), step for step the
+    bounded method of :func:`scipy.optimize.minimize_scalar` (same trial points, same
+    result) without importing scipy.optimize."""
+    sqrt_eps = math.sqrt(2.2e-16)
+    golden_mean = 0.5 * (3.0 - math.sqrt(5.0))
+    a, b = lo, hi
+    fulc = a + golden_mean * (b - a)
+    nfc, xf = fulc, fulc
+    rat = e = 0.0
+    x = xf
+    fx = func(x)
+    num = 1
+    ffulc = fnfc = fx
+    xm = 0.5 * (a + b)
+    tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+    tol2 = 2.0 * tol1
+    while abs(xf - xm) > (tol2 - 0.5 * (b - a)):
+        golden = True
+        if abs(e) > tol1:  # parabolic fit
+            golden = False
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            r = e
+            e = rat
+            if abs(p) < abs(0.5 * q * r) and p > q * (a - xf) and p < q * (b - xf):
+                rat = (p + 0.0) / q
+                x = xf + rat
+                if (x - a) < tol2 or (b - x) < tol2:
+                    rat = tol1 * (_sign(xm - xf) + ((xm - xf) == 0))
+            else:
+                golden = True
+        if golden:
+            e = (a - xf) if xf >= xm else (b - xf)
+            rat = golden_mean * e
+        x = xf + (_sign(rat) + (rat == 0)) * max(abs(rat), tol1)
+        fu = func(x)
+        num += 1
+        if fu <= fx:
+            if x >= xf:
+                a = xf
+            else:
+                b = xf
+            fulc, ffulc = nfc, fnfc
+            nfc, fnfc = xf, fx
+            xf, fx = x, fu
+        else:
+            if x < xf:
+                a = x
+            else:
+                b = x
+            if fu <= fnfc or nfc == xf:
+                fulc, ffulc = nfc, fnfc
+                nfc, fnfc = x, fu
+            elif fu <= ffulc or fulc == xf or fulc == nfc:
+                fulc, ffulc = x, fu
+        xm = 0.5 * (a + b)
+        tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+        tol2 = 2.0 * tol1
+        if num >= maxfun:
+            break
+    return xf
+
+
+def _sign(v: float) -> float:
+    return 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
 
 
 def _contributions(data, names, coef, cols, res, exclude, both, cyclic) -> list[dict]:

@@ -100,19 +100,16 @@ class NoiseModel:
         cannot show (the fit removes the residual's content at that frequency).
         """
         if angles_rad is not None:
-            cos_b = [x * np.cos(a)[:, None] for x, a in zip(blocks, angles_rad)]
-            sin_b = [x * np.sin(a)[:, None] for x, a in zip(blocks, angles_rad)]
-            return (self.coefficient_covariance(cos_b)
-                    + self.coefficient_covariance(sin_b))
-        from scipy.signal import lfilter
-
+            # both projections filtered in one pass (side by side), then each one's Gram
+            both = [np.hstack([x * np.cos(a)[:, None], x * np.sin(a)[:, None]])
+                    for x, a in zip(blocks, angles_rad)]
+            g = self.coefficient_covariance(both)
+            k = g.shape[0] // 2
+            return g[:k, :k] + g[k:, k:]
         a = self.filter_a
         out = None
         for x in blocks:
-            if self.order:
-                z = lfilter([1.0], a, x[::-1], axis=0)[::-1]
-            else:
-                z = x
+            z = allpole_filter(a, x[::-1])[::-1] if self.order else x
             g = z.T @ z
             out = g if out is None else out + g
         return self.innovation_sigma_um ** 2 * out
@@ -120,15 +117,13 @@ class NoiseModel:
     def simulate(self, rng: np.random.Generator, n: int, replicates: int) -> np.ndarray:
         """AR-sieve bootstrap noise, shape ``(replicates, n)``: resampled innovations
         (centred), filtered by the AR model, after a burn-in of ``5 tau`` samples."""
-        from scipy.signal import lfilter
-
         burn = int(min(5 * max(self.correlation_time, 1.0) + 5 * self.order, 20000))
         w = self.innovations - self.innovations.mean()
         if w.size < 2:
             w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
         draw = w[rng.integers(0, w.size, size=(replicates, n + burn))]
         if self.order:
-            draw = lfilter([1.0], self.filter_a, draw, axis=1)
+            draw = allpole_filter(self.filter_a, draw.T).T
         return draw[:, burn:]
 
 
@@ -194,10 +189,9 @@ def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int 
         w = np.array([-1.0, 1.0]) * np.sqrt(best_v)
         return NoiseModel(best_phi, float(np.sqrt(best_v)), float(np.sqrt(g0)), n, w)
     innov = []
-    from scipy.signal import lfilter
     a = np.concatenate([[1.0], -best_phi])
     for e, k in centred:
-        w = lfilter(a, [1.0], np.where(k, e, 0.0)) if best_phi.size else np.where(k, e, 0.0)
+        w = fir_filter(a, np.where(k, e, 0.0))
         # an innovation is valid when its sample and the p before it are kept
         ok = k.copy()
         for j in range(1, best_phi.size + 1):
@@ -222,11 +216,97 @@ def running_mean_sigma(model: NoiseModel, w: int) -> float:
 
 def _model_acov(model: NoiseModel, lags: int) -> np.ndarray:
     """Autocovariance of the AR model at lags ``0..lags-1`` (via its impulse response)."""
-    from scipy.signal import lfilter
-
     m = max(lags + int(20 * max(model.correlation_time, 1.0)), 64)
     m = min(m, 200000)
-    h = lfilter([1.0], model.filter_a, np.r_[1.0, np.zeros(m - 1)]) if model.order else \
-        np.r_[1.0, np.zeros(m - 1)]
+    h = allpole_filter(model.filter_a, np.r_[1.0, np.zeros(m - 1)])
     out = np.array([float(h[:m - k] @ h[k:]) for k in range(lags)])
     return model.innovation_sigma_um ** 2 * out
+
+
+# ---- the AR filters (no scipy.signal: its import costs more than an analysis) ---------
+def fir_filter(b: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``y[t] = sum_k b[k] x[t-k]`` (zero initial state) along the 1-D ``x``: the first
+    ``x.size`` samples of ``numpy.convolve(b, x)`` (what ``scipy.signal.lfilter(b, [1],
+    x)`` computes for a 1-D signal, value for value).
+
+    Parameters
+    ----------
+    b : array
+        Filter coefficients ``b[0..q]``.
+    x : array
+        The signal (samples in time order).
+
+    Returns
+    -------
+    array
+        The filtered signal, ``x``'s size.
+    """
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return x.copy()
+    return np.convolve(np.asarray(b, float), x)[:x.size]
+
+
+def allpole_filter(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``y[t] = (x[t] - sum_{k>=1} a[k] y[t-k]) / a[0]`` along axis 0, zero initial state
+    (``scipy.signal.lfilter([1], a, x, axis=0)``), computed in blocks.
+
+    Each block of ``L`` samples is its zero-state response -- the product with the
+    ``L x L`` lower-triangular Toeplitz matrix of the impulse response, exact since the
+    response within a block needs no more of it -- plus the response to the last ``p``
+    outputs of the block before, which enter like an input ``E s`` on the block's first
+    ``p`` samples (``x_eq[t] = -sum_{k>t} a_k y[t-k]``). Only that ``p``-vector is
+    carried from block to block (one small product per block); the rest is two matrix
+    products over all blocks and columns at once. The values equal the sample
+    recursion's up to rounding (about 1e-15 relative).
+
+    Parameters
+    ----------
+    a : array
+        Denominator ``a[0..p]`` (``a[0] != 0``).
+    x : array
+        Input, time along axis 0 (any number of further axes, filtered independently).
+
+    Returns
+    -------
+    array
+        The output, ``x``'s shape.
+    """
+    a = np.asarray(a, float)
+    x = np.asarray(x, float)
+    p = a.size - 1
+    n = x.shape[0] if x.ndim else 0
+    if p == 0 or n == 0:
+        return x / a[0]
+    shape = x.shape
+    x2 = x.reshape(n, -1)
+    m = x2.shape[1]
+    an = a / a[0]
+    # block length: the products cost n L m multiply-adds, the carry n / L small steps
+    blk = int(min(max(round(np.sqrt(30000.0 / m)), 2 * p), 256))
+    blk = max(min(blk, n), p)
+    nb = -(-n // blk)
+    h = np.zeros(blk)  # impulse response over one block
+    h[0] = 1.0 / a[0]
+    for t in range(1, blk):
+        k = min(t, p)
+        h[t] = -float(an[1:k + 1] @ h[t - 1::-1][:k])
+    i = np.arange(blk)
+    toep = np.where(i[:, None] >= i[None, :], h[np.abs(i[:, None] - i[None, :])], 0.0)
+    e = np.zeros((p, p))  # state (y[-1], ..., y[-p]) -> equivalent input of the block
+    for t in range(p):
+        e[t, :p - t] = -an[t + 1:]
+    e *= a[0]  # the input is divided by a[0] with the rest (in h)
+    xp = np.zeros((nb, blk, m))
+    xp.reshape(nb * blk, m)[:n] = x2
+    xb = xp.transpose(1, 0, 2).reshape(blk, nb * m)  # [sample in block, (block, column)]
+    y0 = (toep @ xb).reshape(blk, nb, m)
+    carry = toep[blk - p:, :p][::-1] @ e  # s_{b+1} = rev(y0_b[-p:]) + carry s_b
+    c = y0[blk - p:][::-1]
+    states = np.empty((p, nb, m))
+    s = np.zeros((p, m))
+    for b in range(nb):
+        states[:, b] = s
+        s = c[:, b] + carry @ s
+    y = y0 + (toep[:, :p] @ (e @ states.reshape(p, nb * m))).reshape(blk, nb, m)
+    return y.transpose(1, 0, 2).reshape(nb * blk, m)[:n].reshape(shape)

@@ -30,9 +30,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from statistics import NormalDist
 
 ALPHA = 0.05
 Z95 = 1.959963984540054
+_STANDARD_NORMAL = NormalDist()
 
 
 def normal_sf(z: float) -> float:
@@ -41,9 +43,35 @@ def normal_sf(z: float) -> float:
 
 
 def normal_isf(p: float) -> float:
-    """``z`` with ``P(Z > z) = p`` (``0 < p < 1``)."""
-    from scipy.special import ndtri
-    return float(-ndtri(min(max(p, 1e-300), 1.0 - 1e-16)))
+    """``z`` with ``P(Z > z) = p`` (``0 < p < 1``; Wichura's AS 241 via
+    :class:`statistics.NormalDist`, about 1e-16 relative)."""
+    return -_STANDARD_NORMAL.inv_cdf(min(max(p, 1e-300), 1.0 - 1e-16))
+
+
+def chi2_sf(dof: int, q: float) -> float:
+    """Upper tail ``P(X > q)`` of a chi-square with ``dof`` (integer >= 1) degrees of
+    freedom, by the closed forms of the regularised incomplete gamma function ``Q(dof/2,
+    q/2)`` (Abramowitz and Stegun 26.4.4-26.4.5): ``exp(-h) sum_{j<dof/2} h^j / j!`` for
+    even ``dof``, ``erfc(sqrt h) + exp(-h) sum_{j<(dof-1)/2} h^(j+1/2) / Gamma(j+3/2)`` for
+    odd, ``h = q/2`` (about 1e-13 relative)."""
+    dof = int(dof)
+    if dof < 1:
+        raise ValueError(f"chi-square degrees of freedom must be >= 1, got {dof}")
+    if not q > 0:
+        return 1.0
+    h = 0.5 * q
+    if dof % 2 == 0:
+        term = total = 1.0
+        for j in range(1, dof // 2):
+            term *= h / j
+            total += term
+        return math.exp(-h) * total
+    total = math.erfc(math.sqrt(h))
+    term = math.exp(-h) * math.sqrt(h) / math.gamma(1.5)
+    for j in range(1, dof // 2 + 1):
+        total += term
+        term *= h / (j + 0.5)
+    return total
 
 
 def two_sided_p(value: float, sd: float) -> float:

@@ -160,3 +160,36 @@ def test_vibration_frequency_and_amplitude():
     assert vib["significant"]
     assert vib["frequency_hz"] == pytest.approx(40.0, abs=0.5)
     assert vib["amplitude_um"] == pytest.approx(0.5, rel=0.1)
+
+
+def test_numpy_helpers_match_the_scipy_routines_they_replace():
+    """Median filters, fast FFT lengths, the bounded scalar minimiser and the uniform-grid
+    DFT of the diagnosis, against scipy and direct sums (independent computations)."""
+    from scipy.fft import next_fast_len
+    from scipy.ndimage import median_filter
+    from scipy.optimize import minimize_scalar
+
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 10, 777):
+        x = rng.exponential(size=n)
+        assert np.array_equal(dg._median3(x), median_filter(x, size=3, mode="nearest"))
+        for size in {min(51, n), min(10, n), 1}:
+            ref = median_filter(x, size=size, mode="nearest")
+            assert np.array_equal(dg._running_median(x, size), ref)
+            for j in (0, n // 2, n - 1):
+                assert dg._running_median(x, size, at=j) == ref[j]
+    assert all(dg._next_fast_len(n) == next_fast_len(n, real=True) for n in range(1, 2000))
+    for i in range(40):
+        c = rng.normal(size=5)
+        f = lambda x: float(np.sin(c[0] * x + c[1]) + c[2] * (x - c[3]) ** 2)  # noqa: E731
+        lo, hi = c[4] - 1.0, c[4] + 0.8
+        ref = minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
+        assert dg._fminbound(f, lo, hi, xatol=1e-6) == ref.x
+    pos = 50 * np.cos(np.linspace(0, 7, 3001)) + rng.normal(0, 0.01, 3001)
+    w = rng.normal(size=pos.size)
+    for nf in (1, 2, 37, 784):
+        f0, df = 0.04, 1 / 400
+        got = dg._dft_uniform_grid(pos, w, f0, df, nf)
+        ref = np.array([w @ np.exp(-2j * np.pi * (f0 + k * df) * pos) for k in range(nf)])
+        assert np.max(np.abs(got - ref)) <= 1e-11 * np.sum(np.abs(w))

@@ -62,3 +62,28 @@ def test_simulated_replicates_have_the_model_correlation():
         r1 = np.corrcoef(row[:-1], row[1:])[0, 1]
         assert r1 == pytest.approx(0.9, abs=0.02)
         assert row.std() == pytest.approx(2.0, rel=0.1)
+
+
+@pytest.mark.parametrize("phi", [[0.95], [1.2, -0.3], [0.5, 0.2, 0.1, -0.05, 0.02, 0.01, 0.005, 0.1]])
+@pytest.mark.parametrize("shape", [(5000, 20), (10000,), (700, 3), (5, 2), (1,), (30, 4, 2)])
+def test_allpole_filter_is_the_recursion(phi, shape):
+    """The blocked all-pole filter against scipy's sample recursion (independent)."""
+    from dbbkit.dbb.noise import allpole_filter
+    rng = np.random.default_rng(len(phi) + len(shape))
+    for a0 in (1.0, 2.5):
+        a = np.concatenate([[a0], -np.asarray(phi)])
+        x = rng.normal(size=shape)
+        ref = lfilter([1.0], a, x, axis=0)
+        out = allpole_filter(a, x)
+        assert out.shape == x.shape
+        assert np.max(np.abs(out - ref)) <= 1e-13 * np.max(np.abs(ref))
+
+
+def test_fir_filter_is_lfilter_bit_for_bit():
+    from dbbkit.dbb.noise import fir_filter
+    rng = np.random.default_rng(5)
+    for q in (0, 1, 4, 8):
+        b = np.concatenate([[1.0], rng.normal(size=q)])
+        for n in (1, 3, 9, 5000):
+            x = rng.normal(size=n)
+            assert np.array_equal(fir_filter(b, x), lfilter(b, [1.0], x))

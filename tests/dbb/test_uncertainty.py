@@ -150,3 +150,16 @@ def test_partial_arc_backlash_of_an_axis_that_does_not_reverse_is_null():
     assert "backlash_x" in d["not_observable"] and "reversal" in d["not_observable"]["backlash_x"]
     sources = [c["source"] for c in d["contributions"]]
     assert len(sources) == len(set(sources)) and "backlash_x" not in sources
+
+
+def test_chi2_sf_and_normal_isf_against_scipy():
+    """The closed forms that spare the analysis a scipy.special import, against it."""
+    from scipy.special import chdtrc, ndtri
+
+    from dbbkit.dbb.uncertainty import chi2_sf, normal_isf
+    for k in range(1, 15):
+        for q in (0.0, 1e-9, 0.3, 1.0, 4.7, 20.0, 80.0, 300.0):
+            ref = float(chdtrc(k, q))
+            assert chi2_sf(k, q) == pytest.approx(ref, rel=1e-12, abs=1e-300)
+    for p in (0.4, 0.05, 1e-3, 1e-7, 1e-30, 1e-300):
+        assert normal_isf(p) == pytest.approx(float(-ndtri(p)), rel=1e-14)
