@@ -167,9 +167,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.dbb.result": (
         "CircleAnalysis", "CircleFigures", "ContourStats", "EvaluationWindow", "MaxRms",
     ),
-    "dbbkit.dbb.uncertainty": (
-        "chi2_2dof_p", "holm", "interval", "normal_isf", "normal_sf", "two_sided_p",
-    ),
     "dbbkit.geometry": (
         "CirclePath", "CirclePath.contour_error_mm", "LinePath", "LinePath.contour_error_mm",
         "PolylinePath", "PolylinePath.contour_error_mm", "circle_from_points",

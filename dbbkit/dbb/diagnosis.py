@@ -327,7 +327,7 @@ def _reversals(d: DirectionData) -> list[tuple[str, int]]:
     multiple of pi, y where it crosses pi/2 + a multiple of pi. A reversal less than
     ``SPIKE_SEARCH_DEG`` before the window counts, at the first sample.
     """
-    a = np.unwrap(d.angle_rad)
+    a = unwrap_rad(d.angle_rad)
     if d.sign < 0:
         a = -a  # increasing in both directions; crossings of -m are crossings of m
     a = np.maximum.accumulate(a)  # noise must not make the angle step back
@@ -363,7 +363,7 @@ def _step_transition(data: list[DirectionData], res: dict[str, np.ndarray], axis
     zones = []
     for d in data:
         zone = np.zeros(d.angle_rad.size, dtype=bool)
-        ang = np.maximum.accumulate(np.unwrap(d.angle_rad) * d.sign)
+        ang = np.maximum.accumulate(unwrap_rad(d.angle_rad) * d.sign)
         for ax, i in _reversals(d):
             if ax == axis:
                 zone[i:] |= ang[i:] - ang[i] <= np.radians(max_deg)
@@ -524,36 +524,65 @@ def _spikes(d: DirectionData, sm: np.ndarray, w: int, deg_per_sample: float, spa
 def _cyclic_spectrum(data: list[DirectionData], res: dict[str, np.ndarray], axis: str,
                      radius_mm: float) -> tuple[np.ndarray, np.ndarray]:
     """Amplitude [µm] vs wavelength [mm] of a cyclic error of ``axis`` in the residual."""
-    pos_l, proj_l, y_l = [], [], []
+    grid = _cyclic_grid(data, axis, radius_mm)
+    if grid is None:
+        return np.zeros(0), np.zeros(0)
+    y = np.concatenate([_block_mean(res[d.direction], k) for d, k in zip(data, grid.blocks)])
+    return grid.wavelength_mm, np.abs(grid.dft(y * grid.proj)) / grid.denom
+
+
+@dataclass(frozen=True, eq=False)
+class _CyclicGrid:
+    """What the cyclic spectrum of one axis needs besides the residual (it depends only
+    on the commanded positions and angles, so the many spectra of one diagnosis share
+    it): block lengths per direction, the block-mean projection, the wavelength grid,
+    the normalisation and the DFT matrices."""
+
+    blocks: tuple[int, ...]
+    proj: np.ndarray
+    wavelength_mm: np.ndarray
+    denom: float
+    dft: "_UniformGridDFT"
+
+
+def _cyclic_grid(data: list[DirectionData], axis: str, radius_mm: float
+                 ) -> _CyclicGrid | None:
+    """The :class:`_CyclicGrid` of ``axis`` (None when the wavelength range is empty),
+    cached on the first direction's data (immutable) like the design columns."""
+    key = ("cyclic_grid", axis, float(radius_mm), tuple(id(d) for d in data[1:]))
+    cache = data[0].__dict__.setdefault("_column_cache", {})
+    if key in cache:
+        return cache[key][0]
+    pos_l, proj_l, ks = [], [], []
     ds_mm = []
     for d in data:
         k = max(1, int(np.ceil(d.radial_um.size / SPECTRUM_ROWS)))
         pos = d.u_cmd_mm if axis == "x" else d.v_cmd_mm
         proj = np.cos(d.angle_rad) if axis == "x" else np.sin(d.angle_rad)
+        ks.append(k)
         pos_l.append(_block_mean(pos, k))
         proj_l.append(_block_mean(proj, k))
-        y_l.append(_block_mean(res[d.direction], k))
         path = np.hypot(np.diff(d.u_cmd_mm), np.diff(d.v_cmd_mm))
         ds_mm.append(float(np.median(path)) * k if path.size else 0.0)
     pos = np.concatenate(pos_l)
     proj = np.concatenate(proj_l)
-    y = np.concatenate(y_l)
     lam_min = max(4 * max(ds_mm), 0.5)
     lam_max = radius_mm / 2
-    if lam_min >= lam_max:
-        return np.zeros(0), np.zeros(0)
-    f = np.arange(1 / lam_max, 1 / lam_min, 1 / (8 * radius_mm))
-    w = proj * proj
-    denom = float(w.sum()) / 2
-    spec = _dft_uniform_grid(pos, y * proj, float(f[0]),
-                             float(f[1] - f[0]) if f.size > 1 else 0.0, f.size)
-    return 1 / f, np.abs(spec) / denom
+    grid = None
+    if lam_min < lam_max:
+        f = np.arange(1 / lam_max, 1 / lam_min, 1 / (8 * radius_mm))
+        lam = 1 / f
+        lam.setflags(write=False)
+        grid = _CyclicGrid(tuple(ks), proj, lam, float((proj * proj).sum()) / 2,
+                           _UniformGridDFT(pos, float(f[0]),
+                                           float(f[1] - f[0]) if f.size > 1 else 0.0, f.size))
+    cache[key] = (grid, tuple(data[1:]))  # kept alive with it: the ids stay theirs
+    return grid
 
 
-def _dft_uniform_grid(x: np.ndarray, w: np.ndarray, f0: float, df: float, nf: int
-                      ) -> np.ndarray:
-    """``sum_n w_n exp(-2 pi i (f0 + k df) x_n)`` for ``k = 0..nf-1`` (non-uniform points
-    ``x``, a uniform frequency grid), as one complex matrix product.
+class _UniformGridDFT:
+    """``w -> sum_n w_n exp(-2 pi i (f0 + k df) x_n)`` for ``k = 0..nf-1`` (non-uniform
+    points ``x``, a uniform frequency grid), as one complex matrix product.
 
     With ``k = i b + j`` (``b ~ sqrt(nf)``, ``j < b``) the exponential splits into
     ``exp(-2 pi i j df x)`` (``b`` rows, by powers of one step) times
@@ -561,21 +590,35 @@ def _dft_uniform_grid(x: np.ndarray, w: np.ndarray, f0: float, df: float, nf: in
     so the sums are the ``b x nf/b`` entries of one product of those two matrices
     (weights in the second): ``nf n`` multiply-adds in BLAS instead of a loop over the
     frequencies. The phase of every term comes from at most ``2 sqrt(nf)``
-    multiplications (a recurrence over all ``nf`` frequencies takes ``nf``).
+    multiplications (a recurrence over all ``nf`` frequencies takes ``nf``). The two
+    matrices depend only on ``x`` and the grid, and are built once.
     """
-    b = max(1, int(np.ceil(np.sqrt(nf))))
-    nb = -(-nf // b)
-    step = np.exp(-2j * np.pi * df * x)
-    e = np.empty((b, x.size), complex)
-    e[0] = 1.0
-    for j in range(1, b):
-        np.multiply(e[j - 1], step, out=e[j])
-    step_b = np.exp(-2j * np.pi * (b * df) * x)
-    v = np.empty((nb, x.size), complex)
-    np.multiply(np.exp(-2j * np.pi * f0 * x), w, out=v[0])
-    for i in range(1, nb):
-        np.multiply(v[i - 1], step_b, out=v[i])
-    return (e @ v.T).T.ravel()[:nf]  # [j, i] -> frequency i b + j
+
+    def __init__(self, x: np.ndarray, f0: float, df: float, nf: int):
+        b = max(1, int(np.ceil(np.sqrt(nf))))
+        nb = -(-nf // b)
+        step = np.exp(-2j * np.pi * df * x)
+        e = np.empty((b, x.size), complex)
+        e[0] = 1.0
+        for j in range(1, b):
+            np.multiply(e[j - 1], step, out=e[j])
+        step_b = np.exp(-2j * np.pi * (b * df) * x)
+        v = np.empty((nb, x.size), complex)
+        v[0] = np.exp(-2j * np.pi * f0 * x)
+        for i in range(1, nb):
+            np.multiply(v[i - 1], step_b, out=v[i])
+        self.nf, self.e, self.v = nf, e, v
+
+    def __call__(self, w: np.ndarray) -> np.ndarray:
+        """The ``nf`` sums for weights ``w`` (one per point)."""
+        return (self.e @ (self.v * w).T).T.ravel()[:self.nf]  # [j, i] -> frequency i b + j
+
+
+def _dft_uniform_grid(x: np.ndarray, w: np.ndarray, f0: float, df: float, nf: int
+                      ) -> np.ndarray:
+    """``sum_n w_n exp(-2 pi i (f0 + k df) x_n)`` for ``k = 0..nf-1`` (see
+    :class:`_UniformGridDFT`)."""
+    return _UniformGridDFT(x, f0, df, nf)(w)
 
 
 def _vibration_spectrum(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -775,44 +818,45 @@ def _ess(design: np.ndarray, y: np.ndarray) -> float:
 
 def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm) -> float:
     """Sum of squares of ``target`` that cyclic errors (best wavelength of each axis,
-    fitted one axis after the other) explain."""
-    part = {k: v.copy() for k, v in target.items()}
+    fitted one axis after the other) explain.
+
+    Each trial is a two-column least squares (``proj sin``, ``proj cos`` of the phase at
+    the spectrum's peak wavelength) over the rows not excluded, solved by its normal
+    equations; its explained sum of squares is ``coef . X'y``.
+    """
+    sizes = [d.radial_um.size for d in data]
+    cuts = np.cumsum(sizes)[:-1]
+    keep = np.concatenate([~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
+                           for d in data]).astype(float)
+    ang = np.concatenate([d.angle_rad for d in data])
+    pos = {"x": np.concatenate([d.u_cmd_mm for d in data]),
+           "y": np.concatenate([d.v_cmd_mm for d in data])}
+    proj = {"x": np.cos(ang), "y": np.sin(ang)}
+    part = np.concatenate([target[d.direction] for d in data])
     total = 0.0
     for _ in range(2):
+        masked = part * keep
+        masked_d = dict(zip([d.direction for d in data], np.split(masked, cuts)))
         best = (0.0, None)
         for axis in ("x", "y"):
-            masked = {k: np.where(exclude.get(k, np.zeros(v.size, bool)), 0.0, v)
-                      for k, v in part.items()}
-            lam, amp = _cyclic_spectrum(data, masked, axis, radius_mm)
+            lam, amp = _cyclic_spectrum(data, masked_d, axis, radius_mm)
             if not amp.size:
                 continue
             lam0 = float(lam[int(np.argmax(amp))])
-            blocks, ys, keeps = [], [], []
-            for d in data:
-                keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
-                pos = (d.u_cmd_mm if axis == "x" else d.v_cmd_mm)
-                proj = (np.cos(d.angle_rad) if axis == "x" else np.sin(d.angle_rad))
-                ph = 2 * np.pi * pos / lam0
-                blocks.append(np.column_stack([proj * np.sin(ph), proj * np.cos(ph)]))
-                ys.append(part[d.direction])
-                keeps.append(keep)
-            x = np.vstack(blocks)
-            k = np.concatenate(keeps)
-            y = np.concatenate(ys)
-            coef, *_ = np.linalg.lstsq(x[k], y[k], rcond=None)
-            fit = x @ coef
-            ess = float(fit[k] @ fit[k])
+            ph = 2 * np.pi * pos[axis] / lam0
+            xs, xc = proj[axis] * np.sin(ph), proj[axis] * np.cos(ph)
+            ks, kc = xs * keep, xc * keep
+            gram = np.array([[ks @ ks, ks @ kc], [ks @ kc, kc @ kc]])
+            rhs = np.array([ks @ masked, kc @ masked])
+            coef, *_ = np.linalg.lstsq(gram, rhs, rcond=None)
+            ess = float(coef @ rhs)
             if ess > best[0]:
-                best = (ess, (axis, fit))
+                best = (ess, (xs, xc, coef))
         if best[1] is None:
             break
         total += best[0]
-        fit = best[1][1]
-        o = 0
-        for d in data:
-            n = d.radial_um.size
-            part[d.direction] = part[d.direction] - fit[o:o + n]
-            o += n
+        xs, xc, coef = best[1]
+        part = part - (xs * coef[0] + xc * coef[1])
     return total
 
 
@@ -1362,10 +1406,8 @@ def _coefficient_covariance(data, names, cols, exclude, nmodel) -> np.ndarray:
     xtx = sum(b.T @ b for b in blocks)
     inv = np.linalg.pinv(xtx)
     unscale = np.outer(scale, scale)
-    radial = inv @ nmodel.coefficient_covariance(blocks) @ inv / unscale
-    axial = inv @ nmodel.coefficient_covariance(
-        blocks, [d.angle_rad for d in data]) @ inv / unscale
-    return radial, axial
+    meat_r, meat_a = nmodel.coefficient_covariances(blocks, [d.angle_rad for d in data])
+    return inv @ meat_r @ inv / unscale, inv @ meat_a @ inv / unscale
 
 
 def _notes(both: bool, fb: str, feedback: str | None) -> list[str]:
@@ -1391,8 +1433,8 @@ def _decimated(d: DirectionData, rows: int) -> DirectionData:
     k = max(1, int(np.ceil(d.radial_um.size / rows)))
     if k == 1:
         return d
-    ang = np.mod(_block_mean(np.unwrap(d.angle_rad), k), 2 * np.pi)
-    cang = np.mod(_block_mean(np.unwrap(d.cmd_angle_rad), k), 2 * np.pi)
+    ang = np.mod(_block_mean(unwrap_rad(d.angle_rad), k), 2 * np.pi)
+    cang = np.mod(_block_mean(unwrap_rad(d.cmd_angle_rad), k), 2 * np.pi)
     return DirectionData(d.direction, _block_mean(d.t_s, k), ang, cang,
                          _block_mean(d.radial_um, k), _block_mean(d.u_cmd_mm, k),
                          _block_mean(d.v_cmd_mm, k), d.feed_mm_min)

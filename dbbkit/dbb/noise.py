@@ -109,10 +109,41 @@ class NoiseModel:
         a = self.filter_a
         out = None
         for x in blocks:
-            z = allpole_filter(a, x[::-1])[::-1] if self.order else x
-            g = z.T @ z
+            # columns as rows, time reversed: the backward filter, then their Gram matrix
+            z = _allpole_rows(a, x.T[:, ::-1]) if self.order else x.T
+            g = z @ z.T
             out = g if out is None else out + g
         return self.innovation_sigma_um ** 2 * out
+
+    def coefficient_covariances(self, blocks: Sequence[np.ndarray],
+                                angles_rad: Sequence[np.ndarray]
+                                ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`coefficient_covariance` for the noise in the radius and in the axes at
+        once (one filter pass over the columns, their projections and the design).
+
+        Parameters
+        ----------
+        blocks : sequence of array
+            One design ``(n_d, p)`` per direction, excluded rows set to zero.
+        angles_rad : sequence of array
+            The polar angle of each row [rad].
+
+        Returns
+        -------
+        radial, axial : array
+            ``X' Sigma X`` with the noise in the radius, and in the axes.
+        """
+        radial = axial = None
+        for x, a in zip(blocks, angles_rad):
+            k = x.shape[1]
+            rows = np.vstack([x.T, x.T * np.cos(a), x.T * np.sin(a)])
+            z = _allpole_rows(self.filter_a, rows[:, ::-1]) if self.order else rows
+            g_r = z[:k] @ z[:k].T
+            g_a = z[k:2 * k] @ z[k:2 * k].T + z[2 * k:] @ z[2 * k:].T
+            radial = g_r if radial is None else radial + g_r
+            axial = g_a if axial is None else axial + g_a
+        w = self.innovation_sigma_um ** 2
+        return w * radial, w * axial
 
     def simulate(self, rng: np.random.Generator, n: int, replicates: int) -> np.ndarray:
         """AR-sieve bootstrap noise, shape ``(replicates, n)``: resampled innovations
@@ -123,7 +154,7 @@ class NoiseModel:
             w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
         draw = w[rng.integers(0, w.size, size=(replicates, n + burn))]
         if self.order:
-            draw = allpole_filter(self.filter_a, draw.T).T
+            draw = _allpole_rows(self.filter_a, draw)
         return draw[:, burn:]
 
 
@@ -247,25 +278,29 @@ def fir_filter(b: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.convolve(np.asarray(b, float), x)[:x.size]
 
 
-def allpole_filter(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``y[t] = (x[t] - sum_{k>=1} a[k] y[t-k]) / a[0]`` along axis 0, zero initial state
-    (``scipy.signal.lfilter([1], a, x, axis=0)``), computed in blocks.
+def allpole_filter(a: np.ndarray, x: np.ndarray, *, axis: int = 0) -> np.ndarray:
+    """``y[t] = (x[t] - sum_{k>=1} a[k] y[t-k]) / a[0]`` along ``axis``, zero initial state
+    (``scipy.signal.lfilter([1], a, x, axis=axis)``), computed in blocks.
 
-    Each block of ``L`` samples is its zero-state response -- the product with the
+    The signals are laid out as rows, time along them, cut into blocks of ``L``
+    samples. Each block's output is its zero-state response -- the product with the
     ``L x L`` lower-triangular Toeplitz matrix of the impulse response, exact since the
     response within a block needs no more of it -- plus the response to the last ``p``
-    outputs of the block before, which enter like an input ``E s`` on the block's first
-    ``p`` samples (``x_eq[t] = -sum_{k>t} a_k y[t-k]``). Only that ``p``-vector is
-    carried from block to block (one small product per block); the rest is two matrix
-    products over all blocks and columns at once. The values equal the sample
-    recursion's up to rounding (about 1e-15 relative).
+    outputs of the block before, which enter like an input on the block's first ``p``
+    samples (``x_eq[t] = -sum_{k>t} a_k y[t-k]``). The state entering block ``b`` obeys
+    ``s_{b+1} = c_b + A s_b`` (``c_b`` the block's last zero-state outputs); it is
+    found for all blocks at once by a prefix scan (doubling: ``log2`` of the number of
+    blocks matrix products). The values equal the sample recursion's up to rounding
+    (about 1e-15 relative).
 
     Parameters
     ----------
     a : array
         Denominator ``a[0..p]`` (``a[0] != 0``).
     x : array
-        Input, time along axis 0 (any number of further axes, filtered independently).
+        Input; every 1-D slice along ``axis`` is filtered independently.
+    axis : int
+        The time axis.
 
     Returns
     -------
@@ -274,17 +309,19 @@ def allpole_filter(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     """
     a = np.asarray(a, float)
     x = np.asarray(x, float)
-    p = a.size - 1
-    n = x.shape[0] if x.ndim else 0
-    if p == 0 or n == 0:
+    if x.ndim == 0 or a.size == 1 or x.shape[axis] == 0:
         return x / a[0]
-    shape = x.shape
-    x2 = x.reshape(n, -1)
-    m = x2.shape[1]
+    xm = np.moveaxis(x, axis, -1)
+    rows = xm.reshape(-1, xm.shape[-1])
+    return np.moveaxis(_allpole_rows(a, rows).reshape(xm.shape), -1, axis)
+
+
+def _allpole_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """:func:`allpole_filter` of each row of the 2-D ``rows`` (time along the rows)."""
+    p = a.size - 1
+    m, n = rows.shape
     an = a / a[0]
-    # block length: the products cost n L m multiply-adds, the carry n / L small steps
-    blk = int(min(max(round(np.sqrt(30000.0 / m)), 2 * p), 256))
-    blk = max(min(blk, n), p)
+    blk = max(p, min(max(8 * p, 32), n))  # block length (>= p)
     nb = -(-n // blk)
     h = np.zeros(blk)  # impulse response over one block
     h[0] = 1.0 / a[0]
@@ -292,21 +329,26 @@ def allpole_filter(a: np.ndarray, x: np.ndarray) -> np.ndarray:
         k = min(t, p)
         h[t] = -float(an[1:k + 1] @ h[t - 1::-1][:k])
     i = np.arange(blk)
-    toep = np.where(i[:, None] >= i[None, :], h[np.abs(i[:, None] - i[None, :])], 0.0)
-    e = np.zeros((p, p))  # state (y[-1], ..., y[-p]) -> equivalent input of the block
+    toep_t = np.where(i[None, :] >= i[:, None], h[np.abs(i[:, None] - i[None, :])], 0.0)
+    e = np.zeros((p, p))  # state (y[-1], ..., y[-p]) -> equivalent input, samples 0..p-1
     for t in range(p):
-        e[t, :p - t] = -an[t + 1:]
-    e *= a[0]  # the input is divided by a[0] with the rest (in h)
-    xp = np.zeros((nb, blk, m))
-    xp.reshape(nb * blk, m)[:n] = x2
-    xb = xp.transpose(1, 0, 2).reshape(blk, nb * m)  # [sample in block, (block, column)]
-    y0 = (toep @ xb).reshape(blk, nb, m)
-    carry = toep[blk - p:, :p][::-1] @ e  # s_{b+1} = rev(y0_b[-p:]) + carry s_b
-    c = y0[blk - p:][::-1]
-    states = np.empty((p, nb, m))
-    s = np.zeros((p, m))
-    for b in range(nb):
-        states[:, b] = s
-        s = c[:, b] + carry @ s
-    y = y0 + (toep[:, :p] @ (e @ states.reshape(p, nb * m))).reshape(blk, nb, m)
-    return y.transpose(1, 0, 2).reshape(nb * blk, m)[:n].reshape(shape)
+        e[t, :p - t] = -a[t + 1:]
+    if nb * blk == n:
+        xp = np.ascontiguousarray(rows)
+    else:
+        xp = np.zeros((m, nb * blk))
+        xp[:, :n] = rows
+    y = (xp.reshape(m * nb, blk) @ toep_t).reshape(m, nb, blk)  # zero-state, per block
+    # states: s_0 = 0; s_{b+1} = c_b + A s_b  ->  s_b = sum_{i<b} A^(b-1-i) c_i
+    g = toep_t[:p].T @ e  # (L, p): a block's response to its entering state
+    carry_t = (g[blk - p:][::-1]).T  # A^T (row-vector form)
+    st = np.zeros((m, nb, p))
+    st[:, 1:] = y[:, :nb - 1, blk - p:][:, :, ::-1]
+    shift = 1
+    power_t = carry_t
+    while shift < nb:
+        st[:, shift:] += st[:, :nb - shift] @ power_t
+        power_t = power_t @ power_t
+        shift *= 2
+    y += (st.reshape(m * nb, p) @ g.T).reshape(m, nb, blk)
+    return y.reshape(m, nb * blk)[:, :n]

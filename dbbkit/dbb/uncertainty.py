@@ -38,27 +38,65 @@ _STANDARD_NORMAL = NormalDist()
 
 
 def normal_sf(z: float) -> float:
-    """Upper tail ``P(Z > z)`` of the standard normal."""
+    """Upper tail ``P(Z > z)`` of the standard normal.
+
+    Parameters
+    ----------
+    z : float
+        Standard score.
+
+    Returns
+    -------
+    float
+        The probability.
+    """
     return 0.5 * math.erfc(z / math.sqrt(2.0))
 
 
 def normal_isf(p: float) -> float:
-    """``z`` with ``P(Z > z) = p`` (``0 < p < 1``; Wichura's AS 241 via
-    :class:`statistics.NormalDist`, about 1e-16 relative)."""
+    """``z`` with ``P(Z > z) = p``, the inverse of :func:`normal_sf`.
+
+    Wichura's algorithm AS 241 (via :class:`statistics.NormalDist`, about 1e-16
+    relative); ``p`` is clipped to ``[1e-300, 1 - 1e-16]``.
+
+    Parameters
+    ----------
+    p : float
+        Upper-tail probability (``0 < p < 1``).
+
+    Returns
+    -------
+    float
+        The standard score.
+    """
     return -_STANDARD_NORMAL.inv_cdf(min(max(p, 1e-300), 1.0 - 1e-16))
 
 
 def chi2_sf(dof: int, q: float) -> float:
-    """Upper tail ``P(X > q)`` of a chi-square with ``dof`` (integer >= 1) degrees of
-    freedom, by the closed forms of the regularised incomplete gamma function ``Q(dof/2,
-    q/2)`` (Abramowitz and Stegun 26.4.4-26.4.5): ``exp(-h) sum_{j<dof/2} h^j / j!`` for
-    even ``dof``, ``erfc(sqrt h) + exp(-h) sum_{j<(dof-1)/2} h^(j+1/2) / Gamma(j+3/2)`` for
-    odd, ``h = q/2`` (about 1e-13 relative)."""
+    """Upper tail ``P(X > q)`` of a chi-square variable with ``dof`` degrees of freedom.
+
+    The regularised incomplete gamma function ``Q(dof/2, q/2)`` in closed form for an
+    integer ``dof`` (Abramowitz and Stegun 26.4.4-26.4.5), with ``h = q/2``:
+    ``exp(-h) sum_{j<dof/2} h^j / j!`` for even ``dof``, ``erfc(sqrt h) + exp(-h)
+    sum_{j<(dof-1)/2} h^(j+1/2) / Gamma(j+3/2)`` for odd ``dof`` (about 1e-13 relative).
+
+    Parameters
+    ----------
+    dof : int
+        Degrees of freedom (>= 1; 0 is the distribution concentrated at 0).
+    q : float
+        The statistic.
+
+    Returns
+    -------
+    float
+        The probability.
+    """
     dof = int(dof)
-    if dof < 1:
-        raise ValueError(f"chi-square degrees of freedom must be >= 1, got {dof}")
     if not q > 0:
         return 1.0
+    if dof < 1:
+        return 0.0
     h = 0.5 * q
     if dof % 2 == 0:
         term = total = 1.0
@@ -75,14 +113,38 @@ def chi2_sf(dof: int, q: float) -> float:
 
 
 def two_sided_p(value: float, sd: float) -> float:
-    """p-value of ``value = 0`` for a normal estimate of standard deviation ``sd``."""
+    """p-value of ``value = 0`` for a normal estimate of standard deviation ``sd``.
+
+    Parameters
+    ----------
+    value : float
+        The estimate.
+    sd : float
+        Its standard deviation (0 or not finite: 0 for a non-zero estimate, else 1).
+
+    Returns
+    -------
+    float
+        ``2 P(Z > |value| / sd)``, at most 1.
+    """
     if sd <= 0 or not math.isfinite(sd):
         return 0.0 if value != 0 else 1.0
     return min(1.0, 2.0 * normal_sf(abs(value) / sd))
 
 
 def chi2_2dof_p(q: float) -> float:
-    """Upper tail of a chi-square with two degrees of freedom: ``exp(-q / 2)``."""
+    """Upper tail of a chi-square with two degrees of freedom: ``exp(-q / 2)``.
+
+    Parameters
+    ----------
+    q : float
+        The statistic (negative values count as 0).
+
+    Returns
+    -------
+    float
+        The probability.
+    """
     return float(math.exp(-0.5 * max(q, 0.0)))
 
 
@@ -90,8 +152,20 @@ def holm(pvalues: Mapping[str, float], alpha: float = ALPHA, *, m: int | None = 
          ) -> dict[str, bool]:
     """Holm step-down rejections (True = significant) of named p-values.
 
-    ``m`` is the size of the family (default: the number of p-values given; larger
-    when some members are tested elsewhere at ``alpha / m``).
+    Parameters
+    ----------
+    pvalues : mapping of str to float
+        The p-values of the family's members tested here.
+    alpha : float
+        Family-wise error rate.
+    m : int, optional
+        Size of the family (default: the number of p-values given; larger when some
+        members are tested elsewhere at ``alpha / m``).
+
+    Returns
+    -------
+    dict of str to bool
+        Per name, whether it is rejected (significant).
     """
     m = len(pvalues) if m is None else m
     order = sorted(pvalues, key=lambda k: pvalues[k])
@@ -105,7 +179,20 @@ def holm(pvalues: Mapping[str, float], alpha: float = ALPHA, *, m: int | None = 
 
 
 def interval(value: float | None, sd: float | None) -> list[float] | None:
-    """``[value - z sd, value + z sd]`` (95 %), or None."""
+    """The 95 % interval ``[value - z sd, value + z sd]`` of a normal estimate.
+
+    Parameters
+    ----------
+    value : float or None
+        The estimate.
+    sd : float or None
+        Its standard deviation.
+
+    Returns
+    -------
+    list of float or None
+        ``[low, high]``; None when either is None or ``sd`` is not finite.
+    """
     if value is None or sd is None or not math.isfinite(sd):
         return None
     return [float(value - Z95 * sd), float(value + Z95 * sd)]
