@@ -344,11 +344,36 @@ BOOT_REPLICATES = 32
 BOOT_BUDGET = 2_000_000
 
 
-def _lsc_zone(r: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _lsc_zone(r: np.ndarray, q: np.ndarray, coef: np.ndarray | None = None,
+              rows_per_chunk: int | None = None) -> np.ndarray:
     """Zone (max - min) of each row of ``r`` after removing its least-squares part on the
-    orthonormal columns ``q`` ([1, cos t, sin t]): the linearised LSC zone."""
-    c = r - (r @ q) @ q.T
-    return c.max(axis=-1) - c.min(axis=-1)
+    orthonormal columns ``q`` ([1, cos t, sin t]): the linearised LSC zone.
+
+    ``coef`` (rows x 3) is that part's coefficients when known (``r @ q``, or over more
+    samples than ``r`` has, for a zone over several arcs: see :func:`_zones`). The rows
+    are done a few at a time (one temporary of a few megabytes).
+    """
+    return np.subtract(*_zones([r], [q], coef, rows_per_chunk)[::-1])
+
+
+def _zones(parts: list[np.ndarray], qs: list[np.ndarray], coef: np.ndarray | None = None,
+           rows_per_chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(min, max) per row over the arcs ``parts[i]`` (rows x samples) after removing
+    ``coef @ qs[i].T`` from each (``coef`` = ``sum_i parts[i] @ qs[i]`` by default)."""
+    if coef is None:
+        coef = sum(r @ q for r, q in zip(parts, qs))
+    b = coef.shape[0]
+    n = max(r.shape[1] for r in parts)
+    step = rows_per_chunk or int(max(1, min(b, 2 ** 19 // max(n, 1))))
+    lo = np.full(b, np.inf)
+    hi = np.full(b, -np.inf)
+    for i in range(0, b, step):
+        for r, q in zip(parts, qs):
+            t = coef[i:i + step] @ q.T
+            np.subtract(r[i:i + step], t, out=t)
+            lo[i:i + step] = np.minimum(lo[i:i + step], t.min(axis=1))
+            hi[i:i + step] = np.maximum(hi[i:i + step], t.max(axis=1))
+    return lo, hi
 
 
 def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.ndarray],
@@ -383,7 +408,8 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         r = np.asarray(radial_um[d], float)
         e = np.asarray(noise_um[d], float)
         s = r - e
-        sim = s[None, :] + noise_model.simulate(rng, r.size, b)
+        sim = noise_model.simulate(rng, r.size, b)
+        sim += s[None, :]
         reps[d], obs[d] = sim, r
         th = angle_rad[d]
         q, _ = np.linalg.qr(np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)]))
@@ -400,12 +426,17 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     if bidirectional is not None and len(dirs) == 2:
         th = np.concatenate([angle_rad[d] for d in dirs])
         q, rr = np.linalg.qr(np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)]))
-        sim = np.concatenate([reps[d] for d in dirs], axis=1)
+        cut = obs[dirs[0]].size
+        q_d = [q[:cut], q[cut:]]
         r = np.concatenate([obs[d] for d in dirs])
-        out["G_b_um"] = _pct(bidirectional.G_b_um + _lsc_zone(sim, q)
+        # the joint fit over both arcs without joining the replicates: q' sim' is the
+        # sum of the arcs' products, the zone the extremes over both
+        proj_rep = reps[dirs[0]] @ q_d[0] + reps[dirs[1]] @ q_d[1]  # (b, 3)
+        lo, hi = _zones([reps[d] for d in dirs], q_d, proj_rep)
+        out["G_b_um"] = _pct(bidirectional.G_b_um + (hi - lo)
                              - float(_lsc_zone(r[None, :], q)[0]))
         # D: the constant of the joint [1, cos, sin] fit (the LSC radius, linearised)
-        coef_rep = np.linalg.solve(rr, q.T @ sim.T)  # (3, b)
+        coef_rep = np.linalg.solve(rr, proj_rep.T)  # (3, b)
         coef_obs = np.linalg.solve(rr, q.T @ r)
         out["D_um"] = _pct(bidirectional.D_um + coef_rep[0] - coef_obs[0])
         # H: both traces about the joint centre on a common grid (linear interpolation)
@@ -422,10 +453,13 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
             w = (grid - ext[j]) / np.maximum(ext[j + 1] - ext[j], 1e-12)
             idx = np.concatenate([order[-1:], order, order[:1]])
             cs = np.column_stack([np.ones(n), np.cos(angle_rad[d]), np.sin(angle_rad[d])])
-            c_rep = reps[d] - (coef_rep.T @ cs.T)
             c_obs = obs[d] - cs @ coef_obs
-            centred_rep.append(c_rep[:, idx[j]] * (1 - w) + c_rep[:, idx[j + 1]] * w)
-            centred_obs.append(c_obs[idx[j]] * (1 - w) + c_obs[idx[j + 1]] * w)
+            # the centred replicates at the samples the grid interpolates between only
+            at0, at1 = idx[j], idx[j + 1]
+            c0 = reps[d][:, at0] - coef_rep.T @ cs[at0].T
+            c1 = reps[d][:, at1] - coef_rep.T @ cs[at1].T
+            centred_rep.append(c0 * (1 - w) + c1 * w)
+            centred_obs.append(c_obs[at0] * (1 - w) + c_obs[at1] * w)
             o += n
         h_rep = np.abs(centred_rep[0] - centred_rep[1]).max(axis=1)
         h_obs = float(np.abs(centred_obs[0] - centred_obs[1]).max())

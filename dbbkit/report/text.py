@@ -22,16 +22,19 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dbbkit.control.ddob import DdobFilter
-from dbbkit.control.design import ControllerDesign
 from dbbkit.dbb.feed_sweep import is_significant
 from dbbkit.errors import excerpt
-from dbbkit.ident.arx import ArxModel
-from dbbkit.ident.identify import IdentificationResult
+
+if TYPE_CHECKING:  # annotations only: importing them loads scipy.signal (~0.4 s) for
+    # every command that prints a summary
+    from dbbkit.control.ddob import DdobFilter
+    from dbbkit.control.design import ControllerDesign
+    from dbbkit.ident.arx import ArxModel
+    from dbbkit.ident.identify import IdentificationResult
 
 __all__ = ["format_info", "format_summary", "format_feed_sweep", "format_fusion",
            "format_identification", "format_poly", "format_design", "format_comparison",
