@@ -100,35 +100,61 @@ class NoiseModel:
         cannot show (the fit removes the residual's content at that frequency).
         """
         if angles_rad is not None:
-            cos_b = [x * np.cos(a)[:, None] for x, a in zip(blocks, angles_rad)]
-            sin_b = [x * np.sin(a)[:, None] for x, a in zip(blocks, angles_rad)]
-            return (self.coefficient_covariance(cos_b)
-                    + self.coefficient_covariance(sin_b))
-        from scipy.signal import lfilter
-
+            # both projections filtered in one pass (side by side), then each one's Gram
+            both = [np.hstack([x * np.cos(a)[:, None], x * np.sin(a)[:, None]])
+                    for x, a in zip(blocks, angles_rad)]
+            g = self.coefficient_covariance(both)
+            k = g.shape[0] // 2
+            return g[:k, :k] + g[k:, k:]
         a = self.filter_a
         out = None
         for x in blocks:
-            if self.order:
-                z = lfilter([1.0], a, x[::-1], axis=0)[::-1]
-            else:
-                z = x
-            g = z.T @ z
+            # columns as rows, time reversed: the backward filter, then their Gram matrix
+            z = _allpole_rows(a, x.T[:, ::-1]) if self.order else x.T
+            g = z @ z.T
             out = g if out is None else out + g
         return self.innovation_sigma_um ** 2 * out
+
+    def coefficient_covariances(self, blocks: Sequence[np.ndarray],
+                                angles_rad: Sequence[np.ndarray]
+                                ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`coefficient_covariance` for the noise in the radius and in the axes at
+        once (one filter pass over the columns, their projections and the design).
+
+        Parameters
+        ----------
+        blocks : sequence of array
+            One design ``(n_d, p)`` per direction, excluded rows set to zero.
+        angles_rad : sequence of array
+            The polar angle of each row [rad].
+
+        Returns
+        -------
+        radial, axial : array
+            ``X' Sigma X`` with the noise in the radius, and in the axes.
+        """
+        radial = axial = None
+        for x, a in zip(blocks, angles_rad):
+            k = x.shape[1]
+            rows = np.vstack([x.T, x.T * np.cos(a), x.T * np.sin(a)])
+            z = _allpole_rows(self.filter_a, rows[:, ::-1]) if self.order else rows
+            g_r = z[:k] @ z[:k].T
+            g_a = z[k:2 * k] @ z[k:2 * k].T + z[2 * k:] @ z[2 * k:].T
+            radial = g_r if radial is None else radial + g_r
+            axial = g_a if axial is None else axial + g_a
+        w = self.innovation_sigma_um ** 2
+        return w * radial, w * axial
 
     def simulate(self, rng: np.random.Generator, n: int, replicates: int) -> np.ndarray:
         """AR-sieve bootstrap noise, shape ``(replicates, n)``: resampled innovations
         (centred), filtered by the AR model, after a burn-in of ``5 tau`` samples."""
-        from scipy.signal import lfilter
-
         burn = int(min(5 * max(self.correlation_time, 1.0) + 5 * self.order, 20000))
         w = self.innovations - self.innovations.mean()
         if w.size < 2:
             w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
         draw = w[rng.integers(0, w.size, size=(replicates, n + burn))]
         if self.order:
-            draw = lfilter([1.0], self.filter_a, draw, axis=1)
+            draw = _allpole_rows(self.filter_a, draw)
         return draw[:, burn:]
 
 
@@ -194,10 +220,9 @@ def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int 
         w = np.array([-1.0, 1.0]) * np.sqrt(best_v)
         return NoiseModel(best_phi, float(np.sqrt(best_v)), float(np.sqrt(g0)), n, w)
     innov = []
-    from scipy.signal import lfilter
     a = np.concatenate([[1.0], -best_phi])
     for e, k in centred:
-        w = lfilter(a, [1.0], np.where(k, e, 0.0)) if best_phi.size else np.where(k, e, 0.0)
+        w = fir_filter(a, np.where(k, e, 0.0))
         # an innovation is valid when its sample and the p before it are kept
         ok = k.copy()
         for j in range(1, best_phi.size + 1):
@@ -222,11 +247,108 @@ def running_mean_sigma(model: NoiseModel, w: int) -> float:
 
 def _model_acov(model: NoiseModel, lags: int) -> np.ndarray:
     """Autocovariance of the AR model at lags ``0..lags-1`` (via its impulse response)."""
-    from scipy.signal import lfilter
-
     m = max(lags + int(20 * max(model.correlation_time, 1.0)), 64)
     m = min(m, 200000)
-    h = lfilter([1.0], model.filter_a, np.r_[1.0, np.zeros(m - 1)]) if model.order else \
-        np.r_[1.0, np.zeros(m - 1)]
+    h = allpole_filter(model.filter_a, np.r_[1.0, np.zeros(m - 1)])
     out = np.array([float(h[:m - k] @ h[k:]) for k in range(lags)])
     return model.innovation_sigma_um ** 2 * out
+
+
+# ---- the AR filters (no scipy.signal: its import costs more than an analysis) ---------
+def fir_filter(b: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``y[t] = sum_k b[k] x[t-k]`` (zero initial state) along the 1-D ``x``: the first
+    ``x.size`` samples of ``numpy.convolve(b, x)`` (what ``scipy.signal.lfilter(b, [1],
+    x)`` computes for a 1-D signal, value for value).
+
+    Parameters
+    ----------
+    b : array
+        Filter coefficients ``b[0..q]``.
+    x : array
+        The signal (samples in time order).
+
+    Returns
+    -------
+    array
+        The filtered signal, ``x``'s size.
+    """
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return x.copy()
+    return np.convolve(np.asarray(b, float), x)[:x.size]
+
+
+def allpole_filter(a: np.ndarray, x: np.ndarray, *, axis: int = 0) -> np.ndarray:
+    """``y[t] = (x[t] - sum_{k>=1} a[k] y[t-k]) / a[0]`` along ``axis``, zero initial state
+    (``scipy.signal.lfilter([1], a, x, axis=axis)``), computed in blocks.
+
+    The signals are laid out as rows, time along them, cut into blocks of ``L``
+    samples. Each block's output is its zero-state response -- the product with the
+    ``L x L`` lower-triangular Toeplitz matrix of the impulse response, exact since the
+    response within a block needs no more of it -- plus the response to the last ``p``
+    outputs of the block before, which enter like an input on the block's first ``p``
+    samples (``x_eq[t] = -sum_{k>t} a_k y[t-k]``). The state entering block ``b`` obeys
+    ``s_{b+1} = c_b + A s_b`` (``c_b`` the block's last zero-state outputs); it is
+    found for all blocks at once by a prefix scan (doubling: ``log2`` of the number of
+    blocks matrix products). The values equal the sample recursion's up to rounding
+    (about 1e-15 relative).
+
+    Parameters
+    ----------
+    a : array
+        Denominator ``a[0..p]`` (``a[0] != 0``).
+    x : array
+        Input; every 1-D slice along ``axis`` is filtered independently.
+    axis : int
+        The time axis.
+
+    Returns
+    -------
+    array
+        The output, ``x``'s shape.
+    """
+    a = np.asarray(a, float)
+    x = np.asarray(x, float)
+    if x.ndim == 0 or a.size == 1 or x.shape[axis] == 0:
+        return x / a[0]
+    xm = np.moveaxis(x, axis, -1)
+    rows = xm.reshape(-1, xm.shape[-1])
+    return np.moveaxis(_allpole_rows(a, rows).reshape(xm.shape), -1, axis)
+
+
+def _allpole_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """:func:`allpole_filter` of each row of the 2-D ``rows`` (time along the rows)."""
+    p = a.size - 1
+    m, n = rows.shape
+    an = a / a[0]
+    blk = max(p, min(max(8 * p, 32), n))  # block length (>= p)
+    nb = -(-n // blk)
+    h = np.zeros(blk)  # impulse response over one block
+    h[0] = 1.0 / a[0]
+    for t in range(1, blk):
+        k = min(t, p)
+        h[t] = -float(an[1:k + 1] @ h[t - 1::-1][:k])
+    i = np.arange(blk)
+    toep_t = np.where(i[None, :] >= i[:, None], h[np.abs(i[:, None] - i[None, :])], 0.0)
+    e = np.zeros((p, p))  # state (y[-1], ..., y[-p]) -> equivalent input, samples 0..p-1
+    for t in range(p):
+        e[t, :p - t] = -a[t + 1:]
+    if nb * blk == n:
+        xp = np.ascontiguousarray(rows)
+    else:
+        xp = np.zeros((m, nb * blk))
+        xp[:, :n] = rows
+    y = (xp.reshape(m * nb, blk) @ toep_t).reshape(m, nb, blk)  # zero-state, per block
+    # states: s_0 = 0; s_{b+1} = c_b + A s_b  ->  s_b = sum_{i<b} A^(b-1-i) c_i
+    g = toep_t[:p].T @ e  # (L, p): a block's response to its entering state
+    carry_t = (g[blk - p:][::-1]).T  # A^T (row-vector form)
+    st = np.zeros((m, nb, p))
+    st[:, 1:] = y[:, :nb - 1, blk - p:][:, :, ::-1]
+    shift = 1
+    power_t = carry_t
+    while shift < nb:
+        st[:, shift:] += st[:, :nb - shift] @ power_t
+        power_t = power_t @ power_t
+        shift *= 2
+    y += (st.reshape(m * nb, p) @ g.T).reshape(m, nb, blk)
+    return y.reshape(m, nb * blk)[:, :n]
