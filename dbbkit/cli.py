@@ -96,10 +96,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     if args.json:
         _emit_json(result.to_json() if len(results) == 1 else [r.to_json() for r in results],
                    args.json, force=args.force)
-    if args.html:
-        from dbbkit.report.html import render_report
-        render_report(args.logs, args.html, analyses=results, force=args.force,
-                      command_line=_command_line())
+    if args.html:  # the report of the logs and results in hand: nothing is read again
+        from dbbkit.report.report import Report
+        rep = Report(command_line=_command_line())
+        rep.add_analysis(results)
+        rep.add_logs(logs)
+        rep.save(args.html, force=args.force)
     return 0
 
 

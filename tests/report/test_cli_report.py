@@ -53,3 +53,26 @@ def test_cli_report_some_analysed_still_writes(tmp_path, capsys, ramped_capture,
     out = tmp_path / "r.html"
     assert main(["report", str(ramped_capture.parent), "-o", str(out)]) == 0
     assert "Not analysed" in out.read_text(encoding="utf-8")
+
+
+def test_cli_analyze_html_reads_each_log_once(tmp_path, capsys, monkeypatch):
+    """``analyze --html`` reports the logs and results it holds: no log is read again."""
+    import hashlib
+    from pathlib import Path
+
+    import dbbkit.log.registry as registry
+    samples = Path(__file__).resolve().parents[2] / "sample_logs"
+    logs = [samples / f"circle_R50_F8000_{d}_P-VFF.pmc" for d in ("CCW", "CW")]
+    reads = []
+    real = registry.read_log
+    monkeypatch.setattr(registry, "read_log", lambda p, *a, **k: reads.append(p) or real(p, *a, **k))
+    out = tmp_path / "r.html"
+    assert main(["analyze", *map(str, logs), "--html", str(out)]) == 0
+    assert sorted(map(str, reads)) == sorted(map(str, logs))
+    html = out.read_text(encoding="utf-8")
+    assert "1 analysis result(s) passed in by the caller" in html
+    assert "R50 F8000 · P+VFF · CCW+CW" in html
+    for p in logs:
+        assert hashlib.sha256(p.read_bytes()).hexdigest() in html
+    assert main(["analyze", *map(str, logs), "--html", str(out)]) == 2  # exists, no --force
+    assert "already exists" in capsys.readouterr().err
