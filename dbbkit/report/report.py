@@ -121,6 +121,7 @@ class Report(Document):
         self._inp = Inputs()
         self._given_analyses: list[Any] = []   # analyses without a source file
         self._ballbar: list[Any] = []
+        self._recorded: list[ServoLog] = []   # the recordings replay results hold
         self._built: list[Section] | None = None
 
     # ---- adding objects -----------------------------------------------------------------
@@ -308,27 +309,31 @@ class Report(Document):
             raise _wrong("add_tuning", "a TuneResult", result)
         self.add_design(result.design, source=source, sha256=sha256)
 
-    def add_replay(self, comparison: Mapping[str, Any], *,
+    def add_replay(self, replay: Any, *, profile: Any = None,
                    folder: str | os.PathLike | None = None,
                    files: Mapping[str, Any] | None = None,
                    source: str | os.PathLike | None = None,
                    sha256: str | None = None) -> None:
-        """Add a replay (:func:`dbbkit.sim.replay.replay_to_folder`): model validation,
-        predicted contour errors per configuration, the paper's Table 1, and per log the
-        replayed against recorded traces.
+        """Add a replay: model validation, predicted contour errors per configuration, the
+        paper's Table 1, and per log the replayed against recorded traces.
 
         Parameters
         ----------
-        comparison : mapping
-            The ``comparison.json`` object (``replay_to_folder``'s return value).
+        replay : mapping, ReplayResult or list of ReplayResult
+            The ``comparison.json`` object (what :func:`dbbkit.sim.replay.replay_to_folder`
+            returns and writes), or the results of :func:`dbbkit.sim.replay.replay`
+            (their simulated logs and analyses are used as they are).
+        profile : MachineProfile, optional
+            The machine the results were replayed on (needed with ReplayResult objects:
+            the comparison names it).
         folder : path, optional
-            The replay folder: the simulated logs and analyses the per-log figures need
-            are read from it when ``files`` does not hold them (a missing one leaves its
-            figure out, with a note).
+            The replay folder of a comparison: the simulated logs and analyses the per-log
+            figures need are read from it when ``files`` does not hold them (a missing one
+            leaves its figure out, with a note).
         files : mapping of str to object, optional
-            The simulated :class:`~dbbkit.log.model.ServoLog` objects and analyses held in
-            memory, keyed by their names relative to the folder as ``comparison.json``
-            gives them (``"<log>/<configuration>.mcap"``).
+            The simulated :class:`~dbbkit.log.model.ServoLog` objects and analyses of a
+            comparison held in memory, keyed by their names relative to the folder as
+            ``comparison.json`` gives them (``"<log>/<configuration>.mcap"``).
         source : path, optional
             The ``comparison.json`` file (default ``folder/comparison.json``).
         sha256 : str, optional
@@ -337,17 +342,33 @@ class Report(Document):
         Raises
         ------
         DbbkitError
-            ``comparison`` is not a replay comparison (no ``dbbkit_replay`` key).
+            ``replay`` is neither a replay comparison (with ``dbbkit_replay``) nor
+            ReplayResult objects, or ReplayResult objects come without ``profile``.
         """
-        if not isinstance(comparison, Mapping) or "dbbkit_replay" not in comparison:
+        from dbbkit.sim.replay import ReplayResult
+        if not isinstance(replay, Mapping):
+            items = _items(replay)
+            if not items or not all(isinstance(r, ReplayResult) for r in items):
+                raise _wrong("add_replay", "a replay comparison (the comparison.json object "
+                             "of replay_to_folder) or ReplayResult objects",
+                             next((r for r in items if not isinstance(r, ReplayResult)),
+                                  replay))
+            from dbbkit.ident.profile import MachineProfile
+            if not isinstance(profile, MachineProfile):
+                raise DbbkitError("Report.add_replay of ReplayResult objects needs profile=, "
+                                  "the MachineProfile they were replayed on", field="profile")
+            replay, files = _comparison_of(items, profile)
+            self._recorded.extend(r.source for r in items)
+        elif "dbbkit_replay" not in replay:
             raise _wrong("add_replay", "a replay comparison (the comparison.json object of "
-                         "replay_to_folder, with 'dbbkit_replay')", comparison)
+                         "replay_to_folder, with 'dbbkit_replay') or ReplayResult objects",
+                         replay)
         if files is not None and not isinstance(files, Mapping):
             raise _wrong("add_replay", "files as a mapping of relative name to object", files)
         fold = _source(folder)
         src = _source(source) if source is not None else (
             fold / "comparison.json" if fold is not None else None)
-        self._inp.replays.append((fold, comparison, dict(files or {})))
+        self._inp.replays.append((fold, replay, dict(files or {})))
         self._inp.files.append(InputFile(src, "replay", sha256 or "", "replay comparison"))
         self._changed()
 
@@ -425,7 +446,7 @@ class Report(Document):
         n_tasks = len(inp.logs) + sum(len(c.get("logs") or []) for _, c, _ in inp.replays)
         with parallel.executor(self.jobs, n_tasks) as ex:
             # submitted first so they overlap the analyses
-            by_sha = {lg.sha256: lg for lg in inp.logs if lg.sha256}
+            by_sha = {lg.sha256: lg for lg in [*self._recorded, *inp.logs] if lg.sha256}
             replay = replay_sections(inp.replays, by_sha, ex)
             ident = identification_sections(inp, ident_logs, ex)
             plan = build_runs(inp, executor=ex, allow_partial_arc=self.allow_partial_arc)
@@ -537,6 +558,26 @@ class Report(Document):
         from dbbkit._io import check_writable, write_text
         check_writable(path, force=force)  # fail before the (long) work
         return write_text(path, self.render(), force=force)
+
+
+def _comparison_of(results: Sequence[Any], profile: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The comparison of replay results, and its simulated logs and analyses by the names
+    the comparison gives them (names only: nothing is written)."""
+    from dbbkit.sim.replay import build_comparison
+    fmaps: list[dict[Any, dict[str, str]]] = []
+    held: dict[str, Any] = {}
+    for i, r in enumerate(results):
+        runs = list(r.runs.items())
+        if r.validation is not None:
+            runs.append(("__validation__", r.validation.run))
+        fmap: dict[Any, dict[str, str]] = {}
+        for key, run in runs:
+            base = f"{i + 1}-{r.name}/{key}"
+            fmap[key] = {"log": f"{base}.log", "analysis": f"{base}.analysis"}
+            held[f"{base}.log"] = run.log
+            held[f"{base}.analysis"] = run.analysis
+        fmaps.append(fmap)
+    return build_comparison(list(results), profile, files=fmaps), held
 
 
 def _inputs_table(files: Sequence[InputFile]) -> Table:

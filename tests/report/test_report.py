@@ -211,3 +211,27 @@ def test_a_malformed_analysis_json_names_the_file(tmp_path):
     with pytest.raises(DbbkitError, match="not a valid analysis") as exc:
         render_report([bad], tmp_path / "r.html")
     assert str(bad) in str(exc.value)
+
+
+def test_replay_results_are_reported_from_memory(tmp_path, monkeypatch):
+    """``add_replay(replay(...), profile=...)``: the comparison is built from the results
+    and the per-log figures drawn from their simulated logs; nothing is written or read."""
+    from dbbkit.ident.profile import builtin_profile
+    from dbbkit.sim.replay import replay
+    prof = builtin_profile("paper-vmc")
+    log = read_log(PAIR[0])
+    res = replay(log, prof, ["P", "P+ZPETC"])
+    rep = Report(jobs=1)
+    with pytest.raises(DbbkitError, match="needs profile="):
+        rep.add_replay([res])
+    with pytest.raises(DbbkitError, match="Report.add_replay needs"):
+        rep.add_replay([res, "not a result"], profile=prof)
+    rep.add_replay(res, profile=prof)
+    import dbbkit.log.registry as registry
+    monkeypatch.setattr(registry, "read_log", lambda *a, **k: pytest.fail("read a file"))
+    html = rep.render()
+    assert "Replay: predicted controllers · paper-vmc" in html
+    assert "Predicted contour error against angle" in html
+    assert "Model validation: tracking error, recorded against replayed" in html
+    assert "Simulated logs not found" not in html
+    assert "(in memory)" in html and list(tmp_path.iterdir()) == []
