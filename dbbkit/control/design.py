@@ -45,7 +45,7 @@ from dbbkit.control.lti import DiscreteTF, leading_zeros
 from dbbkit.control.zpetc import (MAX_ZERO_RADIUS, MINUS_ONE_DISTANCE, ZpetcFilter,
                                   position_loop, zpetc)
 from dbbkit.errors import DesignError
-from dbbkit.ident.profile import FrictionSegment, builtin_profile, paper_models
+from dbbkit.ident.profile import AxisProfile, FrictionSegment, builtin_profile, paper_models
 
 
 @dataclass(frozen=True)
@@ -134,17 +134,32 @@ def kp_for_kv(kv_per_s: float, v_dc_gain: float, lead_mm: float) -> float:
     return float(kv_per_s) * 60.0 / (float(lead_mm) * float(v_dc_gain))
 
 
-def paper_kp_rpm_per_mm(axis_extra: Mapping[str, Any], lead_mm: float) -> float | None:
-    """The paper's ``Kp`` [vu/um] in rpm/mm, from a profile axis' extra keys.
+def paper_kp_rpm_per_mm(axis: "AxisProfile | Mapping[str, Any]", lead_mm: float
+                        ) -> float | None:
+    """The paper's ``Kp`` [vu/um] of a profile axis in rpm/mm.
 
     ``1 vu = k mm/s`` (NOTES.md 3.1 item 4) and ``1 mm/s = 60/lead rpm``, so
-    ``kp = Kp * 1000 * k * 60 / lead`` (0.035 * 1000 * 6 * 0.8673 = 182.1 rpm/mm for X).
-    None when the keys ``kp_paper_vu_per_um`` and
-    ``k_position_increment_per_velocity_unit`` are absent.
+    ``kp = Kp * 1000 * k * 60 / lead`` (0.035 * 1000 * 6 * 0.8673 = 182.1 rpm/mm for X);
+    :meth:`dbbkit.ident.profile.AxisProfile.paper_kp_rpm_per_mm`.
+
+    Parameters
+    ----------
+    axis : AxisProfile or mapping
+        A profile axis, or its JSON object (keys ``kp_paper_vu_per_um`` and
+        ``k_position_increment_per_velocity_unit``).
+    lead_mm : float
+        Table travel per motor revolution [mm].
+
+    Returns
+    -------
+    float or None
+        [rpm/mm]; None when the axis does not give both numbers.
     """
+    if isinstance(axis, AxisProfile):
+        return axis.paper_kp_rpm_per_mm(lead_mm)
     try:
-        kp = float(axis_extra["kp_paper_vu_per_um"])
-        k = float(axis_extra["k_position_increment_per_velocity_unit"])
+        kp = float(axis["kp_paper_vu_per_um"])
+        k = float(axis["k_position_increment_per_velocity_unit"])
     except (KeyError, TypeError, ValueError):
         return None
     return kp * 1000.0 * k * 60.0 / float(lead_mm)
@@ -242,7 +257,7 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
         ax = profile.axes[a]
         v = _velocity_tf(profile, a)
         vdc = v.dc_gain()
-        kp_paper = paper_kp_rpm_per_mm(ax.extra, lead)
+        kp_paper = ax.paper_kp_rpm_per_mm(lead)
         kv_a = kv_map.get(a) if kv_map is not None else kv_per_s
         if kv_a is not None:
             kp, kp_rule = kp_for_kv(kv_a, vdc, lead), f"matched Kv = {kv_a:g} 1/s"

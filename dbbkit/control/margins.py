@@ -365,7 +365,7 @@ def design_margins(profile, design: ControllerDesign, *, blocks: frozenset[str] 
         v = DiscreteTF(np.asarray(vm.num, float), np.asarray(vm.den, float),
                        profile.sample_period_s)
         band = None
-        cov = vm.extra.get("coef_cov") if model_band else None
+        cov = vm.coef_cov if model_band else None
         if cov is not None:
             key = (a, tuple(vm.num), tuple(vm.den))
             if band_cache is not None and key in band_cache:

@@ -146,7 +146,19 @@ def fit_p_loop(num, den, *, sample_period_s: float, f_max_hz: float = 10.0,
 
 
 def drive_model(inertia: InertiaEstimate, loop: LoopFit) -> DriveModel:
-    """The profile's :class:`DriveModel` from the two estimates (fit details in ``extra``)."""
+    """The profile's :class:`DriveModel` from the two estimates (with their fit figures).
+
+    Parameters
+    ----------
+    inertia : InertiaEstimate
+        The inertia estimate.
+    loop : LoopFit
+        The P-type loop fit.
+
+    Returns
+    -------
+    DriveModel
+    """
     return DriveModel(float(inertia.inertia_A_s2_per_rad), loop.loop_gain, loop.lag_pole, "P",
-                      {"inertia_r2": inertia.r2, "inertia_lag_samples": inertia.lag_samples,
-                       "loop_fit_max_error": loop.max_error, "loop_fit_band_hz": loop.f_max_hz})
+                      inertia_r2=inertia.r2, inertia_lag_samples=inertia.lag_samples,
+                      loop_fit_max_error=loop.max_error, loop_fit_band_hz=loop.f_max_hz)

@@ -355,7 +355,7 @@ def fit_piecewise(v_rpm, tau, *, bounds: Sequence[float] = PAPER_BOUNDS_RPM,
     order = np.concatenate([np.arange(offs[k], offs[k + 1]) for k in reversed(range(nseg))])
     coef_cov = coef_cov[np.ix_(order, order)]
     model = FrictionModel(tuple(reversed(segs)), "rpm", torque_unit,
-                          {"coef_cov": [[float(c) for c in row] for row in coef_cov]})
+                          tuple(tuple(float(c) for c in row) for row in coef_cov))
     return PiecewiseFit(model, tuple(fits), n, kpar, rss, float(np.sqrt(rss / n)), aic, aicc,
                         bool(continuous), tuple(notes))
 

@@ -46,6 +46,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,9 @@ from dbbkit.ident.arx import ArxModel, H1Estimate, OrderSelection, ResidualTest
 from dbbkit.ident.drive import estimate_inertia, fit_p_loop, drive_model
 from dbbkit.ident.friction import (PAPER_BOUNDS_RPM, PAPER_ORDERS, FrictionFit, Plateau,
                                    PlateauCriteria, detect_plateaus, fit_friction)
-from dbbkit.ident.profile import (AxisProfile, DriveModel, MachineProfile, VelocityModel)
+from dbbkit.ident.profile import (AxisProfile, CoulombViscousFit, CoulombViscousSide,
+                                  DriveModel, FrictionCorrectionCheck, MachineProfile,
+                                  VelocityModel)
 from dbbkit.log.model import AXES, ServoLog
 
 ARX_TESTS = ("prbs", "chirp")
@@ -404,6 +407,13 @@ def _arx_covariance(model: ArxModel) -> dict:
             + [f"b{i + 1}" for i in range(model.nb)]}
 
 
+def _side(params: Mapping[str, Any]) -> CoulombViscousSide:
+    """One side of a Coulomb + viscous fit as the profile's record."""
+    cov = params.get("cov")
+    return CoulombViscousSide(float(params["coulomb"]), float(params["viscous_per_rpm"]),
+                              None if cov is None else tuple(tuple(r) for r in cov))
+
+
 def _dc(model: ArxModel) -> float:
     return float(np.sum(model.num_) / np.sum(model.den_))
 
@@ -637,31 +647,29 @@ def identify(logs, *, machine: str | None = None,
             ax_notes.append(f"axis {a}: no drive model (needs the friction model and current); "
                             "the velocity model includes the friction's viscous feedback")
         rt = ar.residuals
+        cov = _arx_covariance(ar.model)
         vm = VelocityModel(tuple(float(c) for c in ar.model.num_),
                            tuple(float(c) for c in ar.model.den_), int(ar.nk),
                            float(round(ar.fit_percent_simulation, 4)), "vcmd", "vel",
-                           {"na": ar.na, "nb": ar.nb, "nk": ar.nk,
-                            "fit_percent_prediction": float(round(ar.fit_percent_prediction, 4)),
-                            "order_selection": ar.reason,
-                            "residuals_white": rt.white,
-                            "residuals_independent_of_input": rt.independent,
-                            "friction_corrected": apparent is not None,
-                            **({} if correction is None else
-                               {"friction_correction": correction}),
-                            **_arx_covariance(ar.model)})
-        extra = {}
+                           na=ar.na, nb=ar.nb, nk=ar.nk,
+                           fit_percent_prediction=float(round(ar.fit_percent_prediction, 4)),
+                           order_selection=ar.reason, residuals_white=rt.white,
+                           residuals_independent_of_input=rt.independent,
+                           friction_corrected=apparent is not None,
+                           friction_correction=(None if correction is None else
+                                                FrictionCorrectionCheck(**correction)),
+                           coef_cov=tuple(tuple(r) for r in cov["coef_cov"]),
+                           coef_cov_order=tuple(cov["coef_cov_order"]))
+        cvfit = None
         if fr is not None:
             cv = fr.fit.coulomb_viscous
-            extra["friction_coulomb_viscous"] = {"positive": cv.positive,
-                                                 "negative": cv.negative,
-                                                 "rms_residual": cv.rms_residual,
-                                                 "cov_order": ["coulomb",
-                                                               "viscous_per_rpm"]}
-        axes[a] = AxisProfile(vm, None if fr is None else fr.fit.model, drive, extra)
+            cvfit = CoulombViscousFit(_side(cv.positive), _side(cv.negative), cv.rms_residual)
+        axes[a] = AxisProfile(vm, None if fr is None else fr.fit.model, drive,
+                              friction_coulomb_viscous=cvfit)
         reports[a] = AxisReport(a, ar, fr, drive, tuple(ax_notes), apparent)
     names = {lg.metadata.machine for lg in logs if lg.metadata.machine}
     mname = machine or (names.pop() if len(names) == 1 else "unknown")
-    profile = MachineProfile(mname, ts, lead, axes,
-                             {"identified_from": [u.path for u in uses if u.role != "unused"]})
+    profile = MachineProfile(mname, ts, lead, axes, identified_from=tuple(
+        u.path for u in uses if u.role != "unused"))
     return IdentificationResult(profile, mname, ts, lead, lead_source, tuple(uses), reports,
                                 tuple(notes))

@@ -37,51 +37,146 @@ from typing import Any
 import numpy as np
 
 from dbbkit._io import write_text
+from dbbkit._record import JsonRecord
 from dbbkit.errors import ProfileError
 
 PROFILE_VERSION = 1
 BUILTIN_MACHINES: tuple[str, ...] = ("paper-vmc",)
 
+#: a covariance matrix as written in a profile (rows of floats; NaN, unknown, as null)
+Covariance = tuple[tuple[float | None, ...], ...]
+
+
+def _opt(**metadata: Any) -> Any:
+    """An optional field, left out of the JSON when None."""
+    return field(default=None, metadata={"omit_none": True, **metadata})
+
 
 @dataclass(frozen=True)
-class VelocityModel:
-    """Discrete velocity-loop model, velocity command [rpm] -> velocity [rpm]."""
+class FrictionCorrectionCheck(JsonRecord):
+    """Whether identification kept the friction-feedback correction of a velocity model
+    (:func:`dbbkit.ident.identify.validate_friction_correction`).
+
+    Attributes
+    ----------
+    applied : bool
+        True: the stored velocity model is the corrected one.
+    nrmse_uncorrected, nrmse_corrected : float
+        Velocity NRMSE of the two candidate plants over the identification logs [-].
+    reason : str
+        The verdict in words.
+    """
+
+    applied: bool
+    nrmse_uncorrected: float | None
+    nrmse_corrected: float | None
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class VelocityModel(JsonRecord):
+    """Discrete velocity-loop model, velocity command [rpm] -> velocity [rpm].
+
+    Attributes
+    ----------
+    num, den : tuple of float
+        Ascending powers of z^-1, the delay's leading zeros included in ``num``.
+    delay : int
+        Samples of dead time (leading zeros of ``num``; computed when a file omits it).
+    fit_percent : float or None
+        Simulation fit of the identification [%].
+    input, output : str
+        The logged signals the model maps (``'vcmd'`` -> ``'vel'``).
+    na, nb, nk : int or None
+        ARX orders and delay of the identification.
+    fit_percent_prediction : float or None
+        One-step prediction fit [%].
+    order_selection : str or None
+        Why these orders (information criterion, in words).
+    residuals_white, residuals_independent_of_input : bool or None
+        Residual tests of the ARX fit.
+    friction_corrected : bool or None
+        True: the model was corrected for the friction's viscous feedback.
+    friction_correction : FrictionCorrectionCheck or None
+        The check that decided it.
+    coef_cov : tuple of tuple of float, or None
+        Covariance of the ARX parameters ``[a_1..a_na, b_1..b_nb]`` (margins' model band,
+        prediction intervals).
+    coef_cov_order : tuple of str or None
+        Parameter names of ``coef_cov``'s rows.
+    """
 
     num: tuple[float, ...]
     den: tuple[float, ...]
-    delay: int
+    delay: int = field(metadata={"missing": None})
     fit_percent: float | None = None
     input: str = "vcmd"
     output: str = "vel"
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    na: int | None = _opt()
+    nb: int | None = _opt()
+    nk: int | None = _opt()
+    fit_percent_prediction: float | None = _opt()
+    order_selection: str | None = _opt()
+    residuals_white: bool | None = _opt()
+    residuals_independent_of_input: bool | None = _opt()
+    friction_corrected: bool | None = _opt()
+    friction_correction: FrictionCorrectionCheck | None = _opt()
+    coef_cov: Covariance | None = _opt()
+    coef_cov_order: tuple[str, ...] | None = _opt()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "num", tuple(float(c) for c in self.num))
+        object.__setattr__(self, "den", tuple(float(c) for c in self.den))
+        if self.delay is None:
+            object.__setattr__(self, "delay", _leading_zeros(self.num))
 
     @property
     def dc_gain(self) -> float:
-        """Steady-state gain ``num(1) / den(1)``."""
+        """Steady-state gain ``num(1) / den(1)`` [rpm per rpm]."""
         return float(np.sum(self.num) / np.sum(self.den))
 
-    def to_json(self) -> dict[str, Any]:
-        out = {"num": list(map(float, self.num)), "den": list(map(float, self.den)),
-               "delay": int(self.delay), "fit_percent": self.fit_percent,
-               "input": self.input, "output": self.output}
-        out.update(self.extra)
-        return out
+    def _json_check(self) -> tuple[str, str] | None:
+        if not self.den or self.den[0] == 0 or not any(self.num):
+            return ("den" if not self.den or self.den[0] == 0 else "num",
+                    "velocity_model needs den[0] != 0 and a non-zero numerator")
+        return None
 
 
 @dataclass(frozen=True)
-class FrictionSegment:
+class FrictionSegment(JsonRecord):
     """One polynomial piece ``tau = sum c_k v^k`` on ``lo < v <= hi`` (None = unbounded).
 
-    ``lo_incl``/``hi_incl`` say whether the bounds belong to this piece.
+    Attributes
+    ----------
+    lo, hi : float or None
+        Velocity bounds [rpm]; None is unbounded.
+    coef : tuple of float
+        Ascending powers of v [torque unit per rpm^k].
+    lo_incl, hi_incl : bool
+        Whether the bounds belong to this piece.
     """
 
-    lo: float | None
-    hi: float | None
+    lo: float | None = field(metadata={"missing": None})
+    hi: float | None = field(metadata={"missing": None})
     coef: tuple[float, ...]
     lo_incl: bool = False
     hi_incl: bool = True
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "coef", tuple(float(c) for c in self.coef))
+
     def contains(self, v: np.ndarray) -> np.ndarray:
+        """Which velocities lie in this piece.
+
+        Parameters
+        ----------
+        v : array_like
+            Velocities [rpm].
+
+        Returns
+        -------
+        ndarray of bool
+        """
         v = np.asarray(v, dtype=float)
         ok = np.ones(v.shape, dtype=bool)
         if self.lo is not None:
@@ -91,23 +186,54 @@ class FrictionSegment:
         return ok
 
     def evaluate(self, v: np.ndarray) -> np.ndarray:
-        """The polynomial at ``v`` (ignores the bounds)."""
+        """The polynomial at ``v`` (ignores the bounds).
+
+        Parameters
+        ----------
+        v : array_like
+            Velocities [rpm].
+
+        Returns
+        -------
+        ndarray
+            Torque [the friction model's torque unit].
+        """
         return np.polynomial.polynomial.polyval(np.asarray(v, dtype=float), self.coef)
 
 
 @dataclass(frozen=True)
-class FrictionModel:
-    """Piecewise polynomial friction torque against motor velocity (the paper's Sect. 4.1)."""
+class FrictionModel(JsonRecord):
+    """Piecewise polynomial friction torque against motor velocity (the paper's Sect. 4.1).
+
+    Attributes
+    ----------
+    segments : tuple of FrictionSegment
+        The pieces, the most positive velocities first.
+    velocity_unit, torque_unit : str
+        ``'rpm'`` and the drive's torque unit (``'A'``).
+    coef_cov : tuple of tuple of float, or None
+        Covariance of every segment's coefficients, in the stored segment order.
+    """
+
+    json_order = ("velocity_unit", "torque_unit", "segments")
 
     segments: tuple[FrictionSegment, ...]
     velocity_unit: str = "rpm"
     torque_unit: str = "A"
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    coef_cov: Covariance | None = _opt()
 
     def torque(self, v_rpm: np.ndarray | float) -> np.ndarray:
         """Friction torque at ``v_rpm`` as printed: no blending across joints.
 
-        Velocities that no segment covers give NaN.
+        Parameters
+        ----------
+        v_rpm : float or array_like
+            Motor velocity [rpm].
+
+        Returns
+        -------
+        ndarray
+            Torque [``torque_unit``]; NaN where no segment covers the velocity.
         """
         v = np.asarray(v_rpm, dtype=float)
         out = np.full(v.shape, np.nan)
@@ -119,176 +245,244 @@ class FrictionModel:
                 done |= m
         return out
 
-    def to_json(self) -> dict[str, Any]:
-        segs = []
-        for s in self.segments:
-            d: dict[str, Any] = {"lo": s.lo, "hi": s.hi, "coef": list(map(float, s.coef))}
-            d["lo_incl"], d["hi_incl"] = s.lo_incl, s.hi_incl
-            segs.append(d)
-        out = {"velocity_unit": self.velocity_unit, "torque_unit": self.torque_unit,
-               "segments": segs}
-        out.update(self.extra)
-        return out
-
 
 @dataclass(frozen=True)
-class DriveModel:
-    """How a torque disturbance reaches the velocity (see module docstring)."""
+class DriveModel(JsonRecord):
+    """How a torque disturbance reaches the velocity (see module docstring).
+
+    Attributes
+    ----------
+    inertia_A_s2_per_rad : float
+        ``J``: torque unit per rad/s^2 of motor acceleration (J/Kt with a current).
+    loop_gain : float
+        ``g`` of the P-type velocity loop [-].
+    lag_pole : float
+        ``p`` of the loop's first-order lag [-].
+    type : str
+        ``'P'`` (the only drive type simulated).
+    inertia_r2 : float or None
+        R^2 of the inertia estimate [-].
+    inertia_lag_samples : int or None
+        Lag between current and acceleration the inertia estimate used [samples].
+    loop_fit_max_error : float or None
+        Largest response error of the loop fit in its band [-].
+    loop_fit_band_hz : float or None
+        Upper end of the loop fit's band [Hz].
+    """
+
+    json_order = ("type", "inertia_A_s2_per_rad", "loop_gain", "lag_pole")
 
     inertia_A_s2_per_rad: float
     loop_gain: float
     lag_pole: float
     type: str = "P"
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    inertia_r2: float | None = _opt()
+    inertia_lag_samples: int | None = _opt()
+    loop_fit_max_error: float | None = _opt()
+    loop_fit_band_hz: float | None = _opt()
 
     def h0_rpm_per_torque(self, sample_period_s: float) -> float:
-        """First Markov parameter: rpm per torque unit per sample."""
+        """First Markov parameter of the disturbance path.
+
+        Parameters
+        ----------
+        sample_period_s : float
+            Sample period [s].
+
+        Returns
+        -------
+        float
+            ``Ts / J * 60 / (2 pi)`` [rpm per torque unit per sample].
+        """
         return sample_period_s / self.inertia_A_s2_per_rad * 60.0 / (2.0 * math.pi)
 
-    def to_json(self) -> dict[str, Any]:
-        out = {"type": self.type, "inertia_A_s2_per_rad": self.inertia_A_s2_per_rad,
-               "loop_gain": self.loop_gain, "lag_pole": self.lag_pole}
-        out.update(self.extra)
-        return out
+    def _json_check(self) -> tuple[str, str] | None:
+        if not self.inertia_A_s2_per_rad > 0:
+            return "inertia_A_s2_per_rad", "drive inertia must be > 0"
+        return None
 
 
 @dataclass(frozen=True)
-class AxisProfile:
-    """Identified models of one axis."""
+class CoulombViscousSide(JsonRecord):
+    """Coulomb + viscous friction of one direction: ``tau = s Fc + b v``.
+
+    Attributes
+    ----------
+    coulomb : float
+        ``Fc`` [torque unit], positive on both sides.
+    viscous_per_rpm : float
+        ``b`` [torque unit per rpm].
+    cov : tuple of tuple of float, or None
+        Covariance of ``(coulomb, viscous_per_rpm)``; null entries are unknown.
+    """
+
+    coulomb: float
+    viscous_per_rpm: float
+    cov: Covariance | None = _opt()
+
+
+@dataclass(frozen=True)
+class CoulombViscousFit(JsonRecord):
+    """The Coulomb + viscous fit of an axis' friction sweep, per direction.
+
+    Attributes
+    ----------
+    positive, negative : CoulombViscousSide
+        Fits for ``v > 0`` and ``v < 0``.
+    rms_residual : float or None
+        RMS residual over both sides [torque unit].
+    cov_order : tuple of str
+        Parameter names of the covariances' rows.
+    """
+
+    positive: CoulombViscousSide
+    negative: CoulombViscousSide
+    rms_residual: float | None = None
+    cov_order: tuple[str, ...] = ("coulomb", "viscous_per_rpm")
+
+
+@dataclass(frozen=True)
+class AxisProfile(JsonRecord):
+    """Identified models of one axis.
+
+    Attributes
+    ----------
+    velocity_model : VelocityModel
+    friction : FrictionModel or None
+        The piecewise friction model (design's friction compensation, the plant).
+    drive : DriveModel or None
+        How torque reaches the velocity (the plant's disturbance path).
+    friction_coulomb_viscous : CoulombViscousFit or None
+        The sweep's Coulomb + viscous fit, with covariances (prediction intervals).
+    kp_paper_vu_per_um : float or None
+        The position gain the machine was commissioned with, in the paper's unit
+        [velocity units per um] (``paper-vmc``: 0.035); with the next field it fixes the
+        default Kp of :func:`dbbkit.control.design.design`.
+    k_position_increment_per_velocity_unit : float or None
+        ``k``: 1 velocity unit = ``k`` mm/s (NOTES.md 3.1 item 4).
+    """
 
     velocity_model: VelocityModel
-    friction: FrictionModel | None = None
-    drive: DriveModel | None = None
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    friction: FrictionModel | None = _opt()
+    drive: DriveModel | None = _opt()
+    friction_coulomb_viscous: CoulombViscousFit | None = _opt()
+    kp_paper_vu_per_um: float | None = _opt()
+    k_position_increment_per_velocity_unit: float | None = _opt()
+
+    def paper_kp_rpm_per_mm(self, lead_mm: float) -> float | None:
+        """The commissioned position gain (the paper's ``Kp``) in rpm/mm.
+
+        ``1 vu = k mm/s`` (NOTES.md 3.1 item 4) and ``1 mm/s = 60/lead rpm``, so
+        ``kp = Kp * 1000 * k * 60 / lead`` (0.035 * 1000 * 6 * 0.8673 = 182.1 rpm/mm for X).
+
+        Parameters
+        ----------
+        lead_mm : float
+            Table travel per motor revolution [mm].
+
+        Returns
+        -------
+        float or None
+            [rpm/mm]; None unless both ``kp_paper_vu_per_um`` and
+            ``k_position_increment_per_velocity_unit`` are given.
+        """
+        if self.kp_paper_vu_per_um is None or self.k_position_increment_per_velocity_unit is None:
+            return None
+        return (float(self.kp_paper_vu_per_um) * 1000.0
+                * float(self.k_position_increment_per_velocity_unit) * 60.0 / float(lead_mm))
 
 
 @dataclass(frozen=True)
-class MachineProfile:
+class MachineProfile(JsonRecord):
     """Identified machine: sample period, lead and per-axis models.
 
     Attributes
     ----------
     machine : str
+        Machine name (``'unknown'`` when a file has none).
     sample_period_s : float
         Sample period of the identification logs [s].
     lead_mm : float
         Table travel per motor revolution [mm].
     axes : mapping of axis to AxisProfile
         Velocity model, friction model and drive model per axis.
-    extra : mapping
-        Other keys of the profile JSON (kept verbatim).
+    identified_from : tuple of str or None
+        The logs identification used.
+    source : str or None
+        Where a built-in profile's numbers come from.
+    ccc_gain_paper : float or None
+        The paper's cross-coupled gain C (built-in profile).
     """
 
-    machine: str
+    json_version = ("dbbkit_profile", PROFILE_VERSION)
+    json_error = ProfileError
+
+    machine: str = field(metadata={"missing": "unknown"})
     sample_period_s: float
     lead_mm: float
     axes: Mapping[str, AxisProfile]
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    identified_from: tuple[str, ...] | None = _opt()
+    source: str | None = _opt()
+    ccc_gain_paper: float | None = _opt()
+
+    def _json_check(self) -> tuple[str, str] | None:
+        for name in ("sample_period_s", "lead_mm"):
+            if not getattr(self, name) > 0:
+                return name, "sample_period_s and lead_mm must be > 0"
+        if not self.axes:
+            return "axes", "'axes' must name at least one axis"
+        return None
 
     def to_json(self) -> dict[str, Any]:
-        axes: dict[str, Any] = {}
-        for name, ax in self.axes.items():
-            d: dict[str, Any] = {"velocity_model": ax.velocity_model.to_json()}
-            if ax.friction is not None:
-                d["friction"] = ax.friction.to_json()
-            if ax.drive is not None:
-                d["drive"] = ax.drive.to_json()
-            d.update(ax.extra)
-            axes[name] = d
-        out = {"dbbkit_profile": PROFILE_VERSION, "machine": self.machine,
-               "sample_period_s": self.sample_period_s, "lead_mm": self.lead_mm, "axes": axes}
-        out.update(self.extra)
-        return out
+        """The profile as the JSON object of ``dbbkit identify`` (module docstring).
+
+        Returns
+        -------
+        dict
+            Plain JSON values; ``dbbkit_profile`` first.
+        """
+        return super().to_json()
 
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
-        """Write the profile as JSON, atomically."""
+        """Write the profile as JSON, atomically.
+
+        Parameters
+        ----------
+        path : str or path-like
+            Output file.
+        force : bool
+            Overwrite an existing file.
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         return write_text(path, json.dumps(self.to_json(), indent=1) + "\n", force=force)
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None) -> "MachineProfile":
+    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None,
+                  _where: str = "") -> "MachineProfile":
         """Parse and check a profile mapping.
+
+        Parameters
+        ----------
+        data : mapping
+            The JSON object of a profile file.
+        path : str, optional
+            The file it came from, for error messages.
+
+        Returns
+        -------
+        MachineProfile
 
         Raises
         ------
         ProfileError
-            Missing or mistyped keys; the message names the key.
+            Missing or mistyped keys, an unsupported version, a non-positive sample
+            period or lead, an empty ``axes``; the message names the key.
         """
-        def need(d: Mapping[str, Any], key: str, where: str) -> Any:
-            if not isinstance(d, Mapping) or key not in d:
-                raise ProfileError(f"missing key '{where}{key}'", path=path, field=where + key)
-            return d[key]
-
-        if need(data, "dbbkit_profile", "") != PROFILE_VERSION:
-            raise ProfileError(f"unsupported dbbkit_profile {data['dbbkit_profile']!r} "
-                               f"(this dbbkit reads {PROFILE_VERSION})", path=path,
-                               field="dbbkit_profile")
-        try:
-            ts = float(need(data, "sample_period_s", ""))
-            lead = float(need(data, "lead_mm", ""))
-        except (TypeError, ValueError):
-            raise ProfileError("sample_period_s and lead_mm must be numbers", path=path) from None
-        if not (ts > 0 and lead > 0):
-            raise ProfileError("sample_period_s and lead_mm must be > 0", path=path)
-        raw_axes = need(data, "axes", "")
-        if not isinstance(raw_axes, Mapping) or not raw_axes:
-            raise ProfileError("'axes' must name at least one axis", path=path, field="axes")
-        axes: dict[str, AxisProfile] = {}
-        known_vm = {"num", "den", "delay", "fit_percent", "input", "output"}
-        for name, ax in raw_axes.items():
-            w = f"axes.{name}."
-            vm = need(ax, "velocity_model", w)
-            try:
-                num = tuple(float(c) for c in need(vm, "num", w + "velocity_model."))
-                den = tuple(float(c) for c in need(vm, "den", w + "velocity_model."))
-                delay = int(vm.get("delay", _leading_zeros(num)))
-            except (TypeError, ValueError):
-                raise ProfileError("velocity_model num/den must be lists of numbers", path=path,
-                                   field=w + "velocity_model") from None
-            if not den or den[0] == 0 or not any(num):
-                raise ProfileError("velocity_model needs den[0] != 0 and a non-zero numerator",
-                                   path=path, field=w + "velocity_model")
-            velocity_model = VelocityModel(num, den, delay, vm.get("fit_percent"),
-                                           vm.get("input", "vcmd"), vm.get("output", "vel"),
-                                           {k: v for k, v in vm.items() if k not in known_vm})
-            friction = None
-            if ax.get("friction") is not None:
-                fr = ax["friction"]
-                segs = []
-                for k, s in enumerate(need(fr, "segments", w + "friction.")):
-                    try:
-                        segs.append(FrictionSegment(
-                            None if s.get("lo") is None else float(s["lo"]),
-                            None if s.get("hi") is None else float(s["hi"]),
-                            tuple(float(c) for c in s["coef"]),
-                            bool(s.get("lo_incl", False)), bool(s.get("hi_incl", True))))
-                    except (TypeError, ValueError, KeyError, AttributeError):
-                        raise ProfileError(f"friction segment {k} needs lo, hi and coef",
-                                           path=path, field=f"{w}friction.segments") from None
-                friction = FrictionModel(tuple(segs), fr.get("velocity_unit", "rpm"),
-                                         fr.get("torque_unit", "A"),
-                                         {k: v for k, v in fr.items()
-                                          if k not in {"segments", "velocity_unit",
-                                                       "torque_unit"}})
-            drive = None
-            if ax.get("drive") is not None:
-                dr = ax["drive"]
-                try:
-                    drive = DriveModel(float(dr["inertia_A_s2_per_rad"]), float(dr["loop_gain"]),
-                                       float(dr["lag_pole"]), str(dr.get("type", "P")),
-                                       {k: v for k, v in dr.items()
-                                        if k not in {"inertia_A_s2_per_rad", "loop_gain",
-                                                     "lag_pole", "type"}})
-                except (TypeError, ValueError, KeyError):
-                    raise ProfileError("drive needs inertia_A_s2_per_rad, loop_gain, lag_pole",
-                                       path=path, field=w + "drive") from None
-                if drive.inertia_A_s2_per_rad <= 0:
-                    raise ProfileError("drive inertia must be > 0", path=path, field=w + "drive")
-            extra = {k: v for k, v in ax.items() if k not in {"velocity_model", "friction",
-                                                               "drive"}}
-            axes[str(name)] = AxisProfile(velocity_model, friction, drive, extra)
-        extra = {k: v for k, v in data.items()
-                 if k not in {"dbbkit_profile", "machine", "sample_period_s", "lead_mm", "axes"}}
-        return cls(str(data.get("machine", "unknown")), ts, lead, axes, extra)
+        return super().from_json(data, path=path, _where=_where)
 
 
 def _leading_zeros(num: tuple[float, ...]) -> int:
@@ -331,7 +525,13 @@ def load_profile(path: str | os.PathLike) -> MachineProfile:
 
 
 def paper_models() -> dict[str, Any]:
-    """The corrected models of the method paper (package copy of ``paper_models.json``)."""
+    """The corrected models of the method paper (package copy of ``paper_models.json``).
+
+    Returns
+    -------
+    dict
+        The parsed JSON: printed velocity models, gains, filters, friction (NOTES.md 1).
+    """
     text = resources.files("dbbkit").joinpath("data/paper_models.json").read_text("utf-8")
     return json.loads(text)
 
@@ -353,6 +553,13 @@ def builtin_profile(name: str = "paper-vmc") -> MachineProfile:
     -------
     MachineProfile
 
+    Raises
+    ------
+    ProfileError
+        Unknown name.
+
+    Notes
+    -----
     ``paper-vmc`` is the paper's Leadwell vertical machining centre (Yeh, Tsai, Hsu 2009,
     Sect. 4.1) with the corrections of NOTES.md: printed Vx/Vy, the corrected piecewise
     friction (Y c5 = 3.95e-12), 10 mm lead, 1 ms sampling, a P-type drive with the
@@ -372,8 +579,8 @@ def builtin_profile(name: str = "paper-vmc") -> MachineProfile:
             VelocityModel(tuple(v["num"]), tuple(v["den"]), int(v["delay"]), None),
             FrictionModel(segs, "rpm", "A"),
             DriveModel(PAPER_J_EFF, g, p, "P"),
-            {"kp_paper_vu_per_um": pm[f"Kp{a}"],
-             "k_position_increment_per_velocity_unit":
-                 pm["derived"][a.upper()]["k_position_increment_per_velocity_unit"]})
-    return MachineProfile("paper-vmc", float(pm["Ts"]), 10.0, axes,
-                          {"source": pm["source"], "ccc_gain_paper": pm["C_ccc"]})
+            kp_paper_vu_per_um=pm[f"Kp{a}"],
+            k_position_increment_per_velocity_unit=pm["derived"][a.upper()][
+                "k_position_increment_per_velocity_unit"])
+    return MachineProfile("paper-vmc", float(pm["Ts"]), 10.0, axes, source=pm["source"],
+                          ccc_gain_paper=pm["C_ccc"])

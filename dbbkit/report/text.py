@@ -432,14 +432,18 @@ def format_identification(report: IdentificationResult) -> str:
         if ar.drive is not None:
             d = ar.drive
             lines.append(f"  drive: J = {d.inertia_A_s2_per_rad:.3e} {f.torque_unit if f else 'A'}"
-                         f"/(rad/s^2) (R^2 {d.extra.get('inertia_r2', float('nan')):.2f}), "
+                         f"/(rad/s^2) (R^2 {_or_nan(d.inertia_r2):.2f}), "
                          f"P loop g = {d.loop_gain:.3f}, p = {d.lag_pole:.3f} (max error "
-                         f"{d.extra.get('loop_fit_max_error', float('nan')):.3f})")
+                         f"{_or_nan(d.loop_fit_max_error):.3f})")
         for n in ar.notes:
             lines.append(f"  note: {n}")
     for n in report.notes:
         lines.append(f"note: {n}")
     return "\n".join(lines)
+
+
+def _or_nan(v: float | None) -> float:
+    return float("nan") if v is None else float(v)
 
 
 # ---- a controller design in the paper's printed form (Sect. 4.1) ---------------------

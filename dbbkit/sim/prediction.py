@@ -119,7 +119,7 @@ def draw_plants(profile: MachineProfile, plant: PlantModel, n_draws: int, *, see
     per_axis: dict[str, list] = {}
     for a, ap in plant.axes.items():
         vm = profile.axes[a].velocity_model if a in profile.axes else None
-        cov = None if vm is None else vm.extra.get("coef_cov")
+        cov = None if vm is None else vm.coef_cov
         if cov is not None:
             per_axis[a] = draw_parameters(vm.num, vm.den, int(vm.delay), cov, n_draws,
                                           seed=int(rng.integers(2 ** 31)))
@@ -134,14 +134,13 @@ def draw_plants(profile: MachineProfile, plant: PlantModel, n_draws: int, *, see
                 num, den = per_axis[a][k]
                 changes["velocity_num"] = tuple(float(c) for c in num)
                 changes["velocity_den"] = tuple(float(c) for c in den)
-            cv = (profile.axes[a].extra.get("friction_coulomb_viscous")
+            cv = (profile.axes[a].friction_coulomb_viscous
                   if a in profile.axes else None)
             fr = ap.friction
-            if cv is not None and all(isinstance(cv.get(s), Mapping) and "cov" in cv[s]
-                                      for s in ("positive", "negative")):
+            if cv is not None and cv.positive.cov is not None and cv.negative.cov is not None:
                 d = {}
                 for side in ("positive", "negative"):
-                    c = np.asarray(cv[side]["cov"], float)
+                    c = np.asarray(getattr(cv, side).cov, float)
                     if np.all(np.isfinite(c)):
                         dfc, db = rng.multivariate_normal([0.0, 0.0], 0.5 * (c + c.T),
                                                           method="eigh")

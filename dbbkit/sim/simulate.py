@@ -473,7 +473,8 @@ def paper_printed_design(profile: MachineProfile | None = None) -> ControllerDes
         if a not in prof.axes:
             continue
         ax = prof.axes[a]
-        k = float(ax.extra.get("k_position_increment_per_velocity_unit", 1.0))
+        k = float(1.0 if ax.k_position_increment_per_velocity_unit is None
+                  else ax.k_position_increment_per_velocity_unit)
         coef = np.asarray(pm[f"Z{a}"]["coef_zpos3_to_zneg2"], float)
         coef = coef / coef.sum()
         dd = pm[f"DDOB{a}"]

@@ -51,7 +51,7 @@ def test_velocity_model_reproduces_plant_within_1pct_1deg(identified, axis):
     v = paper_models()[f"V{axis}"]
     mag, ph = _errors(vm.num, vm.den, v["num"], v["den"])
     assert mag < 0.01 and ph < 1.0, (mag, ph)
-    assert vm.delay == 3 and vm.extra["friction_corrected"] is True
+    assert vm.delay == 3 and vm.friction_corrected is True
 
 
 @pytest.mark.parametrize("axis", ["x", "y"])
@@ -254,9 +254,9 @@ def friction_rejecting():
 def test_friction_rejecting_loop_keeps_the_uncorrected_model(friction_rejecting, axis):
     profile, report = friction_rejecting
     vm = profile.axes[axis].velocity_model
-    check = vm.extra["friction_correction"]
-    assert vm.extra["friction_corrected"] is False and check["applied"] is False
-    assert check["nrmse_uncorrected"] < check["nrmse_corrected"]
+    check = vm.friction_correction
+    assert vm.friction_corrected is False and check.applied is False
+    assert check.nrmse_uncorrected < check.nrmse_corrected
     assert any("NOT corrected" in n for n in report.axes[axis].notes)
     v = paper_models()[f"V{axis}"]
     mag, ph = _errors(vm.num, vm.den, v["num"], v["den"])
@@ -266,10 +266,10 @@ def test_friction_rejecting_loop_keeps_the_uncorrected_model(friction_rejecting,
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_p_type_loop_keeps_the_corrected_model(identified, axis):
     profile, report = identified
-    check = profile.axes[axis].velocity_model.extra["friction_correction"]
-    assert check["applied"] is True
-    assert check["nrmse_corrected"] < 0.5 * check["nrmse_uncorrected"]
-    assert "simulates" in check["reason"]
+    check = profile.axes[axis].velocity_model.friction_correction
+    assert check.applied is True
+    assert check.nrmse_corrected < 0.5 * check.nrmse_uncorrected
+    assert "simulates" in check.reason
 
 
 def test_simulate_velocity_with_friction_matches_the_kernel():
@@ -294,24 +294,26 @@ def test_simulate_velocity_with_friction_matches_the_kernel():
 def test_profile_stores_parameter_covariances(identified):
     profile, report = identified
     for a, ap in profile.axes.items():
-        vm = ap.velocity_model.extra
-        n = len(vm["coef_cov_order"])
-        cov = np.array(vm["coef_cov"])
-        assert cov.shape == (n, n) and n == vm["na"] + vm["nb"]
+        vm = ap.velocity_model
+        n = len(vm.coef_cov_order)
+        cov = np.array(vm.coef_cov)
+        assert cov.shape == (n, n) and n == vm.na + vm.nb
         assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > -1e-18)
-        cv = ap.extra["friction_coulomb_viscous"]
-        for side in ("positive", "negative"):
-            c = np.array(cv[side]["cov"])
+        cv = ap.friction_coulomb_viscous
+        for side in (cv.positive, cv.negative):
+            c = np.array(side.cov)
             assert c.shape == (2, 2) and c[0, 0] > 0 and c[1, 1] > 0
         k = sum(len(s.coef) for s in ap.friction.segments)
-        assert np.array(ap.friction.extra["coef_cov"]).shape == (k, k)
+        assert np.array(ap.friction.coef_cov).shape == (k, k)
         band = report.axes[a].arx.band
         assert band.n_draws > 100 and band.f_hz.shape == report.axes[a].arx.f_hz.shape
         assert np.all(band.mag_db_lo <= report.axes[a].arx.model_mag_db + 1e-9)
         assert np.all(band.mag_db_hi >= report.axes[a].arx.model_mag_db - 1e-9)
     again = MachineProfile.from_json(json.loads(json.dumps(profile.to_json())))
-    assert again.axes["x"].velocity_model.extra["coef_cov"] == \
-        profile.axes["x"].velocity_model.extra["coef_cov"]
+    assert again.axes["x"].velocity_model.coef_cov == \
+        profile.axes["x"].velocity_model.coef_cov
+    assert again == profile
+    assert json.dumps(again.to_json()) == json.dumps(profile.to_json())
     assert "95 % band" in format_identification(report)
 
 

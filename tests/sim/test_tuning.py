@@ -98,7 +98,7 @@ def test_tuned_design_is_stable_with_margins_on_a_perturbed_machine(tuned, profi
         for a, ap in profile.axes.items():
             vm = ap.velocity_model
             axes[a] = dataclasses.replace(ap, velocity_model=dataclasses.replace(
-                vm, num=(0.0,) + tuple(g * c for c in vm.num), delay=vm.delay + 1, extra={}))
+                vm, num=(0.0,) + tuple(g * c for c in vm.num), delay=vm.delay + 1, coef_cov=None))
         ms = design_margins(dataclasses.replace(profile, axes=axes), res.design,
                             model_band=False)
         for name, m in ms.items():
