@@ -238,7 +238,8 @@ class JsonRecord:
             for key, value in keys.items():
                 target.setdefault(key, plain(value))
         if self.json_order is not None:
-            first = [k for k in self.json_order if k in out]
+            head = () if self.json_version is None else (self.json_version[0],)
+            first = [k for k in head + tuple(self.json_order) if k in out]
             out = {**{k: out[k] for k in first}, **{k: v for k, v in out.items()
                                                     if k not in first}}
         for key, value in getattr(self, "_unknown_json", {}).items():
@@ -288,7 +289,8 @@ class JsonRecord:
             if vkey not in data:
                 raise ctx.fail(f"missing key '{at(vkey)}' ({cls.__name__})", at(vkey))
             if data[vkey] != version:
-                raise ctx.fail(f"unsupported {vkey} {excerpt(data[vkey], 20)} (this dbbkit "
+                shown = excerpt(data[vkey], 20, quote=isinstance(data[vkey], str))
+                raise ctx.fail(f"unsupported {vkey} {shown} (this dbbkit "
                                f"reads {version})", at(vkey))
         hints = _hints(cls)
         kw: dict[str, Any] = {}

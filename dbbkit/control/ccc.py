@@ -35,12 +35,45 @@ loop goes unstable).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from dbbkit._record import JsonRecord
 from dbbkit.control.lti import DiscreteTF, poly_add
 
-__all__ = ["ccc_gains", "contour_error_estimate", "ccc_correction", "cetf", "cetf_margins"]
+__all__ = ["ccc_gains", "contour_error_estimate", "ccc_correction", "cetf", "cetf_margins",
+           "CccMargins"]
+
+#: an unlimited margin (no crossover) is infinite; a file writes it as null
+_INF = {"null": math.inf}
+
+
+@dataclass(frozen=True)
+class CccMargins(JsonRecord):
+    """Stability of the cross-coupled (contouring) loop over frozen tangent angles
+    (:func:`cetf_margins`); ``ccc_margins`` of a design file.
+
+    Attributes
+    ----------
+    gain_margin : float
+        Factor on C at which a CETF pole reaches the unit circle (smallest over the
+        angles) [-]; ``inf`` without C.
+    normal_gain_margin : float
+        The same limit as a factor on the normal-direction gain ``kp (1 + C)`` [-].
+    phase_margin_deg : float
+        Smallest phase margin at ``|C T(theta)| = 1`` [deg]; ``inf`` if never crossed.
+    max_pole_radius : float
+        Largest CETF pole magnitude at the design C [-].
+    lf_attenuation : float
+        Low-frequency contour error factor ``1/(1 + C)`` [-].
+    """
+
+    gain_margin: float = field(metadata=_INF)
+    normal_gain_margin: float = field(metadata=_INF)
+    phase_margin_deg: float = field(metadata=_INF)
+    max_pole_radius: float
+    lf_attenuation: float
 
 
 def ccc_gains(ex, ey, theta_tangent, radius=math.inf, *, ccw: bool = True):
@@ -120,12 +153,23 @@ def _stable(loop_x, loop_y, C, theta) -> bool:
 
 
 def cetf_margins(loop_x: DiscreteTF, loop_y: DiscreteTF, C: float, *, n_theta: int = 7,
-                 n_freq: int = 4000) -> dict[str, float]:
+                 n_freq: int = 4000) -> CccMargins:
     """Stability of the CCC loop over frozen tangent angles in [0, 90] degrees.
+
+    Parameters
+    ----------
+    loop_x, loop_y : DiscreteTF
+        The closed position loops of the two axes (reference [mm] -> position [mm]).
+    C : float
+        Cross-coupled gain at position-error level [-].
+    n_theta : int
+        Number of frozen tangent angles in [0, 90] deg.
+    n_freq : int
+        Frequency grid size of the phase-margin search.
 
     Returns
     -------
-    dict
+    CccMargins
         ``gain_margin`` (smallest over theta: factor on C at which a CETF pole reaches
         the unit circle, by bisection on the pole radius), ``normal_gain_margin`` (the
         same limit as a factor on the total normal-direction gain ``kp (1 + C)``, the
@@ -159,7 +203,8 @@ def cetf_margins(loop_x: DiscreteTF, loop_y: DiscreteTF, C: float, *, n_theta: i
             idx = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
             for i in idx:
                 pm = min(pm, 180.0 - abs(math.degrees(float(np.angle(lw[i + 1])))))
-    return {"gain_margin": float(gm),
-            "normal_gain_margin": float((1.0 + C * gm) / (1.0 + C)) if C > 0 else math.inf,
-            "phase_margin_deg": float(pm),
-            "max_pole_radius": float(rmax), "lf_attenuation": 1.0 / (1.0 + C)}
+    return CccMargins(gain_margin=float(gm),
+                      normal_gain_margin=(float((1.0 + C * gm) / (1.0 + C)) if C > 0
+                                          else math.inf),
+                      phase_margin_deg=float(pm), max_pole_radius=float(rmax),
+                      lf_attenuation=1.0 / (1.0 + C))

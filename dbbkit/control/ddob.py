@@ -32,11 +32,12 @@ to DC gain exactly 1 (the printed digits give 1.000068).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.signal
 
+from dbbkit._record import JsonRecord
 from dbbkit.control.lti import DiscreteTF, trim
 from dbbkit.errors import DesignError
 
@@ -45,25 +46,59 @@ __all__ = ["DdobFilter", "butter_lpf", "ddob", "UNIT_CIRCLE_TOL"]
 UNIT_CIRCLE_TOL = 1e-3
 
 
-@dataclass(frozen=True)
-class DdobFilter:
-    """Digital disturbance observer (paper Eqs. 16-18), realised without an algebraic loop
-    (NOTES.md 1.3): ``dhat = F1 v - F2 w``; ``F2`` has at least one sample of delay."""
+def _tf(group: str) -> dict:
+    return {"group": group}
 
-    f1_num: np.ndarray
-    f1_den: np.ndarray
-    f2_num: np.ndarray
-    f2_den: np.ndarray
-    lpf_num: np.ndarray
-    lpf_den: np.ndarray
+
+@dataclass(frozen=True)
+class DdobFilter(JsonRecord):
+    """Digital disturbance observer (paper Eqs. 16-18), realised without an algebraic loop
+    (NOTES.md 1.3): ``dhat = F1 v - F2 w``; ``F2`` has at least one sample of delay.
+
+    Its JSON object (``ddob`` of a design file) holds ``cutoff_hz``, ``order``, ``b0``,
+    ``n_mirrored_zeros``, the filters ``lpf``, ``q``, ``f1``, ``f2`` as
+    ``{"num": [...], "den": [...]}`` and the ``law`` in words.
+
+    Attributes
+    ----------
+    f1_num, f1_den : ndarray
+        ``F1 = Q D_n`` on the measured velocity, ascending z^-1.
+    f2_num, f2_den : ndarray
+        ``F2 = Q N_n`` on the drive input ``w`` (at least one sample of delay).
+    lpf_num, lpf_den : ndarray
+        The Butterworth low-pass, DC gain 1.
+    cutoff_hz : float
+        Its cut-off [Hz].
+    q_num, q_den : ndarray or None
+        ``Q = LPF / (b0 N_bar)``.
+    b0 : float or None
+        Leading numerator coefficient of the nominal model.
+    n_mirrored_zeros : int
+        Zeros outside the unit circle handled by Eq. 18's all-pass.
+    order : int
+        Order of the low-pass.
+    """
+
+    json_order = ("cutoff_hz", "order", "b0", "n_mirrored_zeros", "lpf", "q", "f1", "f2",
+                  "law")
+
+    f1_num: np.ndarray = field(metadata={"group": "f1", "json": "num"})
+    f1_den: np.ndarray = field(metadata={"group": "f1", "json": "den"})
+    f2_num: np.ndarray = field(metadata={"group": "f2", "json": "num"})
+    f2_den: np.ndarray = field(metadata={"group": "f2", "json": "den"})
+    lpf_num: np.ndarray = field(metadata={"group": "lpf", "json": "num"})
+    lpf_den: np.ndarray = field(metadata={"group": "lpf", "json": "den"})
     cutoff_hz: float
-    q_num: np.ndarray | None = None
-    q_den: np.ndarray | None = None
+    q_num: np.ndarray | None = field(default=None, metadata={"group": "q", "json": "num"})
+    q_den: np.ndarray | None = field(default=None, metadata={"group": "q", "json": "den"})
     b0: float | None = None
     #: zeros of the nominal numerator outside the unit circle, handled by Eq. 18's all-pass
     n_mirrored_zeros: int = 0
     #: order of the Butterworth low-pass (paper: 3)
     order: int = 3
+    #: the realisation in words (a constant of the file format)
+    law: str = field(default="dhat = F1 v - F2 w; w = u - dhat", init=False, repr=False,
+                     compare=False)
 
 
 def butter_lpf(cutoff_hz: float, sample_period_s: float, order: int = 3

@@ -31,13 +31,14 @@ Entry points: :func:`design`, :func:`paper_design`, :func:`design_to_json`,
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from dbbkit.control.ccc import cetf_margins
+from dbbkit._record import JsonRecord
+from dbbkit.control.ccc import CccMargins, cetf_margins
 from dbbkit.control.ddob import DdobFilter, ddob
 from dbbkit.control.friction_comp import (BLEND_RPM, STANDSTILL_RPM, FrictionCompensator,
                                           friction_compensator)
@@ -45,24 +46,144 @@ from dbbkit.control.lti import DiscreteTF, leading_zeros
 from dbbkit.control.zpetc import (MAX_ZERO_RADIUS, MINUS_ONE_DISTANCE, ZpetcFilter,
                                   position_loop, zpetc)
 from dbbkit.errors import DesignError
-from dbbkit.ident.profile import AxisProfile, FrictionSegment, builtin_profile, paper_models
+from dbbkit.ident.profile import AxisProfile, builtin_profile, paper_models
+
+
+def _extra(**metadata: Any) -> Any:
+    """An optional figure written in the ``extra`` object of the JSON (left out if None)."""
+    return field(default=None, metadata={"group": "extra", "omit_none": True, **metadata})
 
 
 @dataclass(frozen=True)
-class AxisDesign:
-    """Every block of one axis."""
+class LoopPolynomials(JsonRecord):
+    """A transfer function as its polynomials, ascending powers of z^-1.
+
+    Attributes
+    ----------
+    num, den : tuple of float
+        Numerator and denominator coefficients.
+    """
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+
+    def tf(self, sample_period_s: float) -> DiscreteTF:
+        """The polynomials as a :class:`~dbbkit.control.lti.DiscreteTF`.
+
+        Parameters
+        ----------
+        sample_period_s : float
+            Sample period [s].
+
+        Returns
+        -------
+        DiscreteTF
+        """
+        return DiscreteTF(np.asarray(self.num, float), np.asarray(self.den, float),
+                          sample_period_s)
+
+
+@dataclass(frozen=True)
+class PositionLoop(JsonRecord):
+    """The closed position loop ``T = kp g V / (1 - z^-1 + kp g V)`` of one axis
+    (:func:`dbbkit.control.zpetc.position_loop`).
+
+    Attributes
+    ----------
+    num, den : tuple of float
+        ``T`` in ascending powers of z^-1 (reference [mm] -> position [mm]).
+    lag_ms : float
+        Mean delay of the loop [ms] (the steady ramp lag ``1/Kv``).
+    max_pole_radius : float
+        Largest closed-loop pole magnitude [-].
+    """
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+    lag_ms: float
+    max_pole_radius: float
+
+    def tf(self, sample_period_s: float) -> DiscreteTF:
+        """The loop as a :class:`~dbbkit.control.lti.DiscreteTF`.
+
+        Parameters
+        ----------
+        sample_period_s : float
+            Sample period [s].
+
+        Returns
+        -------
+        DiscreteTF
+        """
+        return DiscreteTF(np.asarray(self.num, float), np.asarray(self.den, float),
+                          sample_period_s)
+
+
+@dataclass(frozen=True)
+class AxisDesign(JsonRecord):
+    """Every block of one axis.
+
+    The JSON object (``axes.<a>`` of a design file) holds the blocks and, in ``extra``,
+    the design figures (the attributes from ``kv_per_s`` on).
+
+    Attributes
+    ----------
+    kp_rpm_per_mm : float
+        Proportional position gain [rpm/mm].
+    vff_gain : float
+        Velocity feedforward of P+VFF [rpm per mm/s].
+    zpetc : ZpetcFilter
+    ddob : DdobFilter
+    friction_comp : FrictionCompensator or None
+        Nonlinear friction compensation (None without a friction model).
+    kv_per_s : float or None
+        Velocity constant ``Kv = kp V(1) lead / 60`` [1/s].
+    kp_rule : str or None
+        How ``kp`` was chosen, in words.
+    v_dc_gain : float or None
+        DC gain of the velocity model [-].
+    v_delay : int or None
+        Delay of the velocity model [samples].
+    position_loop : PositionLoop or None
+        The closed position loop with this ``kp``.
+    vff_gain_unit : str or None
+        ``'rpm per mm/s'``.
+    zpetc_inverted_loop : LoopPolynomials or None
+        The loop the ZPETC inverts (the position loop, or the paper's printed P).
+    kp_paper_rpm_per_mm : float or None
+        The paper's Kp in rpm/mm when the profile gives it [rpm/mm].
+    source : str or None
+        Where a design's numbers come from (``'paper-printed'``).
+    """
 
     kp_rpm_per_mm: float
     vff_gain: float
     zpetc: ZpetcFilter
     ddob: DdobFilter
     friction_comp: FrictionCompensator | None = None
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    kv_per_s: float | None = _extra()
+    kp_rule: str | None = _extra()
+    v_dc_gain: float | None = _extra()
+    v_delay: int | None = _extra()
+    position_loop: PositionLoop | None = _extra()
+    vff_gain_unit: str | None = _extra()
+    zpetc_inverted_loop: LoopPolynomials | None = _extra()
+    kp_paper_rpm_per_mm: float | None = _extra()
+    source: str | None = _extra()
+
+
+#: the ``units`` object of a design file
+DESIGN_UNITS = {"position": "mm", "velocity_command": "rpm", "kp": "rpm/mm",
+                "vff_gain": "rpm per mm/s", "polynomials": "ascending powers of z^-1"}
 
 
 @dataclass(frozen=True)
-class ControllerDesign:
+class ControllerDesign(JsonRecord):
     """The integrated controller of the method paper for one machine.
+
+    The JSON object (``dbbkit design -o``) holds ``dbbkit_design``, the attributes up to
+    ``axes``, the design-wide figures in ``extra``, the ``units`` and, for a tuned
+    design, the ``tuning`` record.
 
     Attributes
     ----------
@@ -72,25 +193,82 @@ class ControllerDesign:
     lead_mm : float
         Table travel per motor revolution [mm].
     ccc_gain : float
-        Cross-coupled compensator gain C at position-error level.
+        Cross-coupled compensator gain C at position-error level [-].
     axes : mapping of axis to AxisDesign
         Every block of each axis (gains, ZPETC, DDOB, friction compensator).
-    extra : mapping
-        Design-wide figures (ZPETC source, CCC margins, Kv mismatch).
+    zpetc_source : str or None
+        What the ZPETC filters invert (``'velocity-model'`` or ``'printed'``).
+    ccc_level : str or None
+        Where the CCC correction enters (``'position-error'``).
+    axes_order : tuple of str or None
+        The contouring plane's two axes, in order.
+    kv_mismatch_percent : float or None
+        Spread of the axes' velocity constants, ``(max - min) / mean`` [%].
+    ccc_margins : CccMargins or None
+        Stability of the contouring loop (None when not checked).
+    gains : str or None
+        ``'recorded'`` for a design built on a log's recorded gains.
+    source : str or None
+        Where the design comes from (``'dbbkit tune'``, ``'paper-printed'``).
+    tuning : mapping or None
+        The tuning record of a tuned design (:mod:`dbbkit.sim.tuning`).
     """
 
-    machine: str
+    json_version = ("dbbkit_design", 1)
+    json_error = DesignError
+    json_order = ("machine", "sample_period_s", "lead_mm", "ccc_gain", "axes", "extra",
+                  "units", "tuning")
+
+    machine: str = field(metadata={"missing": "unknown"})
     sample_period_s: float
     lead_mm: float
     ccc_gain: float
     axes: Mapping[str, AxisDesign]
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    zpetc_source: str | None = _extra()
+    ccc_level: str | None = _extra()
+    axes_order: tuple[str, ...] | None = _extra()
+    kv_mismatch_percent: float | None = _extra()
+    ccc_margins: CccMargins | None = _extra()
+    gains: str | None = _extra()
+    source: str | None = _extra()
+    units: Mapping[str, str] = field(default_factory=lambda: dict(DESIGN_UNITS), init=False,
+                                     repr=False, compare=False)
+    tuning: Mapping[str, Any] | None = field(default=None, metadata={"omit_none": True})
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None,
+                  _where: str = "") -> "ControllerDesign":
+        """Rebuild a design from its JSON object (:func:`design_from_json`).
+
+        Parameters
+        ----------
+        data : mapping
+            The JSON object of ``dbbkit design -o`` or ``dbbkit tune -o``.
+        path : str, optional
+            The file it came from, for error messages.
+
+        Returns
+        -------
+        ControllerDesign
+
+        Raises
+        ------
+        DesignError
+            Missing or mistyped keys or an unsupported version (the message names the key).
+        """
+        try:
+            return super().from_json(data, path=path, _where=_where)
+        except DesignError as exc:
+            if exc.field == "dbbkit_design":
+                raise
+            raise DesignError(f"malformed design: {exc.message}; regenerate it with "
+                              "'dbbkit design'", path=exc.path, field=exc.field) from None
 
 
 #: velocity constant the P gains are matched to when the profile gives no paper gain [1/s]
 DEFAULT_KV_PER_S = 30.5
 ZPETC_SOURCES = ("velocity-model", "printed")
-DESIGN_VERSION = 1
+DESIGN_VERSION = ControllerDesign.json_version[1]
 
 
 def _velocity_tf(profile, name: str):
@@ -189,9 +367,12 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
     ccc_gain : float
         CCC compensator C at position-error level (paper: 1.3; NOTES.md 1.6).
     kv_per_s : float or mapping axis -> float, optional
-        Velocity constant to match on every axis (or per axis). None: the paper's Kp when the
-        profile carries it (``paper-vmc``: Kv = 30.23 / 30.80 1/s, the loops that the
-        printed P and Z describe), else :data:`DEFAULT_KV_PER_S` on every axis.
+        Velocity constant to match on every axis (or per axis). None: the commissioned Kp
+        when the profile axis gives it (:meth:`AxisProfile.paper_kp_rpm_per_mm
+        <dbbkit.ident.profile.AxisProfile.paper_kp_rpm_per_mm>`, from its typed fields
+        ``kp_paper_vu_per_um`` and ``k_position_increment_per_velocity_unit``;
+        ``paper-vmc``: Kv = 30.23 / 30.80 1/s, the loops that the printed P and Z
+        describe), else :data:`DEFAULT_KV_PER_S` on every axis.
     zpetc_source : {'velocity-model', 'printed'}
         Invert the loop built from V, kp and the integrator (default), or the paper's
         printed (corrected) Px/Py (``paper-vmc`` only, with the paper's Kp).
@@ -289,31 +470,45 @@ def design(profile, *, ddob_cutoff_hz: float = 30.0, ccc_gain: float = 1.3,
                 standstill_rpm=STANDSTILL_RPM if standstill_rpm is None else standstill_rpm,
                 axis=a)
         kv = velocity_constant_per_s(kp, vdc, lead)
-        extra = {"kv_per_s": kv, "kp_rule": kp_rule, "v_dc_gain": vdc,
-                 "v_delay": int(v.delay),
-                 "position_loop": {"num": loop.num.tolist(), "den": loop.den.tolist(),
-                                   "lag_ms": loop.mean_delay() * ts * 1e3,
-                                   "max_pole_radius": loop.max_pole_radius()},
-                 "vff_gain_unit": "rpm per mm/s",
-                 "zpetc_inverted_loop": {"num": inv.num.tolist(), "den": inv.den.tolist()}}
-        if kp_paper is not None:
-            extra["kp_paper_rpm_per_mm"] = kp_paper
-        out[a] = AxisDesign(kp_rpm_per_mm=float(kp),
-                            vff_gain=float(vff_fraction) * 60.0 / (lead * vdc),
-                            zpetc=zf, ddob=dd, friction_comp=fc, extra=extra)
+        out[a] = AxisDesign(
+            kp_rpm_per_mm=float(kp), vff_gain=float(vff_fraction) * 60.0 / (lead * vdc),
+            zpetc=zf, ddob=dd, friction_comp=fc, kv_per_s=kv, kp_rule=kp_rule, v_dc_gain=vdc,
+            v_delay=int(v.delay),
+            position_loop=PositionLoop(tuple(loop.num.tolist()), tuple(loop.den.tolist()),
+                                       loop.mean_delay() * ts * 1e3, loop.max_pole_radius()),
+            vff_gain_unit="rpm per mm/s",
+            zpetc_inverted_loop=LoopPolynomials(tuple(inv.num.tolist()),
+                                                tuple(inv.den.tolist())),
+            kp_paper_rpm_per_mm=kp_paper)
     margins = cetf_margins(loops[axes[0]], loops[axes[1]], float(ccc_gain)) if check_ccc \
         else None
-    if margins is not None and margins["max_pole_radius"] >= 1.0:
+    if margins is not None and margins.max_pole_radius >= 1.0:
         raise DesignError(f"CCC gain C = {ccc_gain:g} destabilises the contouring-error loop "
-                          f"(CETF pole radius {margins['max_pole_radius']:.4f}); lower "
+                          f"(CETF pole radius {margins.max_pole_radius:.4f}); lower "
                           f"ccc_gain", field="ccc_gain")
-    kvs = [out[a].extra["kv_per_s"] for a in axes]
-    top = {"zpetc_source": zpetc_source, "ccc_level": "position-error", "axes_order": list(axes),
-           "kv_mismatch_percent": 100.0 * (max(kvs) - min(kvs)) / float(np.mean(kvs))}
-    if margins is not None:
-        top["ccc_margins"] = margins
     return ControllerDesign(machine=profile.machine, sample_period_s=ts, lead_mm=lead,
-                            ccc_gain=float(ccc_gain), axes=out, extra=top)
+                            ccc_gain=float(ccc_gain), axes=out, zpetc_source=zpetc_source,
+                            ccc_level="position-error", axes_order=tuple(axes),
+                            kv_mismatch_percent=kv_mismatch_percent(
+                                [out[a].kv_per_s for a in axes]),
+                            ccc_margins=margins)
+
+
+def kv_mismatch_percent(kv_per_s: Sequence[float]) -> float:
+    """Spread of the axes' velocity constants, ``100 (max - min) / mean`` [%].
+
+    Parameters
+    ----------
+    kv_per_s : sequence of float
+        Velocity constant of each axis [1/s].
+
+    Returns
+    -------
+    float
+        [%]; 0 for equal constants.
+    """
+    kvs = [float(k) for k in kv_per_s]
+    return 100.0 * (max(kvs) - min(kvs)) / float(np.mean(kvs))
 
 
 def paper_design(**kw) -> "ControllerDesign":
@@ -326,17 +521,9 @@ def paper_design(**kw) -> "ControllerDesign":
 
 
 # ---- JSON ---------------------------------------------------------------------------------
-def _arr(x) -> list[float] | None:
-    return None if x is None else [float(c) for c in np.asarray(x, float)]
-
-
-def _cplx(zs) -> list[list[float]]:
-    return [[float(complex(q).real), float(complex(q).imag)] for q in zs]
-
-
 def design_to_json(d: "ControllerDesign") -> dict[str, Any]:
     """The design as a JSON-ready mapping (``dbbkit design -o``); inverse of
-    :func:`design_from_json`.
+    :func:`design_from_json` (:meth:`ControllerDesign.to_json`).
 
     Parameters
     ----------
@@ -346,50 +533,15 @@ def design_to_json(d: "ControllerDesign") -> dict[str, Any]:
     -------
     dict
         Units: kp rpm/mm, vff_gain rpm per mm/s, torque in the friction model's unit,
-        filters as ascending z^-1 coefficient lists.
+        filters as ascending z^-1 coefficient lists; an unlimited margin (inf) is null.
     """
-    axes: dict[str, Any] = {}
-    for name, ax in d.axes.items():
-        z, q = ax.zpetc, ax.ddob
-        fc = None
-        if ax.friction_comp is not None:
-            f = ax.friction_comp
-            fc = {"blend_rpm": f.blend_rpm, "standstill_rpm": f.standstill_rpm,
-                  "torque_unit": f.torque_unit, "velocity": "reference",
-                  "segments": [{"lo": s.lo, "hi": s.hi, "coef": [float(c) for c in s.coef],
-                                "lo_incl": s.lo_incl, "hi_incl": s.hi_incl}
-                               for s in f.segments]}
-        axes[name] = {
-            "kp_rpm_per_mm": ax.kp_rpm_per_mm, "vff_gain": ax.vff_gain,
-            "zpetc": {"coef": _arr(z.coef), "preview": int(z.preview),
-                      "n_unacceptable_zeros": int(z.n_unacceptable_zeros),
-                      "num": _arr(z.num), "den": _arr(z.den), "zeros": _cplx(z.zeros),
-                      "unacceptable": _cplx(z.unacceptable), "source": z.source},
-            "ddob": {"cutoff_hz": q.cutoff_hz, "order": int(q.order), "b0": q.b0,
-                     "n_mirrored_zeros": int(q.n_mirrored_zeros),
-                     "lpf": {"num": _arr(q.lpf_num), "den": _arr(q.lpf_den)},
-                     "q": {"num": _arr(q.q_num), "den": _arr(q.q_den)},
-                     "f1": {"num": _arr(q.f1_num), "den": _arr(q.f1_den)},
-                     "f2": {"num": _arr(q.f2_num), "den": _arr(q.f2_den)},
-                     "law": "dhat = F1 v - F2 w; w = u - dhat"},
-            "friction_comp": fc,
-            "extra": dict(ax.extra)}
-    extra = dict(d.extra)
-    tuning = extra.pop("tuning", None)
-    out = {"dbbkit_design": DESIGN_VERSION, "machine": d.machine,
-           "sample_period_s": d.sample_period_s, "lead_mm": d.lead_mm,
-           "ccc_gain": d.ccc_gain, "axes": axes, "extra": extra,
-           "units": {"position": "mm", "velocity_command": "rpm", "kp": "rpm/mm",
-                     "vff_gain": "rpm per mm/s", "polynomials": "ascending powers of z^-1"}}
-    if tuning is not None:   # a tuned design (dbbkit tune) carries its tuning record
-        out["tuning"] = tuning
-    from dbbkit._io import json_safe
-    return json_safe(out)    # an unlimited margin (inf) is written as null
+    return d.to_json()
 
 
 def design_from_json(data: Mapping[str, Any], *, path: str | None = None
                      ) -> "ControllerDesign":
-    """Rebuild a :class:`ControllerDesign` from :func:`design_to_json` output.
+    """Rebuild a :class:`ControllerDesign` from :func:`design_to_json` output
+    (:meth:`ControllerDesign.from_json`).
 
     Parameters
     ----------
@@ -407,72 +559,20 @@ def design_from_json(data: Mapping[str, Any], *, path: str | None = None
     DesignError
         Missing or mistyped keys (the message names the key).
     """
-    key = ""
-    try:
-        key = "dbbkit_design"
-        if data[key] != DESIGN_VERSION:
-            raise DesignError(f"unsupported dbbkit_design {data[key]!r} (this dbbkit reads "
-                              f"{DESIGN_VERSION})", path=path, field=key)
-        axes: dict[str, AxisDesign] = {}
-        for name, ax in data["axes"].items():
-            key = f"axes.{name}.zpetc"
-            z = ax["zpetc"]
-            zf = ZpetcFilter(
-                coef=np.asarray(z["coef"], float), preview=int(z["preview"]),
-                n_unacceptable_zeros=int(z.get("n_unacceptable_zeros", 0)),
-                num=None if z.get("num") is None else np.asarray(z["num"], float),
-                den=None if z.get("den") is None else np.asarray(z["den"], float),
-                zeros=tuple(complex(r, i) for r, i in z.get("zeros", [])),
-                unacceptable=tuple(complex(r, i) for r, i in z.get("unacceptable", [])),
-                source=str(z.get("source", "")))
-            key = f"axes.{name}.ddob"
-            q = ax["ddob"]
-
-            def opt(k, sub, q=q):
-                v = q.get(k)
-                return None if v is None or v.get(sub) is None else np.asarray(v[sub], float)
-            dd = DdobFilter(
-                f1_num=np.asarray(q["f1"]["num"], float), f1_den=np.asarray(q["f1"]["den"], float),
-                f2_num=np.asarray(q["f2"]["num"], float), f2_den=np.asarray(q["f2"]["den"], float),
-                lpf_num=np.asarray(q["lpf"]["num"], float),
-                lpf_den=np.asarray(q["lpf"]["den"], float), cutoff_hz=float(q["cutoff_hz"]),
-                q_num=opt("q", "num"), q_den=opt("q", "den"),
-                b0=None if q.get("b0") is None else float(q["b0"]),
-                n_mirrored_zeros=int(q.get("n_mirrored_zeros", 0)),
-                order=int(q.get("order", 3)))
-            key = f"axes.{name}.friction_comp"
-            fc = None
-            if ax.get("friction_comp") is not None:
-                f = ax["friction_comp"]
-                segs = tuple(FrictionSegment(
-                    None if s["lo"] is None else float(s["lo"]),
-                    None if s["hi"] is None else float(s["hi"]),
-                    tuple(float(c) for c in s["coef"]), bool(s.get("lo_incl", False)),
-                    bool(s.get("hi_incl", True))) for s in f["segments"])
-                fc = FrictionCompensator(segments=segs, blend_rpm=float(f["blend_rpm"]),
-                                         standstill_rpm=float(f["standstill_rpm"]),
-                                         torque_unit=str(f.get("torque_unit", "A")))
-            key = f"axes.{name}.kp_rpm_per_mm"
-            axes[str(name)] = AxisDesign(kp_rpm_per_mm=float(ax["kp_rpm_per_mm"]),
-                                         vff_gain=float(ax["vff_gain"]), zpetc=zf, ddob=dd,
-                                         friction_comp=fc, extra=dict(ax.get("extra", {})))
-        key = "sample_period_s"
-        extra = dict(data.get("extra", {}))
-        if isinstance(data.get("tuning"), Mapping):
-            extra["tuning"] = dict(data["tuning"])
-        return ControllerDesign(machine=str(data.get("machine", "unknown")),
-                                sample_period_s=float(data["sample_period_s"]),
-                                lead_mm=float(data["lead_mm"]), ccc_gain=float(data["ccc_gain"]),
-                                axes=axes, extra=extra)
-    except DesignError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise DesignError(f"malformed design ({type(exc).__name__}: {exc}); regenerate it "
-                          f"with 'dbbkit design'", path=path, field=key or None) from None
+    return ControllerDesign.from_json(data, path=path)
 
 
 def load_design(path) -> "ControllerDesign":
     """Read a DESIGN.json written by ``dbbkit design`` or ``dbbkit tune``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The design file.
+
+    Returns
+    -------
+    ControllerDesign
 
     Raises
     ------

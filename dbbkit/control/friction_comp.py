@@ -20,10 +20,11 @@ Defaults: ``blend_rpm = 2``, ``standstill_rpm = 0.5`` (a 0.5 rpm reference veloc
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from dbbkit._record import JsonRecord
 from dbbkit.errors import DesignError
 from dbbkit.ident.profile import FrictionModel, FrictionSegment
 
@@ -34,14 +35,30 @@ STANDSTILL_RPM = 0.5
 
 
 @dataclass(frozen=True)
-class FrictionCompensator:
+class FrictionCompensator(JsonRecord):
     """Nonlinear friction compensation (NC) from a piecewise model, driven by the
-    reference velocity [rpm]; output in the model's torque unit."""
+    reference velocity [rpm]; output in the model's torque unit.
+
+    Attributes
+    ----------
+    segments : tuple of FrictionSegment
+        The friction model's pieces [torque unit over rpm].
+    blend_rpm : float
+        Width over which neighbouring pieces are blended at a joint [rpm].
+    standstill_rpm : float
+        Below this reference speed the compensation is zero [rpm].
+    torque_unit : str
+        The drive's torque unit (``'A'``).
+    """
+
+    json_order = ("blend_rpm", "standstill_rpm", "torque_unit", "velocity", "segments")
 
     segments: tuple[FrictionSegment, ...]
     blend_rpm: float
     standstill_rpm: float
     torque_unit: str = "A"
+    #: the velocity the compensation is driven by (a constant of the file format)
+    velocity: str = field(default="reference", init=False, repr=False, compare=False)
 
 
 def _smoothstep(s: np.ndarray) -> np.ndarray:

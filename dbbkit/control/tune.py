@@ -117,7 +117,7 @@ class TuningConstraints:
 
 def paper_parameters(profile, paper: ControllerDesign, axes=("x", "y")) -> dict[str, float]:
     """The tuning parameters of a design (the paper design's starting point)."""
-    out = {f"kv_{a}_per_s": float(paper.axes[a].extra["kv_per_s"]) for a in axes}
+    out = {f"kv_{a}_per_s": float(paper.axes[a].kv_per_s) for a in axes}
     fc = paper.axes[axes[0]].friction_comp
     out.update({"ccc_gain": float(paper.ccc_gain),
                 "ddob_cutoff_hz": float(paper.axes[axes[0]].ddob.cutoff_hz),

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dbbkit._record import JsonRecord
 from dbbkit.control.lti import DiscreteTF, trim
 from dbbkit.errors import DesignError
 
@@ -62,11 +63,28 @@ MINUS_ONE_DISTANCE = 0.3
 
 
 @dataclass(frozen=True)
-class ZpetcFilter:
+class ZpetcFilter(JsonRecord):
     """Zero-phase-error tracking feedforward (paper Eqs. 1-6).
 
     ``coef[i]`` multiplies ``r[n + preview - i]``; ``sum(coef) == 1`` (unity DC gain of
-    the tracking loop) to floating-point rounding, ``|sum - 1| < 1e-13``.
+    the tracking loop) to floating-point rounding, ``|sum - 1| < 1e-13``. Its JSON object
+    (``zpetc`` of a design file) has the same keys as the attributes, complex zeros as
+    ``[re, im]`` pairs.
+
+    Attributes
+    ----------
+    coef : ndarray
+        FIR taps on the command buffer [-].
+    preview : int
+        Samples of preview ``d + p`` [samples].
+    n_unacceptable_zeros : int
+        Zeros cancelled by the digital prefilter instead of inverted.
+    num, den : ndarray or None
+        Exact rational form ``Z = z^preview num(z^-1)/den(z^-1)``.
+    zeros, unacceptable : tuple of complex
+        Zeros of the loop numerator (delay excluded) and the unacceptable subset.
+    source : str
+        What the filter inverts: ``'velocity-model'`` or ``'printed'``.
     """
 
     coef: np.ndarray

@@ -18,9 +18,8 @@ from dbbkit.report.records import Cell, Paragraph, Preformatted, Section, Table,
 def _gains_table(d: Any) -> Table:
     rows = []
     for name, ax in d.axes.items():
-        e = ax.extra or {}
         rows.append([Cell(name.upper()), Cell(fmt_num(ax.kp_rpm_per_mm, 6), numeric=True),
-                     Cell(fmt_num(e.get("kv_per_s"), 4), numeric=True),
+                     Cell(fmt_num(ax.kv_per_s, 4), numeric=True),
                      Cell(str(ax.zpetc.preview), numeric=True),
                      Cell(str(ax.zpetc.n_unacceptable_zeros), numeric=True),
                      Cell(fmt_num(ax.ddob.cutoff_hz), numeric=True),

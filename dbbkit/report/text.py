@@ -514,25 +514,23 @@ def format_design(d: ControllerDesign) -> str:
         compensation in the drive's torque unit over the reference velocity [rpm].
     """
     L: list[str] = []
-    ex = d.extra
     L.append(f"dbbkit design for machine '{d.machine}' (Ts = {d.sample_period_s * 1e3:g} ms, "
-             f"lead = {d.lead_mm:g} mm; ZPETC from {ex.get('zpetc_source', '?')})")
+             f"lead = {d.lead_mm:g} mm; ZPETC from {d.zpetc_source or '?'})")
     for name, ax in d.axes.items():
         A = name.upper()
-        e = ax.extra
         L.append("")
         L.append(f"--- {A} axis ---")
-        pl = e.get("position_loop")
-        L.append(f"Kp{name} = {ax.kp_rpm_per_mm:.6g} rpm/mm   (Kv = {e.get('kv_per_s', float('nan')):.4f}"
-                 f" 1/s; {e.get('kp_rule', '')})")
-        if "kp_paper_rpm_per_mm" in e:
-            L.append(f"         paper: Kp = 0.035 vu/um = {e['kp_paper_rpm_per_mm']:.6g} rpm/mm")
-        inv = e.get("zpetc_inverted_loop")
+        pl = ax.position_loop
+        L.append(f"Kp{name} = {ax.kp_rpm_per_mm:.6g} rpm/mm   (Kv = {_or_nan(ax.kv_per_s):.4f}"
+                 f" 1/s; {ax.kp_rule or ''})")
+        if ax.kp_paper_rpm_per_mm is not None:
+            L.append(f"         paper: Kp = 0.035 vu/um = {ax.kp_paper_rpm_per_mm:.6g} rpm/mm")
+        inv = ax.zpetc_inverted_loop
         if inv is not None:
-            L.append(f"P{name}(z^-1) = {_ratio(inv['num'], inv['den'])}")
+            L.append(f"P{name}(z^-1) = {_ratio(inv.num, inv.den)}")
             if pl is not None:
                 L.append(f"         (closed loop kp V g/(1 - z^-1 + kp V g): lag "
-                         f"{pl['lag_ms']:.2f} ms, largest pole {pl['max_pole_radius']:.4f})")
+                         f"{pl.lag_ms:.2f} ms, largest pole {pl.max_pole_radius:.4f})")
         z = ax.zpetc
         L.append(f"ZPETC (preview {z.preview}, unacceptable zeros {z.n_unacceptable_zeros}, "
                  f"{len(z.coef)} taps, sum = {float(np.sum(z.coef)):.12g}):")
@@ -561,18 +559,18 @@ def format_design(d: ControllerDesign) -> str:
                          f",   {lo}v{hi}")
         L.append(f"VFF gain (P+VFF) = {ax.vff_gain:.6g} rpm per mm/s")
     L.append("")
-    m = ex.get("ccc_margins", {})
+    m = d.ccc_margins
     L.append(f"CCC: C = {d.ccc_gain:g} at position-error level (u = Kp (e + C Cx,y eps), "
              f"NOTES.md 1.6)")
-    if m:
-        def num(v, spec):   # inf (no crossover) is null in a design file
+    if m is not None:
+        def num(v, spec):   # inf: no crossover
             return "inf" if v is None or v == math.inf else format(v, spec)
-        L.append(f"     CETF gain margin on C {num(m.get('gain_margin'), '.2f')} (on the normal "
-                 f"gain Kp(1+C): {num(m.get('normal_gain_margin'), '.2f')}), phase margin "
-                 f"{num(m.get('phase_margin_deg'), '.1f')} deg, low-frequency contour error x "
-                 f"{num(m.get('lf_attenuation'), '.3f')}")
-    if "kv_mismatch_percent" in ex:
-        L.append(f"Kv mismatch between axes: {ex['kv_mismatch_percent']:.2f} %")
+        L.append(f"     CETF gain margin on C {num(m.gain_margin, '.2f')} (on the normal "
+                 f"gain Kp(1+C): {num(m.normal_gain_margin, '.2f')}), phase margin "
+                 f"{num(m.phase_margin_deg, '.1f')} deg, low-frequency contour error x "
+                 f"{num(m.lf_attenuation, '.3f')}")
+    if d.kv_mismatch_percent is not None:
+        L.append(f"Kv mismatch between axes: {d.kv_mismatch_percent:.2f} %")
     return "\n".join(L)
 
 

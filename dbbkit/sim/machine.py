@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from dbbkit._record import JsonRecord
 from dbbkit.errors import SimulationError
 from dbbkit.ident.profile import (PAPER_J_EFF, FrictionModel, MachineProfile, builtin_profile)
 
@@ -39,13 +40,20 @@ FEEDBACKS = ("encoder", "linear_scale")
 
 
 @dataclass(frozen=True)
-class CoulombViscousFriction:
+class CoulombViscousFriction(JsonRecord):
     """Asymmetric Coulomb + viscous friction ``tau(v)`` [torque unit], ``v`` in rpm.
 
     ``tau = coulomb_pos + viscous_pos * v`` for ``v > 0`` and
     ``tau = coulomb_neg + viscous_neg * v`` for ``v < 0`` (``coulomb_neg < 0``); at
     ``v = 0`` the stiction force holds the axis up to the Coulomb level of the side it
     is pushed towards (Karnopp; no Stribeck effect, no pre-sliding).
+
+    Attributes
+    ----------
+    coulomb_pos, coulomb_neg : float
+        Coulomb levels of the two directions [torque unit] (``coulomb_neg < 0``).
+    viscous_pos, viscous_neg : float
+        Viscous slopes [torque unit per rpm].
     """
 
     coulomb_pos: float = 0.0
@@ -54,7 +62,18 @@ class CoulombViscousFriction:
     viscous_neg: float = 0.0
 
     def torque(self, v_rpm: np.ndarray | float) -> np.ndarray:
-        """Kinetic friction torque at ``v_rpm`` (0 at standstill)."""
+        """Kinetic friction torque at ``v_rpm`` (0 at standstill).
+
+        Parameters
+        ----------
+        v_rpm : float or array_like
+            Motor velocity [rpm].
+
+        Returns
+        -------
+        ndarray
+            Torque [torque unit].
+        """
         v = np.asarray(v_rpm, dtype=float)
         return np.where(v > 0, self.coulomb_pos + self.viscous_pos * v,
                         np.where(v < 0, self.coulomb_neg + self.viscous_neg * v, 0.0))
@@ -66,6 +85,19 @@ class CoulombViscousFriction:
 
         The model is sampled on ``n_points`` speeds uniformly spaced over
         ``[v_min_rpm, v_max_rpm]`` on each side (NOTES.md 3.1 item 14 uses 5.5-800 rpm).
+
+        Parameters
+        ----------
+        model : FrictionModel
+            The piecewise friction model of a profile.
+        v_min_rpm, v_max_rpm : float
+            Speed range of the fit on each side [rpm].
+        n_points : int
+            Speeds sampled per side.
+
+        Returns
+        -------
+        CoulombViscousFriction
 
         Raises
         ------
@@ -86,17 +118,39 @@ class CoulombViscousFriction:
 
 
 @dataclass(frozen=True)
-class CuttingForce:
+class CuttingForce(JsonRecord):
     """A cutting-force disturbance torque on one axis [torque unit]:
-    ``mean + amplitude * sin(2 pi frequency_hz t)`` while ``start_s <= t < stop_s``."""
+    ``mean + amplitude * sin(2 pi frequency_hz t)`` while ``start_s <= t < stop_s``.
+
+    Attributes
+    ----------
+    mean, amplitude : float
+        [torque unit].
+    frequency_hz : float
+        [Hz].
+    start_s, stop_s : float
+        When the force acts [s]; ``stop_s`` infinite (null in JSON) for ever.
+    """
 
     mean: float = 0.0
     amplitude: float = 0.0
     frequency_hz: float = 0.0
     start_s: float = 0.0
-    stop_s: float = math.inf
+    stop_s: float = field(default=math.inf, metadata={"null": math.inf})
 
     def torque(self, t_s: np.ndarray) -> np.ndarray:
+        """The torque at the times ``t_s``.
+
+        Parameters
+        ----------
+        t_s : array_like
+            Time [s].
+
+        Returns
+        -------
+        ndarray
+            Torque [torque unit], zero outside ``[start_s, stop_s)``.
+        """
         t = np.asarray(t_s, dtype=float)
         on = (t >= self.start_s) & (t < self.stop_s)
         return np.where(on, self.mean + self.amplitude * np.sin(2 * np.pi * self.frequency_hz * t),
@@ -104,8 +158,8 @@ class CuttingForce:
 
 
 @dataclass(frozen=True)
-class AxisPlant:
-    """One axis of the plant.
+class AxisPlant(JsonRecord):
+    """One axis of the plant (its JSON object has the attributes as keys).
 
     Attributes
     ----------
@@ -137,34 +191,71 @@ class AxisPlant:
     noise_cur: float = 0.0
     cutting: CuttingForce | None = None
 
+    def __post_init__(self) -> None:
+        for name in ("velocity_num", "velocity_den", "drive_num", "drive_den"):
+            object.__setattr__(self, name, tuple(float(c) for c in getattr(self, name)))
+
     @property
     def h0_rpm_per_torque(self) -> float:
-        """First Markov parameter of ``G_d``."""
+        """First Markov parameter of ``G_d`` [rpm per torque unit per sample]."""
         return float(self.drive_num[1])
 
     def check(self, name: str) -> None:
-        """Raise :class:`SimulationError` if the axis cannot be simulated."""
+        """Raise :class:`SimulationError` if the axis cannot be simulated.
+
+        Parameters
+        ----------
+        name : str
+            The axis' name, for the error's field.
+
+        Raises
+        ------
+        SimulationError
+            Improper or unstable models, a drive path without ``h0``, orders above 31.
+        """
         vn, vd = np.asarray(self.velocity_num), np.asarray(self.velocity_den)
         if vd.size == 0 or vd[0] == 0 or not np.any(vn):
             raise SimulationError("velocity model needs den[0] != 0 and a non-zero numerator",
-                                  field=f"axes.{name}.velocity_model")
+                                  field=f"axes.{name}.velocity_num")
         if vn[0] != 0:
             raise SimulationError("velocity model must be strictly proper (delay >= 1)",
-                                  field=f"axes.{name}.velocity_model")
+                                  field=f"axes.{name}.velocity_num")
         for what, den in (("velocity model", vd), ("drive path", np.asarray(self.drive_den))):
             if den.size > 1 and np.max(np.abs(np.roots(den))) >= 1.0:
                 raise SimulationError(f"{what} is unstable (a pole on or outside the unit "
                                       f"circle); re-identify the axis", field=f"axes.{name}")
         if len(self.drive_num) < 2 or self.drive_num[0] != 0 or not self.drive_num[1] > 0:
             raise SimulationError("drive path needs num[0] = 0 and num[1] = h0 > 0",
-                                  field=f"axes.{name}.drive")
+                                  field=f"axes.{name}.drive_num")
         if max(len(vn), len(vd), len(self.drive_num), len(self.drive_den)) > 32:
             raise SimulationError("model orders above 31 are not supported", field=f"axes.{name}")
 
 
 @dataclass(frozen=True)
-class PlantModel:
-    """The simulated machine: sample period, lead, feedback topology and per-axis plants."""
+class PlantModel(JsonRecord):
+    """The simulated machine: sample period, lead, feedback topology and per-axis plants.
+
+    Its JSON object has the attributes as keys (``dbbkit_plant`` first, the profile it
+    was built from embedded as a profile object).
+
+    Attributes
+    ----------
+    machine : str
+    sample_period_s : float
+        Sample period [s].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+    axes : mapping of axis to AxisPlant
+    feedback : str
+        ``'encoder'`` or ``'linear_scale'``.
+    notes : tuple of str
+        What construction assumed (a missing drive or friction model...).
+    profile : MachineProfile or None
+        The profile the plant was built from (what a controller is designed on).
+    """
+
+    json_version = ("dbbkit_plant", 1)
+    json_error = SimulationError
 
     machine: str
     sample_period_s: float
@@ -172,10 +263,24 @@ class PlantModel:
     axes: Mapping[str, AxisPlant]
     feedback: str = "encoder"
     notes: tuple[str, ...] = ()
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    profile: MachineProfile | None = field(default=None, metadata={"omit_none": True})
+
+    def _json_check(self) -> tuple[str, str] | None:
+        try:
+            self.check()
+        except SimulationError as exc:
+            return exc.field or "", exc.message
+        return None
 
     def check(self) -> None:
-        """Raise :class:`SimulationError` for an inconsistent plant."""
+        """Raise :class:`SimulationError` for an inconsistent plant.
+
+        Raises
+        ------
+        SimulationError
+            Non-positive sample period or lead, unknown feedback, no axes, an axis that
+            cannot be simulated (:meth:`AxisPlant.check`).
+        """
         if not (self.sample_period_s > 0 and self.lead_mm > 0):
             raise SimulationError("sample_period_s and lead_mm must be > 0")
         if self.feedback not in FEEDBACKS:
@@ -187,11 +292,26 @@ class PlantModel:
             ax.check(name)
 
     def with_axes(self, **changes: Any) -> "PlantModel":
-        """A copy with ``changes`` (AxisPlant fields) applied to every axis."""
+        """A copy with ``changes`` applied to every axis.
+
+        Parameters
+        ----------
+        **changes
+            :class:`AxisPlant` fields and their new values.
+
+        Returns
+        -------
+        PlantModel
+        """
         return replace(self, axes={a: replace(p, **changes) for a, p in self.axes.items()})
 
     def without_friction(self) -> "PlantModel":
-        """A copy with the plant friction removed."""
+        """A copy with the plant friction removed.
+
+        Returns
+        -------
+        PlantModel
+        """
         return self.with_axes(friction=CoulombViscousFriction())
 
     def linearised_velocity_model(self, axis: str, viscous: float | None = None
@@ -201,6 +321,13 @@ class PlantModel:
         The viscous friction ``b v`` closes a loop through ``G_d``, so what an ARX fit of a
         one-directional run sees is ``V / (1 + b G_d)`` (the Coulomb part is a constant
         offset). ``viscous`` defaults to the mean of both sides' slopes.
+
+        Parameters
+        ----------
+        axis : str
+            The axis.
+        viscous : float, optional
+            Viscous slope ``b`` [torque unit per rpm].
 
         Returns
         -------
@@ -228,6 +355,21 @@ class PlantModel:
         velocity model (:func:`fit_p_drive`), noted in :attr:`notes`. Friction: a Coulomb +
         viscous fit per side (:meth:`CoulombViscousFriction.fit`) to the profile's piecewise
         model over ``v_fit_rpm``; none if the profile has no friction model (noted).
+
+        Parameters
+        ----------
+        profile : MachineProfile
+            The identified machine.
+        encoder_resolution_mm : float
+            Feedback quantum [mm].
+        feedback : str
+            ``'encoder'`` or ``'linear_scale'``.
+        v_fit_rpm : (float, float)
+            Speed range of the Coulomb + viscous fit [rpm].
+
+        Returns
+        -------
+        PlantModel
 
         Raises
         ------
@@ -263,8 +405,13 @@ class PlantModel:
             axes[name] = AxisPlant(tuple(map(float, vm.num)), tuple(map(float, vm.den)),
                                    dn, dd, fr, encoder_resolution_mm=encoder_resolution_mm)
         plant = cls(profile.machine, ts, profile.lead_mm, axes, feedback, tuple(notes),
-                    {"profile": profile})
-        plant.check()
+                    profile=profile)
+        try:
+            plant.check()
+        except SimulationError as exc:   # name the profile's keys, not the plant's
+            where = (exc.field or "").replace(".velocity_num", ".velocity_model")
+            raise SimulationError(exc.message, field=where.replace(".drive_num", ".drive")
+                                  or None) from None
         return plant
 
 
@@ -282,6 +429,20 @@ def drive_path(h0: float, loop_gain: float, lag_pole: float) -> tuple[tuple[floa
 
     With ``M = z^-1/(1 - z^-1)`` and ``D = z^-1 (1-p)/(1 - p z^-1)``:
     ``G_d = h0 z^-1 (1 - p z^-1) / (1 - (1+p) z^-1 + (p + g (1-p)) z^-2)``.
+
+    Parameters
+    ----------
+    h0 : float
+        First Markov parameter [rpm per torque unit per sample].
+    loop_gain : float
+        ``g`` [-].
+    lag_pole : float
+        ``p`` [-].
+
+    Returns
+    -------
+    num, den : tuple of float
+        Ascending powers of z^-1 [rpm per torque unit].
     """
     g, p = float(loop_gain), float(lag_pole)
     return (0.0, h0, -h0 * p), (1.0, -(1.0 + p), p + g * (1.0 - p))
@@ -294,6 +455,20 @@ def fit_p_drive(num: Any, den: Any, *, f_max_hz: float = 10.0, ts: float = 1e-3
     Least squares on the complex frequency response below ``f_max_hz`` over a grid of
     ``(g, p)`` refined by Nelder-Mead (NOTES.md 1.7 obtains g = 0.157 / 0.139,
     p = 0.61 / 0.57 for the paper's Vx / Vy).
+
+    Parameters
+    ----------
+    num, den : array_like
+        Velocity model, ascending z^-1 (rpm -> rpm).
+    f_max_hz : float
+        Upper end of the fitted band [Hz].
+    ts : float
+        Sample period [s].
+
+    Returns
+    -------
+    g, p : float
+        Loop gain and lag pole [-].
     """
     from scipy.optimize import minimize
     from scipy.signal import freqz
@@ -328,6 +503,15 @@ def paper_vmc(*, encoder_resolution_mm: float = 0.001) -> PlantModel:
     printed Vx/Vy; P-type drive (g, p) = (0.157, 0.61) / (0.139, 0.57) with the calibrated
     J_eff = 8.6e-3 (the only calibrated number); plant friction the Coulomb + viscous fit of
     NOTES.md 3.1 item 14 with exact Karnopp stiction; encoder feedback; no backlash, no noise.
+
+    Parameters
+    ----------
+    encoder_resolution_mm : float
+        Feedback quantum [mm].
+
+    Returns
+    -------
+    PlantModel
     """
     profile = builtin_profile("paper-vmc")
     axes = {}
@@ -338,7 +522,7 @@ def paper_vmc(*, encoder_resolution_mm: float = 0.001) -> PlantModel:
                                dn, dd, PAPER_PLANT_FRICTION[name],
                                encoder_resolution_mm=encoder_resolution_mm)
     plant = PlantModel("paper-vmc", profile.sample_period_s, profile.lead_mm, axes, "encoder",
-                       (), {"profile": profile})
+                       (), profile=profile)
     plant.check()
     return plant
 

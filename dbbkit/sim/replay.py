@@ -275,8 +275,7 @@ def design_with_gains(profile: MachineProfile, kp_rpm_per_mm: Mapping[str, float
         As :func:`~dbbkit.control.design.design` (e.g. the CCC gain destabilises the pair).
     """
     from dbbkit.control.ccc import cetf_margins
-    from dbbkit.control.design import design, velocity_constant_per_s
-    from dbbkit.control.lti import DiscreteTF
+    from dbbkit.control.design import design, kv_mismatch_percent, velocity_constant_per_s
     from dbbkit.errors import DesignError
 
     axes_order = tuple(design_options.pop("axes", ("x", "y")))
@@ -290,17 +289,14 @@ def design_with_gains(profile: MachineProfile, kp_rpm_per_mm: Mapping[str, float
         d = design(profile, kv_per_s=kv, axes=axes_order, **design_options)
         base = base or d
         per_axis[a] = d.axes[a]
-    loops = [DiscreteTF(np.asarray(per_axis[a].extra["position_loop"]["num"]),
-                        np.asarray(per_axis[a].extra["position_loop"]["den"]),
-                        profile.sample_period_s) for a in axes_order]
+    loops = [per_axis[a].position_loop.tf(profile.sample_period_s) for a in axes_order]
     margins = cetf_margins(loops[0], loops[1], base.ccc_gain)
-    if margins["max_pole_radius"] >= 1.0:
+    if margins.max_pole_radius >= 1.0:
         raise DesignError(f"CCC gain C = {base.ccc_gain:g} destabilises the contouring loop "
                           f"with the recorded gains; lower ccc_gain", field="ccc_gain")
-    kvs = [per_axis[a].extra["kv_per_s"] for a in axes_order]
-    extra = {**base.extra, "ccc_margins": margins, "gains": "recorded",
-             "kv_mismatch_percent": 100.0 * (max(kvs) - min(kvs)) / float(np.mean(kvs))}
-    return replace(base, axes=per_axis, extra=extra)
+    return replace(base, axes=per_axis, ccc_margins=margins, gains="recorded",
+                   kv_mismatch_percent=kv_mismatch_percent(
+                       [per_axis[a].kv_per_s for a in axes_order]))
 
 
 _DESIGN_CACHE: dict[str, ControllerDesign] = {}

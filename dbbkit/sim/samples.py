@@ -98,7 +98,7 @@ def generate(folder: str | Path, *, force: bool = False, only: list[str] | None 
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     plant = paper_vmc()
-    des = design(plant.extra["profile"])
+    des = design(plant.profile)
     written = []
     for spec in specs():
         if only is not None and spec.name not in only:

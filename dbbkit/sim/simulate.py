@@ -376,7 +376,7 @@ def run_closed_loop(plant: PlantModel, design: ControllerDesign | None, controll
 
 def plant_torque_unit(plant: PlantModel, axis: str) -> str:
     """Torque unit of the plant's friction model (``A`` unless the profile says otherwise)."""
-    prof = plant.extra.get("profile") if plant.extra else None
+    prof = plant.profile
     if isinstance(prof, MachineProfile) and axis in prof.axes and prof.axes[axis].friction:
         return prof.axes[axis].friction.torque_unit
     return "A"
@@ -418,7 +418,7 @@ def resolve_machine(machine: str | os.PathLike | MachineProfile | PlantModel
                     ) -> tuple[PlantModel, MachineProfile]:
     """The plant and profile of ``'paper-vmc'``, a profile path, a profile or a plant."""
     if isinstance(machine, PlantModel):
-        prof = machine.extra.get("profile")
+        prof = machine.profile
         if not isinstance(prof, MachineProfile):
             raise SimulationError("this plant carries no profile to design a controller from; "
                                   "pass design=", field="machine")
@@ -427,7 +427,7 @@ def resolve_machine(machine: str | os.PathLike | MachineProfile | PlantModel
         return PlantModel.from_profile(machine), machine
     if str(machine) == "paper-vmc":
         plant = paper_vmc()
-        return plant, plant.extra["profile"]
+        return plant, plant.profile
     if not os.path.exists(os.fspath(machine)):
         raise SimulationError(f"unknown machine {str(machine)!r}: give 'paper-vmc' or a "
                               "profile JSON file", field="machine")
@@ -486,9 +486,9 @@ def paper_printed_design(profile: MachineProfile | None = None) -> ControllerDes
         axes[a] = AxisDesign(kp_rpm_per_mm=float(pm[f"Kp{a}"]) * 6.0 * k * 1000.0,
                              vff_gain=60.0 / prof.lead_mm,
                              zpetc=ZpetcFilter(coef, int(pm[f"Z{a}"]["preview"])),
-                             ddob=ddob, friction_comp=fc, extra={"source": "paper-printed"})
+                             ddob=ddob, friction_comp=fc, source="paper-printed")
     return ControllerDesign(prof.machine, prof.sample_period_s, prof.lead_mm,
-                            float(pm["C_ccc"]), axes, {"source": "paper-printed"})
+                            float(pm["C_ccc"]), axes, source="paper-printed")
 
 
 # ---- simulate() ---------------------------------------------------------------------------------

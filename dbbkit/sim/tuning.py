@@ -267,8 +267,7 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
         "profile": {"machine": profile.machine, "sample_period_s": profile.sample_period_s,
                     "lead_mm": profile.lead_mm},
     }
-    extra = {**tuned.extra, "source": "dbbkit tune", "tuning": record}
-    tuned = replace(tuned, extra=extra)
+    tuned = replace(tuned, source="dbbkit tune", tuning=record)
     return TuneResult(tuned, paper, record, tuple(cases))
 
 

@@ -53,19 +53,16 @@ def test_cetf_margins_match_notes():
     """NOTES.md 1.6: at position-error level the normal gain Kp(1+C) has a gain margin of
     4.0-4.9 and the low-frequency contour error is cut by 1/(1+C)."""
     d = paper_design()
-    loops = {a: d.axes[a].extra["position_loop"] for a in "xy"}
-    from dbbkit.control.lti import DiscreteTF
-    tx = DiscreteTF(loops["x"]["num"], loops["x"]["den"])
-    ty = DiscreteTF(loops["y"]["num"], loops["y"]["den"])
+    tx, ty = (d.axes[a].position_loop.tf(d.sample_period_s) for a in "xy")
     m = cetf_margins(tx, ty, 1.3)
-    assert 4.0 <= m["normal_gain_margin"] <= 4.9
-    assert m["max_pole_radius"] < 1.0
-    assert m["lf_attenuation"] == pytest.approx(1 / 2.3)
+    assert 4.0 <= m.normal_gain_margin <= 4.9
+    assert m.max_pole_radius < 1.0
+    assert m.lf_attenuation == pytest.approx(1 / 2.3)
     for th in (0.0, math.pi / 4, math.pi / 2):
         assert cetf(tx, ty, 1.3, th).dc_gain() == pytest.approx(1 / 2.3, rel=1e-9)
     # beyond the margin the frozen-angle loop is unstable
-    assert not cetf(tx, ty, 1.3 * m["gain_margin"] * 1.05, 0.0).is_stable() or \
-        not cetf(tx, ty, 1.3 * m["gain_margin"] * 1.05, math.pi / 2).is_stable()
+    assert not cetf(tx, ty, 1.3 * m.gain_margin * 1.05, 0.0).is_stable() or \
+        not cetf(tx, ty, 1.3 * m.gain_margin * 1.05, math.pi / 2).is_stable()
 
 
 def test_ccc_halves_radial_error_of_friction_free_circle():

@@ -51,10 +51,10 @@ def test_paper_design_margins(paper):
     for a in "xy":
         m = ms[f"axis_{a}"]
         assert m.stable and 6.0 < m.gain_margin_db < 8.0 and 38 < m.phase_margin_deg < 45
-        pole = des.axes[a].extra["position_loop"]["max_pole_radius"]
+        pole = des.axes[a].position_loop.max_pole_radius
         assert m.max_pole_radius == pytest.approx(pole, abs=1e-6)
         assert m.robust_peak < 1.0
-    gm_c = des.extra["ccc_margins"]["gain_margin"]
+    gm_c = des.ccc_margins.gain_margin
     assert 10 ** (ms["ccc"].gain_margin_db / 20) == pytest.approx(gm_c, rel=0.02)
 
 

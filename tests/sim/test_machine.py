@@ -79,3 +79,76 @@ def test_unstable_or_improper_models_are_rejected():
         AxisPlant((0, 1.0), (1, -1.5), good.drive_num, good.drive_den).check("x")
     with pytest.raises(SimulationError, match="strictly proper"):
         AxisPlant((1.0, 0.5), (1, -0.5), good.drive_num, good.drive_den).check("x")
+
+
+# ---- the plant on the one serialisation mechanism -------------------------------------------
+import json  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from dbbkit.sim.machine import CuttingForce  # noqa: E402
+
+_f = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
+_nonneg = st.floats(0.0, 1e-2, allow_nan=False)
+_frictions = st.builds(CoulombViscousFriction, _f, _f, _f, _f)
+_cutting = st.builds(CuttingForce, _f, _f, _nonneg, _nonneg,
+                     st.just(math.inf) | st.floats(1.0, 10.0))
+
+
+@st.composite
+def _plants(draw):
+    axes = {}
+    for a in draw(st.lists(st.sampled_from("xyz"), min_size=1, max_size=3, unique=True)):
+        pole = draw(st.floats(-0.9, 0.9))
+        h0, g, p = draw(st.floats(0.1, 2.0)), draw(st.floats(0.01, 0.5)), draw(st.floats(0, 0.8))
+        dn, dd = drive_path(h0, g, p)
+        axes[a] = AxisPlant((0.0, draw(st.floats(0.01, 1.0))), (1.0, pole), dn, dd,
+                            draw(_frictions), draw(_nonneg), draw(_nonneg), draw(_nonneg),
+                            draw(_nonneg), draw(_nonneg), draw(st.none() | _cutting))
+    return PlantModel(draw(st.text(max_size=8)), draw(st.floats(1e-4, 1e-2)),
+                      draw(st.floats(1.0, 20.0)), axes,
+                      draw(st.sampled_from(["encoder", "linear_scale"])),
+                      tuple(draw(st.lists(st.text(max_size=10), max_size=2))),
+                      draw(st.none() | st.just(builtin_profile())))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_plants())
+def test_plant_json_round_trip_is_exact(plant):
+    plant.check()
+    text = json.dumps(plant.to_json(), allow_nan=False)
+    back = PlantModel.from_json(json.loads(text))
+    assert back == plant
+    assert json.dumps(back.to_json(), allow_nan=False) == text
+
+
+def test_plant_from_profile_keeps_its_profile_typed():
+    plant = PlantModel.from_profile(builtin_profile())
+    assert plant.profile == builtin_profile()
+    assert paper_vmc().profile.axes["x"].kp_paper_vu_per_um == 0.035
+
+
+@pytest.mark.parametrize("path,value,match", [
+    ("sample_period_s", None, "'sample_period_s' must not be null"),
+    ("feedback", "laser", "feedback must be one of"),
+    ("axes.x.velocity_num", [0.1, 0.2], "strictly proper"),
+    ("axes.x.friction.coulomb_pos", "high", "'axes.x.friction.coulomb_pos' must be a number"),
+    ("axes.x.drive_den", KeyError, "missing key 'axes.x.drive_den'"),
+    ("dbbkit_plant", 0, "unsupported dbbkit_plant 0"),
+])
+def test_bad_plant_field_is_a_simulation_error_naming_it(path, value, match):
+    d = paper_vmc().to_json()
+    *head, last = path.split(".")
+    node = d
+    for k in head:
+        node = node[k]
+    if value is KeyError:
+        del node[last]
+    else:
+        node[last] = value
+    with pytest.raises(SimulationError, match=match) as exc:
+        PlantModel.from_json(d, path="plant.json")
+    assert exc.value.path == "plant.json"
+    assert exc.value.field and (exc.value.field.startswith(path)
+                                or path.startswith(exc.value.field))

@@ -30,7 +30,7 @@ SAMPLE = SAMPLES / "circle_R50_F8000_CCW_P-VFF.pmc"
 @pytest.fixture(scope="module")
 def truth():
     plant = paper_vmc()
-    prof = plant.extra["profile"]
+    prof = plant.profile
     return plant, prof, design(prof)
 
 

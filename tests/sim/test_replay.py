@@ -34,7 +34,7 @@ SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 @pytest.fixture(scope="module")
 def truth():
     plant = paper_vmc()
-    prof = plant.extra["profile"]
+    prof = plant.profile
     return plant, prof, design(prof)
 
 

@@ -28,7 +28,7 @@ def circle_metrics_um(log):
 @functools.lru_cache(maxsize=None)
 def _table(name: str):
     plant = paper_vmc()
-    des = design_for(plant.extra["profile"], name)
+    des = design_for(plant.profile, name)
     out = {}
     for r, f in CASES:
         for c in CONFIGURATIONS:

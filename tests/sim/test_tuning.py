@@ -121,7 +121,7 @@ def test_tuning_record_has_the_documented_keys(tuned):
     assert set(t["predicted"]["metrics_ci95"]) >= {"contour_max_um", "tracking_x_max_um"}
     assert t["paper"]["metrics"]["contour_max_um"] > t["predicted"]["metrics"]["contour_max_um"]
     assert rec["optimizer"]["evaluations"] > 20
-    assert tuned[0].design.extra["tuning"] is rec
+    assert tuned[0].design.tuning is rec
 
 
 def test_design_file_round_trips_and_drives_simulate_and_replay(tuned, tmp_path, capsys):
@@ -138,7 +138,7 @@ def test_design_file_round_trips_and_drives_simulate_and_replay(tuned, tmp_path,
     again = load_design(path)
     assert again.axes["x"].ddob.order == res.design.axes["x"].ddob.order
     assert again.axes["x"].ddob.cutoff_hz == pytest.approx(res.design.axes["x"].ddob.cutoff_hz)
-    assert again.extra["tuning"]["parameters"] == data["tuning"]["parameters"]
+    assert again.tuning["parameters"] == data["tuning"]["parameters"]
     assert design_to_json(design_from_json(data)) == data
     out = tmp_path / "sim.mcap"
     assert main(["simulate", "--machine", "paper-vmc", "--design", str(path), "--feed", "3000",
