@@ -247,8 +247,7 @@ class JsonRecord:
         return out
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None,
-                  _where: str = "") -> Any:
+    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None) -> Any:
         """Rebuild the record from :meth:`to_json`'s output (or a file holding it).
 
         Parameters
@@ -270,7 +269,7 @@ class JsonRecord:
             type, the version is not this dbbkit's, or the record is inconsistent; the
             message names the key's dotted path.
         """
-        return cls._read(data, _where, _Ctx(cls.json_error, None if path is None else str(path)))
+        return cls._read(data, "", _Ctx(cls.json_error, None if path is None else str(path)))
 
     @classmethod
     def _read(cls, data: Any, where: str, ctx: _Ctx) -> Any:

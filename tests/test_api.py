@@ -57,9 +57,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "atomic_path", "check_writable", "json_safe", "sha256_file", "sha256_text",
         "write_bytes", "write_text",
     ),
-    "dbbkit._record": (
-        "JsonRecord.from_json",
-    ),
     "dbbkit.batch.baseline": (
         "BaselineEntry", "BaselineEntry.to_json", "Match", "baseline_text", "is_baseline_file",
         "load_baseline", "match_entries",
@@ -93,17 +90,13 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "build_parser", "main",
     ),
     "dbbkit.control.ccc": (
-        "ccc_gains", "cetf", "cetf_margins", "contour_error_estimate",
+        "ccc_gains", "cetf", "contour_error_estimate",
     ),
     "dbbkit.control.ddob": (
-        "DdobFilter", "butter_lpf",
-    ),
-    "dbbkit.control.design": (
-        "AxisDesign", "kp_for_kv", "load_design", "paper_design", "paper_kp_rpm_per_mm",
-        "velocity_constant_per_s",
+        "butter_lpf",
     ),
     "dbbkit.control.friction_comp": (
-        "FrictionCompensator", "friction_compensator",
+        "friction_compensator",
     ),
     "dbbkit.control.lti": (
         "DiscreteTF", "DiscreteTF.dc_gain", "DiscreteTF.feedback", "DiscreteTF.freqresp",
@@ -113,13 +106,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "DiscreteTF.scaled", "DiscreteTF.series", "DiscreteTF.step", "DiscreteTF.to_json",
         "DiscreteTF.zeros", "leading_zeros", "poly_add", "reverse", "trim",
     ),
-    "dbbkit.control.margins": (
-        "AxisLoops", "AxisLoops.closed_loop", "AxisLoops.max_pole_radius",
-        "AxisLoops.responses", "AxisLoops.ts", "LoopMargins", "LoopMargins.to_json",
-        "axis_loops", "ccc_loop_margins", "design_margins", "loop_margins",
-        "model_band_weight", "standstill_vcmd_rms_rpm", "uncertainty_weight",
-        "unmodelled_weight",
-    ),
     "dbbkit.control.tune": (
         "OptimisationResult", "TuningConstraints", "TuningConstraints.to_json", "TuningSpace",
         "TuningSpace.bounds", "TuningSpace.decode", "TuningSpace.encode",
@@ -127,8 +113,8 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "candidate_design", "linear_constraints", "optimise", "paper_parameters",
     ),
     "dbbkit.control.zpetc": (
-        "ZpetcFilter", "mm_per_rpm_sample", "open_position_plant", "position_loop",
-        "unacceptable_zeros", "zpetc_response",
+        "mm_per_rpm_sample", "open_position_plant", "position_loop", "unacceptable_zeros",
+        "zpetc_response",
     ),
     "dbbkit.dbb.analyze": (
         "AnalysisDetails", "RunDetails", "evaluation_of",
@@ -183,8 +169,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "information_criteria", "nrmse_fit_percent", "residual_test", "select_order",
     ),
     "dbbkit.ident.drive": (
-        "InertiaEstimate", "LoopFit", "drive_model", "estimate_inertia", "fit_p_loop",
-        "p_loop_tf",
+        "InertiaEstimate", "LoopFit", "estimate_inertia", "fit_p_loop", "p_loop_tf",
     ),
     "dbbkit.ident.friction": (
         "FrictionFit", "PiecewiseFit", "Plateau", "PlateauCriteria", "SegmentFit", "SidedFit",
@@ -194,13 +179,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.ident.identify": (
         "ArxReport", "AxisReport", "FrictionReport", "LogUse", "simulate_velocity_rpm",
         "validate_friction_correction",
-    ),
-    "dbbkit.ident.profile": (
-        "AxisProfile", "DriveModel", "DriveModel.h0_rpm_per_torque", "DriveModel.to_json",
-        "FrictionModel", "FrictionModel.to_json", "FrictionModel.torque", "FrictionSegment",
-        "FrictionSegment.contains", "FrictionSegment.evaluate", "MachineProfile.from_json",
-        "MachineProfile.save", "MachineProfile.to_json", "VelocityModel",
-        "VelocityModel.to_json", "paper_models",
     ),
     "dbbkit.log.ballbar": (
         "BallbarTest", "BallbarTest.arc_s", "BallbarTest.schedule", "BallbarTest.to_json",
@@ -263,15 +241,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     ),
     "dbbkit.sim.kernel": (
         "closed_loop", "jit", "specialise", "zpetc_command",
-    ),
-    "dbbkit.sim.machine": (
-        "AxisPlant.check", "CoulombViscousFriction", "CoulombViscousFriction.fit",
-        "CoulombViscousFriction.torque", "CuttingForce", "CuttingForce.torque", "MachineModel",
-        "MachineModel.from_profile", "MachineModel.linearised_velocity_model",
-        "MachineModel.with_axes", "MachineModel.without_friction", "PlantModel",
-        "PlantModel.from_profile", "PlantModel.linearised_velocity_model",
-        "PlantModel.with_axes", "PlantModel.without_friction", "drive_path", "fit_p_drive",
-        "paper_vmc",
     ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",

@@ -77,6 +77,8 @@ class DdobFilter(JsonRecord):
         Zeros outside the unit circle handled by Eq. 18's all-pass.
     order : int
         Order of the low-pass.
+    law : str
+        The realisation in words (a constant of the file format).
     """
 
     json_order = ("cutoff_hz", "order", "b0", "n_mirrored_zeros", "lpf", "q", "f1", "f2",

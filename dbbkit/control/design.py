@@ -210,6 +210,8 @@ class ControllerDesign(JsonRecord):
         ``'recorded'`` for a design built on a log's recorded gains.
     source : str or None
         Where the design comes from (``'dbbkit tune'``, ``'paper-printed'``).
+    units : mapping
+        The units of the file's numbers (a constant of the format, always written).
     tuning : mapping or None
         The tuning record of a tuned design (:mod:`dbbkit.sim.tuning`).
     """
@@ -236,8 +238,7 @@ class ControllerDesign(JsonRecord):
     tuning: Mapping[str, Any] | None = field(default=None, metadata={"omit_none": True})
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None,
-                  _where: str = "") -> "ControllerDesign":
+    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None) -> "ControllerDesign":
         """Rebuild a design from its JSON object (:func:`design_from_json`).
 
         Parameters
@@ -257,7 +258,7 @@ class ControllerDesign(JsonRecord):
             Missing or mistyped keys or an unsupported version (the message names the key).
         """
         try:
-            return super().from_json(data, path=path, _where=_where)
+            return super().from_json(data, path=path)
         except DesignError as exc:
             if exc.field == "dbbkit_design":
                 raise
@@ -303,12 +304,43 @@ def _velocity_tf(profile, name: str):
 
 
 def velocity_constant_per_s(kp_rpm_per_mm: float, v_dc_gain: float, lead_mm: float) -> float:
-    """``Kv = kp V(1) lead / 60`` [1/s]: steady ramp following error is ``feed / Kv``."""
+    """``Kv = kp V(1) lead / 60`` [1/s]: steady ramp following error is ``feed / Kv``.
+
+    Parameters
+    ----------
+    kp_rpm_per_mm : float
+        Proportional position gain [rpm/mm].
+    v_dc_gain : float
+        DC gain of the velocity model [rpm per rpm].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+
+    Returns
+    -------
+    float
+        Velocity constant [1/s].
+    """
     return float(kp_rpm_per_mm) * float(v_dc_gain) * float(lead_mm) / 60.0
 
 
 def kp_for_kv(kv_per_s: float, v_dc_gain: float, lead_mm: float) -> float:
-    """Position gain [rpm/mm] giving the velocity constant ``kv_per_s``."""
+    """Position gain giving the velocity constant ``kv_per_s`` (inverse of
+    :func:`velocity_constant_per_s`).
+
+    Parameters
+    ----------
+    kv_per_s : float
+        Velocity constant [1/s].
+    v_dc_gain : float
+        DC gain of the velocity model [rpm per rpm].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+
+    Returns
+    -------
+    float
+        Position gain [rpm/mm].
+    """
     return float(kv_per_s) * 60.0 / (float(lead_mm) * float(v_dc_gain))
 
 
@@ -515,6 +547,15 @@ def paper_design(**kw) -> "ControllerDesign":
     """The paper's design: ``design(builtin_profile('paper-vmc'), zpetc_source='printed')``.
 
     Its ZPETC filters are the printed Zx/Zy renormalised (``z^3 A/A(1)``, NOTES.md 1.5).
+
+    Parameters
+    ----------
+    **kw
+        Options of :func:`design` (``zpetc_source`` defaults to ``'printed'``).
+
+    Returns
+    -------
+    ControllerDesign
     """
     kw.setdefault("zpetc_source", "printed")
     return design(builtin_profile("paper-vmc"), **kw)

@@ -49,6 +49,8 @@ class FrictionCompensator(JsonRecord):
         Below this reference speed the compensation is zero [rpm].
     torque_unit : str
         The drive's torque unit (``'A'``).
+    velocity : str
+        ``'reference'``: the velocity it is driven by (a constant of the file format).
     """
 
     json_order = ("blend_rpm", "standstill_rpm", "torque_unit", "velocity", "segments")

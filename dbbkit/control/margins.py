@@ -65,7 +65,27 @@ def _grid(n: int = N_FREQ) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LoopMargins:
-    """Margins of one loop (module docstring). ``inf`` when a crossover never occurs."""
+    """Margins of one loop (module docstring). ``inf`` when a crossover never occurs.
+
+    Attributes
+    ----------
+    stable : bool
+        The nominal closed loop is stable.
+    max_pole_radius : float
+        Largest closed-loop pole magnitude [-].
+    gain_margin_db : float
+        Factor by which the loop gain may grow [dB] (``-inf`` when unstable).
+    phase_margin_deg : float
+        [deg] (``-inf`` when unstable).
+    gain_reduction_margin_db : float
+        Factor by which the loop gain may drop [dB].
+    gain_crossover_hz, phase_crossover_hz : float or None
+        Where the margins are read [Hz]; None without a crossover.
+    robust_peak : float or None
+        ``max |W T|`` against the uncertainty weight (below 1: robustly stable) [-].
+    robust_peak_hz : float or None
+        Where the peak is [Hz].
+    """
 
     stable: bool
     max_pole_radius: float
@@ -78,6 +98,12 @@ class LoopMargins:
     robust_peak_hz: float | None = None
 
     def to_json(self) -> dict:
+        """The margins as a dict, keys as the attributes (infinities kept).
+
+        Returns
+        -------
+        dict
+        """
         return {"stable": self.stable, "max_pole_radius": self.max_pole_radius,
                 "gain_margin_db": self.gain_margin_db,
                 "phase_margin_deg": self.phase_margin_deg,
@@ -89,9 +115,19 @@ class LoopMargins:
 
 @dataclass(frozen=True)
 class AxisLoops:
-    """The blocks of one axis (module docstring): velocity model ``v``, position gain
-    ``kp`` [rpm/mm], integrator gain ``k`` [mm per rpm and sample], DDOB ``F1``, ``F2``
-    (None without DDOB)."""
+    """The blocks of one axis (module docstring).
+
+    Attributes
+    ----------
+    v : DiscreteTF
+        Velocity model (velocity command [rpm] -> velocity [rpm]).
+    kp : float
+        Position gain [rpm/mm].
+    k : float
+        Integrator gain [mm per rpm and sample].
+    f1, f2 : DiscreteTF or None
+        DDOB filters (None without DDOB).
+    """
 
     v: DiscreteTF
     kp: float
@@ -101,12 +137,24 @@ class AxisLoops:
 
     @property
     def ts(self) -> float:
+        """Sample period [s]."""
         return self.v.ts
 
     def responses(self, w: np.ndarray) -> dict[str, np.ndarray]:
-        """Frequency responses at ``w`` [rad/sample], computed block by block (never from
-        products of high-order polynomials): ``axis`` = L_axis, ``ddob`` = L_ddob (or
-        None), ``k1``, ``k2`` (None without DDOB), ``v``."""
+        """Frequency responses at ``w``, computed block by block (never from products of
+        high-order polynomials).
+
+        Parameters
+        ----------
+        w : ndarray
+            Frequencies [rad/sample].
+
+        Returns
+        -------
+        dict of str to ndarray or None
+            ``axis`` = L_axis, ``ddob`` = L_ddob (or None), ``k1``, ``k2`` (None without
+            DDOB), ``v``; complex.
+        """
         z1 = np.exp(-1j * np.asarray(w, float))
         vv = self.v.freqresp(w)
         integ = self.k / (1.0 - z1)
@@ -119,10 +167,20 @@ class AxisLoops:
         return {"axis": (k1 * integ + k2) * vv, "ddob": k2 * vv, "k1": k1, "k2": k2, "v": vv}
 
     def closed_loop(self, *, open_position: bool = False):
-        """State-space ``(A, B, C)`` of the closed axis loop, inputs ``[n_x, n_v]`` (feedback
-        and velocity measurement noise), output ``w``; built from each block's own
+        """State space of the closed axis loop, inputs ``[n_x, n_v]`` (feedback [mm] and
+        velocity measurement noise [rpm]), output ``w`` [rpm]; built from each block's own
         realisation, so that its eigenvalues (the closed-loop poles) are well conditioned.
-        ``open_position`` drops the position feedback (the DDOB loop alone)."""
+
+        Parameters
+        ----------
+        open_position : bool
+            Drop the position feedback (the DDOB loop alone).
+
+        Returns
+        -------
+        A, B, C, D : ndarray
+            The state-space matrices.
+        """
         import scipy.signal
 
         def ss(tf: DiscreteTF):
@@ -178,7 +236,18 @@ class AxisLoops:
         return (big[np.ix_(keep, keep)], big[keep, n:], wrow[None, keep], wrow[None, n:])
 
     def max_pole_radius(self, *, open_position: bool = False) -> float:
-        """Largest closed-loop pole magnitude (eigenvalues of :meth:`closed_loop`)."""
+        """Largest closed-loop pole magnitude (eigenvalues of :meth:`closed_loop`).
+
+        Parameters
+        ----------
+        open_position : bool
+            Of the DDOB loop alone.
+
+        Returns
+        -------
+        float
+            [-]; below 1 is stable.
+        """
         a, _, _, _ = self.closed_loop(open_position=open_position)
         return float(np.max(np.abs(np.linalg.eigvals(a))))
 
@@ -191,7 +260,23 @@ def _same_len(num, den):
 
 def axis_loops(v: DiscreteTF, kp_rpm_per_mm: float, lead_mm: float,
                ddob: DdobFilter | None) -> AxisLoops:
-    """The loops of one axis from its velocity model, gain and DDOB (None: no DDOB)."""
+    """The loops of one axis from its velocity model, gain and DDOB.
+
+    Parameters
+    ----------
+    v : DiscreteTF
+        Velocity model (rpm -> rpm).
+    kp_rpm_per_mm : float
+        Position gain [rpm/mm].
+    lead_mm : float
+        Table travel per motor revolution [mm].
+    ddob : DdobFilter or None
+        The DDOB; None without one.
+
+    Returns
+    -------
+    AxisLoops
+    """
     ts = v.ts
     k = float(lead_mm) / 60.0 * ts
     if ddob is None:
@@ -222,6 +307,12 @@ def loop_margins(loop: DiscreteTF | np.ndarray, *, weight: np.ndarray | None = N
         Frequency grid [rad/sample] (default :data:`N_FREQ` log-spaced points).
     max_pole_radius : float, optional
         Closed-loop pole radius; default from the roots of ``den + num`` of ``loop``.
+    ts : float, optional
+        Sample period [s] when ``loop`` is a response (default 1).
+
+    Returns
+    -------
+    LoopMargins
     """
     w = _grid() if w is None else np.asarray(w, float)
     if isinstance(loop, DiscreteTF):
@@ -273,7 +364,22 @@ def loop_margins(loop: DiscreteTF | np.ndarray, *, weight: np.ndarray | None = N
 def unmodelled_weight(w: np.ndarray, *, delay_samples: int = 1,
                       gain_error: float = 0.1) -> np.ndarray:
     """``max_{e = +-gain_error} |(1 + e) e^{-j w delay} - 1|``: the multiplicative error of
-    an extra delay and a gain error (the maximum over the real interval is at an end)."""
+    an extra delay and a gain error (the maximum over the real interval is at an end).
+
+    Parameters
+    ----------
+    w : ndarray
+        Frequencies [rad/sample].
+    delay_samples : int
+        Extra delay [samples].
+    gain_error : float
+        Relative gain error [-].
+
+    Returns
+    -------
+    ndarray
+        The weight ``W_u`` [-].
+    """
     z = np.exp(-1j * np.asarray(w, float) * int(delay_samples))
     return np.maximum(np.abs((1 + gain_error) * z - 1), np.abs((1 - gain_error) * z - 1))
 
@@ -281,7 +387,30 @@ def unmodelled_weight(w: np.ndarray, *, delay_samples: int = 1,
 def model_band_weight(num, den, nk: int, coef_cov, w: np.ndarray, *, n_draws: int = 200,
                       seed: int = 0, level: float = 97.5) -> np.ndarray:
     """Relative error of the identified velocity model within its parameter uncertainty:
-    the ``level`` percentile over Gaussian ARX draws of ``|V_draw / V - 1|`` at ``w``."""
+    the ``level`` percentile over Gaussian ARX draws of ``|V_draw / V - 1|`` at ``w``.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Velocity model, ascending z^-1.
+    nk : int
+        Its delay [samples].
+    coef_cov : array_like
+        Covariance of the ARX parameters (the profile's ``coef_cov``).
+    w : ndarray
+        Frequencies [rad/sample].
+    n_draws : int
+        Parameter draws.
+    seed : int
+        Random seed.
+    level : float
+        Percentile [%].
+
+    Returns
+    -------
+    ndarray
+        The weight ``W_model`` [-] (zeros without draws).
+    """
     from dbbkit.ident.arx import draw_parameters
     w = np.asarray(w, float)
     v0 = DiscreteTF(num, den).freqresp(w)
@@ -293,7 +422,20 @@ def model_band_weight(num, den, nk: int, coef_cov, w: np.ndarray, *, n_draws: in
 
 
 def uncertainty_weight(model_band: np.ndarray | None, unmodelled: np.ndarray) -> np.ndarray:
-    """``W = (1 + W_model)(1 + W_u) - 1``: the bound of ``(1 + D1)(1 + D2) - 1``."""
+    """``W = (1 + W_model)(1 + W_u) - 1``: the bound of ``(1 + D1)(1 + D2) - 1``.
+
+    Parameters
+    ----------
+    model_band : ndarray or None
+        ``W_model`` (:func:`model_band_weight`); None: no model uncertainty.
+    unmodelled : ndarray
+        ``W_u`` (:func:`unmodelled_weight`).
+
+    Returns
+    -------
+    ndarray
+        ``W`` [-].
+    """
     wm = 0.0 if model_band is None else np.asarray(model_band, float)
     return (1.0 + wm) * (1.0 + np.asarray(unmodelled, float)) - 1.0
 
@@ -301,7 +443,24 @@ def uncertainty_weight(model_band: np.ndarray | None, unmodelled: np.ndarray) ->
 def ccc_loop_margins(loop_x: DiscreteTF, loop_y: DiscreteTF, C: float, *, n_theta: int = 7,
                      w: np.ndarray | None = None) -> LoopMargins:
     """Worst margins of ``L_ccc(theta)`` over frozen tangent angles in [0, 90] deg (the
-    closed position loops' responses are computed once; the CETF poles per angle)."""
+    closed position loops' responses are computed once; the CETF poles per angle).
+
+    Parameters
+    ----------
+    loop_x, loop_y : DiscreteTF
+        Closed position loops of the two axes.
+    C : float
+        Cross-coupled gain [-].
+    n_theta : int
+        Number of angles.
+    w : ndarray, optional
+        Frequencies [rad/sample] (default :data:`N_FREQ` log-spaced points).
+
+    Returns
+    -------
+    LoopMargins
+        The smallest margins over the angles.
+    """
     w = _grid() if w is None else np.asarray(w, float)
     tx, ty = loop_x.freqresp(w), loop_y.freqresp(w)
     aa = np.convolve(loop_x.den, loop_y.den)
@@ -329,9 +488,23 @@ def ccc_loop_margins(loop_x: DiscreteTF, loop_y: DiscreteTF, C: float, *, n_thet
 
 def standstill_vcmd_rms_rpm(loops: AxisLoops, *, noise_fb_mm: float, noise_vel_rpm: float
                             ) -> float:
-    """RMS velocity command [rpm] at standstill under white feedback and velocity noise
-    (module docstring), exactly from the discrete Lyapunov equation of the closed loop;
-    ``inf`` if the axis loop is unstable."""
+    """RMS velocity command at standstill under white feedback and velocity noise
+    (module docstring), exactly from the discrete Lyapunov equation of the closed loop.
+
+    Parameters
+    ----------
+    loops : AxisLoops
+        The axis.
+    noise_fb_mm : float
+        Standard deviation of the feedback noise [mm].
+    noise_vel_rpm : float
+        Standard deviation of the velocity noise [rpm].
+
+    Returns
+    -------
+    float
+        [rpm]; ``inf`` if the axis loop is unstable.
+    """
     import scipy.linalg
     a, b, c, d = loops.closed_loop()
     if np.max(np.abs(np.linalg.eigvals(a))) >= 1.0:
@@ -352,6 +525,30 @@ def design_margins(profile, design: ControllerDesign, *, blocks: frozenset[str] 
     ``ccc`` (with CCC), each with the robust-stability peak against
     :func:`uncertainty_weight` (the model band when the profile stores ``coef_cov`` and
     ``model_band`` is True, plus ``delay_samples`` / ``gain_error``).
+
+    Parameters
+    ----------
+    profile : MachineProfile
+        The velocity models the loops are closed on.
+    design : ControllerDesign
+        Gains and DDOB of each axis, the CCC gain.
+    blocks : frozenset of str, optional
+        The configuration's blocks (default the full controller).
+    delay_samples : int
+        Unmodelled extra delay [samples].
+    gain_error : float
+        Unmodelled relative gain error [-].
+    model_band : bool
+        Include the identified model's parameter band.
+    axes : tuple of str, optional
+        The axes (default the design's).
+    band_cache : dict, optional
+        Model bands by axis and model, reused across calls.
+
+    Returns
+    -------
+    dict of str to LoopMargins
+        ``axis_<a>``, ``ddob_<a>``, ``ccc``.
     """
     from dbbkit.control.zpetc import position_loop
     blocks = frozenset({"P", "ZPETC", "DDOB", "CCC", "NC"}) if blocks is None else blocks

@@ -461,8 +461,7 @@ class MachineProfile(JsonRecord):
         return write_text(path, json.dumps(self.to_json(), indent=1) + "\n", force=force)
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None,
-                  _where: str = "") -> "MachineProfile":
+    def from_json(cls, data: Mapping[str, Any], *, path: str | None = None) -> "MachineProfile":
         """Parse and check a profile mapping.
 
         Parameters
@@ -482,7 +481,7 @@ class MachineProfile(JsonRecord):
             Missing or mistyped keys, an unsupported version, a non-positive sample
             period or lead, an empty ``axes``; the message names the key.
         """
-        return super().from_json(data, path=path, _where=_where)
+        return super().from_json(data, path=path)
 
 
 def _leading_zeros(num: tuple[float, ...]) -> int:
