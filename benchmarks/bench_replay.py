@@ -341,7 +341,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     n = args.samples
     plant = paper_vmc()
-    design = design_for(plant.extra["profile"], "auto")
+    design = design_for(plant.profile, "auto")
     revs = n * 1e-3 * 3000 / 60 / (2 * np.pi * 50) + 1
     traj = tr.circle(50.0, 3000.0, revolutions=revs)
     kargs = _capture_args(plant, design, traj, n)
