@@ -540,7 +540,8 @@ def format_design(d: ControllerDesign) -> str:
             L.append(f"Z{name}(z^-1) = z^{z.preview} {_ratio(z.num, z.den)}")
             L.append(f"         first taps: {format_poly(z.coef[:6], start_power=z.preview)} ...")
         q = ax.ddob
-        L.append(f"DDOB (cut-off {q.cutoff_hz:g} Hz, order {q.order}, b0 = {q.b0:.6g}, 1/b0 = {1 / q.b0:.6g}, "
+        b0 = "b0 unknown" if not q.b0 else f"b0 = {q.b0:.6g}, 1/b0 = {1 / q.b0:.6g}"
+        L.append(f"DDOB (cut-off {q.cutoff_hz:g} Hz, order {q.order}, {b0}, "
                  f"all-pass zeros {q.n_mirrored_zeros}):")
         L.append(f"LPF(z^-1) = {_ratio(q.lpf_num, q.lpf_den)}")
         if q.q_den is not None and q.b0:

@@ -31,6 +31,14 @@ def test_format_design_has_the_papers_lines():
     assert "Px(z^-1) = [0.0026118 z^-3] / [1 - 1.70318 z^-1" in text
 
 
+def test_format_design_of_the_printed_coefficients():
+    """The paper's printed controller has no design figures (no Kv, no b0): it prints."""
+    from dbbkit.sim.simulate import paper_printed_design
+    text = format_design(paper_printed_design())
+    assert "b0 unknown" in text and "Kpx = 182.136 rpm/mm" in text
+    assert "Zx(z^-1) = 382.87771 z^3" in text
+
+
 def test_format_summary_shows_the_analysis_numbers():
     log = simulate(radius_mm=20.0, feed_mm_min=2000.0, direction="ccw", seed=3)
     res = analyze(log).to_json()
