@@ -79,10 +79,20 @@ def plain(value: Any) -> Any:
             return [plain(complex(v)) for v in value.ravel()]
         return json_safe(np.asarray(value, float).tolist())
     if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
+        return [_plain_item(v) for v in value]
     if isinstance(value, (complex, np.complexfloating)):
         return [json_safe(float(value.real)), json_safe(float(value.imag))]
     return json_safe(value)
+
+
+def _plain_item(v: Any) -> Any:
+    """:func:`plain` of one element, with a fast path for JSON scalars (long matrices)."""
+    t = type(v)
+    if t is float:
+        return v if v - v == 0.0 else None          # NaN and +-inf are null
+    if t is int or t is str or t is bool or v is None:
+        return v
+    return plain(v)
 
 
 def _key(f: dataclasses.Field) -> str:
@@ -126,6 +136,13 @@ def _kind(value: Any) -> str:
 
 def _number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+#: element hints whose JSON values need no conversion, and the Python types they accept
+_SCALAR_TYPES: dict[Any, frozenset] = {
+    float: frozenset({float, int}), int: frozenset({int}), str: frozenset({str}),
+    bool: frozenset({bool}), float | None: frozenset({float, int, type(None)}),
+}
 
 
 def _convert(hint: Any, value: Any, where: str, ctx: _Ctx) -> Any:
@@ -177,6 +194,9 @@ def _convert(hint: Any, value: Any, where: str, ctx: _Ctx) -> Any:
         if not isinstance(value, (list, tuple)):
             raise ctx.fail(f"'{where}' must be a list, not {_kind(value)}", where)
         if len(args) == 2 and args[1] is Ellipsis:
+            ok = _SCALAR_TYPES.get(args[0])
+            if ok is not None and all(type(v) in ok for v in value):
+                return tuple(value)                 # every element already of its type
             return tuple(_convert(args[0], v, f"{where}[{i}]", ctx) for i, v in enumerate(value))
         if args and args != ((),):
             if len(value) != len(args):
