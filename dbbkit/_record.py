@@ -157,23 +157,23 @@ def _convert(hint: Any, value: Any, where: str, ctx: _Ctx) -> Any:
         return value
     if isinstance(hint, type) and issubclass(hint, JsonRecord):
         if not isinstance(value, Mapping):
-            raise ctx.fail(f"'{where}' must be an object, not {_kind(value)}", where)
+            raise ctx.fail(f"must be an object, not {_kind(value)}", where)
         return hint._read(value, where, ctx)
     if hint is float:
         if not _number(value):
-            raise ctx.fail(f"'{where}' must be a number, not {_kind(value)}", where)
+            raise ctx.fail(f"must be a number, not {_kind(value)}", where)
         return value
     if hint is int:
         if not isinstance(value, int) or isinstance(value, bool):
-            raise ctx.fail(f"'{where}' must be an integer, not {_kind(value)}", where)
+            raise ctx.fail(f"must be an integer, not {_kind(value)}", where)
         return value
     if hint is bool:
         if not isinstance(value, bool):
-            raise ctx.fail(f"'{where}' must be true or false, not {_kind(value)}", where)
+            raise ctx.fail(f"must be true or false, not {_kind(value)}", where)
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise ctx.fail(f"'{where}' must be a string, not {_kind(value)}", where)
+            raise ctx.fail(f"must be a string, not {_kind(value)}", where)
         return value
     if hint is complex:
         if (isinstance(value, (list, tuple)) and len(value) == 2
@@ -181,18 +181,18 @@ def _convert(hint: Any, value: Any, where: str, ctx: _Ctx) -> Any:
             return complex(value[0], value[1])
         if _number(value):
             return complex(value)
-        raise ctx.fail(f"'{where}' must be a [re, im] pair, not {_kind(value)}", where)
+        raise ctx.fail(f"must be a [re, im] pair, not {_kind(value)}", where)
     if hint is np.ndarray:
         if not isinstance(value, (list, tuple)):
-            raise ctx.fail(f"'{where}' must be a list of numbers, not {_kind(value)}", where)
+            raise ctx.fail(f"must be a list of numbers, not {_kind(value)}", where)
         try:
             return np.asarray([np.nan if v is None else v for v in value], dtype=float)
         except (TypeError, ValueError):
-            raise ctx.fail(f"'{where}' must be a list of numbers", where) from None
+            raise ctx.fail(f"must be a list of numbers", where) from None
     if origin is tuple:
         args = typing.get_args(hint)
         if not isinstance(value, (list, tuple)):
-            raise ctx.fail(f"'{where}' must be a list, not {_kind(value)}", where)
+            raise ctx.fail(f"must be a list, not {_kind(value)}", where)
         if len(args) == 2 and args[1] is Ellipsis:
             ok = _SCALAR_TYPES.get(args[0])
             if ok is not None and all(type(v) in ok for v in value):
@@ -200,7 +200,7 @@ def _convert(hint: Any, value: Any, where: str, ctx: _Ctx) -> Any:
             return tuple(_convert(args[0], v, f"{where}[{i}]", ctx) for i, v in enumerate(value))
         if args and args != ((),):
             if len(value) != len(args):
-                raise ctx.fail(f"'{where}' must be a list of {len(args)} values, not "
+                raise ctx.fail(f"must be a list of {len(args)} values, not "
                                f"{len(value)}", where)
             return tuple(_convert(a, v, f"{where}[{i}]", ctx)
                          for i, (a, v) in enumerate(zip(args, value)))
@@ -210,7 +210,7 @@ def _convert(hint: Any, value: Any, where: str, ctx: _Ctx) -> Any:
         if value is None:
             return None
         if not isinstance(value, Mapping):
-            raise ctx.fail(f"'{where}' must be an object, not {_kind(value)}", where)
+            raise ctx.fail(f"must be an object, not {_kind(value)}", where)
         if len(args) == 2:
             return {k: _convert(args[1], v, f"{where}.{k}", ctx) for k, v in value.items()}
         return dict(value)
@@ -325,7 +325,7 @@ class JsonRecord:
                 if src is None:
                     src = {}
                 elif not isinstance(src, Mapping):
-                    raise ctx.fail(f"'{at(group)}' must be an object, not {_kind(src)}",
+                    raise ctx.fail(f"must be an object, not {_kind(src)}",
                                    at(group))
                 key_where = at(f"{group}.{key}")
             else:
@@ -344,7 +344,7 @@ class JsonRecord:
             if value is None and "null" in f.metadata:
                 kw[f.name] = f.metadata["null"]
             elif value is None and _required(hints[f.name]):
-                raise ctx.fail(f"'{key_where}' must not be null", key_where)
+                raise ctx.fail("must not be null", key_where)
             else:
                 kw[f.name] = _convert(hints[f.name], value, key_where, ctx)
         try:

@@ -262,8 +262,8 @@ class ControllerDesign(JsonRecord):
         except DesignError as exc:
             if exc.field == "dbbkit_design":
                 raise
-            raise DesignError(f"malformed design: {exc.message}; regenerate it with "
-                              "'dbbkit design'", path=exc.path, field=exc.field) from None
+            raise DesignError(f"{exc.message} (a malformed design: regenerate it with "
+                              "'dbbkit design')", path=exc.path, field=exc.field) from None
 
 
 #: velocity constant the P gains are matched to when the profile gives no paper gain [1/s]

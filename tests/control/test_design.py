@@ -230,13 +230,13 @@ def test_old_design_file_with_unknown_keys_loads_and_keeps_them(tmp_path):
 
 
 @pytest.mark.parametrize("path,value,match", [
-    ("sample_period_s", "1e-3", "'sample_period_s' must be a number"),
-    ("axes.x.kp_rpm_per_mm", None, "'axes.x.kp_rpm_per_mm' must not be null"),
-    ("axes.x.zpetc.preview", 3.5, "'axes.x.zpetc.preview' must be an integer"),
-    ("axes.x.zpetc.coef", [1.0, "x"], "'axes.x.zpetc.coef' must be a list of numbers"),
+    ("sample_period_s", "1e-3", "field 'sample_period_s': must be a number"),
+    ("axes.x.kp_rpm_per_mm", None, "field 'axes.x.kp_rpm_per_mm': must not be null"),
+    ("axes.x.zpetc.preview", 3.5, "field 'axes.x.zpetc.preview': must be an integer"),
+    ("axes.x.zpetc.coef", [1.0, "x"], "field 'axes.x.zpetc.coef': must be a list of numbers"),
     ("axes.x.ddob.f1", KeyError, "missing key 'axes.x.ddob.f1.num'"),
-    ("axes.x.extra.kv_per_s", "fast", "'axes.x.extra.kv_per_s' must be a number"),
-    ("extra.ccc_margins", [], "'extra.ccc_margins' must be an object"),
+    ("axes.x.extra.kv_per_s", "fast", "field 'axes.x.extra.kv_per_s': must be a number"),
+    ("extra.ccc_margins", [], "field 'extra.ccc_margins': must be an object"),
     ("axes.y.friction_comp.segments", KeyError, "missing key 'axes.y.friction_comp.segments'"),
     ("dbbkit_design", 7, "unsupported dbbkit_design 7"),
 ])

@@ -118,18 +118,18 @@ def _broken(path, value):
 
 @pytest.mark.parametrize("path,value,match", [
     ("sample_period_s", KeyError, "missing key 'sample_period_s'"),
-    ("sample_period_s", "1ms", "'sample_period_s' must be a number"),
+    ("sample_period_s", "1ms", "field 'sample_period_s': must be a number"),
     ("lead_mm", -1.0, "> 0"),
     ("dbbkit_profile", 2, "unsupported dbbkit_profile"),
     ("axes", {}, "at least one axis"),
     ("axes.x.velocity_model", KeyError, "missing key 'axes.x.velocity_model'"),
-    ("axes.x.velocity_model.num", [0, "a"], r"'axes.x.velocity_model.num\[1\]' must be a num"),
+    ("axes.x.velocity_model.num", [0, "a"], r"field 'axes.x.velocity_model.num\[1\]': must be a num"),
     ("axes.x.velocity_model.den", [0.0, 1.0], "den\\[0\\] != 0"),
-    ("axes.x.velocity_model.delay", 2.5, "'axes.x.velocity_model.delay' must be an integer"),
+    ("axes.x.velocity_model.delay", 2.5, "field 'axes.x.velocity_model.delay': must be an integer"),
     ("axes.x.friction.segments", KeyError, "missing key 'axes.x.friction.segments'"),
     ("axes.y.drive.inertia_A_s2_per_rad", 0.0, "inertia must be > 0"),
-    ("axes.y.drive.loop_gain", None, "'axes.y.drive.loop_gain' must not be null"),
-    ("axes.x.kp_paper_vu_per_um", "fast", "'axes.x.kp_paper_vu_per_um' must be a number"),
+    ("axes.y.drive.loop_gain", None, "field 'axes.y.drive.loop_gain': must not be null"),
+    ("axes.x.kp_paper_vu_per_um", "fast", "field 'axes.x.kp_paper_vu_per_um': must be a number"),
 ])
 def test_bad_field_is_a_profile_error_naming_it(tmp_path, path, value, match):
     f = tmp_path / "bad.json"

@@ -130,10 +130,10 @@ def test_plant_from_profile_keeps_its_profile_typed():
 
 
 @pytest.mark.parametrize("path,value,match", [
-    ("sample_period_s", None, "'sample_period_s' must not be null"),
+    ("sample_period_s", None, "field 'sample_period_s': must not be null"),
     ("feedback", "laser", "feedback must be one of"),
     ("axes.x.velocity_num", [0.1, 0.2], "strictly proper"),
-    ("axes.x.friction.coulomb_pos", "high", "'axes.x.friction.coulomb_pos' must be a number"),
+    ("axes.x.friction.coulomb_pos", "high", "field 'axes.x.friction.coulomb_pos': must be a number"),
     ("axes.x.drive_den", KeyError, "missing key 'axes.x.drive_den'"),
     ("dbbkit_plant", 0, "unsupported dbbkit_plant 0"),
 ])
