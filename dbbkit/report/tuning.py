@@ -174,8 +174,6 @@ def tuning_record(design: Any) -> Mapping[str, Any] | None:
     """
     from dbbkit._io import json_safe
     rec = getattr(design, "tuning", None)
-    if rec is None:
-        rec = (getattr(design, "extra", None) or {}).get("tuning")
     if not isinstance(rec, Mapping) or rec.get("tests") is None:
         return None
     return json_safe(dict(rec))
