@@ -209,10 +209,13 @@ def _columns(d: DirectionData, both: bool, cfg: dict) -> dict[str, np.ndarray]:
             vc = cache[vkey] = _vibration_columns(d, float(vib), c1, s1)
         cols.update(vc)
     for axis, lam in cyclic.items():
-        pos, proj = (d.u_cmd_mm, c1) if axis == "x" else (d.v_cmd_mm, s1)
-        ph = 2 * np.pi * pos / lam
-        cols[f"cyc_{axis}_s"] = proj * np.sin(ph)
-        cols[f"cyc_{axis}_c"] = proj * np.cos(ph)
+        ckey = ("cyc", axis, float(lam))
+        cc = cache.get(ckey)
+        if cc is None:
+            pos, proj = (d.u_cmd_mm, c1) if axis == "x" else (d.v_cmd_mm, s1)
+            ph = 2 * np.pi * pos / lam
+            cc = cache[ckey] = (proj * np.sin(ph), proj * np.cos(ph))
+        cols[f"cyc_{axis}_s"], cols[f"cyc_{axis}_c"] = cc
     return cols
 
 
@@ -283,7 +286,7 @@ def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str,
         keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
         n_keep = int(keep.sum())
         k = max(1, int(np.ceil(n_keep / MAX_FIT_ROWS)))
-        x = np.column_stack([cols[nm][keep] if nm in cols else np.zeros(n_keep) for nm in names])
+        x = _stacked(d, names, cols)[keep]
         y = d.radial_um[keep]
         if k > 1:  # block means of consecutive samples: same least-squares problem, fewer rows
             x = np.column_stack([_block_mean(x[:, j], k) for j in range(x.shape[1])])
@@ -291,6 +294,21 @@ def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str,
         rows.append(x)
         rhs.append(y)
     return names, per_dir, np.vstack(rows), np.concatenate(rhs)
+
+
+def _stacked(d: DirectionData, names: list[str], cols: dict[str, np.ndarray]) -> np.ndarray:
+    """The columns ``names`` of one direction side by side (zeros where ``cols`` has
+    none), cached on ``d`` by the identity of the column arrays (kept alive with it, so
+    an identity is never reused): the refits of :func:`diagnose` share one matrix."""
+    arrays = tuple(cols.get(nm) for nm in names)
+    key = ("stacked", tuple(names), tuple(id(a) for a in arrays))
+    cache = d.__dict__.setdefault("_column_cache", {})
+    hit = cache.get(key)
+    if hit is None:
+        n = d.radial_um.size
+        hit = cache[key] = (np.column_stack([a if a is not None else np.zeros(n)
+                                             for a in arrays]), arrays)
+    return hit[0]
 
 
 def _evaluate(names, coef, cols, subset=None) -> np.ndarray:
@@ -325,8 +343,15 @@ def _reversals(d: DirectionData) -> list[tuple[str, int]]:
 
     The feedback angle is monotonic in the window; x reverses where it crosses a
     multiple of pi, y where it crosses pi/2 + a multiple of pi. A reversal less than
-    ``SPIKE_SEARCH_DEG`` before the window counts, at the first sample.
+    ``SPIKE_SEARCH_DEG`` before the window counts, at the first sample. Cached on ``d``.
     """
+    cache = d.__dict__.setdefault("_column_cache", {})
+    if "reversals" not in cache:
+        cache["reversals"] = _find_reversals(d)
+    return list(cache["reversals"])
+
+
+def _find_reversals(d: DirectionData) -> list[tuple[str, int]]:
     a = unwrap_rad(d.angle_rad)
     if d.sign < 0:
         a = -a  # increasing in both directions; crossings of -m are crossings of m

@@ -317,11 +317,12 @@ def allpole_filter(a: np.ndarray, x: np.ndarray, *, axis: int = 0) -> np.ndarray
 
 
 def _allpole_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """:func:`allpole_filter` of each row of the 2-D ``rows`` (time along the rows)."""
+    """:func:`allpole_filter` of each row of the 2-D ``rows`` (time along the rows), a
+    few rows at a time (each pass then stays in the processor's cache)."""
     p = a.size - 1
     m, n = rows.shape
     an = a / a[0]
-    blk = max(p, min(max(8 * p, 32), n))  # block length (>= p)
+    blk = max(p, min(max(BLOCK_PER_ORDER * p, 16), n))  # block length (>= p)
     nb = -(-n // blk)
     h = np.zeros(blk)  # impulse response over one block
     h[0] = 1.0 / a[0]
@@ -333,22 +334,42 @@ def _allpole_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     e = np.zeros((p, p))  # state (y[-1], ..., y[-p]) -> equivalent input, samples 0..p-1
     for t in range(p):
         e[t, :p - t] = -a[t + 1:]
-    if nb * blk == n:
-        xp = np.ascontiguousarray(rows)
-    else:
-        xp = np.zeros((m, nb * blk))
-        xp[:, :n] = rows
-    y = (xp.reshape(m * nb, blk) @ toep_t).reshape(m, nb, blk)  # zero-state, per block
-    # states: s_0 = 0; s_{b+1} = c_b + A s_b  ->  s_b = sum_{i<b} A^(b-1-i) c_i
     g = toep_t[:p].T @ e  # (L, p): a block's response to its entering state
-    carry_t = (g[blk - p:][::-1]).T  # A^T (row-vector form)
-    st = np.zeros((m, nb, p))
-    st[:, 1:] = y[:, :nb - 1, blk - p:][:, :, ::-1]
-    shift = 1
-    power_t = carry_t
-    while shift < nb:
-        st[:, shift:] += st[:, :nb - shift] @ power_t
-        power_t = power_t @ power_t
-        shift *= 2
-    y += (st.reshape(m * nb, p) @ g.T).reshape(m, nb, blk)
-    return y.reshape(m, nb * blk)[:, :n]
+    # states: s_0 = 0; s_{b+1} = c_b + A s_b  ->  s_b = sum_{i<b} A^(b-1-i) c_i, by
+    # doubling: the powers A^(2^l) (row-vector form, transposed)
+    powers = [(g[blk - p:][::-1]).T]
+    while 2 ** len(powers) < nb:
+        powers.append(powers[-1] @ powers[-1])
+    out = np.empty((m, nb * blk))
+    rstep = max(1, CHUNK_SAMPLES // (nb * blk))  # rows at a time, and blocks at a time
+    for r0 in range(0, m, rstep):
+        xr = rows[r0:r0 + rstep]
+        mr = xr.shape[0]
+        y = out[r0:r0 + mr]
+        if nb * blk != n:
+            y[:, n:] = 0.0
+        y[:, :n] = xr
+        yb = y.reshape(mr, nb, blk)
+        tstep = max(1, CHUNK_SAMPLES // (mr * blk))
+        s_in = np.zeros((mr, p))  # the state entering the first block of the chunk
+        for b0 in range(0, nb, tstep):
+            c = yb[:, b0:b0 + tstep]
+            k = c.shape[1]
+            c[...] = (c.reshape(mr * k, blk) @ toep_t).reshape(mr, k, blk)  # zero-state
+            st = np.empty((mr, k, p))
+            st[:, 0] = s_in
+            st[:, 1:] = c[:, :k - 1, blk - p:][:, :, ::-1]
+            shift = 1
+            for power_t in powers:
+                if shift >= k:
+                    break
+                st[:, shift:] += st[:, :k - shift] @ power_t
+                shift *= 2
+            c += (st.reshape(mr * k, p) @ g.T).reshape(mr, k, blk)
+            s_in = c[:, -1, blk - p:][:, ::-1]
+    return out[:, :n]
+
+
+#: block length of :func:`allpole_filter` per AR order, and the samples filtered at once
+BLOCK_PER_ORDER = 8
+CHUNK_SAMPLES = 1 << 16
