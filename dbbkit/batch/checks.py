@@ -2,9 +2,11 @@
 
 A *metric* is a dotted path into the analysis JSON of DESIGN.md ("JSON
 results"), e.g. ``contour_um.max``, ``tracking_um.x.rms``,
-``circle.G_lsc_um.ccw``, ``diagnosis.backlash_um.y``. :data:`CHECKED` lists the
-metric patterns the batch compares, each with its default tolerance. Every
-checked metric is an error magnitude: smaller is better, and the comparison
+``circle.G_lsc_um.ccw``, ``diagnosis.backlash_um.y``. Which metrics are checked,
+with which default tolerance, and how each is read from a result, is the metric
+registry's (:mod:`dbbkit.dbb.metric_registry`, the metrics with a tolerance);
+:data:`CHECKED` lists them as ``(glob pattern, default tolerance)`` in report order.
+Every checked metric is an error magnitude: smaller is better, and the comparison
 uses the absolute value (servo mismatch and backlash carry a sign).
 
 Tolerance rule
@@ -31,38 +33,18 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from dbbkit.dbb.metric_registry import Tolerance, checked, checked_values
+from dbbkit.dbb.metric_registry import metric as registry_metric
 from dbbkit.errors import UsageError
 
-
-@dataclass(frozen=True)
-class Tolerance:
-    """Absolute (metric unit) and relative (fraction) tolerance of one metric."""
-
-    abs: float = 0.0
-    rel: float = 0.0
-
-    def allowed(self, baseline: float) -> float:
-        """The change allowed from ``baseline`` before a regression or improvement counts."""
-        return max(self.abs, self.rel * abs(baseline))
-
-    def spec(self) -> str:
-        return f"abs:{self.abs:g},rel:{self.rel * 100:g}%"
+__all__ = ["Tolerance", "CHECKED", "SIGNIFICANT_DIGITS", "stable_float", "stable",
+           "checked_metrics", "parse_tolerances", "tolerance_for",
+           "Comparison", "compare_metrics"]
 
 
-#: (pattern, default tolerance) of every checked metric, in report order.
-CHECKED: tuple[tuple[str, Tolerance], ...] = (
-    ("tracking_um.*.max", Tolerance(abs=1.0, rel=0.10)),
-    ("tracking_um.*.rms", Tolerance(abs=0.5, rel=0.10)),
-    ("contour_um.max", Tolerance(abs=0.5, rel=0.10)),
-    ("contour_um.rms", Tolerance(abs=0.2, rel=0.10)),
-    ("circle.G_lsc_um.*", Tolerance(abs=0.5, rel=0.10)),
-    ("circle.G_mz_um.*", Tolerance(abs=0.5, rel=0.10)),
-    ("circle.G_b_um", Tolerance(abs=0.5, rel=0.10)),
-    ("circle.H_um", Tolerance(abs=0.5, rel=0.10)),
-    ("diagnosis.backlash_um.*", Tolerance(abs=0.3, rel=0.10)),
-    ("diagnosis.reversal_spike_um.*", Tolerance(abs=0.5, rel=0.10)),
-    ("diagnosis.servo_mismatch_ms", Tolerance(abs=0.05, rel=0.10)),
-)
+#: (pattern, default tolerance) of every checked metric, in report order (from the
+#: metric registry: :func:`dbbkit.dbb.metric_registry.checked`).
+CHECKED: tuple[tuple[str, Tolerance], ...] = tuple((m.glob, m.tolerance) for m in checked())
 
 #: Rounding of every float written by the batch (significant digits): results and
 #: baselines are then identical byte for byte across runs, processes and machines
@@ -97,25 +79,24 @@ def stable(obj: Any) -> Any:
     return str(obj)
 
 
-def flatten(analysis: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
-    """Every numeric leaf of a (nested) analysis dict as ``{dotted.name: value}``."""
-    out: dict[str, float] = {}
-    for key, value in analysis.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out.update(flatten(value, name + "."))
-        elif isinstance(value, (int, float)) and not isinstance(value, bool):
-            if math.isfinite(float(value)):
-                out[name] = float(value)
-    return out
+def checked_metrics(analysis: Any, *, pair: bool = False) -> dict[str, float]:
+    """The checked metrics present in ``analysis``, sorted by name.
 
+    Parameters
+    ----------
+    analysis : CircleAnalysis, PathAnalysis or mapping
+        A result object or its JSON (any mapping with the JSON's keys).
+    pair : bool
+        Only the metrics checked on a CCW/CW pair entry (the bi-directional figures
+        and the diagnosis; the per-direction ones are checked on each log).
 
-def checked_metrics(analysis: Mapping[str, Any]) -> dict[str, float]:
-    """The checked metrics (:data:`CHECKED`) present in ``analysis``, sorted by name."""
-    flat = flatten(analysis)
-    picked = {name: v for name, v in flat.items()
-              if any(fnmatch.fnmatchcase(name, pat) for pat, _ in CHECKED)}
-    return dict(sorted(picked.items()))
+    Returns
+    -------
+    dict of str to float
+        ``{JSON path: value}`` (:func:`dbbkit.dbb.metric_registry.checked_values`),
+        finite numbers only, in the metrics' units.
+    """
+    return checked_values(analysis, pair=pair)
 
 
 def _parse_fraction(text: str, spec: str) -> float:
@@ -241,6 +222,14 @@ class Comparison:
                        "allowed": self.allowed, "status": self.status})
 
 
+def _lower_is_better(name: str) -> bool:
+    """The registry's direction of ``name`` (a metric it does not know: lower is better)."""
+    try:
+        return registry_metric(name).lower_is_better
+    except KeyError:
+        return True
+
+
 def compare_metrics(entry: str, name: str, baseline: Mapping[str, float],
                     current: Mapping[str, float], overrides: Mapping[str, Tolerance]
                     ) -> list[Comparison]:
@@ -256,9 +245,10 @@ def compare_metrics(entry: str, name: str, baseline: Mapping[str, float],
         tol = tolerance_for(metric, overrides)
         delta = abs(v) - abs(b)
         allowed = tol.allowed(b)
-        if delta > allowed:
+        worse = delta if _lower_is_better(metric) else -delta
+        if worse > allowed:
             status = "regressed"
-        elif delta < -allowed:
+        elif worse < -allowed:
             status = "improved"
         else:
             status = "unchanged"

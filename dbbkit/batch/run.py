@@ -40,8 +40,6 @@ from dbbkit.log.testkey import pair_directions
 
 RESULTS_VERSION = 1
 GROUP_KEYS = ("machine", "test", "radius_mm", "feed_mm_min", "direction", "controller")
-#: Metrics checked for a pair entry (the per-direction ones are checked on each log).
-PAIR_PREFIXES = ("circle.G_b_um", "circle.H_um", "diagnosis.")
 
 
 @dataclass
@@ -401,9 +399,10 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
             result.errors.append({"entry": rid, **r["error"]})
             if r["kind"] == "pair":
                 continue
-        metrics = checked_metrics(r["analysis"]) if r["analysis"] else {}
-        if r["kind"] == "pair":
-            metrics = {k: v for k, v in metrics.items() if k.startswith(PAIR_PREFIXES)}
+        # a pair checks only the metrics that need both directions (the registry's
+        # ``on_pair``); the per-direction ones are checked on each log
+        metrics = checked_metrics(r["analysis"], pair=r["kind"] == "pair") \
+            if r["analysis"] else {}
         md = r["metadata"] or [{}]
         entries.append({"id": rid, "kind": r["kind"], "name": readable_name(md, r["paths"]),
                         "paths": list(r["paths"]), "sha256": list(r["sha256"]),

@@ -222,31 +222,35 @@ def _process_group(group: list[ServoLog], allow_partial_arc: bool = False
     return s, c, notes, failed
 
 
-_PER_DIRECTION = ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")
-
-
 def direction_runs(details: Any) -> list[Run]:
     """One summary :class:`Run` per direction of a bi-directional analysis.
 
     Max and RMS of the tracking and contour error are recomputed over that
     direction's evaluation window (:func:`dbbkit.metrics.max_rms_um`, the same
-    function the analysis uses), and the per-direction ISO numbers are copied, so
-    the result equals a single-direction analysis of that log without running
-    the evaluation twice.
+    function the analysis uses), and the per-direction ISO numbers (the metric
+    registry's :func:`~dbbkit.dbb.metric_registry.per_direction_circle_metrics`,
+    read through it) are copied, so the result equals a single-direction analysis of
+    that log without running the evaluation twice.
 
     Parameters
     ----------
     details : AnalysisDetails
-        A bi-directional analysis.
+        A bi-directional analysis with its per-sample arrays
+        (:func:`dbbkit.dbb.analyze.analyze_details`).
 
     Returns
     -------
     list of Run
-        One per direction (``split_from_bidirectional`` set), without per-sample arrays.
+        One per (log, direction) of ``details.runs``, flagged
+        ``split_from_bidirectional``.
     """
+    from dbbkit.dbb.metric_registry import per_direction_circle_metrics
     from dbbkit.metrics import max_rms_um
-    res = details.result.to_json()
+    result = details.result
+    res = result.to_json()
     circ = res.get("circle") or {}
+    figures = [(m.path.split(".")[1], dict(m.items(result)))
+               for m in per_direction_circle_metrics()]
     out = []
     for rd in details.runs:
         w = rd.window
@@ -258,7 +262,7 @@ def direction_runs(details: Any) -> list[Run]:
                               "path": (res.get("contour_um") or {}).get("path", "circle")},
                "circle": {**{k: circ.get(k) for k in ("radius_mm", "center_mm", "feed_mm_min")},
                           "directions": [d],
-                          **{k: {d: (circ.get(k) or {}).get(d)} for k in _PER_DIRECTION},
+                          **{key: {d: values.get(d)} for key, values in figures},
                           "G_b_um": None, "H_um": None, "D_um": None},
                "split_from_bidirectional": True}
         out.append(Run(one, [details.logs[rd.log_index]], None, log_indices=[rd.log_index]))
