@@ -62,8 +62,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "load_baseline", "match_entries",
     ),
     "dbbkit.batch.checks": (
-        "Comparison", "Comparison.to_json", "Tolerance", "Tolerance.allowed", "Tolerance.spec",
-        "checked_metrics", "compare_metrics", "flatten", "parse_tolerances", "stable",
+        "Comparison", "Comparison.to_json", "compare_metrics", "parse_tolerances", "stable",
         "stable_float", "tolerance_for",
     ),
     "dbbkit.batch.discover": (
