@@ -20,25 +20,67 @@ indexed by points on them no farther apart than ``h``; a k-nearest query on a
 ``d(p, segment) >= d(p, index point) - h/2`` certifies the answer, else a ball query
 of radius ``upper + h/2`` supplies every segment that can still be nearer.
 Cost O((n + m) log m) for n points and m segments.
+
+Path inference
+--------------
+What a log commanded, found from its commands and metadata alone (never from the
+feedback, so servo errors cannot move the reference): :func:`plane_axes` (the two
+axes of the path), :func:`requested_path_kind` (the model asked for by the caller or
+the metadata ``test``), :func:`nominal_circle` (the programmed circle from the
+metadata when the commands lie on it, else the commanded circle fitted robustly,
+:func:`robust_circle_fit`, accepted when at least :data:`ON_CIRCLE_FRACTION` of the
+command samples lie on it, :func:`on_circle_tolerance_mm`, over at least
+:data:`MIN_CIRCLE_COVERAGE_DEG`, :func:`angular_coverage_deg`) and
+:func:`non_circle_path` (a straight line when every command lies within
+``LINE_TOLERANCE_MM + LINE_TOLERANCE_REL * length`` of the principal axis, else the
+polyline of the commands).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from dbbkit.errors import AnalysisError
+from dbbkit.log.model import ServoLog
+from dbbkit.log.testkey import PLANE_AXES
 
 __all__ = [
     "CirclePath", "LinePath", "PolylinePath", "CommandedPath", "fit_circle_lsq", "circle_from_points",
     "contour_error_mm", "radial_distance_mm", "polyline_from_commands",
+    "on_circle_tolerance_mm", "robust_circle_fit", "angular_coverage_deg", "plane_axes",
+    "requested_path_kind", "nominal_circle", "non_circle_path", "path_length_mm",
+    "ON_CIRCLE_FRACTION", "MIN_CIRCLE_COVERAGE_DEG", "LINE_TOLERANCE_MM", "LINE_TOLERANCE_REL",
+    "PATH_KINDS",
 ]
+
+#: fraction of the command samples that must lie on a circle for it to be the commanded one
+ON_CIRCLE_FRACTION = 0.5
+#: angle the on-circle command samples must cover for a circle [deg]
+MIN_CIRCLE_COVERAGE_DEG = 90.0
+#: a path is a straight line when no command lies farther from its principal axis than
+#: ``LINE_TOLERANCE_MM + LINE_TOLERANCE_REL * length`` [mm]
+LINE_TOLERANCE_MM = 1e-4
+LINE_TOLERANCE_REL = 1e-6
+#: the commanded-path models (``path_kind``) and the metadata ``test`` naming each
+PATH_KINDS = {"circle": "circle", "line": "line", "path": "polyline"}
 
 
 # ---- path types --------------------------------------------------------------------------
 @dataclass(frozen=True)
 class CirclePath:
-    """A commanded circle of radius ``radius_mm`` about (``center_x_mm``, ``center_y_mm``)."""
+    """A commanded circle of radius ``radius_mm`` about (``center_x_mm``, ``center_y_mm``).
+
+    Attributes
+    ----------
+    center_x_mm, center_y_mm : float
+        The centre [mm].
+    radius_mm : float
+        The radius [mm].
+    kind : str
+        ``'circle'``.
+    """
 
     center_x_mm: float
     center_y_mm: float
@@ -46,13 +88,34 @@ class CirclePath:
     kind: str = field(default="circle", init=False)
 
     def contour_error_mm(self, x_mm: np.ndarray, y_mm: np.ndarray) -> np.ndarray:
-        """Signed distance to the circle [mm], outward positive (exact)."""
+        """Signed distance to the circle [mm], outward positive (exact).
+
+        Parameters
+        ----------
+        x_mm, y_mm : ndarray
+            Feedback points [mm].
+
+        Returns
+        -------
+        ndarray
+            Distance from the centre minus the radius [mm].
+        """
         return radial_distance_mm(x_mm, y_mm, self.center_x_mm, self.center_y_mm) - self.radius_mm
 
 
 @dataclass(frozen=True)
 class LinePath:
-    """A commanded straight segment from (x0, y0) to (x1, y1) [mm]."""
+    """A commanded straight segment from (x0, y0) to (x1, y1) [mm].
+
+    Attributes
+    ----------
+    x0_mm, y0_mm : float
+        Start of the segment (travel begins here) [mm].
+    x1_mm, y1_mm : float
+        End of the segment [mm].
+    kind : str
+        ``'line'``.
+    """
 
     x0_mm: float
     y0_mm: float
@@ -61,7 +124,18 @@ class LinePath:
     kind: str = field(default="line", init=False)
 
     def contour_error_mm(self, x_mm: np.ndarray, y_mm: np.ndarray) -> np.ndarray:
-        """Signed distance to the segment [mm], positive right of travel (exact)."""
+        """Signed distance to the segment [mm], positive right of travel (exact).
+
+        Parameters
+        ----------
+        x_mm, y_mm : ndarray
+            Feedback points [mm].
+
+        Returns
+        -------
+        ndarray
+            Distance to the nearest point of the segment, signed [mm].
+        """
         x = np.asarray(x_mm, dtype=float)
         y = np.asarray(y_mm, dtype=float)
         d, s, _ = _segment_distance(x, y, np.full(x.shape, self.x0_mm), np.full(x.shape, self.y0_mm),
@@ -71,7 +145,17 @@ class LinePath:
 
 @dataclass(frozen=True, eq=False)
 class PolylinePath:
-    """A commanded polyline through vertices ``(x_mm[i], y_mm[i])`` (consecutive duplicates removed)."""
+    """A commanded polyline through vertices ``(x_mm[i], y_mm[i])`` (consecutive duplicates removed).
+
+    Attributes
+    ----------
+    x_mm, y_mm : ndarray
+        The vertices [mm].
+    closed : bool
+        The path ends where it starts (outward is then positive whatever the direction).
+    kind : str
+        ``'polyline'``.
+    """
 
     x_mm: np.ndarray
     y_mm: np.ndarray
@@ -97,7 +181,19 @@ class PolylinePath:
         return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
     def contour_error_mm(self, x_mm: np.ndarray, y_mm: np.ndarray) -> np.ndarray:
-        """Signed distance to the nearest segment [mm] (exact; see module docstring)."""
+        """Signed distance to the nearest segment [mm] (exact; see module docstring).
+
+        Parameters
+        ----------
+        x_mm, y_mm : ndarray
+            Feedback points [mm].
+
+        Returns
+        -------
+        ndarray
+            Distance to the nearest segment, positive right of travel (outward for a
+            closed path) [mm].
+        """
         d, s = _polyline_distance(np.asarray(x_mm, float), np.asarray(y_mm, float),
                                   self.x_mm, self.y_mm)
         if self.closed and self.signed_area_mm2 < 0:
@@ -110,7 +206,20 @@ CommandedPath = CirclePath | LinePath | PolylinePath
 
 # ---- circles -----------------------------------------------------------------------------
 def radial_distance_mm(x_mm, y_mm, center_x_mm: float, center_y_mm: float) -> np.ndarray:
-    """Distance of each point from a centre [mm]."""
+    """Distance of each point from a centre.
+
+    Parameters
+    ----------
+    x_mm, y_mm : array_like
+        Points [mm].
+    center_x_mm, center_y_mm : float
+        The centre [mm].
+
+    Returns
+    -------
+    ndarray
+        Distances [mm].
+    """
     return np.hypot(np.asarray(x_mm, float) - center_x_mm, np.asarray(y_mm, float) - center_y_mm)
 
 
@@ -123,9 +232,25 @@ def fit_circle_lsq(x_mm, y_mm, *, max_iter: int = 50, tol_mm: float = 1e-11
     algebraic (Kasa) fit and iterate Gauss-Newton on the geometric residuals until
     the centre moves less than ``tol_mm``.
 
+    Parameters
+    ----------
+    x_mm, y_mm : array_like
+        Points on (or near) the circle [mm], at least 3.
+    max_iter : int
+        Most Gauss-Newton iterations.
+    tol_mm : float
+        Convergence: the centre's last step [mm].
+
     Returns
     -------
-    (center_x_mm, center_y_mm, radius_mm)
+    center_x_mm, center_y_mm, radius_mm : float
+        The least-squares circle [mm].
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than 3 points, or points that do not determine a circle (collinear, a
+        point at the centre).
     """
     x = np.asarray(x_mm, float)
     y = np.asarray(y_mm, float)
@@ -179,7 +304,18 @@ def fit_circle_lsq(x_mm, y_mm, *, max_iter: int = 50, tol_mm: float = 1e-11
 
 
 def circle_from_points(x_mm, y_mm) -> CirclePath:
-    """The least-squares circle through command points as a :class:`CirclePath`."""
+    """The least-squares circle through command points as a :class:`CirclePath`.
+
+    Parameters
+    ----------
+    x_mm, y_mm : array_like
+        Command points [mm].
+
+    Returns
+    -------
+    CirclePath
+        :func:`fit_circle_lsq`'s circle.
+    """
     cx, cy, r = fit_circle_lsq(x_mm, y_mm)
     return CirclePath(cx, cy, r)
 
@@ -189,6 +325,17 @@ def polyline_from_commands(x_cmd_mm, y_cmd_mm, *, close_tol_mm: float = 1e-6) ->
     """The commanded path of arbitrary shape, as the polyline of the command samples.
 
     ``closed`` is set when the last command point is within ``close_tol_mm`` of the first.
+
+    Parameters
+    ----------
+    x_cmd_mm, y_cmd_mm : array_like
+        The command samples [mm].
+    close_tol_mm : float
+        Largest gap between the last and the first point of a closed path [mm].
+
+    Returns
+    -------
+    PolylinePath
     """
     x = np.asarray(x_cmd_mm, float)
     y = np.asarray(y_cmd_mm, float)
@@ -288,5 +435,306 @@ def _polyline_distance(px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.nd
 
 
 def contour_error_mm(path: CommandedPath, x_mm, y_mm) -> np.ndarray:
-    """Signed contour error [mm] of feedback points to ``path`` (see module sign conventions)."""
+    """Signed contour error of feedback points to ``path`` (see module sign conventions).
+
+    Parameters
+    ----------
+    path : CirclePath, LinePath or PolylinePath
+        The commanded path.
+    x_mm, y_mm : array_like
+        Feedback points [mm].
+
+    Returns
+    -------
+    ndarray
+        The signed shortest distance to the path [mm].
+    """
     return path.contour_error_mm(np.asarray(x_mm, float), np.asarray(y_mm, float))
+
+
+# ---- path inference from commands and metadata -------------------------------------------
+def on_circle_tolerance_mm(radius_mm: float) -> float:
+    """How far a command sample may lie from the nominal circle and still be on it.
+
+    2 µm (two counts of a 1 µm encoder) plus 10 ppm of the radius.
+
+    Parameters
+    ----------
+    radius_mm : float
+        Radius of the circle [mm].
+
+    Returns
+    -------
+    float
+        The tolerance [mm].
+    """
+    return 2e-3 + 1e-5 * radius_mm
+
+
+def robust_circle_fit(x_mm, y_mm) -> tuple[float, float, float, float]:
+    """The circle through command points, trimming lead-in and lead-out points.
+
+    Least-squares circle (:func:`fit_circle_lsq`) refitted up to four times on the points
+    within ``max(on_circle_tolerance_mm(r), 3 * median residual)`` of the previous fit,
+    so that lead-in lines and approach moves do not pull it.
+
+    Parameters
+    ----------
+    x_mm, y_mm : array_like
+        Command coordinates in the circle's plane [mm].
+
+    Returns
+    -------
+    center_x_mm, center_y_mm, radius_mm : float
+        The circle [mm].
+    on_fraction : float
+        Fraction of all the points within :func:`on_circle_tolerance_mm` of it.
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than 3 points or a degenerate fit (collinear points).
+    """
+    u = np.asarray(x_mm)
+    v = np.asarray(y_mm)
+    keep = np.ones(u.size, dtype=bool)
+    cx = cy = r = 0.0
+    for _ in range(4):
+        cx, cy, r = fit_circle_lsq(u[keep], v[keep])
+        res = np.abs(np.hypot(u - cx, v - cy) - r)
+        tol = on_circle_tolerance_mm(r)
+        new = res <= max(tol, 3.0 * float(np.median(res)))
+        if new.sum() < 3 or np.array_equal(new, keep):
+            break
+        keep = new
+    res = np.abs(np.hypot(u - cx, v - cy) - r)
+    return cx, cy, r, float(np.mean(res <= on_circle_tolerance_mm(r)))
+
+
+def angular_coverage_deg(x_mm, y_mm, center_x_mm: float, center_y_mm: float,
+                         on=None) -> float:
+    """Angle covered by points about a centre, to 1 degree (360 one-degree bins).
+
+    Parameters
+    ----------
+    x_mm, y_mm : array_like
+        Point coordinates [mm].
+    center_x_mm, center_y_mm : float
+        The centre [mm].
+    on : array_like of bool, optional
+        Which points count (default all).
+
+    Returns
+    -------
+    float
+        360 minus the longest circular run of empty bins [deg]; 0 for fewer than two
+        points.
+    """
+    u = np.asarray(x_mm)
+    v = np.asarray(y_mm)
+    if on is None:
+        on = np.ones(u.shape, dtype=bool)
+    a = np.mod(np.degrees(np.arctan2(v[on] - center_y_mm, u[on] - center_x_mm)), 360.0)
+    if a.size < 2:
+        return 0.0
+    occupied = np.bincount(np.minimum(a.astype(np.int64), 359), minlength=360) > 0
+    if occupied.all():
+        return 360.0
+    # longest circular run of empty bins
+    empty = np.concatenate([~occupied, ~occupied]).astype(np.int8)
+    d = np.diff(np.concatenate([[0], empty, [0]]))
+    starts, stops = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
+    gap = int(min(360, (stops - starts).max()))
+    return float(360 - gap)
+
+
+def plane_axes(log: ServoLog) -> tuple[str, ...]:
+    """The axes of a log's commanded path: the metadata ``plane``, else x-y, else its axes.
+
+    Parameters
+    ----------
+    log : ServoLog
+
+    Returns
+    -------
+    tuple of str
+        Two axis names (``('x', 'y')``, ``('z', 'x')`` for plane ``zx``...), or the one
+        axis of a one-axis log.
+
+    Raises
+    ------
+    AnalysisError
+        The metadata plane names an axis the log has no command and feedback of.
+    """
+    if log.metadata.plane:
+        a1, a2 = PLANE_AXES[log.metadata.plane]
+        if a1 in log.axes and a2 in log.axes:
+            return (a1, a2)
+        raise AnalysisError(f"plane '{log.metadata.plane}' needs '{a1}' and '{a2}' command and "
+                            f"feedback signals; the log has axes {', '.join(log.axes)}",
+                            path=log.source_path, field="plane")
+    if "x" in log.axes and "y" in log.axes:
+        return ("x", "y")
+    return tuple(log.axes[:2])
+
+
+def requested_path_kind(test: str | None, path_kind: str | None = None) -> str | None:
+    """The commanded-path model asked for: ``path_kind``, else the one the metadata names.
+
+    Parameters
+    ----------
+    test : str or None
+        The log's metadata ``test`` (``circle``, ``line``, ``path``, ...).
+    path_kind : {'circle', 'line', 'polyline'}, optional
+        The caller's choice, which wins.
+
+    Returns
+    -------
+    str or None
+        ``'circle'``, ``'line'``, ``'polyline'``, or None: detect it from the commands.
+    """
+    return path_kind or PATH_KINDS.get(test or "", None)
+
+
+def nominal_circle(log: ServoLog, plane: tuple[str, ...], *, required: bool = False,
+                   name: str | None = None) -> tuple[CirclePath | None, tuple[str, ...]]:
+    """The commanded circle of a log, from its metadata or its commands.
+
+    The metadata circle (``radius_mm``, ``center_x_mm``, ``center_y_mm``) when at least
+    :data:`ON_CIRCLE_FRACTION` of the command samples lie on it
+    (:func:`on_circle_tolerance_mm`) over at least :data:`MIN_CIRCLE_COVERAGE_DEG`;
+    else the circle fitted to the commands (:func:`robust_circle_fit`) under the same
+    conditions, with the programmed radius when the metadata's agrees within the
+    tolerance (a note when the metadata circle contradicts the commands).
+
+    Parameters
+    ----------
+    log : ServoLog
+    plane : tuple of str
+        The two axes of the circle (:func:`plane_axes`).
+    required : bool
+        Raise when the commands are not a circle (else return None).
+    name : str, optional
+        The log's name in notes (default its ``source_path``).
+
+    Returns
+    -------
+    circle : CirclePath or None
+        The nominal circle [mm]; None when the commands are not a circle.
+    notes : tuple of str
+        What was noticed (metadata circle not matching the commands).
+
+    Raises
+    ------
+    AnalysisError
+        ``required`` and the commands are not a circle.
+    """
+    name = name if name is not None else (log.source_path or "log 1")
+    u = np.asarray(log[f"{plane[0]}_cmd"])
+    v = np.asarray(log[f"{plane[1]}_cmd"])
+    md = log.metadata
+    if md.radius_mm is not None and md.center_x_mm is not None and md.center_y_mm is not None:
+        cx, cy, r = md.center_x_mm, md.center_y_mm, md.radius_mm
+        on = np.abs(np.hypot(u - cx, v - cy) - r) <= on_circle_tolerance_mm(r)
+        if on.mean() >= ON_CIRCLE_FRACTION and \
+                angular_coverage_deg(u, v, cx, cy, on) >= MIN_CIRCLE_COVERAGE_DEG:
+            return CirclePath(float(cx), float(cy), float(r)), ()
+    try:
+        fx, fy, fr, frac = robust_circle_fit(u, v)
+    except AnalysisError:
+        fx = fy = fr = float("nan")
+        frac = 0.0
+    if frac >= ON_CIRCLE_FRACTION and np.isfinite(fr):
+        on = np.abs(np.hypot(u - fx, v - fy) - fr) <= on_circle_tolerance_mm(fr)
+        if angular_coverage_deg(u, v, fx, fy, on) >= MIN_CIRCLE_COVERAGE_DEG:
+            tol = on_circle_tolerance_mm(fr)
+            mcx = md.center_x_mm if md.center_x_mm is not None else fx
+            mcy = md.center_y_mm if md.center_y_mm is not None else fy
+            notes: tuple[str, ...] = ()
+            if md.radius_mm is not None and (abs(md.radius_mm - fr) > tol
+                                             or math.hypot(mcx - fx, mcy - fy) > tol):
+                notes = (f"{name}: metadata circle (R {md.radius_mm:g} mm, centre "
+                         f"{mcx:g}, {mcy:g}) does not match the commands; the commanded "
+                         f"circle R {fr:.6f} mm, centre {fx:.6f}, {fy:.6f} mm is used",)
+            elif md.radius_mm is not None:  # consistent: the programmed radius is nominal
+                fr = float(md.radius_mm)
+            return CirclePath(fx, fy, fr), notes
+    if required:
+        raise AnalysisError(
+            f"not a circle: only {100 * frac:.0f} % of the command samples lie within "
+            f"{on_circle_tolerance_mm(fr if np.isfinite(fr) else 0) * 1e3:.1f} um of the "
+            f"best-fit circle; circle metrics need a circular command path (for other paths "
+            f"analyse without path_kind='circle' / set metadata test)", path=log.source_path)
+    return None, ()
+
+
+def non_circle_path(log: ServoLog, plane: tuple[str, ...], path_kind: str | None = None
+                    ) -> LinePath | PolylinePath:
+    """The commanded path of a log that is not a circular test: a line or a polyline.
+
+    A :class:`LinePath` between the extreme commands along the principal axis (in the
+    order of travel) when ``path_kind`` is ``'line'``, or when it is None and every
+    command lies within ``LINE_TOLERANCE_MM + LINE_TOLERANCE_REL * length`` of that
+    axis; else the polyline of the commands (:func:`polyline_from_commands`).
+
+    Parameters
+    ----------
+    log : ServoLog
+    plane : tuple of str
+        The two axes of the path (:func:`plane_axes`).
+    path_kind : {'line', 'polyline'}, optional
+        The model asked for; None detects a line.
+
+    Returns
+    -------
+    LinePath or PolylinePath
+        Coordinates in mm.
+
+    Raises
+    ------
+    AnalysisError
+        The commanded position never moves, or ``'line'`` is asked for and the commands
+        are not straight.
+    """
+    u = np.asarray(log[f"{plane[0]}_cmd"])
+    v = np.asarray(log[f"{plane[1]}_cmd"])
+    pts = np.column_stack([u, v])
+    mean = pts.mean(axis=0)
+    _, s, vt = np.linalg.svd(pts - mean, full_matrices=False)
+    direction = vt[0]
+    along = (pts - mean) @ direction
+    across = (pts - mean) @ vt[1]
+    length = float(along.max() - along.min())
+    if length == 0:
+        raise AnalysisError("the commanded position never moves; no path to measure contour "
+                            "error against", path=log.source_path)
+    straight_mm = LINE_TOLERANCE_MM + LINE_TOLERANCE_REL * length
+    if path_kind == "line" or (path_kind is None and float(np.abs(across).max()) <= straight_mm):
+        i0, i1 = int(np.argmin(along)), int(np.argmax(along))
+        if i0 > i1:  # travel direction: from the extreme reached first to the one reached last
+            i0, i1 = i1, i0
+        if float(np.abs(across).max()) > straight_mm and path_kind == "line":
+            raise AnalysisError(f"not a line: commands deviate {np.abs(across).max() * 1e3:.1f} "
+                                f"um from the best straight line", path=log.source_path)
+        return LinePath(float(u[i0]), float(v[i0]), float(u[i1]), float(v[i1]))
+    return polyline_from_commands(u, v)
+
+
+def path_length_mm(x_mm, y_mm) -> np.ndarray:
+    """Path length travelled since the first point, at every point.
+
+    Parameters
+    ----------
+    x_mm, y_mm : array_like
+        Coordinates [mm].
+
+    Returns
+    -------
+    ndarray
+        Cumulative length [mm], 0 at the first point.
+    """
+    u = np.asarray(x_mm)
+    v = np.asarray(y_mm)
+    s = np.zeros(u.size)
+    s[1:] = np.cumsum(np.hypot(np.diff(u), np.diff(v)))
+    return s

@@ -115,12 +115,9 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "mm_per_rpm_sample", "open_position_plant", "position_loop", "unacceptable_zeros",
         "zpetc_response",
     ),
-    "dbbkit.dbb.analyze": (
-        "AnalysisDetails", "RunDetails", "evaluation_of",
-    ),
     "dbbkit.dbb.arc": (
         "EvaluationArc", "EvaluationArc.mask", "EvaluationArc.n_samples",
-        "find_evaluation_arcs", "on_circle_tolerance_mm", "plateau_speed", "unwrap_rad",
+        "find_evaluation_arcs", "plateau_speed", "unwrap_rad",
     ),
     "dbbkit.dbb.ballbar": (
         "BallbarAnalysis", "BallbarAnalysis.to_json", "analyze_ballbar",
@@ -151,11 +148,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     ),
     "dbbkit.dbb.result": (
         "CircleAnalysis", "CircleFigures", "ContourStats", "EvaluationWindow", "MaxRms",
-    ),
-    "dbbkit.geometry": (
-        "CirclePath", "CirclePath.contour_error_mm", "LinePath", "LinePath.contour_error_mm",
-        "PolylinePath", "PolylinePath.contour_error_mm", "circle_from_points",
-        "contour_error_mm", "fit_circle_lsq", "polyline_from_commands", "radial_distance_mm",
     ),
     "dbbkit.ident.arx": (
         "ArxModel.fit", "ArxModel.freqresp", "ArxModel.get_params", "ArxModel.n_params",

@@ -162,3 +162,147 @@ def test_far_points_on_a_dense_path_use_the_exact_fallback():
                                atol=1e-12)
     # path runs counter-clockwise (open): right of travel is outward
     assert np.all(np.sign(ce) == np.sign(rr - 30))
+
+
+# ---- path inference from commands and metadata --------------------------------------------
+from dbbkit.geometry import (MIN_CIRCLE_COVERAGE_DEG, ON_CIRCLE_FRACTION,  # noqa: E402
+                             angular_coverage_deg, non_circle_path, nominal_circle,
+                             on_circle_tolerance_mm, path_length_mm, plane_axes,
+                             requested_path_kind, robust_circle_fit)
+from dbbkit.log.model import Metadata, ServoLog  # noqa: E402
+
+
+def _log(cols, **md):
+    n = next(iter(cols.values())).size
+    return ServoLog(columns={"t": np.arange(n) * 1e-3, **cols},
+                    metadata=Metadata.from_mapping({"sample_period_s": 1e-3, **md}))
+
+
+def _circle_cmds(cx, cy, r, *, sweep_deg=360.0, n=4000, lead_in=0, noise_mm=0.0, seed=0):
+    """Commands on a circle (uniform angle over ``sweep_deg``) after ``lead_in`` points of
+    a straight approach from the centre; quantisation-like uniform noise."""
+    rng = np.random.default_rng(seed)
+    a = np.radians(np.linspace(0.0, sweep_deg, n, endpoint=sweep_deg < 360.0))
+    x, y = cx + r * np.cos(a), cy + r * np.sin(a)
+    if lead_in:
+        s = np.linspace(0.0, 1.0, lead_in, endpoint=False)
+        x = np.concatenate([cx + s * r, x])
+        y = np.concatenate([np.full(lead_in, cy), y])
+    return (x + rng.uniform(-noise_mm, noise_mm, x.size),
+            y + rng.uniform(-noise_mm, noise_mm, x.size))
+
+
+def test_on_circle_tolerance_is_two_counts_plus_10_ppm():
+    assert on_circle_tolerance_mm(0.0) == pytest.approx(2e-3)
+    assert on_circle_tolerance_mm(150.0) == pytest.approx(2e-3 + 1.5e-3)
+
+
+def test_robust_circle_fit_ignores_a_lead_in_line():
+    # a radial approach of a tenth of the samples, +-0.5 um uniform noise
+    x, y = _circle_cmds(12.0, -7.0, 50.0, lead_in=400, noise_mm=5e-4)
+    cx, cy, r, frac = robust_circle_fit(x, y)
+    assert (cx, cy, r) == pytest.approx((12.0, -7.0, 50.0), abs=2e-5)
+    # the lead-in points are off the circle, but for its last few
+    assert frac == pytest.approx(4000 / 4400, abs=0.002)
+    plain = fit_circle_lsq(x, y)  # the plain least-squares fit is pulled by the lead-in
+    assert abs(plain[2] - 50.0) > 1.0
+    # a longer approach (a sixth of the samples): still within the on-circle tolerance
+    x, y = _circle_cmds(12.0, -7.0, 50.0, lead_in=800, noise_mm=5e-4)
+    cx, cy, r, _ = robust_circle_fit(x, y)
+    assert max(abs(cx - 12.0), abs(cy + 7.0), abs(r - 50.0)) < on_circle_tolerance_mm(50.0)
+
+
+def test_angular_coverage_of_arcs_to_one_degree():
+    for sweep in (30.0, 90.0, 200.0, 359.0):
+        x, y = _circle_cmds(0.0, 0.0, 20.0, sweep_deg=sweep, n=20000)
+        assert angular_coverage_deg(x, y, 0.0, 0.0) == pytest.approx(sweep, abs=1.0)
+    x, y = _circle_cmds(0.0, 0.0, 20.0, n=1000)
+    assert angular_coverage_deg(x, y, 0.0, 0.0) == 360.0
+    on = np.zeros(x.size, dtype=bool)
+    on[:250] = True  # the first quarter only
+    assert angular_coverage_deg(x, y, 0.0, 0.0, on) == pytest.approx(90.0, abs=1.0)
+    assert angular_coverage_deg(x[:1], y[:1], 0.0, 0.0) == 0.0
+
+
+def test_plane_axes_from_metadata_or_signals():
+    z = np.zeros(100)
+    assert plane_axes(_log({"x_cmd": z, "x_fb": z, "y_cmd": z, "y_fb": z})) == ("x", "y")
+    lg = _log({"x_cmd": z, "x_fb": z, "z_cmd": z, "z_fb": z}, plane="zx")
+    assert plane_axes(lg) == ("z", "x")
+    assert plane_axes(_log({"x_cmd": z, "x_fb": z})) == ("x",)
+    with pytest.raises(AnalysisError, match="plane 'yz' needs 'y' and 'z'"):
+        plane_axes(_log({"x_cmd": z, "x_fb": z, "y_cmd": z, "y_fb": z}, plane="yz"))
+
+
+def test_requested_path_kind():
+    assert requested_path_kind("circle") == "circle"
+    assert requested_path_kind("path") == "polyline"
+    assert requested_path_kind("line", "polyline") == "polyline"
+    assert requested_path_kind("sweep") is None and requested_path_kind(None) is None
+
+
+def _circle_log(cx, cy, r, **kw):
+    md = kw.pop("md", {})
+    x, y = _circle_cmds(cx, cy, r, **kw)
+    return _log({"x_cmd": x, "y_cmd": y, "x_fb": x, "y_fb": y}, **md)
+
+
+def test_nominal_circle_prefers_matching_metadata_else_the_commands():
+    md = {"radius_mm": 50.0, "center_x_mm": 3.0, "center_y_mm": 4.0}
+    c, notes = nominal_circle(_circle_log(3.0, 4.0, 50.0, noise_mm=5e-4, md=md), ("x", "y"))
+    assert (c.center_x_mm, c.center_y_mm, c.radius_mm) == (3.0, 4.0, 50.0) and notes == ()
+    # no centre in the metadata: the fitted centre, the programmed radius
+    c, notes = nominal_circle(_circle_log(3.0, 4.0, 50.0, noise_mm=5e-4,
+                                          md={"radius_mm": 50.0}), ("x", "y"))
+    assert (c.center_x_mm, c.center_y_mm) == pytest.approx((3.0, 4.0), abs=5e-5)
+    assert c.radius_mm == 50.0 and notes == ()
+    # metadata that contradicts the commands: the commanded circle, with a note
+    c, notes = nominal_circle(_circle_log(3.0, 4.0, 50.0, md={**md, "radius_mm": 49.0}),
+                              ("x", "y"), name="run7")
+    assert c.radius_mm == pytest.approx(50.0, abs=1e-9)
+    assert len(notes) == 1 and notes[0].startswith("run7: metadata circle (R 49 mm")
+
+
+def test_nominal_circle_needs_enough_of_a_circle():
+    assert ON_CIRCLE_FRACTION == 0.5 and MIN_CIRCLE_COVERAGE_DEG == 90.0
+    short = _circle_log(0.0, 0.0, 30.0, sweep_deg=60.0)      # on a circle, but 60 deg only
+    assert nominal_circle(short, ("x", "y")) == (None, ())
+    with pytest.raises(AnalysisError, match="not a circle"):
+        nominal_circle(short, ("x", "y"), required=True)
+    # mostly a lead-in: fewer than half the samples on the circle
+    lead = _circle_log(0.0, 0.0, 30.0, n=1000, lead_in=1500)
+    assert nominal_circle(lead, ("x", "y"))[0] is None
+    assert nominal_circle(_circle_log(0.0, 0.0, 30.0, sweep_deg=120.0), ("x", "y"))[0] \
+        is not None
+
+
+def test_non_circle_path_line_or_polyline():
+    rng = np.random.default_rng(5)
+    s = np.linspace(0.0, 80.0, 3000)
+    x, y = 5.0 + 0.6 * s, -2.0 + 0.8 * s
+    lg = _log({"x_cmd": x + rng.uniform(-2e-5, 2e-5, s.size), "y_cmd": y, "x_fb": x,
+               "y_fb": y})
+    p = non_circle_path(lg, ("x", "y"))
+    assert isinstance(p, LinePath)
+    assert (p.x0_mm, p.y0_mm, p.x1_mm, p.y1_mm) == pytest.approx((5.0, -2.0, 53.0, 62.0),
+                                                                 abs=1e-4)
+    back = _log({"x_cmd": x[::-1], "y_cmd": y[::-1], "x_fb": x, "y_fb": y})
+    q = non_circle_path(back, ("x", "y"))   # the line runs in the order of travel
+    assert (q.x0_mm, q.y0_mm) == pytest.approx((53.0, 62.0))
+    bent = _log({"x_cmd": x, "y_cmd": y + 0.01 * np.sin(s), "x_fb": x, "y_fb": y})
+    assert isinstance(non_circle_path(bent, ("x", "y")), PolylinePath)
+    with pytest.raises(AnalysisError, match="not a line: commands deviate"):
+        non_circle_path(bent, ("x", "y"), "line")
+    still = _log({"x_cmd": np.ones(50), "y_cmd": np.ones(50), "x_fb": np.ones(50),
+                  "y_fb": np.ones(50)})
+    with pytest.raises(AnalysisError, match="never moves"):
+        non_circle_path(still, ("x", "y"))
+
+
+def test_path_length_of_a_known_polyline():
+    x = np.array([0.0, 3.0, 3.0, 0.0])
+    y = np.array([0.0, 4.0, 0.0, 0.0])
+    assert path_length_mm(x, y) == pytest.approx([0.0, 5.0, 9.0, 12.0])
+    a = np.linspace(0, 2 * np.pi, 100001)
+    assert path_length_mm(10 * np.cos(a), 10 * np.sin(a))[-1] == pytest.approx(
+        20 * np.pi, rel=1e-8)

@@ -65,14 +65,14 @@ from dbbkit.dbb import iso230_4 as iso
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
 from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
 from dbbkit.errors import AnalysisError
-from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, fit_circle_lsq,
-                             polyline_from_commands)
+from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, nominal_circle,
+                             non_circle_path, on_circle_tolerance_mm, path_length_mm, plane_axes,
+                             requested_path_kind)
 from dbbkit.log.model import ServoLog
-from dbbkit.log.testkey import PLANE_AXES, pair_directions
+from dbbkit.log.testkey import pair_directions
 from dbbkit.metrics import MM_TO_UM, max_rms_um
 
 MIN_SAMPLES = 36
-ON_CIRCLE_FRACTION = 0.5
 RADIUS_MATCH_REL = 1e-4
 FEED_MATCH_REL = 0.02
 
@@ -82,7 +82,39 @@ __all__ = ["analyze", "analyze_details", "group_logs", "AnalysisDetails",
 
 @dataclass(frozen=True, eq=False)
 class RunDetails:
-    """Per-sample arrays of one (log, direction); see the module docstring."""
+    """Per-sample arrays of one (log, direction), over all samples of its log.
+
+    Attributes
+    ----------
+    log_index : int
+        Which log of the analysis.
+    direction : str or None
+        ``'ccw'`` or ``'cw'``; None for a path that is not a circle.
+    t_s : ndarray
+        Time [s].
+    window : ndarray of bool
+        The evaluation window.
+    start, stop : int
+        The window as a slice of the log.
+    angle_rad : ndarray or None
+        Circle: polar angle of the feedback point about the nominal centre, [0, 2 pi)
+        [rad]; else None.
+    path_length_mm : ndarray
+        Commanded path length travelled since sample 0 [mm].
+    radial_deviation_um : ndarray or None
+        Circle: distance from the nominal centre minus the nominal radius [µm]; else None.
+    radial_deviation_lsc_um : ndarray or None
+        Circle: distance from this direction's LSC centre minus the LSC radius [µm].
+    contour_error_um : ndarray
+        Signed distance to the commanded path [µm].
+    tracking_error_um : dict of str to ndarray
+        Command - feedback per axis [µm].
+    model_um : ndarray or None
+        Circle: the fitted diagnosis model of the radial deviation in the window (NaN
+        outside) [µm].
+    smooth_model_um : ndarray or None
+        The same without the reversal steps (harmonics only) [µm].
+    """
 
     log_index: int
     direction: str | None
@@ -102,7 +134,25 @@ class RunDetails:
 
 @dataclass(frozen=True, eq=False)
 class AnalysisDetails:
-    """An analysis with the arrays behind it (module docstring)."""
+    """An analysis with the arrays behind it (module docstring).
+
+    Attributes
+    ----------
+    result : CircleAnalysis or PathAnalysis
+        The result :func:`analyze` returns.
+    path : CirclePath, LinePath, PolylinePath or None
+        The commanded path [mm] (None for a one-axis log).
+    plane : tuple of str
+        The axes of the path, e.g. ``('x', 'y')``.
+    logs : tuple of ServoLog
+        The logs analysed (command glitches re-timed).
+    runs : tuple of RunDetails
+        One per (log, direction); one for a path that is not a circle.
+    diagnosis : Diagnosis or None
+        The circle's diagnosis (spectra, spikes); None for other paths.
+    notes : tuple of str
+        What the analysis noticed.
+    """
 
     result: CircleAnalysis | PathAnalysis
     path: CirclePath | LinePath | PolylinePath | None
@@ -131,118 +181,8 @@ class _Clock:
 
 
 
-def _plane(log: ServoLog) -> tuple[str, ...]:
-    if log.metadata.plane:
-        a1, a2 = PLANE_AXES[log.metadata.plane]
-        if a1 in log.axes and a2 in log.axes:
-            return (a1, a2)
-        raise AnalysisError(f"plane '{log.metadata.plane}' needs '{a1}' and '{a2}' command and "
-                            f"feedback signals; the log has axes {', '.join(log.axes)}",
-                            path=log.source_path, field="plane")
-    if "x" in log.axes and "y" in log.axes:
-        return ("x", "y")
-    return tuple(log.axes[:2])
-
-
 def _name(log: ServoLog, i: int) -> str:
     return log.source_path or f"log {i + 1}"
-
-
-def _robust_circle(u: np.ndarray, v: np.ndarray) -> tuple[float, float, float, float]:
-    """Circle through the command samples, trimming lead-in/out points; (cx, cy, r, on_frac)."""
-    keep = np.ones(u.size, dtype=bool)
-    cx = cy = r = 0.0
-    for _ in range(4):
-        cx, cy, r = fit_circle_lsq(u[keep], v[keep])
-        res = np.abs(np.hypot(u - cx, v - cy) - r)
-        tol = arcmod.on_circle_tolerance_mm(r)
-        new = res <= max(tol, 3.0 * float(np.median(res)))
-        if new.sum() < 3 or np.array_equal(new, keep):
-            break
-        keep = new
-    res = np.abs(np.hypot(u - cx, v - cy) - r)
-    return cx, cy, r, float(np.mean(res <= arcmod.on_circle_tolerance_mm(r)))
-
-
-def _angular_coverage_deg(u, v, cx, cy, on) -> float:
-    """Angle covered by the points ``on`` about (cx, cy) [deg], to 1 degree (360 bins)."""
-    a = np.mod(np.degrees(np.arctan2(v[on] - cy, u[on] - cx)), 360.0)
-    if a.size < 2:
-        return 0.0
-    occupied = np.bincount(np.minimum(a.astype(np.int64), 359), minlength=360) > 0
-    if occupied.all():
-        return 360.0
-    # longest circular run of empty bins
-    empty = np.concatenate([~occupied, ~occupied]).astype(np.int8)
-    d = np.diff(np.concatenate([[0], empty, [0]]))
-    starts, stops = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
-    gap = int(min(360, (stops - starts).max()))
-    return float(360 - gap)
-
-
-def _nominal_circle(log: ServoLog, plane, i: int, notes: list[str], *, required: bool
-                    ) -> CirclePath | None:
-    """The commanded circle of a log, or None (raise when ``required``)."""
-    name = _name(log, i)
-    u = np.asarray(log[f"{plane[0]}_cmd"])
-    v = np.asarray(log[f"{plane[1]}_cmd"])
-    md = log.metadata
-    if md.radius_mm is not None and md.center_x_mm is not None and md.center_y_mm is not None:
-        cx, cy, r = md.center_x_mm, md.center_y_mm, md.radius_mm
-        on = np.abs(np.hypot(u - cx, v - cy) - r) <= arcmod.on_circle_tolerance_mm(r)
-        if on.mean() >= ON_CIRCLE_FRACTION and _angular_coverage_deg(u, v, cx, cy, on) >= 90:
-            return CirclePath(float(cx), float(cy), float(r))
-    try:
-        fx, fy, fr, frac = _robust_circle(u, v)
-    except AnalysisError:
-        fx = fy = fr = float("nan")
-        frac = 0.0
-    if frac >= ON_CIRCLE_FRACTION and np.isfinite(fr):
-        on = np.abs(np.hypot(u - fx, v - fy) - fr) <= arcmod.on_circle_tolerance_mm(fr)
-        if _angular_coverage_deg(u, v, fx, fy, on) >= 90:
-            tol = arcmod.on_circle_tolerance_mm(fr)
-            mcx = md.center_x_mm if md.center_x_mm is not None else fx
-            mcy = md.center_y_mm if md.center_y_mm is not None else fy
-            if md.radius_mm is not None and (abs(md.radius_mm - fr) > tol
-                                             or math.hypot(mcx - fx, mcy - fy) > tol):
-                notes.append(f"{name}: metadata circle (R {md.radius_mm:g} mm, centre "
-                             f"{mcx:g}, {mcy:g}) does not match the commands; the commanded "
-                             f"circle R {fr:.6f} mm, centre {fx:.6f}, {fy:.6f} mm is used")
-            elif md.radius_mm is not None:  # consistent: the programmed radius is nominal
-                fr = float(md.radius_mm)
-            return CirclePath(fx, fy, fr)
-    if required:
-        raise AnalysisError(
-            f"not a circle: only {100 * frac:.0f} % of the command samples lie within "
-            f"{arcmod.on_circle_tolerance_mm(fr if np.isfinite(fr) else 0) * 1e3:.1f} um of the "
-            f"best-fit circle; circle metrics need a circular command path (for other paths "
-            f"analyse without path_kind='circle' / set metadata test)", path=log.source_path)
-    return None
-
-
-def _non_circle_path(log: ServoLog, plane, path_kind: str | None):
-    u = np.asarray(log[f"{plane[0]}_cmd"])
-    v = np.asarray(log[f"{plane[1]}_cmd"])
-    pts = np.column_stack([u, v])
-    mean = pts.mean(axis=0)
-    _, s, vt = np.linalg.svd(pts - mean, full_matrices=False)
-    direction = vt[0]
-    along = (pts - mean) @ direction
-    across = (pts - mean) @ vt[1]
-    length = float(along.max() - along.min())
-    if length == 0:
-        raise AnalysisError("the commanded position never moves; no path to measure contour "
-                            "error against", path=log.source_path)
-    if path_kind == "line" or (path_kind is None and
-                               float(np.abs(across).max()) <= 1e-4 + 1e-6 * length):
-        i0, i1 = int(np.argmin(along)), int(np.argmax(along))
-        if i0 > i1:  # travel direction: from the extreme reached first to the one reached last
-            i0, i1 = i1, i0
-        if float(np.abs(across).max()) > 1e-4 + 1e-6 * length and path_kind == "line":
-            raise AnalysisError(f"not a line: commands deviate {np.abs(across).max() * 1e3:.1f} "
-                                f"um from the best straight line", path=log.source_path)
-        return LinePath(float(u[i0]), float(v[i0]), float(u[i1]), float(v[i1]))
-    return polyline_from_commands(u, v)
 
 
 def group_logs(logs: Sequence[ServoLog]) -> list[list[int]]:
@@ -324,17 +264,12 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     logs = list(logs)
     if not logs:
         raise AnalysisError("no logs to analyse")
-    if path_kind not in (None, "circle", "line", "polyline"):
-        raise AnalysisError(f"path_kind must be circle, line or polyline, got {path_kind!r}",
-                            field="path_kind")
+    _check_path_kind(path_kind)
     if paths is not None and len(paths) != len(logs):
         raise AnalysisError(f"{len(paths)} paths given for {len(logs)} logs", field="paths")
     names = [str(paths[i]) if paths is not None else _name(lg, i) for i, lg in enumerate(logs)]
-    for i, lg in enumerate(logs):
-        if lg.n_samples < MIN_SAMPLES:
-            raise AnalysisError(f"too few samples: {lg.n_samples} (at least {MIN_SAMPLES} are "
-                                f"needed)", path=names[i])
-    planes = [_plane(lg) for lg in logs]
+    _check_samples(logs, names)
+    planes = [plane_axes(lg) for lg in logs]
     if len(set(planes)) > 1:
         raise AnalysisError("the logs are in different planes; analyse them separately")
     plane = planes[0]
@@ -356,11 +291,59 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
                              f"in the command ({g.describe()}); the command was re-timed at "
                              f"them before the analysis (repeated samples dropped, skipped "
                              f"ones interpolated on the path)")
-    kinds = []
-    for lg in logs:
-        test = lg.metadata.test
-        kinds.append(path_kind or {"circle": "circle", "line": "line", "path": "polyline"}.get(
-            test or "", None))
+    sel = _select(logs, names, plane, path_kind, allow_partial_arc, notes)
+    clock.lap("path")
+    if sel.arcs:
+        out = _analyze_circle(logs, names, plane, sel, notes, clock)
+    else:
+        out = _analyze_path(logs[0], names[0], plane, sel.path, notes)
+    res = out.result
+    res = type(res).from_json({**res.to_json(), "command_glitches": json_safe(glitch_json)})
+    return replace(out, result=res)
+
+
+# ---- the commanded path and the evaluation window(s) -------------------------------------
+def _check_path_kind(path_kind: str | None) -> None:
+    if path_kind not in (None, "circle", "line", "polyline"):
+        raise AnalysisError(f"path_kind must be circle, line or polyline, got {path_kind!r}",
+                            field="path_kind")
+
+
+def _check_samples(logs: Sequence[ServoLog], names: Sequence[str]) -> None:
+    for i, lg in enumerate(logs):
+        if lg.n_samples < MIN_SAMPLES:
+            raise AnalysisError(f"too few samples: {lg.n_samples} (at least {MIN_SAMPLES} are "
+                                f"needed)", path=names[i])
+
+
+@dataclass(frozen=True, eq=False)
+class _Selection:
+    """Where one analysis measures: the commanded path(s) and the evaluation window(s).
+
+    A circular test has ``arcs`` (direction -> (log index, evaluation arc)) and
+    ``directions`` (ccw first), its nominal circle per log in ``circles`` and the first
+    one in ``path``; any other path has ``arcs`` empty (every sample is evaluated) and
+    its line or polyline (None for one axis) in ``path``.
+    """
+
+    path: CirclePath | LinePath | PolylinePath | None
+    circles: tuple[CirclePath | None, ...]
+    arcs: dict[str, tuple[int, arcmod.EvaluationArc]]
+    directions: tuple[str, ...]
+
+
+def _select(logs: list[ServoLog], names: Sequence[str], plane: tuple[str, ...],
+            path_kind: str | None, allow_partial_arc: bool, notes: list[str]) -> _Selection:
+    """The path and evaluation window(s) of an analysis, from the commands and metadata.
+
+    The one source of :func:`analyze_details` and :func:`evaluation_of`: the requested
+    path model (:func:`dbbkit.geometry.requested_path_kind`), the nominal circle
+    (:func:`dbbkit.geometry.nominal_circle`), the ISO 230-4 evaluation arcs of a circle
+    (:func:`_circle_arcs`), a detected circle of less than one revolution measured as a
+    polyline, else the line or polyline (:func:`dbbkit.geometry.non_circle_path`).
+    Appends what it notices to ``notes``.
+    """
+    kinds = [requested_path_kind(lg.metadata.test, path_kind) for lg in logs]
     circles: list[CirclePath | None] = []
     for i, lg in enumerate(logs):
         if len(plane) < 2:
@@ -370,7 +353,10 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
             circles.append(None)
             continue
         if kinds[i] in ("circle", None):
-            circles.append(_nominal_circle(lg, plane, i, notes, required=kinds[i] == "circle"))
+            circle, found = nominal_circle(lg, plane, required=kinds[i] == "circle",
+                                           name=_name(lg, i))
+            notes.extend(found)
+            circles.append(circle)
         else:
             circles.append(None)
     is_circle = [c is not None for c in circles]
@@ -378,19 +364,9 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
         bad = names[is_circle.index(False)]
         raise AnalysisError(f"several logs are analysed together only as the two directions of "
                             f"one circle test, and {bad} is not a circle; analyse it on its own")
-    clock.lap("path")
-    out = _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,
-                   clock)
-    res = out.result
-    res = type(res).from_json({**res.to_json(), "command_glitches": json_safe(glitch_json)})
-    return replace(out, result=res)
-
-
-def _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial_arc,
-             clock) -> AnalysisDetails:
     if all(is_circle):
         try:
-            return _analyze_circle(logs, names, plane, circles, notes, allow_partial_arc, clock)
+            arcs = _circle_arcs(logs, names, plane, circles, notes, allow_partial_arc)
         except AnalysisError as exc:
             # a path that was only *detected* as circular (no test metadata) and is not a
             # full circular test is measured as a path instead
@@ -400,7 +376,53 @@ def _analyze(logs, names, plane, kinds, circles, is_circle, notes, allow_partial
                          f"revolution at constant feed; measured as a polyline path (set "
                          f"metadata 'test: circle', and --allow-partial-arc, for ISO 230-4)")
             kinds[0] = "polyline"
-    return _analyze_path(logs[0], names[0], plane, kinds[0], notes)
+        else:
+            return _Selection(circles[0], tuple(circles), arcs,
+                              tuple(d for d in ("ccw", "cw") if d in arcs))
+    path = non_circle_path(logs[0], plane, kinds[0]) if len(plane) >= 2 else None
+    return _Selection(path, (None,) * len(logs), {}, ())
+
+
+def _circle_arcs(logs, names, plane, circles, notes, allow_partial
+                 ) -> dict[str, tuple[int, arcmod.EvaluationArc]]:
+    """The evaluation arc of each direction of a circular test: direction -> (log, arc).
+
+    Checks that the logs are one circle (same radius and centre) at one feed.
+    """
+    ref = circles[0]
+    for i, c in enumerate(circles[1:], start=1):
+        tol = max(RADIUS_MATCH_REL * ref.radius_mm, 2 * on_circle_tolerance_mm(ref.radius_mm))
+        if abs(c.radius_mm - ref.radius_mm) > tol:
+            raise AnalysisError(f"both directions but different radii: {names[0]} has R "
+                                f"{ref.radius_mm:g} mm, {names[i]} has R {c.radius_mm:g} mm; "
+                                f"analyse them separately")
+        if math.hypot(c.center_x_mm - ref.center_x_mm, c.center_y_mm - ref.center_y_mm) > tol:
+            raise AnalysisError(f"the circles of {names[0]} and {names[i]} have different "
+                                f"centres; analyse them separately")
+    arcs: dict[str, tuple[int, arcmod.EvaluationArc]] = {}
+    for i, lg in enumerate(logs):
+        found = arcmod.find_evaluation_arcs(
+            lg.t, np.asarray(lg[f"{plane[0]}_cmd"]), np.asarray(lg[f"{plane[1]}_cmd"]),
+            (circles[i].center_x_mm, circles[i].center_y_mm), circles[i].radius_mm,
+            feed_mm_min=lg.metadata.feed_mm_min, allow_partial=allow_partial,
+            source=names[i])
+        for a in found:
+            if a.direction in arcs:
+                j = arcs[a.direction][0]
+                raise AnalysisError(f"two {a.direction} circles given ({names[j]} and "
+                                    f"{names[i]}); one analysis takes one circle test in each "
+                                    f"direction: analyse them separately")
+            md_dir = lg.metadata.direction
+            if md_dir is not None and len(found) == 1 and md_dir != a.direction:
+                notes.append(f"{names[i]}: metadata says direction {md_dir} but the commands run "
+                             f"{a.direction}; the commands were followed")
+            arcs[a.direction] = (i, a)
+            notes.extend(f"{names[i]} ({a.direction}): {t}" for t in a.notes)
+    feeds = [a.feed_mm_min for _, a in arcs.values()]
+    if len(feeds) == 2 and abs(feeds[0] - feeds[1]) > FEED_MATCH_REL * max(feeds):
+        raise AnalysisError(f"both directions but different feeds ({feeds[0]:.6g} and "
+                            f"{feeds[1]:.6g} mm/min); analyse them separately")
+    return arcs
 
 
 def _jitter_note(log: ServoLog) -> str | None:
@@ -448,28 +470,20 @@ def _tracking(logs, windows) -> tuple[dict[str, Any], dict[int, dict[str, np.nda
     return out, per_log
 
 
-def _path_length(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    s = np.zeros(u.size)
-    s[1:] = np.cumsum(np.hypot(np.diff(u), np.diff(v)))
-    return s
-
-
-def _analyze_path(log: ServoLog, name: str, plane, kind, notes) -> AnalysisDetails:
+def _analyze_path(log: ServoLog, name: str, plane, path, notes) -> AnalysisDetails:
     n = log.n_samples
     window = np.ones(n, dtype=bool)
     tracking, per_log = _tracking([log], [(0, window)])
     if len(plane) < 2:
         notes.append(f"{name}: one axis only; contour error needs a path in a plane")
         contour = {"max": None, "rms": None, "path": None}
-        path = None
         ce = np.full(n, np.nan)
         s = np.abs(np.concatenate([[0.0], np.cumsum(np.abs(np.diff(log[f"{plane[0]}_cmd"])))]))
     else:
-        path = _non_circle_path(log, plane, kind)
         u_fb, v_fb = log[f"{plane[0]}_fb"], log[f"{plane[1]}_fb"]
         ce = path.contour_error_mm(u_fb, v_fb) * MM_TO_UM
         contour = {**max_rms_um(ce), "path": path.kind}
-        s = _path_length(log[f"{plane[0]}_cmd"], log[f"{plane[1]}_cmd"])
+        s = path_length_mm(log[f"{plane[0]}_cmd"], log[f"{plane[1]}_cmd"])
     result = {
         "dbbkit_version": __version__,
         "logs": _log_entries([log], [name]),
@@ -491,42 +505,10 @@ def _analyze_path(log: ServoLog, name: str, plane, kind, notes) -> AnalysisDetai
                            runs=(run,), diagnosis=None, notes=tuple(notes))
 
 
-def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) -> AnalysisDetails:
+def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock) -> AnalysisDetails:
+    circles, arcs, directions = sel.circles, sel.arcs, list(sel.directions)
     ref = circles[0]
-    for i, c in enumerate(circles[1:], start=1):
-        tol = max(RADIUS_MATCH_REL * ref.radius_mm, 2 * arcmod.on_circle_tolerance_mm(
-            ref.radius_mm))
-        if abs(c.radius_mm - ref.radius_mm) > tol:
-            raise AnalysisError(f"both directions but different radii: {names[0]} has R "
-                                f"{ref.radius_mm:g} mm, {names[i]} has R {c.radius_mm:g} mm; "
-                                f"analyse them separately")
-        if math.hypot(c.center_x_mm - ref.center_x_mm, c.center_y_mm - ref.center_y_mm) > tol:
-            raise AnalysisError(f"the circles of {names[0]} and {names[i]} have different "
-                                f"centres; analyse them separately")
-    arcs: dict[str, tuple[int, arcmod.EvaluationArc]] = {}
-    for i, lg in enumerate(logs):
-        found = arcmod.find_evaluation_arcs(
-            lg.t, np.asarray(lg[f"{plane[0]}_cmd"]), np.asarray(lg[f"{plane[1]}_cmd"]),
-            (circles[i].center_x_mm, circles[i].center_y_mm), circles[i].radius_mm,
-            feed_mm_min=lg.metadata.feed_mm_min, allow_partial=allow_partial,
-            source=names[i])
-        for a in found:
-            if a.direction in arcs:
-                j = arcs[a.direction][0]
-                raise AnalysisError(f"two {a.direction} circles given ({names[j]} and "
-                                    f"{names[i]}); one analysis takes one circle test in each "
-                                    f"direction: analyse them separately")
-            md_dir = lg.metadata.direction
-            if md_dir is not None and len(found) == 1 and md_dir != a.direction:
-                notes.append(f"{names[i]}: metadata says direction {md_dir} but the commands run "
-                             f"{a.direction}; the commands were followed")
-            arcs[a.direction] = (i, a)
-            notes.extend(f"{names[i]} ({a.direction}): {t}" for t in a.notes)
     feeds = [a.feed_mm_min for _, a in arcs.values()]
-    if len(feeds) == 2 and abs(feeds[0] - feeds[1]) > FEED_MATCH_REL * max(feeds):
-        raise AnalysisError(f"both directions but different feeds ({feeds[0]:.6g} and "
-                            f"{feeds[1]:.6g} mm/min); analyse them separately")
-    directions = [d for d in ("ccw", "cw") if d in arcs]
     windows = [(i, a.mask(logs[i].n_samples)) for d, (i, a) in
                ((d, arcs[d]) for d in directions)]
     tracking, per_log = _tracking(logs, windows)
@@ -537,7 +519,7 @@ def _analyze_circle(logs, names, plane, circles, notes, allow_partial, clock) ->
         u, v = lg[f"{plane[0]}_fb"], lg[f"{plane[1]}_fb"]
         ce_log[i] = c.contour_error_mm(u, v) * MM_TO_UM
         ang_log[i] = np.mod(np.arctan2(v - c.center_y_mm, u - c.center_x_mm), 2 * np.pi)
-        s_log[i] = _path_length(lg[f"{plane[0]}_cmd"], lg[f"{plane[1]}_cmd"])
+        s_log[i] = path_length_mm(lg[f"{plane[0]}_cmd"], lg[f"{plane[1]}_cmd"])
     ce_all = np.concatenate([ce_log[i][w] for i, w in windows])
     contour = {**max_rms_um(ce_all), "path": "circle"}
     clock.lap("metrics")
@@ -715,11 +697,24 @@ def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
     """The path and evaluation window(s) :func:`analyze` uses for one log, without the
     analysis (for objective-only replays, :mod:`dbbkit.sim.objective`).
 
-    They depend only on the commands and the metadata, never on the feedback. The same
-    rules as :func:`analyze_details` (nominal circle from the metadata or the commands,
-    ISO 230-4 evaluation arcs, a detected circle of less than one revolution measured as
-    a polyline); ``tests/sim/test_objective.py`` checks that max and RMS over these
-    windows equal the analysis' numbers.
+    They depend only on the commands and the metadata, never on the feedback, and come
+    from the same code as :func:`analyze_details`' (nominal circle from the metadata or
+    the commands, ISO 230-4 evaluation arcs, a detected circle of less than one
+    revolution measured as a polyline); ``tests/sim/test_objective.py`` checks that max
+    and RMS over these windows equal the analysis' numbers.
+
+    Parameters
+    ----------
+    log : ServoLog
+    path_kind : {'circle', 'line', 'polyline'}, optional
+        As :func:`analyze`.
+    allow_partial_arc : bool
+        As :func:`analyze`.
+
+    Returns
+    -------
+    Evaluation
+        The commanded path [mm], its plane, the windows and the tracked axes.
 
     Raises
     ------
@@ -729,49 +724,16 @@ def evaluation_of(log: ServoLog, *, path_kind: str | None = None,
         its own samples describes it).
     """
     name = _name(log, 0)
-    if log.n_samples < MIN_SAMPLES:
-        raise AnalysisError(f"too few samples: {log.n_samples} (at least {MIN_SAMPLES} are "
-                            f"needed)", path=name)
-    if path_kind not in (None, "circle", "line", "polyline"):
-        raise AnalysisError(f"path_kind must be circle, line or polyline, got {path_kind!r}",
-                            field="path_kind")
-    plane = _plane(log)
-    kind = path_kind or {"circle": "circle", "line": "line", "path": "polyline"}.get(
-        log.metadata.test or "", None)
-    tracking_axes = tuple(a for a in ("x", "y", "z") if a in log.axes)
-    n = log.n_samples
-    every = (np.ones(n, dtype=bool),)
-    if len(plane) < 2:
-        if kind == "circle":
-            raise AnalysisError("not a circle: a circle needs two axes with command and "
-                                "feedback signals", path=name)
-        return Evaluation(None, tuple(plane), every, tracking_axes)
-    if glitches.find_command_glitches(np.asarray(log[f"{plane[0]}_cmd"]),
-                                      np.asarray(log[f"{plane[1]}_cmd"])):
+    _check_samples([log], [name])
+    _check_path_kind(path_kind)
+    plane = plane_axes(log)
+    if len(plane) >= 2 and glitches.find_command_glitches(np.asarray(log[f"{plane[0]}_cmd"]),
+                                                          np.asarray(log[f"{plane[1]}_cmd"])):
         raise AnalysisError("the command has recorder glitches, which the analysis re-times "
                             "(changing the samples): no fixed window for it", path=name)
-    circle = None
-    if kind in ("circle", None):
-        circle = _nominal_circle(log, plane, 0, [], required=kind == "circle")
-    if circle is not None:
-        try:
-            found = arcmod.find_evaluation_arcs(
-                log.t, np.asarray(log[f"{plane[0]}_cmd"]), np.asarray(log[f"{plane[1]}_cmd"]),
-                (circle.center_x_mm, circle.center_y_mm), circle.radius_mm,
-                feed_mm_min=log.metadata.feed_mm_min, allow_partial=allow_partial_arc,
-                source=name)
-        except AnalysisError as exc:
-            if kind is not None or "revolution" not in str(exc):
-                raise
-            kind = "polyline"
-        else:
-            arcs = {}
-            for a in found:
-                if a.direction in arcs:
-                    raise AnalysisError(f"two {a.direction} circles given ({name} and {name}); "
-                                        f"one analysis takes one circle test in each "
-                                        f"direction: analyse them separately")
-                arcs[a.direction] = a
-            windows = tuple(arcs[d].mask(n) for d in ("ccw", "cw") if d in arcs)
-            return Evaluation(circle, tuple(plane), windows, tracking_axes)
-    return Evaluation(_non_circle_path(log, plane, kind), tuple(plane), every, tracking_axes)
+    sel = _select([log], [name], plane, path_kind, allow_partial_arc, [])
+    n = log.n_samples
+    windows = tuple(sel.arcs[d][1].mask(n) for d in sel.directions) or (
+        np.ones(n, dtype=bool),)
+    tracking_axes = tuple(a for a in ("x", "y", "z") if a in log.axes)
+    return Evaluation(sel.path, tuple(plane), windows, tracking_axes)

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dbbkit.errors import AnalysisError
+from dbbkit.geometry import on_circle_tolerance_mm
 
 TWO_PI = 2.0 * np.pi
 MIN_ARC_SAMPLES = 36
@@ -111,14 +112,6 @@ def unwrap_rad(angle_rad: np.ndarray) -> np.ndarray:
     correct[jumps] = ddmod - d
     up[1:] = p[1:] + np.cumsum(correct)
     return up
-
-
-def on_circle_tolerance_mm(radius_mm: float) -> float:
-    """How far a command sample may lie from the nominal circle and still be on it [mm].
-
-    2 µm (two counts of a 1 µm encoder) plus 10 ppm of the radius.
-    """
-    return 2e-3 + 1e-5 * radius_mm
 
 
 def plateau_speed(speed: np.ndarray, tolerance: float = FEED_TOLERANCE) -> float:
