@@ -78,9 +78,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.batch.progress": (
         "Progress.eta_s", "Progress.rate", "Progress.update",
     ),
-    "dbbkit.batch.reports": (
-        "full_report_available", "write_log_report",
-    ),
     "dbbkit.batch.run": (
         "BatchResult", "BatchResult.improvements", "BatchResult.regressions", "feed_sweeps",
         "find_pairs", "group_key", "readable_name", "results_document", "results_json",

@@ -22,7 +22,7 @@ from dbbkit.batch import BatchResult, run_batch
 from dbbkit.report.text import format_batch
 from dbbkit.batch.baseline import load_baseline
 from dbbkit.batch.checks import (Tolerance, checked_metrics, compare_metrics, parse_tolerances,
-                                 stable_float, tolerance_for)
+                                 stable, stable_float, tolerance_for)
 from dbbkit.batch.discover import discover_logs
 from dbbkit.batch.progress import Progress
 from dbbkit.errors import DbbkitError, OutputError, UsageError
@@ -523,6 +523,35 @@ def test_real_analysis_names_an_injected_backlash_regression(tmp_path):
     assert abs(c.value) == pytest.approx(10.0 + abs(before), abs=1.0)   # the injected 10 µm
     assert "diagnosis.backlash_um.x" in format_batch(res)
     assert "paper-vmc circle R50 F8000 ccw P+ZPETC+DDOB+CCC+NC" in format_batch(res)
+
+
+def test_entries_hold_result_objects_converted_to_json_once(tmp_path):
+    """Across worker processes the entries keep the analysis objects and the test key;
+    results.json is their JSON (floats made stable), its metrics the registry's."""
+    from dbbkit.dbb.result import CircleAnalysis
+    from dbbkit.log.testkey import TestKey
+    src = tmp_path / "logs"
+    src.mkdir()
+    for d in ("CCW", "CW"):
+        shutil.copy(SAMPLE / f"circle_R50_F8000_{d}_P-ZPETC-DDOB-CCC-NC.mcap", src)
+    res = run_batch(src, tmp_path / "o", jobs=2, reports=False, progress=False)
+    assert res.exit_code == 0, format_batch(res)
+    doc = json.loads((tmp_path / "o" / "results.json").read_text())
+    assert [e.kind for e in res.entries] == ["log", "log", "pair"]
+    for e, j in zip(res.entries, doc["entries"], strict=True):
+        assert isinstance(e.analysis, CircleAnalysis)
+        assert e.key == TestKey.from_metadata(e.metadata[0]) and e.key.radius_mm == 50.0
+        assert [entry.path for entry in e.analysis.logs] == list(e.paths)   # relative
+        assert stable(e.to_json()) == j
+        assert j["analysis"] == stable(e.analysis.to_json())
+        assert e.metrics == checked_metrics(j["analysis"], pair=e.kind == "pair")
+        assert (e["id"], e["status"], e["metrics"]) == (j["id"], j["status"], j["metrics"])
+    pair = res.entries[2].analysis
+    assert pair.circle.directions == ("ccw", "cw") and pair.circle.G_b_um is not None
+    assert set(res.entries[2].metrics) == {
+        "circle.G_b_um", "circle.H_um", "diagnosis.backlash_um.x", "diagnosis.backlash_um.y",
+        "diagnosis.reversal_spike_um.x", "diagnosis.reversal_spike_um.y",
+        "diagnosis.servo_mismatch_ms"}
 
 
 def test_sample_logs_match_the_committed_baseline(tmp_path, capsys):

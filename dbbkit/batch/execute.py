@@ -27,11 +27,13 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from dbbkit._blas import single_threaded_blas
 from dbbkit.batch.checks import stable
+from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
 from dbbkit.errors import DbbkitError, UsageError
 from dbbkit.log.registry import formats
 
@@ -133,17 +135,12 @@ def run_task(task: dict[str, Any], analysis: AnalysisFn | None = None) -> dict[s
         except Exception as exc:  # noqa: BLE001
             rec["error"] = _error("analyze", exc, rel0)
             return rec
-        if hasattr(result, "to_json"):  # a CircleAnalysis / PathAnalysis object
-            result = result.to_json()
-        if not isinstance(result, dict):
+        if not (isinstance(result, (CircleAnalysis, PathAnalysis)) or isinstance(result, dict)):
             rec["error"] = _error("analyze", TypeError(
                 f"analysis returned {type(result).__name__}, not dict"), rel0)
             return rec
-        result = dict(result)
-        if isinstance(result.get("logs"), list):  # relative paths only (relocatable, Dask)
-            result["logs"] = [{**entry, "path": rel} if isinstance(entry, dict) else entry
-                              for entry, rel in zip(result["logs"], rec["paths"])]
-        rec["analysis"] = stable(result)
+        # relative paths only (relocatable, Dask)
+        rec["analysis"] = _with_log_paths(result, rec["paths"])
         if task.get("report"):
             try:
                 _write_report(task, logs, rec["analysis"], rec["sha256"])
@@ -157,7 +154,24 @@ def run_task(task: dict[str, Any], analysis: AnalysisFn | None = None) -> dict[s
         rec["seconds"] = time.perf_counter() - t0
 
 
-def _write_report(task: dict[str, Any], logs: list, analysis: dict, sha256: list[str]) -> None:
+def _with_log_paths(analysis: Any, paths: Sequence[str]) -> Any:
+    """``analysis`` with its ``logs[].path`` replaced by ``paths``, in order.
+
+    A result object stays an object (:func:`dataclasses.replace` of its log entries); a
+    mapping (an injected analysis function's) becomes a stable JSON dict.
+    """
+    if isinstance(analysis, (CircleAnalysis, PathAnalysis)):
+        logs = tuple(replace(e, path=paths[i]) if i < len(paths) else e
+                     for i, e in enumerate(analysis.logs))
+        return replace(analysis, logs=logs)
+    result = dict(analysis)
+    if isinstance(result.get("logs"), list):
+        result["logs"] = [{**entry, "path": rel} if isinstance(entry, dict) else entry
+                          for entry, rel in zip(result["logs"], paths)]
+    return stable(result)
+
+
+def _write_report(task: dict[str, Any], logs: list, analysis: Any, sha256: list[str]) -> None:
     """The per-log HTML page (see :func:`dbbkit.batch.reports.write_log_report`).
 
     The report gets the analysis with the logs' real paths and hashes, so that it
@@ -165,10 +179,15 @@ def _write_report(task: dict[str, Any], logs: list, analysis: dict, sha256: list
     """
     from dbbkit.batch.reports import write_log_report
     files = task["files"]
-    given = analysis.get("logs") if isinstance(analysis.get("logs"), list) else []
-    entries = [{**(given[i] if i < len(given) and isinstance(given[i], dict) else {}),
-                "path": f["path"], "sha256": sha256[i]} for i, f in enumerate(files)]
-    analysis = {**analysis, "logs": entries}
+    if isinstance(analysis, (CircleAnalysis, PathAnalysis)):
+        analysis = replace(analysis, logs=tuple(
+            replace(e, path=files[i]["path"], sha256=sha256[i]) if i < len(files) else e
+            for i, e in enumerate(analysis.logs)))
+    else:
+        given = analysis.get("logs") if isinstance(analysis.get("logs"), list) else []
+        entries = [{**(given[i] if i < len(given) and isinstance(given[i], dict) else {}),
+                    "path": f["path"], "sha256": sha256[i]} for i, f in enumerate(files)]
+        analysis = {**analysis, "logs": entries}
     write_log_report([f["path"] for f in files], logs, analysis, Path(task["report"]),
                      force=bool(task.get("force")),
                      entry={"id": task["id"], "paths": [f["rel"] for f in task["files"]]})

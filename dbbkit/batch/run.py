@@ -21,7 +21,7 @@ import datetime as _dt
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,16 +30,16 @@ from dbbkit._io import check_writable, write_text
 from dbbkit.batch.baseline import (BaselineEntry, baseline_text, is_baseline_file, load_baseline,
                                    match_entries)
 from dbbkit.batch.checks import (CHECKED, Comparison, Tolerance, checked_metrics, compare_metrics,
-                                 parse_tolerances, stable)
+                                 parse_tolerances, stable, stable_float)
 from dbbkit.batch.discover import discover_logs
+from dbbkit.batch.entry import GROUP_KEYS, BatchEntry
 from dbbkit.batch.execute import AnalysisFn, resolve_jobs, run_dask, run_local
 from dbbkit.batch.junit import junit_xml
 from dbbkit.batch.progress import Progress
 from dbbkit.errors import DbbkitError, OutputError, UsageError
-from dbbkit.log.testkey import pair_directions
+from dbbkit.log.testkey import TestKey, pair_directions
 
 RESULTS_VERSION = 1
-GROUP_KEYS = ("machine", "test", "radius_mm", "feed_mm_min", "direction", "controller")
 
 
 @dataclass
@@ -49,10 +49,11 @@ class BatchResult:
     Attributes
     ----------
     root, outdir : Path
-    entries : list of dict
-        One record per log (``kind='log'``) and per direction pair (``kind='pair'``),
-        sorted by id, as in ``results.json``: ``id``, ``name``, ``paths``, ``sha256``,
-        ``metadata``, ``analysis``, ``metrics`` (checked), ``status``, ``report``.
+    entries : list of BatchEntry
+        One per log (``kind='log'``) and per direction pair (``kind='pair'``), sorted by
+        id, holding the analysis as a result object (:class:`~dbbkit.batch.entry.BatchEntry`;
+        ``to_json()`` is its ``results.json`` entry; read access ``e["id"]`` as to that
+        dict).
     errors : list of dict
         Bad inputs: ``{"entry", "stage", "type", "message"}``.
     comparisons : list of Comparison
@@ -71,7 +72,7 @@ class BatchResult:
 
     root: Path
     outdir: Path
-    entries: list[dict[str, Any]] = field(default_factory=list)
+    entries: list[BatchEntry] = field(default_factory=list)
     errors: list[dict[str, Any]] = field(default_factory=list)
     comparisons: list[Comparison] = field(default_factory=list)
     new: list[str] = field(default_factory=list)
@@ -93,9 +94,9 @@ class BatchResult:
         return [c for c in self.comparisons if c.status == "improved"]
 
     @property
-    def logs(self) -> list[dict[str, Any]]:
+    def logs(self) -> list[BatchEntry]:
         """The per-log entries (not the pairs)."""
-        return [e for e in self.entries if e["kind"] == "log"]
+        return [e for e in self.entries if e.kind == "log"]
 
 
 # ---- naming and grouping ---------------------------------------------------------------
@@ -145,8 +146,7 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
     for r in records:
         if r.get("error") or r["kind"] != "log":
             continue
-        circle = (r.get("analysis") or {}).get("circle") or {}
-        if len(circle.get("directions") or []) > 1:  # one log holds both directions
+        if len(_directions(r.get("analysis"))) > 1:  # one log holds both directions
             continue
         cands.append(r)
     pairing = pair_directions([r["metadata"][0] for r in cands],
@@ -160,6 +160,16 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
                 a, b = b, a
             pairs.append((a["id"], b["id"]))
     return sorted(pairs), sorted(pairing.warnings)
+
+
+def _directions(analysis: Any) -> tuple[str, ...]:
+    """The directions of a circle analysis (object or mapping); () for anything else."""
+    if analysis is None:
+        return ()
+    if isinstance(analysis, Mapping):
+        return tuple((analysis.get("circle") or {}).get("directions") or ())
+    circle = getattr(analysis, "circle", None)
+    return tuple(circle.directions) if circle is not None else ()
 
 
 # ---- the run ---------------------------------------------------------------------------
@@ -372,8 +382,7 @@ def run_batch(dir: str | os.PathLike, out: str | os.PathLike, *,
             result.warnings.append(f"baseline not updated: {len(result.errors)} bad input(s); "
                                    f"fix or remove them first")
         else:
-            entries = {e["id"]: BaselineEntry(e["id"], e["name"], tuple(e["paths"]),
-                                              tuple(e["sha256"]), e["metrics"])
+            entries = {e.id: BaselineEntry(e.id, e.name, e.paths, e.sha256, e.metrics)
                        for e in result.entries}
             write_text(bpath, baseline_text(entries, version=__version__,
                                             created_utc=doc["generated_utc"]), force=True)
@@ -389,7 +398,7 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
               old: Mapping[str, BaselineEntry] | None, overrides: Mapping[str, Tolerance],
               update_baseline: bool) -> None:
     """Entries, errors, comparisons, statuses and the exit code from the records."""
-    entries: list[dict[str, Any]] = []
+    entries: list[BatchEntry] = []
     for rid in sorted(records):
         r = records[rid]
         result.warnings.extend(r.get("warnings") or [])
@@ -401,35 +410,36 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
                 continue
         # a pair checks only the metrics that need both directions (the registry's
         # ``on_pair``); the per-direction ones are checked on each log
-        metrics = checked_metrics(r["analysis"], pair=r["kind"] == "pair") \
-            if r["analysis"] else {}
+        metrics = {k: stable_float(v) for k, v in checked_metrics(
+            r["analysis"], pair=r["kind"] == "pair").items()} if r["analysis"] else {}
         md = r["metadata"] or [{}]
-        entries.append({"id": rid, "kind": r["kind"], "name": readable_name(md, r["paths"]),
-                        "paths": list(r["paths"]), "sha256": list(r["sha256"]),
-                        "formats": list(r.get("formats") or []),
-                        "samples": list(r.get("samples") or []), "metadata": md,
-                        "group": group_key(md[0]), "analysis": r["analysis"],
-                        "metrics": metrics, "report": r.get("report"),
-                        "status": "error" if r["error"] else "ok"})
-    good = {e["id"]: BaselineEntry(e["id"], e["name"], tuple(e["paths"]), tuple(e["sha256"]),
-                                   e["metrics"]) for e in entries if e["status"] != "error"}
+        entries.append(BatchEntry(
+            id=rid, kind=r["kind"], name=readable_name(md, r["paths"]), paths=tuple(r["paths"]),
+            sha256=tuple(r["sha256"]), formats=tuple(r.get("formats") or ()),
+            samples=tuple(r.get("samples") or ()), metadata=tuple(md),
+            key=None if r["error"] and r["error"]["stage"] == "read" else
+            TestKey.from_metadata(md[0]),
+            analysis=r["analysis"], metrics=metrics, report=r.get("report"),
+            status="error" if r["error"] else "ok"))
+    good = {e.id: BaselineEntry(e.id, e.name, e.paths, e.sha256, e.metrics)
+            for e in entries if e.status != "error"}
     if old is not None:
         matches, missing = match_entries(good, old)
-        by_id = {e["id"]: e for e in entries}
-        bad_ids = {e["id"] for e in entries if e["status"] == "error"}
+        index = {e.id: i for i, e in enumerate(entries)}
+        bad_ids = {e.id for e in entries if e.status == "error"}
         for m in matches:
-            e = by_id[m.entry]
-            e["baseline_match"] = m.note
+            i = index[m.entry]
+            e = entries[i]
             if m.baseline is None:
                 result.new.append(m.entry)
-                e["status"] = "new"
+                entries[i] = replace(e, baseline_match=m.note, status="new")
                 continue
-            comps = compare_metrics(m.entry, e["name"], m.baseline.metrics, e["metrics"],
-                                    overrides)
+            comps = compare_metrics(m.entry, e.name, m.baseline.metrics, e.metrics, overrides)
             result.comparisons.extend(comps)
             statuses = {c.status for c in comps}
-            e["status"] = ("regressed" if "regressed" in statuses else
-                           "improved" if "improved" in statuses else "unchanged")
+            entries[i] = replace(e, baseline_match=m.note, status=(
+                "regressed" if "regressed" in statuses else
+                "improved" if "improved" in statuses else "unchanged"))
         # a bad file whose id is in the baseline is reported as bad, not as missing
         result.missing = [b.id for b in missing if b.id not in bad_ids]
         result.missing_entries = [{"id": b.id, "name": b.name, "paths": list(b.paths)}
@@ -446,8 +456,9 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
 def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *, root: Path,
                      version: str, generated_utc: str) -> dict[str, Any]:
     """The ``results.json`` document (docs/batch.md); ``generated_utc`` is its one timestamp."""
+    entries = [e.to_json() for e in result.entries]  # the one conversion to JSON
     groups: dict[str, dict[str, Any]] = {}
-    for e in result.entries:
+    for e in entries:
         if e["kind"] != "log":
             continue
         k = json.dumps(e["group"], sort_keys=True)
@@ -455,7 +466,7 @@ def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *,
     group_list = sorted(groups.values(), key=lambda g: _sort_key(g["key"]))
     tolerances = {pat: tol.spec() for pat, tol in CHECKED}
     tolerances.update({pat: tol.spec() for pat, tol in overrides.items()})
-    n_logs = sum(1 for e in result.entries if e["kind"] == "log")
+    n_logs = sum(1 for e in entries if e["kind"] == "log")
     summary = {"logs": n_logs, "pairs": len(result.entries) - n_logs,
                "errors": len(result.errors), "regressions": len(result.regressions),
                "improvements": len(result.improvements), "new": len(result.new),
@@ -467,10 +478,10 @@ def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *,
         "baseline": None if result.baseline_path is None else {
             "path": str(result.baseline_path), "updated": bool(result.baseline_updated)},
         "tolerances": tolerances, "summary": summary, "groups": group_list,
-        "entries": result.entries, "errors": result.errors,
+        "entries": entries, "errors": result.errors,
         "comparisons": [c.to_json() for c in result.comparisons],
         "new": result.new, "missing": result.missing_entries, "skipped": result.skipped,
-        "warnings": result.warnings, "feed_sweeps": feed_sweeps(result.entries)})
+        "warnings": result.warnings, "feed_sweeps": feed_sweeps(entries)})
 
 
 def feed_sweeps(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
