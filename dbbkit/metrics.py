@@ -25,7 +25,18 @@ __all__ = ["MM_TO_UM", "tracking_error_um", "max_abs", "rms", "max_abs_um", "rms
 
 
 def tracking_error_um(cmd_mm: np.ndarray, fb_mm: np.ndarray) -> np.ndarray:
-    """Tracking error ``cmd - fb`` of one axis [µm] from positions in mm."""
+    """Tracking error ``cmd - fb`` of one axis from positions in mm.
+
+    Parameters
+    ----------
+    cmd_mm, fb_mm : array_like
+        Commanded and feedback position of the axis [mm].
+
+    Returns
+    -------
+    ndarray
+        Command - feedback [µm].
+    """
     return (np.asarray(cmd_mm, float) - np.asarray(fb_mm, float)) * MM_TO_UM
 
 
@@ -42,12 +53,48 @@ def _windowed(values: np.ndarray, window: np.ndarray | None) -> np.ndarray:
 
 
 def max_abs(values: np.ndarray, window: np.ndarray | None = None) -> float:
-    """Largest absolute value over the window (same unit as ``values``)."""
+    """Largest absolute value over the window.
+
+    Parameters
+    ----------
+    values : array_like
+        A signal, in any unit.
+    window : ndarray of bool, optional
+        Evaluation window (same shape); None: every sample.
+
+    Returns
+    -------
+    float
+        ``max |values|`` in the unit of ``values``.
+
+    Raises
+    ------
+    AnalysisError
+        The window does not match the signal or holds no samples.
+    """
     return float(np.max(np.abs(_windowed(values, window))))
 
 
 def rms(values: np.ndarray, window: np.ndarray | None = None) -> float:
-    """Root mean square over the window (same unit as ``values``)."""
+    """Root mean square over the window, computed without overflow (scaled by the max).
+
+    Parameters
+    ----------
+    values : array_like
+        A signal, in any unit.
+    window : ndarray of bool, optional
+        Evaluation window (same shape); None: every sample.
+
+    Returns
+    -------
+    float
+        ``sqrt(mean(values**2))`` in the unit of ``values`` (never above the max).
+
+    Raises
+    ------
+    AnalysisError
+        The window does not match the signal or holds no samples.
+    """
     v = _windowed(values, window)
     m = float(np.max(np.abs(v)))
     if m == 0.0 or not np.isfinite(m):
@@ -57,21 +104,78 @@ def rms(values: np.ndarray, window: np.ndarray | None = None) -> float:
 
 
 def peak_to_valley(values: np.ndarray, window: np.ndarray | None = None) -> float:
-    """max - min over the window (same unit as ``values``)."""
+    """Peak to valley: max - min over the window.
+
+    Parameters
+    ----------
+    values : array_like
+        A signal, in any unit.
+    window : ndarray of bool, optional
+        Evaluation window (same shape); None: every sample.
+
+    Returns
+    -------
+    float
+        In the unit of ``values``.
+
+    Raises
+    ------
+    AnalysisError
+        The window does not match the signal or holds no samples.
+    """
     v = _windowed(values, window)
     return float(np.max(v) - np.min(v))
 
 
 def max_abs_um(values_um: np.ndarray, window: np.ndarray | None = None) -> float:
-    """Max absolute error [µm] of an error signal in µm."""
+    """Max absolute error of an error signal (:func:`max_abs`).
+
+    Parameters
+    ----------
+    values_um : array_like
+        The error signal [µm].
+    window : ndarray of bool, optional
+        Evaluation window (same shape); None: every sample.
+
+    Returns
+    -------
+    float
+        ``max |e|`` [µm].
+    """
     return max_abs(values_um, window)
 
 
 def rms_um(values_um: np.ndarray, window: np.ndarray | None = None) -> float:
-    """RMS error [µm] of an error signal in µm."""
+    """RMS error of an error signal (:func:`rms`).
+
+    Parameters
+    ----------
+    values_um : array_like
+        The error signal [µm].
+    window : ndarray of bool, optional
+        Evaluation window (same shape); None: every sample.
+
+    Returns
+    -------
+    float
+        RMS [µm].
+    """
     return rms(values_um, window)
 
 
 def max_rms_um(values_um: np.ndarray, window: np.ndarray | None = None) -> dict[str, float]:
-    """``{"max": max_abs_um, "rms": rms_um}`` of an error signal in µm (the JSON shape)."""
+    """Max and RMS of an error signal, in the shape of the analysis JSON.
+
+    Parameters
+    ----------
+    values_um : array_like
+        The error signal [µm].
+    window : ndarray of bool, optional
+        Evaluation window (same shape); None: every sample.
+
+    Returns
+    -------
+    dict
+        ``{"max": max_abs_um, "rms": rms_um}`` [µm].
+    """
     return {"max": max_abs_um(values_um, window), "rms": rms_um(values_um, window)}

@@ -57,31 +57,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "atomic_path", "check_writable", "json_safe", "sha256_file", "sha256_text",
         "write_bytes", "write_text",
     ),
-    "dbbkit.batch.baseline": (
-        "BaselineEntry", "BaselineEntry.to_json", "Match", "baseline_text", "is_baseline_file",
-        "load_baseline", "match_entries",
-    ),
-    "dbbkit.batch.checks": (
-        "Comparison", "Comparison.to_json", "compare_metrics", "parse_tolerances", "stable",
-        "stable_float", "tolerance_for",
-    ),
-    "dbbkit.batch.discover": (
-        "Discovery",
-    ),
-    "dbbkit.batch.execute": (
-        "chunk_size", "chunks", "resolve_jobs", "run_chunk", "run_dask", "run_local",
-        "run_task",
-    ),
-    "dbbkit.batch.junit": (
-        "junit_xml",
-    ),
-    "dbbkit.batch.progress": (
-        "Progress.eta_s", "Progress.rate", "Progress.update",
-    ),
-    "dbbkit.batch.run": (
-        "BatchResult", "BatchResult.improvements", "BatchResult.regressions", "feed_sweeps",
-        "find_pairs", "group_key", "readable_name", "results_document", "results_json",
-    ),
     "dbbkit.cli": (
         "build_parser", "main",
     ),
@@ -199,10 +174,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.log.survey": (
         "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",
         "survey",
-    ),
-    "dbbkit.metrics": (
-        "max_abs", "max_abs_um", "max_rms_um", "peak_to_valley", "rms", "rms_um",
-        "tracking_error_um",
     ),
     "dbbkit.pipeline": (
         "PipelineResult", "discover_logs", "is_recorded_test",

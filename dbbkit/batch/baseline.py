@@ -34,7 +34,21 @@ FORMAT_VERSION = 1
 
 @dataclass(frozen=True)
 class BaselineEntry:
-    """The stored identity and metrics of one entry."""
+    """The stored identity and metrics of one entry.
+
+    Attributes
+    ----------
+    id : str
+        The entry's id (relative path, or ``pair:<ccw>+<cw>``).
+    name : str
+        Its readable name.
+    paths : tuple of str
+        The logs' relative paths.
+    sha256 : tuple of str
+        SHA-256 (hex) of each log file.
+    metrics : mapping of str to float
+        Checked metric (JSON path) -> value, in the metric's unit (µm, ms).
+    """
 
     id: str
     name: str
@@ -43,12 +57,29 @@ class BaselineEntry:
     metrics: Mapping[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
+        """The entry as stored in the baseline file (keyed by id there).
+
+        Returns
+        -------
+        dict
+            ``name``, ``paths``, ``sha256`` and ``metrics`` (sorted by name).
+        """
         return {"name": self.name, "paths": list(self.paths), "sha256": list(self.sha256),
                 "metrics": dict(sorted(self.metrics.items()))}
 
 
 def load_baseline(path: str | os.PathLike) -> dict[str, BaselineEntry]:
     """Read a baseline file.
+
+    Parameters
+    ----------
+    path : path-like
+        The baseline file (module docstring for its layout).
+
+    Returns
+    -------
+    dict of str to BaselineEntry
+        By entry id.
 
     Raises
     ------
@@ -87,7 +118,16 @@ def load_baseline(path: str | os.PathLike) -> dict[str, BaselineEntry]:
 
 
 def is_baseline_file(path: str | os.PathLike) -> bool:
-    """True if ``path`` holds a readable dbbkit baseline."""
+    """Whether ``path`` holds a readable dbbkit baseline.
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    bool
+    """
     try:
         load_baseline(path)
     except DbbkitError:
@@ -96,7 +136,22 @@ def is_baseline_file(path: str | os.PathLike) -> bool:
 
 
 def baseline_text(entries: Mapping[str, BaselineEntry], *, version: str, created_utc: str) -> str:
-    """The baseline file's text (deterministic apart from ``created_utc``)."""
+    """The baseline file's text (deterministic apart from ``created_utc``).
+
+    Parameters
+    ----------
+    entries : mapping of str to BaselineEntry
+        By entry id.
+    version : str
+        The dbbkit version writing it.
+    created_utc : str
+        ISO 8601 time stamp (UTC).
+
+    Returns
+    -------
+    str
+        JSON, keys sorted, one trailing newline.
+    """
     doc = {"dbbkit_baseline": FORMAT_VERSION, "dbbkit_version": version,
            "created_utc": created_utc,
            "entries": {k: entries[k].to_json() for k in sorted(entries)}}
@@ -105,7 +160,17 @@ def baseline_text(entries: Mapping[str, BaselineEntry], *, version: str, created
 
 @dataclass(frozen=True)
 class Match:
-    """How a current entry relates to the baseline."""
+    """How a current entry relates to the baseline.
+
+    Attributes
+    ----------
+    entry : str
+        The current entry's id.
+    baseline : BaselineEntry or None
+        The baseline entry it is compared with; None for a new entry.
+    note : str
+        ``'same'``, ``'content changed'``, ``'moved'`` or ``'new'``.
+    """
 
     entry: str
     baseline: BaselineEntry | None
@@ -115,6 +180,13 @@ class Match:
 def match_entries(current: Mapping[str, BaselineEntry], baseline: Mapping[str, BaselineEntry]
                   ) -> tuple[list[Match], list[BaselineEntry]]:
     """Match current entries with baseline entries (module docstring).
+
+    Parameters
+    ----------
+    current : mapping of str to BaselineEntry
+        This run's entries, by id.
+    baseline : mapping of str to BaselineEntry
+        The baseline's, by id.
 
     Returns
     -------

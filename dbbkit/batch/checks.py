@@ -53,7 +53,18 @@ SIGNIFICANT_DIGITS = 12
 
 
 def stable_float(x: float) -> float | None:
-    """``x`` rounded to :data:`SIGNIFICANT_DIGITS`; None for NaN or infinity."""
+    """``x`` rounded to :data:`SIGNIFICANT_DIGITS`; None for NaN or infinity.
+
+    Parameters
+    ----------
+    x : float
+        Any number (its unit is kept).
+
+    Returns
+    -------
+    float or None
+        The rounded value (never negative zero).
+    """
     x = float(x)
     if not math.isfinite(x):
         return None
@@ -61,7 +72,18 @@ def stable_float(x: float) -> float | None:
 
 
 def stable(obj: Any) -> Any:
-    """A JSON-ready deep copy of ``obj`` with floats made stable (numpy scalars too)."""
+    """A JSON-ready deep copy of ``obj`` with floats made stable (numpy scalars too).
+
+    Parameters
+    ----------
+    obj : any
+        Mappings, sequences, numpy values, JSON scalars (others become ``str``).
+
+    Returns
+    -------
+    any
+        Dicts, lists, str, int, float (:func:`stable_float`), bool or None.
+    """
     if isinstance(obj, bool) or obj is None or isinstance(obj, str):
         return obj
     if isinstance(obj, Mapping):
@@ -123,6 +145,11 @@ def parse_tolerances(specs: str | Iterable[str] | Mapping[str, Any] | None
     specs : str, iterable of str, mapping or None
         ``'contour_um.max=abs:0.5,rel:5%'``, several joined by ``;`` or in a list;
         or a mapping ``{pattern: Tolerance | "abs:..,rel:.." | (abs, rel)}``.
+
+    Returns
+    -------
+    dict of str to Tolerance
+        By pattern, in the order given (a later one wins).
 
     Raises
     ------
@@ -186,7 +213,20 @@ def _check_pattern(pattern: str, spec: str) -> str:
 
 
 def tolerance_for(metric: str, overrides: Mapping[str, Tolerance]) -> Tolerance:
-    """The tolerance of ``metric``: the last matching override, else its default."""
+    """The tolerance of ``metric``: the last matching override, else its default.
+
+    Parameters
+    ----------
+    metric : str
+        A concrete metric path (``tracking_um.x.max``).
+    overrides : mapping of str to Tolerance
+        Patterns from :func:`parse_tolerances`.
+
+    Returns
+    -------
+    Tolerance
+        The registry's default when no override matches; zero for an unknown metric.
+    """
     chosen = None
     for pat, tol in overrides.items():
         if fnmatch.fnmatchcase(metric, pat):
@@ -203,8 +243,23 @@ def tolerance_for(metric: str, overrides: Mapping[str, Tolerance]) -> Tolerance:
 class Comparison:
     """One checked metric of one entry against the baseline.
 
-    ``status`` is ``regressed``, ``improved``, ``unchanged``, ``new_metric`` (not in the
-    baseline) or ``missing_metric`` (in the baseline, not computed now).
+    Attributes
+    ----------
+    entry : str
+        The entry's id.
+    name : str
+        The entry's readable name.
+    metric : str
+        The metric's JSON path.
+    baseline, value : float or None
+        The baseline's and this run's value, in the metric's unit (µm, ms).
+    delta : float or None
+        ``|value| - |baseline|`` [metric's unit].
+    allowed : float or None
+        The change allowed by the tolerance [metric's unit].
+    status : str
+        ``regressed``, ``improved``, ``unchanged``, ``new_metric`` (not in the
+        baseline) or ``missing_metric`` (in the baseline, not computed now).
     """
 
     entry: str
@@ -217,6 +272,13 @@ class Comparison:
     status: str
 
     def to_json(self) -> dict[str, Any]:
+        """The comparison as in ``results.json`` ``comparisons``.
+
+        Returns
+        -------
+        dict
+            The attributes by name, floats made stable.
+        """
         return stable({"entry": self.entry, "name": self.name, "metric": self.metric,
                        "baseline": self.baseline, "value": self.value, "delta": self.delta,
                        "allowed": self.allowed, "status": self.status})
@@ -233,7 +295,24 @@ def _lower_is_better(name: str) -> bool:
 def compare_metrics(entry: str, name: str, baseline: Mapping[str, float],
                     current: Mapping[str, float], overrides: Mapping[str, Tolerance]
                     ) -> list[Comparison]:
-    """Compare the checked metrics of one entry (rule in the module docstring)."""
+    """Compare the checked metrics of one entry (rule in the module docstring).
+
+    Parameters
+    ----------
+    entry : str
+        The entry's id.
+    name : str
+        Its readable name.
+    baseline, current : mapping of str to float
+        Checked metric -> value of the baseline and of this run [metric's unit].
+    overrides : mapping of str to Tolerance
+        Tolerance patterns (:func:`parse_tolerances`).
+
+    Returns
+    -------
+    list of Comparison
+        One per metric of either, sorted by metric.
+    """
     out = []
     for metric in sorted(set(baseline) | set(current)):
         b = baseline.get(metric)

@@ -54,7 +54,17 @@ class Found:
 
 @dataclass(frozen=True)
 class Discovery:
-    """The result of :func:`discover_logs`: logs, suspect files, skipped files."""
+    """The result of :func:`discover_logs`: logs, suspect files, skipped files.
+
+    Attributes
+    ----------
+    logs : tuple of Found
+        Files a format recognised, sorted by relative path.
+    suspect : tuple of Found
+        Files that look like logs but cannot be one (bad inputs), with the problem.
+    skipped : tuple of str
+        Relative paths of the other files (not logs), sorted.
+    """
 
     logs: tuple[Found, ...]
     suspect: tuple[Found, ...]

@@ -99,12 +99,22 @@ def _read_file(spec: dict[str, Any], tmpdir: Path | None):
 def run_task(task: dict[str, Any], analysis: AnalysisFn | None = None) -> dict[str, Any]:
     """Read, hash and analyse one task; never raises for bad input (see module docstring).
 
+    Parameters
+    ----------
+    task : dict
+        ``{"id", "kind", "files": [{"rel", "path" or "data", "format"}], "report",
+        "report_rel", "force"}`` and optionally ``analysis`` (computed elsewhere).
+    analysis : callable, optional
+        The analysis function (default: the worker's, else :func:`default_analysis`).
+
     Returns
     -------
     dict
         ``{"id", "kind", "paths", "sha256", "bytes", "formats", "samples", "metadata",
-        "warnings", "analysis", "error", "report", "seconds"}``; ``analysis`` is None
-        when ``error`` is set. ``seconds`` is the wall time (kept out of results.json).
+        "warnings", "analysis", "error", "report", "seconds"}``; ``analysis`` is the
+        result object (log paths relative), or the stable JSON dict an injected analysis
+        returned, None when ``error`` is set. ``seconds`` is the wall time [s] (kept out
+        of results.json).
     """
     fn = analysis or _ANALYSIS or default_analysis
     t0 = time.perf_counter()
@@ -195,7 +205,20 @@ def _write_report(task: dict[str, Any], logs: list, analysis: Any, sha256: list[
 
 def run_chunk(tasks: Sequence[dict[str, Any]], analysis: AnalysisFn | None = None
               ) -> list[dict[str, Any]]:
-    """:func:`run_task` over a chunk (one submission to a pool or cluster), one BLAS thread."""
+    """:func:`run_task` over a chunk (one submission to a pool or cluster), one BLAS thread.
+
+    Parameters
+    ----------
+    tasks : sequence of dict
+        The chunk's tasks.
+    analysis : callable, optional
+        As :func:`run_task`.
+
+    Returns
+    -------
+    list of dict
+        The records, in the order of ``tasks``.
+    """
     with single_threaded_blas():
         return [run_task(t, analysis) for t in tasks]
 
@@ -215,6 +238,18 @@ def chunk_size(n_tasks: int, workers: int) -> int:
     A submission costs about a millisecond (pickling a small dict and the record back),
     a log's analysis typically hundreds: chunks only pay off for many small files, while
     the tail of a large chunk idles the other workers.
+
+    Parameters
+    ----------
+    n_tasks : int
+        Number of tasks.
+    workers : int
+        Number of worker processes.
+
+    Returns
+    -------
+    int
+        Tasks per chunk, 1 to 8.
     """
     if n_tasks <= 0:
         return 1
@@ -232,14 +267,44 @@ def _task_bytes(task: dict[str, Any]) -> int:
 
 
 def chunks(tasks: Sequence[dict[str, Any]], size: int) -> list[list[dict[str, Any]]]:
-    """Chunks of ``size`` tasks, largest files first (longest-processing-time-first
-    scheduling: the big logs do not end up alone at the tail of the run)."""
+    """Chunks of ``size`` tasks, largest files first.
+
+    Longest-processing-time-first scheduling: the big logs do not end up alone at the
+    tail of the run.
+
+    Parameters
+    ----------
+    tasks : sequence of dict
+        The tasks.
+    size : int
+        Tasks per chunk.
+
+    Returns
+    -------
+    list of list of dict
+    """
     order = sorted(tasks, key=lambda t: (-_task_bytes(t), t["id"]))
     return [order[i:i + size] for i in range(0, len(order), size)]
 
 
 def resolve_jobs(jobs: int | None) -> int:
-    """``jobs`` checked, defaulting to :func:`os.cpu_count`."""
+    """``jobs`` checked, defaulting to :func:`os.cpu_count`.
+
+    Parameters
+    ----------
+    jobs : int or None
+        Worker processes asked for.
+
+    Returns
+    -------
+    int
+        At least 1.
+
+    Raises
+    ------
+    UsageError
+        Not a whole number >= 1.
+    """
     if jobs is None:
         return max(1, os.cpu_count() or 1)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
@@ -249,7 +314,22 @@ def resolve_jobs(jobs: int | None) -> int:
 
 def run_local(tasks: Sequence[dict[str, Any]], *, jobs: int, analysis: AnalysisFn | None
               ) -> Iterator[dict[str, Any]]:
-    """Yield a record per task as they finish: in-process for one job, else a process pool."""
+    """Yield a record per task as they finish: in-process for one job, else a process pool.
+
+    Parameters
+    ----------
+    tasks : sequence of dict
+        The tasks (:func:`run_task`).
+    jobs : int
+        Worker processes.
+    analysis : callable or None
+        As :func:`run_task` (picklable).
+
+    Yields
+    ------
+    dict
+        A record per task (results pickled back from the workers hold the result objects).
+    """
     if jobs == 1 or len(tasks) <= 1:
         _init_worker(analysis)
         for t in tasks:
@@ -295,6 +375,20 @@ def run_dask(tasks: Sequence[dict[str, Any]], *, address: str, analysis: Analysi
 
     The file bytes travel with the tasks (a bounded number in flight); per-log
     reports are not written by the cluster (the caller renders them locally).
+
+    Parameters
+    ----------
+    tasks : sequence of dict
+        The tasks (:func:`run_task`).
+    address : str
+        The scheduler's address (``tcp://host:8786``).
+    analysis : callable or None
+        As :func:`run_task` (picklable).
+
+    Yields
+    ------
+    dict
+        A record per task.
 
     Raises
     ------

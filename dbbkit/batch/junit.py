@@ -28,10 +28,22 @@ def junit_xml(entries: Sequence[Mapping[str, Any]], errors: Sequence[Mapping[str
 
     Parameters
     ----------
-    entries : records with ``id``, ``name`` and ``metrics`` (checked metric -> value)
-    errors : ``{"entry", "stage", "type", "message"}`` of bad inputs
-    comparisons : :class:`~dbbkit.batch.checks.Comparison` of every compared metric
-    missing : baseline entries not found (``{"id", "name"}``)
+    entries : sequence of BatchEntry or mapping
+        Entries with ``id``, ``name`` and ``metrics`` (checked metric -> value).
+    errors : sequence of mapping
+        ``{"entry", "stage", "type", "message"}`` of bad inputs.
+    comparisons : sequence of Comparison
+        Every compared metric (:class:`~dbbkit.batch.checks.Comparison`).
+    missing : sequence of mapping
+        Baseline entries not found (``{"id", "name"}``).
+    suite : str
+        The test suite's name.
+
+    Returns
+    -------
+    str
+        The XML document: a test case per checked metric (a failure when regressed), an
+        error per bad input, a skipped case per missing metric or entry.
     """
     by_key = {(c.entry, c.metric): c for c in comparisons}
     cases: list[ET.Element] = []

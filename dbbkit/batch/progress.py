@@ -52,16 +52,37 @@ class Progress:
         self._last_draw = 0.0
 
     def rate(self) -> float:
-        """Files per second so far."""
+        """Files per second so far.
+
+        Returns
+        -------
+        float
+            Files finished per second of wall time since the start [1/s].
+        """
         dt = time.perf_counter() - self.t0
         return self.done / dt if dt > 0 else 0.0
 
     def eta_s(self) -> float | None:
+        """Estimated time to finish at the rate so far.
+
+        Returns
+        -------
+        float or None
+            Seconds left [s]; None before the first file is done.
+        """
         r = self.rate()
         return (self.total - self.done) / r if r > 0 else None
 
     def update(self, name: str, status: str = "ok") -> None:
-        """One more file finished."""
+        """One more file finished: count it and draw the bar or print a line.
+
+        Parameters
+        ----------
+        name : str
+            The file's name, shown on the line.
+        status : str
+            ``'ok'`` or ``'BAD'``.
+        """
         self.done += 1
         if not self.enabled:
             return

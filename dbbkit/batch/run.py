@@ -49,6 +49,7 @@ class BatchResult:
     Attributes
     ----------
     root, outdir : Path
+        The folder searched and the output folder.
     entries : list of BatchEntry
         One per log (``kind='log'``) and per direction pair (``kind='pair'``), sorted by
         id, holding the analysis as a result object (:class:`~dbbkit.batch.entry.BatchEntry`;
@@ -65,9 +66,15 @@ class BatchResult:
     skipped : list of str
         Files that are not logs.
     warnings : list of str
+        What the run noticed (unpaired circles, reports not written...).
     outputs : dict of str to Path
         ``results``, ``index``, ``junit``, ``baseline`` (those written).
+    baseline_path : Path or None
+        The baseline compared with (or written).
+    baseline_updated : bool
+        The baseline file was written by this run.
     exit_code : int
+        0 ok, 1 a regression, 2 a bad input (module docstring).
     """
 
     root: Path
@@ -87,10 +94,12 @@ class BatchResult:
 
     @property
     def regressions(self) -> list[Comparison]:
+        """The comparisons with status ``regressed``."""
         return [c for c in self.comparisons if c.status == "regressed"]
 
     @property
     def improvements(self) -> list[Comparison]:
+        """The comparisons with status ``improved``."""
         return [c for c in self.comparisons if c.status == "improved"]
 
     @property
@@ -105,7 +114,19 @@ def _num(v: Any) -> str:
 
 
 def readable_name(metadata: Sequence[Mapping[str, Any]], paths: Sequence[str]) -> str:
-    """``machine test R50 F3000 ccw P+VFF`` from the metadata (directions joined for a pair)."""
+    """``machine test R50 F3000 ccw P+VFF`` from the metadata (directions joined for a pair).
+
+    Parameters
+    ----------
+    metadata : sequence of mapping
+        Each log's metadata.
+    paths : sequence of str
+        The logs' paths (their stems name an entry without metadata).
+
+    Returns
+    -------
+    str
+    """
     md = metadata[0] if metadata else {}
     dirs = "+".join(str(m.get("direction")) for m in metadata if m.get("direction"))
     parts = [md.get("machine"), md.get("test"),
@@ -117,6 +138,19 @@ def readable_name(metadata: Sequence[Mapping[str, Any]], paths: Sequence[str]) -
 
 
 def group_key(metadata: Mapping[str, Any]) -> dict[str, Any]:
+    """The grouping key of a log: :data:`~dbbkit.batch.entry.GROUP_KEYS` of its metadata.
+
+    Parameters
+    ----------
+    metadata : mapping
+        The log's metadata.
+
+    Returns
+    -------
+    dict
+        ``machine``, ``test``, ``radius_mm``, ``feed_mm_min``, ``direction``,
+        ``controller`` (None where absent).
+    """
     return {k: metadata.get(k) for k in GROUP_KEYS}
 
 
@@ -136,6 +170,11 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
     same folder and :func:`dbbkit.log.testkey.pair_directions` pairs them (the same rule
     as ``dbbkit analyze`` and the report: equal :class:`~dbbkit.log.testkey.TestKey`, one
     log of each direction). Ambiguous sets are not paired (a warning says so).
+
+    Parameters
+    ----------
+    records : iterable of mapping
+        The task records (:func:`dbbkit.batch.execute.run_task`).
 
     Returns
     -------
@@ -455,7 +494,28 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
 
 def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *, root: Path,
                      version: str, generated_utc: str) -> dict[str, Any]:
-    """The ``results.json`` document (docs/batch.md); ``generated_utc`` is its one timestamp."""
+    """The ``results.json`` document (docs/batch.md); ``generated_utc`` is its one timestamp.
+
+    The entries become JSON here (:meth:`~dbbkit.batch.entry.BatchEntry.to_json`), once.
+
+    Parameters
+    ----------
+    result : BatchResult
+        The assembled run.
+    overrides : mapping of str to Tolerance
+        The tolerance overrides used.
+    root : Path
+        The folder searched.
+    version : str
+        The dbbkit version.
+    generated_utc : str
+        ISO 8601 time stamp (UTC).
+
+    Returns
+    -------
+    dict
+        JSON-ready, floats made stable.
+    """
     entries = [e.to_json() for e in result.entries]  # the one conversion to JSON
     groups: dict[str, dict[str, Any]] = {}
     for e in entries:
@@ -484,10 +544,22 @@ def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *,
         "warnings": result.warnings, "feed_sweeps": feed_sweeps(entries)})
 
 
-def feed_sweeps(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Joint feed fits (:func:`dbbkit.dbb.feed_sweep.feed_sweep`) of the circles analysed at
-    two or more feeds: on the direction pairs where the circle has them, else on the
-    single-direction logs. Each item adds ``entries`` (the ids used) to the sweep."""
+def feed_sweeps(entries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Joint feed fits of the circles analysed at two or more feeds.
+
+    :func:`dbbkit.dbb.feed_sweep.feed_sweep` on the direction pairs where the circle has
+    them, else on the single-direction logs.
+
+    Parameters
+    ----------
+    entries : sequence of mapping
+        ``results.json`` entries (``id``, ``kind``, ``status``, ``analysis``).
+
+    Returns
+    -------
+    list of dict
+        One feed sweep per circle, with ``entries`` (the ids used) added.
+    """
     from dbbkit.dbb.feed_sweep import feed_sweep, group_sweeps, sweep_key
     from dbbkit.errors import DbbkitError
     ok = [e for e in entries if e.get("status") != "error" and e.get("analysis")]
@@ -504,5 +576,15 @@ def feed_sweeps(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def results_json(doc: Mapping[str, Any]) -> str:
-    """Deterministic JSON text: sorted keys, stable floats, one trailing newline."""
+    """Deterministic JSON text: sorted keys, stable floats, one trailing newline.
+
+    Parameters
+    ----------
+    doc : mapping
+        The document (:func:`results_document`).
+
+    Returns
+    -------
+    str
+    """
     return json.dumps(doc, indent=1, sort_keys=True, allow_nan=False, ensure_ascii=False) + "\n"
