@@ -55,7 +55,7 @@ from typing import Any
 
 __all__ = ["Tolerance", "Metric", "METRICS", "metric", "checked", "checked_values",
            "comparison_names", "comparison_values", "per_direction_circle_metrics",
-           "AXIS", "DIRECTION"]
+           "bidirectional_circle_metrics", "circle_key", "AXIS", "DIRECTION"]
 
 #: placeholder of a per-axis metric's name and path
 AXIS = "{axis}"
@@ -523,3 +523,39 @@ def per_direction_circle_metrics() -> tuple[Metric, ...]:
     """
     return tuple(m for m in METRICS if m.per == "direction" and m.path is not None
                  and m.path.startswith("circle."))
+
+
+def bidirectional_circle_metrics() -> tuple[Metric, ...]:
+    """The ISO 230-4 figures that need both directions of a circle (``circle.<X>``).
+
+    Returns
+    -------
+    tuple of Metric
+        ``G_b``, ``H``, ``D`` in table order: None in a single-direction analysis.
+    """
+    return tuple(m for m in METRICS if m.per is None and m.path is not None
+                 and m.path.startswith("circle."))
+
+
+def circle_key(m: Metric) -> str:
+    """The key of a circle figure in the ``circle`` block (``G_lsc_um`` of
+    ``circle.G_lsc_um.{direction}``).
+
+    Parameters
+    ----------
+    m : Metric
+        A metric whose path starts with ``circle.``.
+
+    Returns
+    -------
+    str
+        The second segment of its path.
+
+    Raises
+    ------
+    ValueError
+        The metric is not a figure of the ``circle`` block.
+    """
+    if m.path is None or not m.path.startswith("circle."):
+        raise ValueError(f"metric {m.name!r} is not a figure of the circle block")
+    return m.path.split(".")[1]

@@ -15,14 +15,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from dbbkit._record import JsonRecord
+from dbbkit.dbb.metric_registry import (bidirectional_circle_metrics, circle_key,
+                                        per_direction_circle_metrics)
 
 __all__ = ["LogEntry", "MaxRms", "CommandGlitches", "ContourStats", "CircleFigures", "CircleAnalysis",
            "PathAnalysis", "Analysis", "analysis_from_json"]
 
-#: the per-direction ISO 230-4 figures of :class:`CircleFigures` [µm]
-PER_DIRECTION = ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")
-#: the figures that need both directions [µm]
-BIDIRECTIONAL = ("G_b_um", "H_um", "D_um")
+#: the per-direction ISO 230-4 figures of :class:`CircleFigures` [µm] (metric registry)
+PER_DIRECTION = tuple(circle_key(m) for m in per_direction_circle_metrics())
+#: the figures that need both directions [µm] (metric registry)
+BIDIRECTIONAL = tuple(circle_key(m) for m in bidirectional_circle_metrics())
 
 
 @dataclass(frozen=True)

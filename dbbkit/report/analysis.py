@@ -229,8 +229,8 @@ def direction_runs(details: Any) -> list[Run]:
     direction's evaluation window (:func:`dbbkit.metrics.max_rms_um`, the same
     function the analysis uses), and the per-direction ISO numbers (the metric
     registry's :func:`~dbbkit.dbb.metric_registry.per_direction_circle_metrics`,
-    read through it) are copied, so the result equals a single-direction analysis of
-    that log without running the evaluation twice.
+    read through it) are copied and the bi-directional ones left None, so the result
+    equals a single-direction analysis of that log without running the evaluation twice.
 
     Parameters
     ----------
@@ -244,13 +244,13 @@ def direction_runs(details: Any) -> list[Run]:
         One per (log, direction) of ``details.runs``, flagged
         ``split_from_bidirectional``.
     """
-    from dbbkit.dbb.metric_registry import per_direction_circle_metrics
+    from dbbkit.dbb.metric_registry import (bidirectional_circle_metrics, circle_key,
+                                            per_direction_circle_metrics)
     from dbbkit.metrics import max_rms_um
     result = details.result
     res = result.to_json()
     circ = res.get("circle") or {}
-    figures = [(m.path.split(".")[1], dict(m.items(result)))
-               for m in per_direction_circle_metrics()]
+    figures = [(circle_key(m), dict(m.items(result))) for m in per_direction_circle_metrics()]
     out = []
     for rd in details.runs:
         w = rd.window
@@ -263,7 +263,7 @@ def direction_runs(details: Any) -> list[Run]:
                "circle": {**{k: circ.get(k) for k in ("radius_mm", "center_mm", "feed_mm_min")},
                           "directions": [d],
                           **{key: {d: values.get(d)} for key, values in figures},
-                          "G_b_um": None, "H_um": None, "D_um": None},
+                          **{circle_key(m): None for m in bidirectional_circle_metrics()}},
                "split_from_bidirectional": True}
         out.append(Run(one, [details.logs[rd.log_index]], None, log_indices=[rd.log_index]))
     return out

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from dbbkit.dbb.analyze import analyze
-from dbbkit.dbb.metric_registry import (METRICS, Tolerance, checked, checked_values,
+from dbbkit.dbb.metric_registry import (METRICS, Tolerance, bidirectional_circle_metrics,
+                                        checked, checked_values, circle_key,
                                         comparison_names, comparison_values, metric,
                                         per_direction_circle_metrics)
 from dbbkit.log.model import Metadata, ServoLog
@@ -205,6 +206,9 @@ def test_comparison_values_follow_their_definitions(analyses):
 def test_per_direction_figures_and_lookup():
     assert [m.path for m in per_direction_circle_metrics()] == [
         f"circle.{k}.{{direction}}" for k in ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")]
+    assert [circle_key(m) for m in bidirectional_circle_metrics()] == ["G_b_um", "H_um", "D_um"]
+    with pytest.raises(ValueError):
+        circle_key(metric("contour_max_um"))
     assert metric("tracking_x_max_um") is metric("tracking_um.y.max") is metric(
         "tracking_{axis}_max_um")
     assert metric("circle.G_mz_um.cw").name == "G_mz_{direction}_um"
