@@ -57,35 +57,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "atomic_path", "check_writable", "json_safe", "sha256_file", "sha256_text",
         "write_bytes", "write_text",
     ),
-    "dbbkit.batch.baseline": (
-        "BaselineEntry", "BaselineEntry.to_json", "Match", "baseline_text", "is_baseline_file",
-        "load_baseline", "match_entries",
-    ),
-    "dbbkit.batch.checks": (
-        "Comparison", "Comparison.to_json", "Tolerance", "Tolerance.allowed", "Tolerance.spec",
-        "checked_metrics", "compare_metrics", "flatten", "parse_tolerances", "stable",
-        "stable_float", "tolerance_for",
-    ),
-    "dbbkit.batch.discover": (
-        "Discovery",
-    ),
-    "dbbkit.batch.execute": (
-        "chunk_size", "chunks", "resolve_jobs", "run_chunk", "run_dask", "run_local",
-        "run_task",
-    ),
-    "dbbkit.batch.junit": (
-        "junit_xml",
-    ),
-    "dbbkit.batch.progress": (
-        "Progress.eta_s", "Progress.rate", "Progress.update",
-    ),
-    "dbbkit.batch.reports": (
-        "full_report_available", "write_log_report",
-    ),
-    "dbbkit.batch.run": (
-        "BatchResult", "BatchResult.improvements", "BatchResult.regressions", "feed_sweeps",
-        "find_pairs", "group_key", "readable_name", "results_document", "results_json",
-    ),
     "dbbkit.cli": (
         "build_parser", "main",
     ),
@@ -116,12 +87,9 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "mm_per_rpm_sample", "open_position_plant", "position_loop", "unacceptable_zeros",
         "zpetc_response",
     ),
-    "dbbkit.dbb.analyze": (
-        "AnalysisDetails", "RunDetails", "evaluation_of",
-    ),
     "dbbkit.dbb.arc": (
         "EvaluationArc", "EvaluationArc.mask", "EvaluationArc.n_samples",
-        "find_evaluation_arcs", "on_circle_tolerance_mm", "plateau_speed", "unwrap_rad",
+        "find_evaluation_arcs", "plateau_speed", "unwrap_rad",
     ),
     "dbbkit.dbb.ballbar": (
         "BallbarAnalysis", "BallbarAnalysis.to_json", "analyze_ballbar",
@@ -152,11 +120,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     ),
     "dbbkit.dbb.result": (
         "CircleAnalysis", "CircleFigures", "ContourStats", "EvaluationWindow", "MaxRms",
-    ),
-    "dbbkit.geometry": (
-        "CirclePath", "CirclePath.contour_error_mm", "LinePath", "LinePath.contour_error_mm",
-        "PolylinePath", "PolylinePath.contour_error_mm", "circle_from_points",
-        "contour_error_mm", "fit_circle_lsq", "polyline_from_commands", "radial_distance_mm",
     ),
     "dbbkit.ident.arx": (
         "ArxModel.fit", "ArxModel.freqresp", "ArxModel.get_params", "ArxModel.n_params",
@@ -211,10 +174,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.log.survey": (
         "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",
         "survey",
-    ),
-    "dbbkit.metrics": (
-        "max_abs", "max_abs_um", "max_rms_um", "peak_to_valley", "rms", "rms_um",
-        "tracking_error_um",
     ),
     "dbbkit.pipeline": (
         "PipelineResult", "discover_logs", "is_recorded_test",

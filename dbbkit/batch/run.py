@@ -21,7 +21,7 @@ import datetime as _dt
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,18 +30,16 @@ from dbbkit._io import check_writable, write_text
 from dbbkit.batch.baseline import (BaselineEntry, baseline_text, is_baseline_file, load_baseline,
                                    match_entries)
 from dbbkit.batch.checks import (CHECKED, Comparison, Tolerance, checked_metrics, compare_metrics,
-                                 parse_tolerances, stable)
+                                 parse_tolerances, stable, stable_float)
 from dbbkit.batch.discover import discover_logs
+from dbbkit.batch.entry import GROUP_KEYS, BatchEntry
 from dbbkit.batch.execute import AnalysisFn, resolve_jobs, run_dask, run_local
 from dbbkit.batch.junit import junit_xml
 from dbbkit.batch.progress import Progress
 from dbbkit.errors import DbbkitError, OutputError, UsageError
-from dbbkit.log.testkey import pair_directions
+from dbbkit.log.testkey import TestKey, pair_directions
 
 RESULTS_VERSION = 1
-GROUP_KEYS = ("machine", "test", "radius_mm", "feed_mm_min", "direction", "controller")
-#: Metrics checked for a pair entry (the per-direction ones are checked on each log).
-PAIR_PREFIXES = ("circle.G_b_um", "circle.H_um", "diagnosis.")
 
 
 @dataclass
@@ -51,10 +49,12 @@ class BatchResult:
     Attributes
     ----------
     root, outdir : Path
-    entries : list of dict
-        One record per log (``kind='log'``) and per direction pair (``kind='pair'``),
-        sorted by id, as in ``results.json``: ``id``, ``name``, ``paths``, ``sha256``,
-        ``metadata``, ``analysis``, ``metrics`` (checked), ``status``, ``report``.
+        The folder searched and the output folder.
+    entries : list of BatchEntry
+        One per log (``kind='log'``) and per direction pair (``kind='pair'``), sorted by
+        id, holding the analysis as a result object (:class:`~dbbkit.batch.entry.BatchEntry`;
+        ``to_json()`` is its ``results.json`` entry; read access ``e["id"]`` as to that
+        dict).
     errors : list of dict
         Bad inputs: ``{"entry", "stage", "type", "message"}``.
     comparisons : list of Comparison
@@ -66,14 +66,20 @@ class BatchResult:
     skipped : list of str
         Files that are not logs.
     warnings : list of str
+        What the run noticed (unpaired circles, reports not written...).
     outputs : dict of str to Path
         ``results``, ``index``, ``junit``, ``baseline`` (those written).
+    baseline_path : Path or None
+        The baseline compared with (or written).
+    baseline_updated : bool
+        The baseline file was written by this run.
     exit_code : int
+        0 ok, 1 a regression, 2 a bad input (module docstring).
     """
 
     root: Path
     outdir: Path
-    entries: list[dict[str, Any]] = field(default_factory=list)
+    entries: list[BatchEntry] = field(default_factory=list)
     errors: list[dict[str, Any]] = field(default_factory=list)
     comparisons: list[Comparison] = field(default_factory=list)
     new: list[str] = field(default_factory=list)
@@ -88,16 +94,18 @@ class BatchResult:
 
     @property
     def regressions(self) -> list[Comparison]:
+        """The comparisons with status ``regressed``."""
         return [c for c in self.comparisons if c.status == "regressed"]
 
     @property
     def improvements(self) -> list[Comparison]:
+        """The comparisons with status ``improved``."""
         return [c for c in self.comparisons if c.status == "improved"]
 
     @property
-    def logs(self) -> list[dict[str, Any]]:
+    def logs(self) -> list[BatchEntry]:
         """The per-log entries (not the pairs)."""
-        return [e for e in self.entries if e["kind"] == "log"]
+        return [e for e in self.entries if e.kind == "log"]
 
 
 # ---- naming and grouping ---------------------------------------------------------------
@@ -106,7 +114,19 @@ def _num(v: Any) -> str:
 
 
 def readable_name(metadata: Sequence[Mapping[str, Any]], paths: Sequence[str]) -> str:
-    """``machine test R50 F3000 ccw P+VFF`` from the metadata (directions joined for a pair)."""
+    """``machine test R50 F3000 ccw P+VFF`` from the metadata (directions joined for a pair).
+
+    Parameters
+    ----------
+    metadata : sequence of mapping
+        Each log's metadata.
+    paths : sequence of str
+        The logs' paths (their stems name an entry without metadata).
+
+    Returns
+    -------
+    str
+    """
     md = metadata[0] if metadata else {}
     dirs = "+".join(str(m.get("direction")) for m in metadata if m.get("direction"))
     parts = [md.get("machine"), md.get("test"),
@@ -118,6 +138,19 @@ def readable_name(metadata: Sequence[Mapping[str, Any]], paths: Sequence[str]) -
 
 
 def group_key(metadata: Mapping[str, Any]) -> dict[str, Any]:
+    """The grouping key of a log: :data:`~dbbkit.batch.entry.GROUP_KEYS` of its metadata.
+
+    Parameters
+    ----------
+    metadata : mapping
+        The log's metadata.
+
+    Returns
+    -------
+    dict
+        ``machine``, ``test``, ``radius_mm``, ``feed_mm_min``, ``direction``,
+        ``controller`` (None where absent).
+    """
     return {k: metadata.get(k) for k in GROUP_KEYS}
 
 
@@ -138,6 +171,11 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
     as ``dbbkit analyze`` and the report: equal :class:`~dbbkit.log.testkey.TestKey`, one
     log of each direction). Ambiguous sets are not paired (a warning says so).
 
+    Parameters
+    ----------
+    records : iterable of mapping
+        The task records (:func:`dbbkit.batch.execute.run_task`).
+
     Returns
     -------
     pairs : list of (ccw id, cw id), sorted
@@ -147,8 +185,7 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
     for r in records:
         if r.get("error") or r["kind"] != "log":
             continue
-        circle = (r.get("analysis") or {}).get("circle") or {}
-        if len(circle.get("directions") or []) > 1:  # one log holds both directions
+        if len(_directions(r.get("analysis"))) > 1:  # one log holds both directions
             continue
         cands.append(r)
     pairing = pair_directions([r["metadata"][0] for r in cands],
@@ -162,6 +199,16 @@ def find_pairs(records: Iterable[Mapping[str, Any]]) -> tuple[list[tuple[str, st
                 a, b = b, a
             pairs.append((a["id"], b["id"]))
     return sorted(pairs), sorted(pairing.warnings)
+
+
+def _directions(analysis: Any) -> tuple[str, ...]:
+    """The directions of a circle analysis (object or mapping); () for anything else."""
+    if analysis is None:
+        return ()
+    if isinstance(analysis, Mapping):
+        return tuple((analysis.get("circle") or {}).get("directions") or ())
+    circle = getattr(analysis, "circle", None)
+    return tuple(circle.directions) if circle is not None else ()
 
 
 # ---- the run ---------------------------------------------------------------------------
@@ -374,8 +421,7 @@ def run_batch(dir: str | os.PathLike, out: str | os.PathLike, *,
             result.warnings.append(f"baseline not updated: {len(result.errors)} bad input(s); "
                                    f"fix or remove them first")
         else:
-            entries = {e["id"]: BaselineEntry(e["id"], e["name"], tuple(e["paths"]),
-                                              tuple(e["sha256"]), e["metrics"])
+            entries = {e.id: BaselineEntry(e.id, e.name, e.paths, e.sha256, e.metrics)
                        for e in result.entries}
             write_text(bpath, baseline_text(entries, version=__version__,
                                             created_utc=doc["generated_utc"]), force=True)
@@ -391,7 +437,7 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
               old: Mapping[str, BaselineEntry] | None, overrides: Mapping[str, Tolerance],
               update_baseline: bool) -> None:
     """Entries, errors, comparisons, statuses and the exit code from the records."""
-    entries: list[dict[str, Any]] = []
+    entries: list[BatchEntry] = []
     for rid in sorted(records):
         r = records[rid]
         result.warnings.extend(r.get("warnings") or [])
@@ -401,36 +447,38 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
             result.errors.append({"entry": rid, **r["error"]})
             if r["kind"] == "pair":
                 continue
-        metrics = checked_metrics(r["analysis"]) if r["analysis"] else {}
-        if r["kind"] == "pair":
-            metrics = {k: v for k, v in metrics.items() if k.startswith(PAIR_PREFIXES)}
+        # a pair checks only the metrics that need both directions (the registry's
+        # ``on_pair``); the per-direction ones are checked on each log
+        metrics = {k: stable_float(v) for k, v in checked_metrics(
+            r["analysis"], pair=r["kind"] == "pair").items()} if r["analysis"] else {}
         md = r["metadata"] or [{}]
-        entries.append({"id": rid, "kind": r["kind"], "name": readable_name(md, r["paths"]),
-                        "paths": list(r["paths"]), "sha256": list(r["sha256"]),
-                        "formats": list(r.get("formats") or []),
-                        "samples": list(r.get("samples") or []), "metadata": md,
-                        "group": group_key(md[0]), "analysis": r["analysis"],
-                        "metrics": metrics, "report": r.get("report"),
-                        "status": "error" if r["error"] else "ok"})
-    good = {e["id"]: BaselineEntry(e["id"], e["name"], tuple(e["paths"]), tuple(e["sha256"]),
-                                   e["metrics"]) for e in entries if e["status"] != "error"}
+        entries.append(BatchEntry(
+            id=rid, kind=r["kind"], name=readable_name(md, r["paths"]), paths=tuple(r["paths"]),
+            sha256=tuple(r["sha256"]), formats=tuple(r.get("formats") or ()),
+            samples=tuple(r.get("samples") or ()), metadata=tuple(md),
+            key=None if r["error"] and r["error"]["stage"] == "read" else
+            TestKey.from_metadata(md[0]),
+            analysis=r["analysis"], metrics=metrics, report=r.get("report"),
+            status="error" if r["error"] else "ok"))
+    good = {e.id: BaselineEntry(e.id, e.name, e.paths, e.sha256, e.metrics)
+            for e in entries if e.status != "error"}
     if old is not None:
         matches, missing = match_entries(good, old)
-        by_id = {e["id"]: e for e in entries}
-        bad_ids = {e["id"] for e in entries if e["status"] == "error"}
+        index = {e.id: i for i, e in enumerate(entries)}
+        bad_ids = {e.id for e in entries if e.status == "error"}
         for m in matches:
-            e = by_id[m.entry]
-            e["baseline_match"] = m.note
+            i = index[m.entry]
+            e = entries[i]
             if m.baseline is None:
                 result.new.append(m.entry)
-                e["status"] = "new"
+                entries[i] = replace(e, baseline_match=m.note, status="new")
                 continue
-            comps = compare_metrics(m.entry, e["name"], m.baseline.metrics, e["metrics"],
-                                    overrides)
+            comps = compare_metrics(m.entry, e.name, m.baseline.metrics, e.metrics, overrides)
             result.comparisons.extend(comps)
             statuses = {c.status for c in comps}
-            e["status"] = ("regressed" if "regressed" in statuses else
-                           "improved" if "improved" in statuses else "unchanged")
+            entries[i] = replace(e, baseline_match=m.note, status=(
+                "regressed" if "regressed" in statuses else
+                "improved" if "improved" in statuses else "unchanged"))
         # a bad file whose id is in the baseline is reported as bad, not as missing
         result.missing = [b.id for b in missing if b.id not in bad_ids]
         result.missing_entries = [{"id": b.id, "name": b.name, "paths": list(b.paths)}
@@ -446,9 +494,31 @@ def _assemble(result: BatchResult, records: Mapping[str, dict[str, Any]],
 
 def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *, root: Path,
                      version: str, generated_utc: str) -> dict[str, Any]:
-    """The ``results.json`` document (docs/batch.md); ``generated_utc`` is its one timestamp."""
+    """The ``results.json`` document (docs/batch.md); ``generated_utc`` is its one timestamp.
+
+    The entries become JSON here (:meth:`~dbbkit.batch.entry.BatchEntry.to_json`), once.
+
+    Parameters
+    ----------
+    result : BatchResult
+        The assembled run.
+    overrides : mapping of str to Tolerance
+        The tolerance overrides used.
+    root : Path
+        The folder searched.
+    version : str
+        The dbbkit version.
+    generated_utc : str
+        ISO 8601 time stamp (UTC).
+
+    Returns
+    -------
+    dict
+        JSON-ready, floats made stable.
+    """
+    entries = [e.to_json() for e in result.entries]  # the one conversion to JSON
     groups: dict[str, dict[str, Any]] = {}
-    for e in result.entries:
+    for e in entries:
         if e["kind"] != "log":
             continue
         k = json.dumps(e["group"], sort_keys=True)
@@ -456,7 +526,7 @@ def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *,
     group_list = sorted(groups.values(), key=lambda g: _sort_key(g["key"]))
     tolerances = {pat: tol.spec() for pat, tol in CHECKED}
     tolerances.update({pat: tol.spec() for pat, tol in overrides.items()})
-    n_logs = sum(1 for e in result.entries if e["kind"] == "log")
+    n_logs = sum(1 for e in entries if e["kind"] == "log")
     summary = {"logs": n_logs, "pairs": len(result.entries) - n_logs,
                "errors": len(result.errors), "regressions": len(result.regressions),
                "improvements": len(result.improvements), "new": len(result.new),
@@ -468,16 +538,28 @@ def results_document(result: BatchResult, overrides: Mapping[str, Tolerance], *,
         "baseline": None if result.baseline_path is None else {
             "path": str(result.baseline_path), "updated": bool(result.baseline_updated)},
         "tolerances": tolerances, "summary": summary, "groups": group_list,
-        "entries": result.entries, "errors": result.errors,
+        "entries": entries, "errors": result.errors,
         "comparisons": [c.to_json() for c in result.comparisons],
         "new": result.new, "missing": result.missing_entries, "skipped": result.skipped,
-        "warnings": result.warnings, "feed_sweeps": feed_sweeps(result.entries)})
+        "warnings": result.warnings, "feed_sweeps": feed_sweeps(entries)})
 
 
-def feed_sweeps(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Joint feed fits (:func:`dbbkit.dbb.feed_sweep.feed_sweep`) of the circles analysed at
-    two or more feeds: on the direction pairs where the circle has them, else on the
-    single-direction logs. Each item adds ``entries`` (the ids used) to the sweep."""
+def feed_sweeps(entries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Joint feed fits of the circles analysed at two or more feeds.
+
+    :func:`dbbkit.dbb.feed_sweep.feed_sweep` on the direction pairs where the circle has
+    them, else on the single-direction logs.
+
+    Parameters
+    ----------
+    entries : sequence of mapping
+        ``results.json`` entries (``id``, ``kind``, ``status``, ``analysis``).
+
+    Returns
+    -------
+    list of dict
+        One feed sweep per circle, with ``entries`` (the ids used) added.
+    """
     from dbbkit.dbb.feed_sweep import feed_sweep, group_sweeps, sweep_key
     from dbbkit.errors import DbbkitError
     ok = [e for e in entries if e.get("status") != "error" and e.get("analysis")]
@@ -494,5 +576,15 @@ def feed_sweeps(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def results_json(doc: Mapping[str, Any]) -> str:
-    """Deterministic JSON text: sorted keys, stable floats, one trailing newline."""
+    """Deterministic JSON text: sorted keys, stable floats, one trailing newline.
+
+    Parameters
+    ----------
+    doc : mapping
+        The document (:func:`results_document`).
+
+    Returns
+    -------
+    str
+    """
     return json.dumps(doc, indent=1, sort_keys=True, allow_nan=False, ensure_ascii=False) + "\n"
