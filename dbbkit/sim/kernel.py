@@ -327,7 +327,11 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
       loop-carried dependency chains short;
     * the leading zero coefficients of the numerators (dead times; ``dims[9:13]``) are
       skipped, so a value enters no chain it cannot affect;
-    * every coefficient sits in a local array at a constant offset (no strides to load).
+    * every coefficient sits in a local array at a constant offset (no strides to load);
+    * the Karnopp cases are a max and a min (no branches, so both axes share vector
+      instructions), and the friction torque is ``(yt - vnext) / h0``, equal in exact
+      arithmetic to :func:`_loop`'s per-case formulas; :func:`_two_axis` checks the
+      friction parameters this needs.
     """
     L1N = len(dims[1])
     L1D = len(dims[2])
@@ -651,16 +655,14 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         vp_1 = (yt_1 - hcp_1) * inv_pos_1
         vq_0 = (yt_0 - hcn_0) * inv_neg_0
         vq_1 = (yt_1 - hcn_1) * inv_neg_1
-        vnext_0 = vp_0 if yt_0 > hcp_0 else (vq_0 if yt_0 < hcn_0 else 0.0)
-        vnext_1 = vp_1 if yt_1 > hcp_1 else (vq_1 if yt_1 < hcn_1 else 0.0)
-        tp_0 = fr0_0 + fr1_0 * vp_0
-        tp_1 = fr0_1 + fr1_1 * vp_1
-        tq_0 = fr2_0 + fr3_0 * vq_0
-        tq_1 = fr2_1 + fr3_1 * vq_1
-        ts_0 = yt_0 * inv_h0_0
-        ts_1 = yt_1 * inv_h0_1
-        tf_0 = tp_0 if yt_0 > hcp_0 else (tq_0 if yt_0 < hcn_0 else ts_0)
-        tf_1 = tp_1 if yt_1 > hcp_1 else (tq_1 if yt_1 < hcn_1 else ts_1)
+        # Karnopp without branches (c_neg <= c_pos, 1 + h0 b > 0: _two_axis): yt > hcp
+        # makes vp > 0 and vq > 0, yt < hcn both < 0, and between them vp <= 0 <= vq,
+        # so this is vp, vq or 0 exactly; the friction torque of every case is
+        # (yt - vnext) / h0 (slide: c + b vnext; stick: yt / h0)
+        vnext_0 = max(vp_0, 0.0) + min(vq_0, 0.0)
+        vnext_1 = max(vp_1, 0.0) + min(vq_1, 0.0)
+        tf_0 = (yt_0 - vnext_0) * inv_h0_0
+        tf_1 = (yt_1 - vnext_1) * inv_h0_1
         tau_0 = known_0 - tf_0
         tau_1 = known_1 - tf_1
         rtau[2 * m] = tau_0
@@ -788,12 +790,23 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
     return _run(*args, fb, vcmd, vel_out, cur, pos)
 
 
+def _two_axis(spec) -> bool:
+    """Whether :func:`_loop2` runs ``spec`` (:func:`specialise`'s tuple): two axes and a
+    Karnopp model it may write without branches, ``c_neg <= c_pos`` and ``1 + h0 b > 0``
+    on both sides (else :func:`_loop`, which tests the cases in their order)."""
+    if len(spec[0][0]) != 2:
+        return False
+    h0, fric = spec[15][1], spec[17]
+    return bool(np.all(h0 > 0) and np.all(fric[:, 2] <= fric[:, 0]) and
+                np.all(1.0 + h0 * fric[:, 1] > 0) and np.all(1.0 + h0 * fric[:, 3] > 0))
+
+
 def _run(*args):
-    return (_loop2 if len(args[0][0]) == 2 else _loop)(*args)
+    return (_loop2 if _two_axis(args) else _loop)(*args)
 
 
 def _run_py(*args):
-    return (_loop2 if len(args[0][0]) == 2 else _loop).py_func(*args)
+    return (_loop2 if _two_axis(args) else _loop).py_func(*args)
 
 
 def _closed_loop_py(*args):
@@ -809,7 +822,7 @@ closed_loop.py_func = _closed_loop_py
 def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
            f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
            pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
-           fb, vcmd_max, cur_max, start, stop):
+           fb, vcmd_max, cur_max, use2, start, stop):
     """Runs ``start .. stop-1`` of ``D`` independent runs of :func:`_loop`.
 
     Every per-run input has a leading axis ``D`` (``ref``, the geometry, ``pos_gain`` and
@@ -817,7 +830,8 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     ``quantum`` and the noises may be ``None`` as in :func:`_loop`, for every run at once.
     Writes the feedback ``fb`` (D, A, N) and, per run and axis, the largest absolute
     velocity command ``vcmd_max`` (D, A) and drive torque command ``cur_max`` (D, A)
-    (NaN when a run produced NaN). The velocities and positions are scratch. The GIL is
+    (NaN when a run produced NaN). The velocities and positions are scratch. ``use2``:
+    run :func:`_loop2` (two axes, :func:`_two_axis` true for every run). The GIL is
     released (``nogil``), so :func:`closed_loop_batch` runs slices of the runs in threads,
     one per core. (A ``prange`` loop would do the same, but numba's parallel backend
     cannot pass the ``dims`` tuples that select the specialisation into its outlined
@@ -830,7 +844,7 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     cur = np.empty((n_ax, n_s))
     pos = np.empty((n_ax, n_s))
     for d in range(start, stop):
-        if n_ax == 2:
+        if use2:
             _loop2(dims, ref, rz[d], _row(kp, d), _row(ff, d),
                    ccc_gain[d], sin_t, cos_t, kappa,
                    _row(f1n, d), _row(f1d, d),
@@ -950,12 +964,13 @@ def closed_loop_batch(runs, *, threads=None):
     n_thr = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
     n_thr = min(n_thr, n_runs) if JIT_ENABLED else 1
     edges = np.linspace(0, n_runs, n_thr + 1).round().astype(int)
+    use2 = all(_two_axis(sp) for sp in specs)
     if n_thr == 1:
-        _batch(*out, fb, vmax, cmax, 0, n_runs)
+        _batch(*out, fb, vmax, cmax, use2, 0, n_runs)
     else:
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=n_thr) as pool:
-            jobs = [pool.submit(_batch, *out, fb, vmax, cmax, int(a), int(b))
+            jobs = [pool.submit(_batch, *out, fb, vmax, cmax, use2, int(a), int(b))
                     for a, b in zip(edges[:-1], edges[1:])]
             for j in jobs:
                 j.result()

@@ -273,3 +273,86 @@ def test_batch_equals_single_runs(monkeypatch, case):
             np.testing.assert_allclose(cmax[d], np.abs(out[3]).max(axis=1), rtol=1e-12)
         if len(variants) > 1 and base[5]:
             assert not np.allclose(fb[0], fb[1])
+
+
+def _vary(args, rng, *, f1n_delay=False, vn_delay=3, f2n_delay=3, longer_vd=False,
+          longer_g=False, no_quantum=False, backlash=False):
+    """A copy of closed_loop's inputs with other filter orders and dead times but about
+    the same (stable) dynamics: numerators perturbed by 1 %, small terms where the
+    built-in machine has exact zeros (numerator delays ``*_delay`` instead of 3; F1
+    without its k = 0 term), small extra terms (longer V and G_d), a trailing zero column
+    (trimmed by the kernel)."""
+    a = [np.array(x, float) if isinstance(x, np.ndarray) else x for x in args]
+    for i in (11, 13, 16, 18):                          # f1n f2n vn gn
+        a[i] = a[i] * (1.0 + 0.01 * rng.standard_normal(a[i].shape))
+    if f1n_delay:
+        a[11][:, 1] += a[11][:, 0]
+        a[11][:, 0] = 0.0
+    for i, k in ((16, vn_delay), (13, f2n_delay)):
+        for j in range(k, 3):
+            a[i][:, j] = 1e-3 * a[i][:, 3]
+    if longer_vd:
+        a[17] = np.pad(a[17], ((0, 0), (0, 2)))
+        a[17][:, -2] = 1e-3
+    if longer_g:
+        a[18] = np.pad(a[18], ((0, 0), (0, 1)))
+        a[18][:, -1] = 0.01 * a[18][:, 1]
+        a[19] = np.pad(a[19], ((0, 0), (0, 1)))
+        a[19][:, -1] = -1e-3
+    a[12] = np.pad(a[12], ((0, 0), (0, 1)))            # a trailing zero column
+    if no_quantum:
+        a[26] = np.zeros_like(a[26])
+    if backlash:
+        a[24] = np.full(2, 0.003)
+    return tuple(a)
+
+
+VARIANTS = [dict(f1n_delay=True), dict(vn_delay=1), dict(vn_delay=2, f2n_delay=1),
+            dict(longer_vd=True, no_quantum=True), dict(longer_g=True, backlash=True),
+            dict(f1n_delay=True, vn_delay=2, f2n_delay=2, longer_vd=True, longer_g=True)]
+
+
+@pytest.mark.parametrize("variant", range(len(VARIANTS)))
+def test_two_axis_kernel_equals_generic_kernel_on_other_orders(monkeypatch, variant):
+    """The two-axis loop (four-lane sums, dead-time skipping, branch-free Karnopp) equals
+    the first generic kernel to 1e-12 for other filter orders and delays than the
+    built-in machine's, on the full controller with friction."""
+    from kernel_v1 import closed_loop_v1
+
+    (base,) = [r for r in _captured_runs(monkeypatch, _circle_runs("P+ZPETC+DDOB+CCC+NC"))
+               if r[0].shape[0] == 2][:1]
+    args = _vary(base, np.random.default_rng(variant), **VARIANTS[variant])
+    assert kernel._two_axis(kernel.specialise(*args))
+    n_ax, n = args[0].shape
+    new = [np.zeros((n_ax, n)) for _ in range(5)]
+    old = [np.zeros((n_ax, n)) for _ in range(5)]
+    kernel.closed_loop(*args, *new)
+    closed_loop_v1(*args, *old)
+    assert all(np.isfinite(x).all() for x in old) and np.abs(old[1]).max() > 1.0
+    for a, b in zip(new, old):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+
+
+def test_friction_outside_the_branch_free_model_runs_the_generic_loop(monkeypatch):
+    """c_neg > c_pos (a fit gone wrong) is not what the two-axis loop's branch-free
+    Karnopp assumes: the kernel runs the loop that tests the cases in order, and still
+    equals the first generic kernel (single run and batch)."""
+    from kernel_v1 import closed_loop_v1
+
+    (base,) = [r for r in _captured_runs(monkeypatch, _circle_runs("P+ZPETC+DDOB+CCC+NC"))
+               if r[0].shape[0] == 2][:1]
+    args = list(base)
+    args[20] = np.array(base[20], float)
+    args[20][0, 0] = 0.3                           # c_pos
+    args[20][0, 2] = 0.6                           # c_neg > c_pos
+    args = tuple(args)
+    assert not kernel._two_axis(kernel.specialise(*args))
+    n_ax, n = args[0].shape
+    new = [np.zeros((n_ax, n)) for _ in range(5)]
+    old = [np.zeros((n_ax, n)) for _ in range(5)]
+    kernel.closed_loop(*args, *new)
+    closed_loop_v1(*args, *old)
+    for a, b in zip(new, old):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+    fb, _, _ = kernel.closed_loop_batch([args, base])
+    np.testing.assert_allclose(fb[0], old[0], rtol=0, atol=1e-12 * np.abs(old[0]).max())
