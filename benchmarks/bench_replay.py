@@ -12,7 +12,11 @@ measured by a dependent multiply-add chain in the same run.
 
 A step is one sample of the whole 2-axis loop (``axis_steps_per_s`` counts axes). Times
 are CPU time of this process (``time.process_time``), so that other jobs sharing the two
-cores do not inflate them; the kernel's wall time is printed too.
+cores do not inflate them; the kernel's wall time is printed too. The kernel figure is the
+median of ``--rounds`` runs, each followed by a run of the first generic kernel
+(``tests/sim/kernel_v1.py``, the reference of the kernel tests) on the same inputs:
+``ratio_vs_first_kernel`` is the median of the per-round ratios, so both see the same load
+(the 1-minute load average is printed with it).
 Batched and objective-only figures (second section): the batched entry
 :func:`dbbkit.sim.kernel.closed_loop_batch` on copies of the same run (ratio to one
 ``closed_loop`` call), and :func:`dbbkit.sim.objective.replay_objectives` on a 6 s R50
@@ -27,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -60,6 +65,25 @@ def _fresh(args):
     for i in range(-5, 0):
         args[i] = np.zeros_like(args[i])
     return args
+
+
+def _kernel_v1():
+    """The first generic kernel (``tests/sim/kernel_v1.py``, the reference of the kernel
+    tests), or None when the tests are not next to the benchmarks."""
+    import importlib.util
+    import os
+
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "tests",
+                        "sim", "kernel_v1.py")
+    if not os.path.exists(path):
+        return None
+    import sys
+
+    spec = importlib.util.spec_from_file_location("kernel_v1", path)   # the tests' name,
+    mod = importlib.util.module_from_spec(spec)                         # which numba's
+    sys.modules.setdefault("kernel_v1", mod)                            # disk cache keeps
+    spec.loader.exec_module(mod)
+    return mod.closed_loop_v1
 
 
 def _op_latency_s(n=20_000_000):
@@ -338,6 +362,8 @@ def main(argv=None):
     p.add_argument("--sample-dir", default="sample_logs")
     p.add_argument("--py-samples", type=int, default=3000)
     p.add_argument("--control-samples", type=int, default=1000)
+    p.add_argument("--rounds", type=int, default=7,
+                   help="kernel runs (medians are quoted), alternating with the first kernel")
     args = p.parse_args(argv)
     n = args.samples
     plant = paper_vmc()
@@ -346,15 +372,28 @@ def main(argv=None):
     traj = tr.circle(50.0, 3000.0, revolutions=revs)
     kargs = _capture_args(plant, design, traj, n)
 
-    # kernel (compiled and cached already by the capture run)
-    best = wall = np.inf
-    for _ in range(3):
+    # kernel (compiled and cached already by the capture run), alternating with the first
+    # generic kernel (tests/sim/kernel_v1.py) on the same inputs: medians of the rounds
+    v1 = _kernel_v1()
+    if v1 is not None:
+        v1(*_fresh(kargs))                                        # compile
+    cpu, walls, cpu_v1 = [], [], []
+    for _ in range(args.rounds):
         a = _fresh(kargs)
         t0, w0 = time.process_time(), time.perf_counter()
         kernel.closed_loop(*a)
-        best = min(best, time.process_time() - t0)
-        wall = min(wall, time.perf_counter() - w0)
+        cpu.append(time.process_time() - t0)
+        walls.append(time.perf_counter() - w0)
+        if v1 is not None:
+            a = _fresh(kargs)
+            t0 = time.process_time()
+            v1(*a)
+            cpu_v1.append(time.process_time() - t0)
+    best = float(np.median(cpu))
+    wall = float(np.median(walls))
     kernel_s_per_step = best / n
+    v1_ratio = (float(np.median(np.array(cpu_v1) / np.array(cpu))) if cpu_v1
+                else float("nan"))
 
     # plain Python: the kernel's own source under CPython
     small = _capture_args(plant, design, traj, args.py_samples)
@@ -384,6 +423,11 @@ def main(argv=None):
         "kernel_ns_per_step": kernel_s_per_step * 1e9,
         "kernel_seconds": best,
         "kernel_wall_seconds": wall,
+        "kernel_rounds": args.rounds,
+        "ratio_vs_first_kernel": v1_ratio,
+        "first_kernel_steps_per_s": (n / float(np.median(cpu_v1)) if cpu_v1
+                                     else float("nan")),
+        "load_average_1min": os.getloadavg()[0],
         "python_control_us_per_step": ctl_s_per_step * 1e6,
         "plain_python_us_per_step": py_s_per_step * 1e6,
         "ratio_vs_python_control": ctl_s_per_step / kernel_s_per_step,
@@ -402,7 +446,10 @@ def main(argv=None):
              ctl_s_per_step / kernel_s_per_step)]
     for name, s, r in rows:
         print(f"  {name:<34}{s * 1e9:>11.1f} ns{1 / s:>16.4g}{r:>11.0f}x")
-    print(f"  kernel wall time {wall:.3f} s for {n} samples (CPU {best:.3f} s)")
+    print(f"  kernel wall time {wall:.3f} s for {n} samples (CPU {best:.3f} s; medians of "
+          f"{args.rounds} runs; load average {os.getloadavg()[0]:.1f})")
+    print(f"  vs the first generic kernel (tests/sim/kernel_v1.py), same inputs, alternating: "
+          f"{v1_ratio:.2f}x")
     print(f"  latency limit: {kernel.CRITICAL_CHAIN_OPS} dependent ops x {lat * 1e9:.2f} ns = "
           f"{limit_s * 1e9:.2f} ns/step; reached {limit_s / kernel_s_per_step:.0%}")
     print(f"  python-control loop vs kernel: max |x difference| = {ctl_err_mm:.2e} mm")

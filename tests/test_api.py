@@ -219,9 +219,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.pipeline": (
         "PipelineResult", "discover_logs", "is_recorded_test",
     ),
-    "dbbkit.sim.kernel": (
-        "closed_loop", "jit", "specialise", "zpetc_command",
-    ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
     ),

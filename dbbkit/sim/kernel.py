@@ -68,7 +68,19 @@ CRITICAL_CHAIN_OPS = 5
 
 
 def jit(fn):
-    """``numba.njit(cache=True)`` or, without numba / with DBBKIT_NO_JIT=1, the identity."""
+    """``numba.njit(cache=True, nogil=True)`` or, without numba / with DBBKIT_NO_JIT=1, the
+    identity.
+
+    Parameters
+    ----------
+    fn : callable
+        The function to compile (arrays and floats only).
+
+    Returns
+    -------
+    callable
+        The compiled function, or ``fn`` itself (with ``fn.py_func = fn``) without numba.
+    """
     if _numba is None:
         fn.py_func = fn
         return fn
@@ -707,10 +719,33 @@ def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, u
                f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric, tau_ext_known, tmask,
                pos_gain, backlash, fb_table, quantum, x0, noise_fb, noise_vel, noise_cur,
                nmask):
-    """The inputs of :func:`closed_loop` as the arguments of the specialised :func:`_loop`
-    (without the outputs): constant per-sample inputs expanded or dropped, switched-off
-    blocks ``None``, filter coefficients transposed to ``(L, A)``, the orders as ``dims``
-    (its docstring)."""
+    """The inputs of :func:`closed_loop` as the arguments of the specialised loop.
+
+    Constant per-sample inputs are expanded or dropped, switched-off blocks become
+    ``None``, filter coefficients are transposed to ``(L, A)`` with their trailing
+    all-zero columns removed (:func:`_trim`), and the orders and numerator delays become
+    ``dims`` (:func:`_loop`'s docstring).
+
+    Parameters
+    ----------
+    ref, rz, kp, ff, ffmask, closed : see closed_loop
+        Reference, command, gains, open or closed loop, as :func:`closed_loop` takes them.
+    ccc_gain, sin_t, cos_t, kappa, use_ccc : see closed_loop
+        The cross-coupled controller and the path geometry.
+    f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd : see closed_loop
+        The DDOB filters, the velocity model and the drive path.
+    fric, tau_ext_known, tmask, pos_gain, backlash, fb_table : see closed_loop
+        Friction, known torque, position gain, backlash and the feedback side.
+    quantum, x0, noise_fb, noise_vel, noise_cur, nmask : see closed_loop
+        Feedback quantum, initial position and the noises.
+
+    Returns
+    -------
+    tuple
+        ``(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa, f1n, f1d, f2n, f2d, vn,
+        vd, gn, gd, fric, tk, pos_gain, backlash, fb_table, quantum, x0, nfb, nvel,
+        ncur)``: the arguments of :func:`_loop` / :func:`_loop2` before the outputs.
+    """
     ref = np.ascontiguousarray(ref, dtype=float)
     n_ax, n_s = ref.shape
 
@@ -760,28 +795,65 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
 
     The generic entry: it specialises the inputs (:func:`specialise`) and runs the
     compiled loop for their filter orders and configuration (:func:`_loop2` for two
-    axes, :func:`_loop` for any other number).
+    axes, :func:`_loop` for any other number or for friction :func:`_two_axis` rejects).
+    A = axes, N = samples; arrays are float64.
 
-    Parameters (A = axes, N = samples; all float64 unless noted)
+    Parameters
     ----------
-    ref : (A, N) nominal reference [mm] (for the CCC errors)
-    rz : (A, N) position command after ZPETC (:func:`zpetc_command`; ``ref`` without ZPETC)
-    kp : (A,) position gain [rpm/mm]
-    ff : (A, NF) feedforward / open-loop velocity command [rpm]; ``ffmask`` 0 if NF == 1
-        (constant), -1 if NF == N (``ff[a, n & ffmask]``)
-    closed : int, 1 = position loop closed, 0 = open-loop velocity command ``w = ff``
-    ccc_gain : float; sin_t, cos_t, kappa : (N,) path geometry; use_ccc : int
-    f1n, f1d, f2n, f2d : (A, L) DDOB filters, ``f*d[a, 0] == 1``; use_ddob : int
-    vn, vd : (A, L) velocity model V (``vd[a, 0] == 1``, ``vn[a, 0] == 0``)
-    gn, gd : (A, L) drive path G_d (``gn[a, 0] == 0``, ``gn[a, 1] = h0 > 0``)
-    fric : (A, 4) ``c_pos, b_pos, c_neg, b_neg``
-    tau_ext_known : (A, NT) ``tau_comp - tau_load`` [torque unit]; ``tmask`` as ``ffmask``
-    pos_gain : float, mm per rpm per sample (``lead_mm / 60 * Ts``)
-    backlash : (A,) [mm]; fb_table : int (1 = feedback from the table side)
-    quantum : (A,) feedback quantum [mm], 0 = none; x0 : (A,) initial position [mm]
-    noise_fb, noise_vel, noise_cur : (A, NN); ``nmask`` as ``ffmask``
-    fb, vcmd, vel_out, cur, pos : (A, N) outputs (feedback, velocity command, measured
-        velocity, drive torque command, true table position)
+    ref : (A, N) ndarray
+        Nominal reference [mm] (for the CCC errors).
+    rz : (A, N) ndarray
+        Position command after ZPETC (:func:`zpetc_command`; ``ref`` without ZPETC) [mm].
+    kp : (A,) ndarray
+        Position gain [rpm/mm].
+    ff : (A, NF) ndarray
+        Feedforward / open-loop velocity command [rpm].
+    ffmask : int
+        0 if NF == 1 (constant), -1 if NF == N (``ff[a, n & ffmask]``).
+    closed : int
+        1 = position loop closed, 0 = open-loop velocity command ``w = ff``.
+    ccc_gain : float
+        Cross-coupled controller gain C.
+    sin_t, cos_t, kappa : (N,) ndarray
+        Path geometry: sine and cosine of the tangent angle, signed curvature [1/mm].
+    use_ccc : int
+        1 = CCC on (axes 0 and 1).
+    f1n, f1d, f2n, f2d : (A, L) ndarray
+        DDOB filters, ``f*d[a, 0] == 1``.
+    use_ddob : int
+        1 = DDOB on.
+    vn, vd : (A, L) ndarray
+        Velocity model V (``vd[a, 0] == 1``, ``vn[a, 0] == 0``).
+    gn, gd : (A, L) ndarray
+        Drive path G_d (``gn[a, 0] == 0``, ``gn[a, 1] = h0 > 0``).
+    fric : (A, 4) ndarray
+        ``c_pos, b_pos, c_neg, b_neg`` (torque unit, per rpm).
+    tau_ext_known : (A, NT) ndarray
+        ``tau_comp - tau_load`` [torque unit].
+    tmask : int
+        As ``ffmask``, for ``tau_ext_known``.
+    pos_gain : float
+        mm per rpm per sample (``lead_mm / 60 * Ts``).
+    backlash : (A,) ndarray
+        Backlash [mm].
+    fb_table : int
+        1 = feedback from the table side.
+    quantum : (A,) ndarray
+        Feedback quantum [mm], 0 = none.
+    x0 : (A,) ndarray
+        Initial position [mm].
+    noise_fb, noise_vel, noise_cur : (A, NN) ndarray
+        Noise on the feedback [mm], measured velocity [rpm], drive torque command.
+    nmask : int
+        As ``ffmask``, for the noises.
+    fb, vcmd, vel_out, cur, pos : (A, N) ndarray
+        Outputs, written in place: feedback [mm], velocity command [rpm], measured
+        velocity [rpm], drive torque command, true table position [mm].
+
+    Returns
+    -------
+    int
+        0.
     """
     args = specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa,
                       use_ccc, f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric,
@@ -810,7 +882,18 @@ def _run_py(*args):
 
 
 def _closed_loop_py(*args):
-    """:func:`closed_loop` through the plain-Python source of the loop (no JIT)."""
+    """:func:`closed_loop` through the plain-Python source of the loop (no JIT).
+
+    Parameters
+    ----------
+    *args : ndarray, float or int
+        The 37 arguments of :func:`closed_loop` (inputs, then the five outputs).
+
+    Returns
+    -------
+    int
+        0; the outputs are written in place, as by :func:`closed_loop`.
+    """
     spec = specialise(*args[:-5])
     return _run_py(*spec, *args[-5:])
 
@@ -983,6 +1066,20 @@ def zpetc_command(ref: np.ndarray, coef: np.ndarray, preview: int) -> np.ndarray
     The reference is held at its first and last values outside the buffer (NOTES.md
     pitfall 2: the preview comes from the command buffer; pitfall 3: applied relative to
     the start point).
+
+    Parameters
+    ----------
+    ref : (N,) ndarray
+        Reference of one axis [mm].
+    coef : (L,) ndarray
+        ZPETC coefficients.
+    preview : int
+        Preview [samples].
+
+    Returns
+    -------
+    (N,) ndarray
+        The position command [mm].
     """
     r = np.asarray(ref, dtype=float)
     c = np.asarray(coef, dtype=float)
