@@ -319,7 +319,7 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
 def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
            f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
            pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
-           fb, vcmd, vel_out, cur, pos):
+           fb, vcmd, vel_out, cur, pos, mx):
     """:func:`_loop` for exactly two axes, every per-axis quantity a scalar (registers).
 
     The statements of the two axes alternate, so LLVM's SLP vectoriser packs the two
@@ -340,6 +340,9 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     * the leading zero coefficients of the numerators (dead times; ``dims[9:13]``) are
       skipped, so a value enters no chain it cannot affect;
     * every coefficient sits in a local array at a constant offset (no strides to load);
+    * ``mx`` (2, 2), if not None, receives the largest ``|vcmd|`` (row 0) and ``|cur|``
+      (row 1) per axis, NaN if any was NaN (what :func:`_batch` reports), computed on
+      the way (None: the branch is removed at compile time);
     * the Karnopp cases are a max and a min (no branches, so both axes share vector
       instructions), and the friction torque is ``(yt - vnext) / h0``, equal in exact
       arithmetic to :func:`_loop`'s per-case formulas; :func:`_two_axis` checks the
@@ -419,6 +422,14 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     gn2_1 = cg[2, 1] if LGN > 2 else 0.0
     gd1_0 = cg[LGN + 1, 0] if LGD > 1 else 0.0
     gd1_1 = cg[LGN + 1, 1] if LGD > 1 else 0.0
+    mw_0 = 0.0                  # largest |vcmd| and |cur| so far, NaN counts (mx)
+    mw_1 = 0.0
+    mc_0 = 0.0
+    mc_1 = 0.0
+    nw_0 = 0.0
+    nw_1 = 0.0
+    nc_0 = 0.0
+    nc_1 = 0.0
     tau_0 = 0.0                 # tau[n-1] and vt[n] of the drive path (ring values too)
     tau_1 = 0.0
     vt_0 = 0.0
@@ -696,6 +707,24 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         cur[1, n] = c_1
         vel_0 = vnext_0
         vel_1 = vnext_1
+        if mx is not None:
+            aw_0 = abs(w_0)
+            aw_1 = abs(w_1)
+            ac_0 = abs(c_0)
+            ac_1 = abs(c_1)
+            mw_0 = max(mw_0, aw_0)
+            mw_1 = max(mw_1, aw_1)
+            mc_0 = max(mc_0, ac_0)
+            mc_1 = max(mc_1, ac_1)
+            nw_0 += aw_0 != aw_0
+            nw_1 += aw_1 != aw_1
+            nc_0 += ac_0 != ac_0
+            nc_1 += ac_1 != ac_1
+    if mx is not None:
+        mx[0, 0] = np.nan if nw_0 > 0 else mw_0
+        mx[0, 1] = np.nan if nw_1 > 0 else mw_1
+        mx[1, 0] = np.nan if nc_0 > 0 else mc_0
+        mx[1, 1] = np.nan if nc_1 > 0 else mc_1
     return 0
 
 
@@ -874,11 +903,11 @@ def _two_axis(spec) -> bool:
 
 
 def _run(*args):
-    return (_loop2 if _two_axis(args) else _loop)(*args)
+    return _loop2(*args, None) if _two_axis(args) else _loop(*args)
 
 
 def _run_py(*args):
-    return (_loop2 if _two_axis(args) else _loop).py_func(*args)
+    return _loop2.py_func(*args, None) if _two_axis(args) else _loop.py_func(*args)
 
 
 def _closed_loop_py(*args):
@@ -926,6 +955,7 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     vel = np.empty((n_ax, n_s))
     cur = np.empty((n_ax, n_s))
     pos = np.empty((n_ax, n_s))
+    mx = np.empty((2, 2))
     for d in range(start, stop):
         if use2:
             _loop2(dims, ref, rz[d], _row(kp, d), _row(ff, d),
@@ -936,7 +966,11 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                    pos_gain, _row(backlash, d), fb_table,
                    _row(quantum, d), x0[d],
                    _row(nfb, d), _row(nvel, d),
-                   _row(ncur, d), fb[d], vcmd, vel, cur, pos)
+                   _row(ncur, d), fb[d], vcmd, vel, cur, pos, mx)
+            for a in range(n_ax):
+                vcmd_max[d, a] = mx[0, a]
+                cur_max[d, a] = mx[1, a]
+            continue
         else:
             _loop(dims, ref, rz[d], _row(kp, d), _row(ff, d),
                   ccc_gain[d], sin_t, cos_t, kappa,
