@@ -326,8 +326,10 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     axes' arithmetic into two-lane vector instructions; the Karnopp, backlash and
     quantiser branches are selects between values computed on both sides. The filters
     are evaluated for speed, with the same terms as :func:`_loop` in another order
-    (results equal to rounding, about 1e-14 relative; no contraction or fast-math, so
-    the numbers do not depend on the CPU):
+    (results equal to rounding: the differences random-walk with the run length, about
+    1e-13 of a signal's largest value over 10^6 samples, more for the drive torque
+    command, a difference of velocities; no contraction or fast-math, so the numbers do
+    not depend on the CPU):
 
     * rings are flat, slot ``j`` of axis ``a`` at ``2 j + a``, so the older terms of a
       filter (all but the newest one or two) are a contiguous window of both axes and
