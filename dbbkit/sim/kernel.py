@@ -68,7 +68,19 @@ CRITICAL_CHAIN_OPS = 5
 
 
 def jit(fn):
-    """``numba.njit(cache=True)`` or, without numba / with DBBKIT_NO_JIT=1, the identity."""
+    """``numba.njit(cache=True, nogil=True)`` or, without numba / with DBBKIT_NO_JIT=1, the
+    identity.
+
+    Parameters
+    ----------
+    fn : callable
+        The function to compile (arrays and floats only).
+
+    Returns
+    -------
+    callable
+        The compiled function, or ``fn`` itself (with ``fn.py_func = fn``) without numba.
+    """
     if _numba is None:
         fn.py_func = fn
         return fn
@@ -307,15 +319,17 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
 def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
            f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
            pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
-           fb, vcmd, vel_out, cur, pos):
+           fb, vcmd, vel_out, cur, pos, mx):
     """:func:`_loop` for exactly two axes, every per-axis quantity a scalar (registers).
 
     The statements of the two axes alternate, so LLVM's SLP vectoriser packs the two
     axes' arithmetic into two-lane vector instructions; the Karnopp, backlash and
     quantiser branches are selects between values computed on both sides. The filters
     are evaluated for speed, with the same terms as :func:`_loop` in another order
-    (results equal to rounding, about 1e-14 relative; no contraction or fast-math, so
-    the numbers do not depend on the CPU):
+    (results equal to rounding: the differences random-walk with the run length, about
+    1e-13 of a signal's largest value over 10^6 samples, more for the drive torque
+    command, a difference of velocities; no contraction or fast-math, so the numbers do
+    not depend on the CPU):
 
     * rings are flat, slot ``j`` of axis ``a`` at ``2 j + a``, so the older terms of a
       filter (all but the newest one or two) are a contiguous window of both axes and
@@ -327,7 +341,14 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
       loop-carried dependency chains short;
     * the leading zero coefficients of the numerators (dead times; ``dims[9:13]``) are
       skipped, so a value enters no chain it cannot affect;
-    * every coefficient sits in a local array at a constant offset (no strides to load).
+    * every coefficient sits in a local array at a constant offset (no strides to load);
+    * ``mx`` (2, 2), if not None, receives the largest ``|vcmd|`` (row 0) and ``|cur|``
+      (row 1) per axis, NaN if any was NaN (what :func:`_batch` reports), computed on
+      the way (None: the branch is removed at compile time);
+    * the Karnopp cases are a max and a min (no branches, so both axes share vector
+      instructions), and the friction torque is ``(yt - vnext) / h0``, equal in exact
+      arithmetic to :func:`_loop`'s per-case formulas; :func:`_two_axis` checks the
+      friction parameters this needs.
     """
     L1N = len(dims[1])
     L1D = len(dims[2])
@@ -403,6 +424,14 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     gn2_1 = cg[2, 1] if LGN > 2 else 0.0
     gd1_0 = cg[LGN + 1, 0] if LGD > 1 else 0.0
     gd1_1 = cg[LGN + 1, 1] if LGD > 1 else 0.0
+    mw_0 = 0.0                  # largest |vcmd| and |cur| so far, NaN counts (mx)
+    mw_1 = 0.0
+    mc_0 = 0.0
+    mc_1 = 0.0
+    nw_0 = 0.0
+    nw_1 = 0.0
+    nc_0 = 0.0
+    nc_1 = 0.0
     tau_0 = 0.0                 # tau[n-1] and vt[n] of the drive path (ring values too)
     tau_1 = 0.0
     vt_0 = 0.0
@@ -651,16 +680,14 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         vp_1 = (yt_1 - hcp_1) * inv_pos_1
         vq_0 = (yt_0 - hcn_0) * inv_neg_0
         vq_1 = (yt_1 - hcn_1) * inv_neg_1
-        vnext_0 = vp_0 if yt_0 > hcp_0 else (vq_0 if yt_0 < hcn_0 else 0.0)
-        vnext_1 = vp_1 if yt_1 > hcp_1 else (vq_1 if yt_1 < hcn_1 else 0.0)
-        tp_0 = fr0_0 + fr1_0 * vp_0
-        tp_1 = fr0_1 + fr1_1 * vp_1
-        tq_0 = fr2_0 + fr3_0 * vq_0
-        tq_1 = fr2_1 + fr3_1 * vq_1
-        ts_0 = yt_0 * inv_h0_0
-        ts_1 = yt_1 * inv_h0_1
-        tf_0 = tp_0 if yt_0 > hcp_0 else (tq_0 if yt_0 < hcn_0 else ts_0)
-        tf_1 = tp_1 if yt_1 > hcp_1 else (tq_1 if yt_1 < hcn_1 else ts_1)
+        # Karnopp without branches (c_neg <= c_pos, 1 + h0 b > 0: _two_axis): yt > hcp
+        # makes vp > 0 and vq > 0, yt < hcn both < 0, and between them vp <= 0 <= vq,
+        # so this is vp, vq or 0 exactly; the friction torque of every case is
+        # (yt - vnext) / h0 (slide: c + b vnext; stick: yt / h0)
+        vnext_0 = max(vp_0, 0.0) + min(vq_0, 0.0)
+        vnext_1 = max(vp_1, 0.0) + min(vq_1, 0.0)
+        tf_0 = (yt_0 - vnext_0) * inv_h0_0
+        tf_1 = (yt_1 - vnext_1) * inv_h0_1
         tau_0 = known_0 - tf_0
         tau_1 = known_1 - tf_1
         rtau[2 * m] = tau_0
@@ -682,6 +709,24 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
         cur[1, n] = c_1
         vel_0 = vnext_0
         vel_1 = vnext_1
+        if mx is not None:
+            aw_0 = abs(w_0)
+            aw_1 = abs(w_1)
+            ac_0 = abs(c_0)
+            ac_1 = abs(c_1)
+            mw_0 = max(mw_0, aw_0)
+            mw_1 = max(mw_1, aw_1)
+            mc_0 = max(mc_0, ac_0)
+            mc_1 = max(mc_1, ac_1)
+            nw_0 += aw_0 != aw_0
+            nw_1 += aw_1 != aw_1
+            nc_0 += ac_0 != ac_0
+            nc_1 += ac_1 != ac_1
+    if mx is not None:
+        mx[0, 0] = np.nan if nw_0 > 0 else mw_0
+        mx[0, 1] = np.nan if nw_1 > 0 else mw_1
+        mx[1, 0] = np.nan if nc_0 > 0 else mc_0
+        mx[1, 1] = np.nan if nc_1 > 0 else mc_1
     return 0
 
 
@@ -705,10 +750,33 @@ def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, u
                f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric, tau_ext_known, tmask,
                pos_gain, backlash, fb_table, quantum, x0, noise_fb, noise_vel, noise_cur,
                nmask):
-    """The inputs of :func:`closed_loop` as the arguments of the specialised :func:`_loop`
-    (without the outputs): constant per-sample inputs expanded or dropped, switched-off
-    blocks ``None``, filter coefficients transposed to ``(L, A)``, the orders as ``dims``
-    (its docstring)."""
+    """The inputs of :func:`closed_loop` as the arguments of the specialised loop.
+
+    Constant per-sample inputs are expanded or dropped, switched-off blocks become
+    ``None``, filter coefficients are transposed to ``(L, A)`` with their trailing
+    all-zero columns removed (:func:`_trim`), and the orders and numerator delays become
+    ``dims`` (:func:`_loop`'s docstring).
+
+    Parameters
+    ----------
+    ref, rz, kp, ff, ffmask, closed : see closed_loop
+        Reference, command, gains, open or closed loop, as :func:`closed_loop` takes them.
+    ccc_gain, sin_t, cos_t, kappa, use_ccc : see closed_loop
+        The cross-coupled controller and the path geometry.
+    f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd : see closed_loop
+        The DDOB filters, the velocity model and the drive path.
+    fric, tau_ext_known, tmask, pos_gain, backlash, fb_table : see closed_loop
+        Friction, known torque, position gain, backlash and the feedback side.
+    quantum, x0, noise_fb, noise_vel, noise_cur, nmask : see closed_loop
+        Feedback quantum, initial position and the noises.
+
+    Returns
+    -------
+    tuple
+        ``(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa, f1n, f1d, f2n, f2d, vn,
+        vd, gn, gd, fric, tk, pos_gain, backlash, fb_table, quantum, x0, nfb, nvel,
+        ncur)``: the arguments of :func:`_loop` / :func:`_loop2` before the outputs.
+    """
     ref = np.ascontiguousarray(ref, dtype=float)
     n_ax, n_s = ref.shape
 
@@ -758,28 +826,65 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
 
     The generic entry: it specialises the inputs (:func:`specialise`) and runs the
     compiled loop for their filter orders and configuration (:func:`_loop2` for two
-    axes, :func:`_loop` for any other number).
+    axes, :func:`_loop` for any other number or for friction :func:`_two_axis` rejects).
+    A = axes, N = samples; arrays are float64.
 
-    Parameters (A = axes, N = samples; all float64 unless noted)
+    Parameters
     ----------
-    ref : (A, N) nominal reference [mm] (for the CCC errors)
-    rz : (A, N) position command after ZPETC (:func:`zpetc_command`; ``ref`` without ZPETC)
-    kp : (A,) position gain [rpm/mm]
-    ff : (A, NF) feedforward / open-loop velocity command [rpm]; ``ffmask`` 0 if NF == 1
-        (constant), -1 if NF == N (``ff[a, n & ffmask]``)
-    closed : int, 1 = position loop closed, 0 = open-loop velocity command ``w = ff``
-    ccc_gain : float; sin_t, cos_t, kappa : (N,) path geometry; use_ccc : int
-    f1n, f1d, f2n, f2d : (A, L) DDOB filters, ``f*d[a, 0] == 1``; use_ddob : int
-    vn, vd : (A, L) velocity model V (``vd[a, 0] == 1``, ``vn[a, 0] == 0``)
-    gn, gd : (A, L) drive path G_d (``gn[a, 0] == 0``, ``gn[a, 1] = h0 > 0``)
-    fric : (A, 4) ``c_pos, b_pos, c_neg, b_neg``
-    tau_ext_known : (A, NT) ``tau_comp - tau_load`` [torque unit]; ``tmask`` as ``ffmask``
-    pos_gain : float, mm per rpm per sample (``lead_mm / 60 * Ts``)
-    backlash : (A,) [mm]; fb_table : int (1 = feedback from the table side)
-    quantum : (A,) feedback quantum [mm], 0 = none; x0 : (A,) initial position [mm]
-    noise_fb, noise_vel, noise_cur : (A, NN); ``nmask`` as ``ffmask``
-    fb, vcmd, vel_out, cur, pos : (A, N) outputs (feedback, velocity command, measured
-        velocity, drive torque command, true table position)
+    ref : (A, N) ndarray
+        Nominal reference [mm] (for the CCC errors).
+    rz : (A, N) ndarray
+        Position command after ZPETC (:func:`zpetc_command`; ``ref`` without ZPETC) [mm].
+    kp : (A,) ndarray
+        Position gain [rpm/mm].
+    ff : (A, NF) ndarray
+        Feedforward / open-loop velocity command [rpm].
+    ffmask : int
+        0 if NF == 1 (constant), -1 if NF == N (``ff[a, n & ffmask]``).
+    closed : int
+        1 = position loop closed, 0 = open-loop velocity command ``w = ff``.
+    ccc_gain : float
+        Cross-coupled controller gain C.
+    sin_t, cos_t, kappa : (N,) ndarray
+        Path geometry: sine and cosine of the tangent angle, signed curvature [1/mm].
+    use_ccc : int
+        1 = CCC on (axes 0 and 1).
+    f1n, f1d, f2n, f2d : (A, L) ndarray
+        DDOB filters, ``f*d[a, 0] == 1``.
+    use_ddob : int
+        1 = DDOB on.
+    vn, vd : (A, L) ndarray
+        Velocity model V (``vd[a, 0] == 1``, ``vn[a, 0] == 0``).
+    gn, gd : (A, L) ndarray
+        Drive path G_d (``gn[a, 0] == 0``, ``gn[a, 1] = h0 > 0``).
+    fric : (A, 4) ndarray
+        ``c_pos, b_pos, c_neg, b_neg`` (torque unit, per rpm).
+    tau_ext_known : (A, NT) ndarray
+        ``tau_comp - tau_load`` [torque unit].
+    tmask : int
+        As ``ffmask``, for ``tau_ext_known``.
+    pos_gain : float
+        mm per rpm per sample (``lead_mm / 60 * Ts``).
+    backlash : (A,) ndarray
+        Backlash [mm].
+    fb_table : int
+        1 = feedback from the table side.
+    quantum : (A,) ndarray
+        Feedback quantum [mm], 0 = none.
+    x0 : (A,) ndarray
+        Initial position [mm].
+    noise_fb, noise_vel, noise_cur : (A, NN) ndarray
+        Noise on the feedback [mm], measured velocity [rpm], drive torque command.
+    nmask : int
+        As ``ffmask``, for the noises.
+    fb, vcmd, vel_out, cur, pos : (A, N) ndarray
+        Outputs, written in place: feedback [mm], velocity command [rpm], measured
+        velocity [rpm], drive torque command, true table position [mm].
+
+    Returns
+    -------
+    int
+        0.
     """
     args = specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa,
                       use_ccc, f1n, f1d, f2n, f2d, use_ddob, vn, vd, gn, gd, fric,
@@ -788,16 +893,38 @@ def closed_loop(ref, rz, kp, ff, ffmask, closed,
     return _run(*args, fb, vcmd, vel_out, cur, pos)
 
 
+def _two_axis(spec) -> bool:
+    """Whether :func:`_loop2` runs ``spec`` (:func:`specialise`'s tuple): two axes and a
+    Karnopp model it may write without branches, ``c_neg <= c_pos`` and ``1 + h0 b > 0``
+    on both sides (else :func:`_loop`, which tests the cases in their order)."""
+    if len(spec[0][0]) != 2:
+        return False
+    h0, fric = spec[15][1], spec[17]
+    return bool(np.all(h0 > 0) and np.all(fric[:, 2] <= fric[:, 0]) and
+                np.all(1.0 + h0 * fric[:, 1] > 0) and np.all(1.0 + h0 * fric[:, 3] > 0))
+
+
 def _run(*args):
-    return (_loop2 if len(args[0][0]) == 2 else _loop)(*args)
+    return _loop2(*args, None) if _two_axis(args) else _loop(*args)
 
 
 def _run_py(*args):
-    return (_loop2 if len(args[0][0]) == 2 else _loop).py_func(*args)
+    return _loop2.py_func(*args, None) if _two_axis(args) else _loop.py_func(*args)
 
 
 def _closed_loop_py(*args):
-    """:func:`closed_loop` through the plain-Python source of the loop (no JIT)."""
+    """:func:`closed_loop` through the plain-Python source of the loop (no JIT).
+
+    Parameters
+    ----------
+    *args : ndarray, float or int
+        The 37 arguments of :func:`closed_loop` (inputs, then the five outputs).
+
+    Returns
+    -------
+    int
+        0; the outputs are written in place, as by :func:`closed_loop`.
+    """
     spec = specialise(*args[:-5])
     return _run_py(*spec, *args[-5:])
 
@@ -809,7 +936,7 @@ closed_loop.py_func = _closed_loop_py
 def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
            f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
            pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
-           fb, vcmd_max, cur_max, start, stop):
+           fb, vcmd_max, cur_max, use2, start, stop):
     """Runs ``start .. stop-1`` of ``D`` independent runs of :func:`_loop`.
 
     Every per-run input has a leading axis ``D`` (``ref``, the geometry, ``pos_gain`` and
@@ -817,7 +944,8 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     ``quantum`` and the noises may be ``None`` as in :func:`_loop`, for every run at once.
     Writes the feedback ``fb`` (D, A, N) and, per run and axis, the largest absolute
     velocity command ``vcmd_max`` (D, A) and drive torque command ``cur_max`` (D, A)
-    (NaN when a run produced NaN). The velocities and positions are scratch. The GIL is
+    (NaN when a run produced NaN). The velocities and positions are scratch. ``use2``:
+    run :func:`_loop2` (two axes, :func:`_two_axis` true for every run). The GIL is
     released (``nogil``), so :func:`closed_loop_batch` runs slices of the runs in threads,
     one per core. (A ``prange`` loop would do the same, but numba's parallel backend
     cannot pass the ``dims`` tuples that select the specialisation into its outlined
@@ -829,8 +957,9 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     vel = np.empty((n_ax, n_s))
     cur = np.empty((n_ax, n_s))
     pos = np.empty((n_ax, n_s))
+    mx = np.empty((2, 2))
     for d in range(start, stop):
-        if n_ax == 2:
+        if use2:
             _loop2(dims, ref, rz[d], _row(kp, d), _row(ff, d),
                    ccc_gain[d], sin_t, cos_t, kappa,
                    _row(f1n, d), _row(f1d, d),
@@ -839,7 +968,11 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                    pos_gain, _row(backlash, d), fb_table,
                    _row(quantum, d), x0[d],
                    _row(nfb, d), _row(nvel, d),
-                   _row(ncur, d), fb[d], vcmd, vel, cur, pos)
+                   _row(ncur, d), fb[d], vcmd, vel, cur, pos, mx)
+            for a in range(n_ax):
+                vcmd_max[d, a] = mx[0, a]
+                cur_max[d, a] = mx[1, a]
+            continue
         else:
             _loop(dims, ref, rz[d], _row(kp, d), _row(ff, d),
                   ccc_gain[d], sin_t, cos_t, kappa,
@@ -950,12 +1083,13 @@ def closed_loop_batch(runs, *, threads=None):
     n_thr = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
     n_thr = min(n_thr, n_runs) if JIT_ENABLED else 1
     edges = np.linspace(0, n_runs, n_thr + 1).round().astype(int)
+    use2 = all(_two_axis(sp) for sp in specs)
     if n_thr == 1:
-        _batch(*out, fb, vmax, cmax, 0, n_runs)
+        _batch(*out, fb, vmax, cmax, use2, 0, n_runs)
     else:
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=n_thr) as pool:
-            jobs = [pool.submit(_batch, *out, fb, vmax, cmax, int(a), int(b))
+            jobs = [pool.submit(_batch, *out, fb, vmax, cmax, use2, int(a), int(b))
                     for a, b in zip(edges[:-1], edges[1:])]
             for j in jobs:
                 j.result()
@@ -968,6 +1102,20 @@ def zpetc_command(ref: np.ndarray, coef: np.ndarray, preview: int) -> np.ndarray
     The reference is held at its first and last values outside the buffer (NOTES.md
     pitfall 2: the preview comes from the command buffer; pitfall 3: applied relative to
     the start point).
+
+    Parameters
+    ----------
+    ref : (N,) ndarray
+        Reference of one axis [mm].
+    coef : (L,) ndarray
+        ZPETC coefficients.
+    preview : int
+        Preview [samples].
+
+    Returns
+    -------
+    (N,) ndarray
+        The position command [mm].
     """
     r = np.asarray(ref, dtype=float)
     c = np.asarray(coef, dtype=float)
