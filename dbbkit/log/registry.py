@@ -145,12 +145,22 @@ def _head(p: Path) -> bytes:
 
 
 #: files of at least this many bytes are hashed in a second thread while they are parsed
-#: and validated (file reads and hashlib release the GIL); smaller ones at once, where a
-#: thread would cost more than it overlaps
+#: and validated (file reads and hashlib release the GIL) when a core is free; smaller
+#: ones at once, where a thread would cost more than it overlaps
 OVERLAP_BYTES = 4 << 20
 #: read block of the hash [bytes]: it stays in the core's cache between the copy out of
 #: the page cache and the hash, and is reused (no fresh pages per block)
 HASH_BLOCK_BYTES = 1 << 18
+
+
+def _core_free() -> bool:
+    """True unless the machine's cores are all busy (1-minute load average at least the
+    core count). On a saturated machine a second thread gains nothing and its hand-overs
+    of the interpreter lock cost about 10-20 % (measured at load 10-14 on 2 cores)."""
+    try:
+        return os.getloadavg()[0] < (os.cpu_count() or 1)
+    except (AttributeError, OSError):  # no load average on this platform
+        return True
 
 
 class _FileHash:
@@ -170,7 +180,8 @@ class _FileHash:
         try:
             self.head = fh.read(SNIFF_BYTES)
             self._sha.update(self.head)
-            big = len(self.head) == SNIFF_BYTES and os.fstat(fh.fileno()).st_size >= OVERLAP_BYTES
+            big = (len(self.head) == SNIFF_BYTES
+                   and os.fstat(fh.fileno()).st_size >= OVERLAP_BYTES and _core_free())
         except OSError as exc:
             fh.close()
             raise DbbkitError(f"cannot read: {exc.strerror}", path=p) from None
@@ -237,8 +248,8 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     ServoLog
         With ``sha256`` set to the SHA-256 of the file's bytes, hashed from the same
         opening that reads the head for sniffing (a file of :data:`OVERLAP_BYTES` or more
-        in a second thread while it is parsed and validated), so no part of the program
-        hashes it again.
+        in a second thread while it is parsed and validated, unless every core is busy),
+        so no part of the program hashes it again.
 
     Raises
     ------

@@ -235,6 +235,7 @@ def test_a_large_file_is_hashed_in_a_thread_while_it_is_parsed(tmp_path, monkeyp
             super().start()
 
     monkeypatch.setattr(registry.threading, "Thread", Spy)
+    monkeypatch.setattr(registry, "_core_free", lambda: True)
     p = tmp_path / f"big{formats()[name].suffixes[0]}"
     write_log(circle_log(20_000), p, format=name)
     assert p.stat().st_size > SNIFF_BYTES
@@ -246,13 +247,33 @@ def test_a_large_file_is_hashed_in_a_thread_while_it_is_parsed(tmp_path, monkeyp
     assert started == ["dbbkit-sha256"]
     assert big.sha256 == small.sha256 == hashlib.sha256(p.read_bytes()).hexdigest()
     assert_same_log(small, big)
+    monkeypatch.setattr(registry, "_core_free", lambda: False)  # all cores busy: no thread
+    busy = read_log(p)
+    assert started == ["dbbkit-sha256"] and busy.sha256 == big.sha256
     assert _hash_threads() == []
+
+
+def test_core_free_reads_the_load_average(monkeypatch):
+    import os
+
+    from dbbkit.log import registry
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.2, 0.0, 0.0))
+    assert registry._core_free()
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.0, 0.0, 0.0))
+    assert not registry._core_free()
+
+    def unavailable():
+        raise OSError("no load average")
+    monkeypatch.setattr(os, "getloadavg", unavailable)
+    assert registry._core_free()
 
 
 def test_a_failed_parse_stops_the_hash_thread(tmp_path, monkeypatch):
     from dbbkit.errors import LogParseError
     from dbbkit.log import registry
     monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    monkeypatch.setattr(registry, "_core_free", lambda: True)
     p = tmp_path / "cut.parquet"
     write_log(circle_log(20_000), p)
     p.write_bytes(p.read_bytes()[:-100])
@@ -278,6 +299,7 @@ def test_a_read_error_while_hashing_is_one_dbbkit_error(tmp_path, monkeypatch, o
     p = tmp_path / "x.parquet"
     write_log(circle_log(20_000), p)
     monkeypatch.setattr(registry, "OVERLAP_BYTES", 1 if overlap else 1 << 40)
+    monkeypatch.setattr(registry, "_core_free", lambda: True)
     real_open = registry._open
 
     class Failing:
