@@ -25,8 +25,8 @@ What each side does. ``read_log`` sniffs the content, parses, validates (finite 
 time base, sample period) and computes the SHA-256 of the file's bytes (in a second
 thread while it parses, for files of 4 MiB or more); ``pandas.read_parquet`` only decodes
 into a DataFrame. Every read is timed in rotation with pandas (one call of each per
-round, so all see the same load; the baseline is the faster of pandas in the rotation
-and pandas alone right after), and the Parquet read is printed twice: the whole
+round, so all see the same load; pandas alone right after is printed for information),
+and the Parquet read is printed twice: the whole
 ``read_log`` and, to compare like with like, parse + validation without the hash; the hash
 alone is printed too (on a loaded machine it bounds the first figure from below: SHA-256
 runs at about 1.3 GB/s per core).
@@ -208,10 +208,10 @@ def main(argv=None) -> int:
             peak, method = peak_bytes(p, name.split("-zstd")[0], tmp)
             rows.append((name, p.stat().st_size / 1e6, write_rates[name], n / read_s,
                          peak / raw_bytes, n / read_cpu))
-        # pandas once more on its own: the baseline is the faster of the two figures, so
-        # the rotation can only make the comparison harder for dbbkit
+        # pandas once more on its own, for information: measured at another moment, so under
+        # another load, it is not the baseline
         pandas_alone_s = best_times({"pandas": rotation["pandas"]}, args.repeat)["pandas"][0]
-        pandas_s = min(timed["pandas"][0], pandas_alone_s)
+        pandas_s = timed["pandas"][0]
         arrow_s = timed["arrow"][0]
         nohash_s, nohash_cpu = timed["no_hash"]
         sha_s = timed["sha256"][0]
@@ -239,8 +239,8 @@ def main(argv=None) -> int:
         figures[f"{key}_ratio_vs_pandas_read_parquet"] = round(rr / pandas_rate, 3)
         figures[f"{key}_peak_memory_ratio_vs_raw"] = round(mem, 3)
     print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file; the "
-          f"baseline: the faster of {n / timed['pandas'][0]:,.0f} in rotation with every read "
-          f"and {n / pandas_alone_s:,.0f} alone)")
+          f"baseline, in rotation with every read; alone right after: {n / pandas_alone_s:,.0f}, "
+          f"under that moment's load)")
     print(f"{'parquet without hash':<20} {n / nohash_s:14,.0f} rows/s ({pandas_s / nohash_s:.2f}x "
           f"pandas; {n / nohash_cpu:,.0f} rows/CPU-s): parse + validation, what read_log does "
           f"apart from the SHA-256")
