@@ -134,19 +134,29 @@ def peak_bytes(path: Path, fmt: str, tmp: str) -> tuple[float, str]:
     return float(res["peak_bytes"]), res["method"]
 
 
-def best_times(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
+def best_times(fns: dict, repeat: int, walls: dict | None = None
+               ) -> dict[str, tuple[float, float]]:
     """Fastest wall-clock and process-CPU time [s] of each of ``fns``, called in rotation
-    (one call of each per round) so that every one sees the same load."""
+    (one call of each per round) so that every one sees the same load; ``walls``, if
+    given, receives every round's wall time per key."""
     best = {k: [float("inf"), float("inf")] for k in fns}
     for _ in range(repeat):
         for key, fn in fns.items():
             gc.collect()
             c0, t0 = time.process_time(), time.perf_counter()
             out = fn()
-            best[key][0] = min(best[key][0], time.perf_counter() - t0)
+            wall = time.perf_counter() - t0
+            best[key][0] = min(best[key][0], wall)
             best[key][1] = min(best[key][1], time.process_time() - c0)
+            if walls is not None:
+                walls.setdefault(key, []).append(wall)
             del out
     return {k: (w, c) for k, (w, c) in best.items()}
+
+
+def paired_ratio(walls: dict, key: str, base: str = "pandas") -> float:
+    """Median over rounds of ``base`` time / ``key`` time in the same round (speed ratio)."""
+    return float(np.median([b / a for a, b in zip(walls[key], walls[base])]))
 
 
 def sha256_only(path: Path) -> str:
@@ -201,7 +211,8 @@ def main(argv=None) -> int:
         })
         for fn in rotation.values():
             fn()  # warm-up: imports, page cache
-        timed = best_times(rotation, args.repeat)
+        walls: dict[str, list[float]] = {}
+        timed = best_times(rotation, args.repeat, walls)
         for name, suffix, options in FORMATS:
             p = paths[name]
             read_s, read_cpu = timed[name]
@@ -241,11 +252,14 @@ def main(argv=None) -> int:
     print(f"{'pandas.read_parquet':<20} {pandas_rate:14,.0f} rows/s (same Parquet file; the "
           f"baseline, in rotation with every read; alone right after: {n / pandas_alone_s:,.0f}, "
           f"under that moment's load)")
+    print(f"{'paired ratios':<20} median over rounds of pandas time / dbbkit time in the "
+          f"same round: read_log {paired_ratio(walls, 'parquet'):.2f}x, without hash "
+          f"{paired_ratio(walls, 'no_hash'):.2f}x, mcap {paired_ratio(walls, 'mcap'):.2f}x")
     print(f"{'parquet without hash':<20} {n / nohash_s:14,.0f} rows/s ({pandas_s / nohash_s:.2f}x "
           f"pandas; {n / nohash_cpu:,.0f} rows/CPU-s): parse + validation, what read_log does "
           f"apart from the SHA-256")
     print(f"{'SHA-256 of the file':<20} {n / sha_s:14,.0f} rows/s ({pandas_s / sha_s:.2f}x pandas; "
-          f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing")
+          f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing when a core is free")
     print(f"{'pyarrow read_table':<20} {n / arrow_s:14,.0f} rows/s ({n / arrow_s / pandas_rate:.2f}x "
           f"pandas; Arrow table only, no numpy arrays, no validation)")
     print("rows/s: wall clock, best of --repeat; rows/CPU-s: per second of this process's "
@@ -261,6 +275,10 @@ def main(argv=None) -> int:
     figures["pandas_read_parquet_in_rotation_rows_per_s"] = round(n / timed["pandas"][0])
     figures["pyarrow_read_table_rows_per_s"] = round(n / arrow_s)
     figures["parquet_no_hash_read_rows_per_s"] = round(n / nohash_s)
+    figures["parquet_paired_ratio_vs_pandas_read_parquet"] = round(paired_ratio(walls, "parquet"), 3)
+    figures["parquet_no_hash_paired_ratio_vs_pandas_read_parquet"] = round(
+        paired_ratio(walls, "no_hash"), 3)
+    figures["mcap_paired_ratio_vs_pandas_read_parquet"] = round(paired_ratio(walls, "mcap"), 3)
     figures["parquet_no_hash_ratio_vs_pandas_read_parquet"] = round(pandas_s / nohash_s, 3)
     figures["sha256_mb_per_s"] = round(parquet_mb / sha_s, 1)
     print(json.dumps({"benchmark": "ingest", "figures": figures}))
