@@ -16,7 +16,9 @@
    (R 50 mm at F 4000, 1 kHz, combined injected errors, noise and a 1 µm encoder
    quantum; what a replay or a fleet batch analyses), one job, one BLAS thread, against
    the baseline of a bare Parquet read of the same logs (target: >= 50 per s). The 16
-   recorded ``*_P-VFF.pmc`` logs of ``sample_logs/`` (~17k samples) are timed as well.
+   recorded ``*_P-VFF.pmc`` logs of ``sample_logs/`` (~17k samples) are timed as well,
+   against a bare Parquet read of the same logs. The in-process stages of section 1 print
+   the analysis as a ratio to their own read stage.
 
 Prints tables, the load average, and ends with one JSON line
 ``{"benchmark": "analyze", "figures": {...}}``.
@@ -197,16 +199,26 @@ def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
         print(f"recorded short logs skipped: no *_P-VFF.pmc in {sample_dir}")
         return out
     recorded = [read_log(p) for p in paths]
-    with single_threaded_blas():
+    with tempfile.TemporaryDirectory() as tmp, single_threaded_blas():
+        rec_files = []
+        for i, lg in enumerate(recorded):
+            rec_files.append(Path(tmp) / f"recorded{i}.parquet")
+            write_log(lg, rec_files[-1])
         analyze(recorded[0])
         best = _cpu_best(lambda: [analyze(lg) for lg in recorded])
+        [pq.read_table(f) for f in rec_files]
+        rec_base = _cpu_best(lambda: [pq.read_table(f) for f in rec_files])
     n = len(recorded)
     samples = sum(lg.n_samples for lg in recorded) / n
     print(f"recorded: {n} sample-log circles (~{samples:.0f} samples each): "
-          f"{best / n * 1e3:.1f} ms CPU per analysis, {n / best:.1f} per s")
+          f"{best / n * 1e3:.1f} ms CPU per analysis, {n / best:.1f} per s; baseline: bare "
+          f"Parquet read of the same logs {rec_base / n * 1e3:.2f} ms: an analysis is "
+          f"{best / rec_base:.0f}x that")
     out.update({"short_logs": n, "recorded_log_samples": round(samples),
                 "recorded_log_cpu_seconds_per_analysis": round(best / n, 5),
-                "recorded_log_analyses_per_s": round(n / best, 2)})
+                "recorded_log_analyses_per_s": round(n / best, 2),
+                "recorded_log_bare_read_cpu_seconds": round(rec_base / n, 6),
+                "recorded_log_analysis_ratio_vs_bare_read": round(best / rec_base, 1)})
     return out
 
 
@@ -320,6 +332,9 @@ def main() -> None:
             print(f"{'stage':<12}{'seconds':>10}")
             for k, v in stages.items():
                 print(f"{k:<12}{v:>10.3f}")
+            ratio = (stages["total"] - stages["read"]) / stages["read"]
+            print(f"baseline: the read stage; analysis after it = {ratio:.1f}x the read")
+            figures[f"{name}_analysis_ratio_vs_read"] = round(ratio, 2)
             for k, v in stages.items():
                 figures[f"{name}_{k}_seconds"] = round(v, 4)
             figures[f"{name}_rows_per_s"] = round(log.n_samples / stages["total"])
