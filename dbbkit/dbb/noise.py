@@ -152,10 +152,18 @@ class NoiseModel:
         w = self.innovations - self.innovations.mean()
         if w.size < 2:
             w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
-        draw = w[rng.integers(0, w.size, size=(replicates, n + burn))]
-        if self.order:
-            draw = _allpole_rows(self.filter_a, draw)
-        return draw[:, burn:]
+        # a few replicates at a time (the generator's stream is the same whether the
+        # indices are drawn at once or row block by row block)
+        total = n + burn
+        out = np.empty((replicates, n))
+        step = max(1, CHUNK_SAMPLES * 4 // total)
+        for r0 in range(0, replicates, step):
+            k = min(step, replicates - r0)
+            draw = w[rng.integers(0, w.size, size=(k, total))]
+            if self.order:
+                draw = _allpole_rows(self.filter_a, draw)
+            out[r0:r0 + k] = draw[:, burn:]
+        return out
 
 
 def _autocovariance(segments: Sequence[tuple[np.ndarray, np.ndarray]], max_lag: int

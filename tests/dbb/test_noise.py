@@ -87,3 +87,26 @@ def test_fir_filter_is_lfilter_bit_for_bit():
         for n in (1, 3, 9, 5000):
             x = rng.normal(size=n)
             assert np.array_equal(fir_filter(b, x), lfilter(b, [1.0], x))
+
+
+def test_simulate_draws_the_same_stream_in_row_blocks():
+    """Replicates drawn a few rows at a time are the ones one draw of all would give."""
+    from dbbkit.dbb import noise
+    e = ar1(0.9, 1.0, 3000, 4)
+    m = fit_ar([(e, np.ones(e.size, bool))])
+    n, b = 5000, 7
+    got = m.simulate(np.random.default_rng(3), n, b)
+    rng = np.random.default_rng(3)
+    burn = int(min(5 * max(m.correlation_time, 1.0) + 5 * m.order, 20000))
+    w = m.innovations - m.innovations.mean()
+    ref = lfilter([1.0], m.filter_a, w[rng.integers(0, w.size, size=(b, n + burn))],
+                  axis=1)[:, burn:]
+    assert got.shape == (b, n)
+    assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
+    old = noise.CHUNK_SAMPLES
+    try:
+        noise.CHUNK_SAMPLES = 1000  # one row per block
+        again = m.simulate(np.random.default_rng(3), n, b)
+    finally:
+        noise.CHUNK_SAMPLES = old
+    assert np.max(np.abs(again - got)) <= 1e-12 * np.max(np.abs(ref))
