@@ -112,7 +112,7 @@ class Report(Document):
     def __init__(self, title: str | None = None, *, subtitle: str | None = None,
                  meta: Sequence[tuple[str, str]] = (), command_line: str | None = None,
                  jobs: int | None = None, allow_partial_arc: bool = False):
-        super().__init__(title or "", subtitle=subtitle or "", meta=meta,
+        super().__init__(title or "Motion accuracy report", subtitle=subtitle or "", meta=meta,
                          command_line=command_line)
         self._title = title
         self._subtitle = subtitle

@@ -65,7 +65,8 @@ def test_cli_analyze_html_reads_each_log_once(tmp_path, capsys, monkeypatch):
     logs = [samples / f"circle_R50_F8000_{d}_P-VFF.pmc" for d in ("CCW", "CW")]
     reads = []
     real = registry.read_log
-    monkeypatch.setattr(registry, "read_log", lambda p, *a, **k: reads.append(p) or real(p, *a, **k))
+    monkeypatch.setattr(registry, "read_log",
+                        lambda p, *a, **k: reads.append(p) or real(p, *a, **k))
     out = tmp_path / "r.html"
     assert main(["analyze", *map(str, logs), "--html", str(out)]) == 0
     assert sorted(map(str, reads)) == sorted(map(str, logs))
