@@ -54,10 +54,14 @@ def write_log_report(paths: Sequence[str], logs: Sequence[Any], analysis: Any,
         ``out``.
     """
     out.parent.mkdir(parents=True, exist_ok=True)
-    if full_report_available():
-        from dbbkit.report.html import render_report
-        given = analysis if hasattr(analysis, "to_json") else dict(analysis)
-        render_report([str(p) for p in paths], out, analyses=[given], force=force)
+    if full_report_available():  # the logs and analysis in hand: nothing is read again
+        from dbbkit.dbb.result import analysis_from_json
+        from dbbkit.report.report import Report
+        rep = Report()
+        rep.add_analysis(analysis if hasattr(analysis, "to_json")
+                         else analysis_from_json(dict(analysis)))
+        rep.add_logs(list(logs))
+        rep.save(out, force=force)
         return out
     from dbbkit._io import write_text
     from dbbkit.batch.entry import analysis_json

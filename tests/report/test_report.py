@@ -235,3 +235,16 @@ def test_replay_results_are_reported_from_memory(tmp_path, monkeypatch):
     assert "Model validation: tracking error, recorded against replayed" in html
     assert "Simulated logs not found" not in html
     assert "(in memory)" in html and list(tmp_path.iterdir()) == []
+
+
+def test_batch_log_page_reads_nothing_again(tmp_path, monkeypatch, ref_analysis):
+    """A batch's per-log page is the Report of the logs and analysis the task holds."""
+    from dbbkit.batch.reports import write_log_report
+    from dbbkit.dbb.result import analysis_from_json
+    import dbbkit.log.registry as registry
+    log = read_log(PAIR[0])
+    analysis = analysis_from_json(ref_analysis([log], [PAIR[0]]))
+    monkeypatch.setattr(registry, "read_log", lambda *a, **k: pytest.fail("read a file"))
+    out = write_log_report([str(PAIR[0])], [log], analysis, tmp_path / "logs" / "p.html")
+    html = out.read_text(encoding="utf-8")
+    assert "R50 F8000 · P+VFF · CCW" in html and log.sha256 in html
