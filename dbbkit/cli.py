@@ -105,7 +105,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def _ballbar_analysis(args: argparse.Namespace, capture_path: str):
+def _ballbar_analysis(args: argparse.Namespace, capture_path: str, encoder_logs=None):
     from dbbkit.dbb.ballbar import analyze_ballbar
     from dbbkit.errors import UsageError
     from dbbkit.log.ballbar import load_ballbar_test
@@ -118,6 +118,8 @@ def _ballbar_analysis(args: argparse.Namespace, capture_path: str):
     capture = read_capture(capture_path)
     enc = [read_log(p, map=args.map, allow_time_jumps=getattr(args, "allow_time_jumps", False))
            for p in (args.fuse or [])]
+    if encoder_logs is not None:  # the caller reports them too
+        encoder_logs.extend(enc)
     return analyze_ballbar(capture, test, enc,
                            allow_partial_arc=getattr(args, "allow_partial_arc", False))
 
@@ -128,7 +130,8 @@ def _analyze_ballbar(args: argparse.Namespace) -> int:
     if len(args.logs) != 1:
         raise UsageError(f"--ballbar-test takes one capture (ballbar.csv), got {len(args.logs)} "
                          f"files; pass encoder logs with --fuse", field="--ballbar-test")
-    ba = _ballbar_analysis(args, args.logs[0])
+    enc: list = []
+    ba = _ballbar_analysis(args, args.logs[0], enc)
     result = ba.to_json()
     if args.json != "-":
         print(format_summary(result))
@@ -136,10 +139,13 @@ def _analyze_ballbar(args: argparse.Namespace) -> int:
             print(format_fusion(result["fusion"]))
     if args.json:
         _emit_json(result, args.json, force=args.force)
-    if args.html:
-        from dbbkit.report.html import render_ballbar_report
-        render_ballbar_report([*(args.fuse or [])], args.html, [ba], force=args.force,
-                              command_line=_command_line(), map=args.map)
+    if args.html:  # the encoder logs as read for the fusion: nothing is read again
+        from dbbkit.report.report import Report
+        rep = Report(command_line=_command_line())
+        if enc:
+            rep.add_logs(enc)
+        rep.add_ballbar(ba)
+        rep.save(args.html, force=args.force)
     return 0
 
 
