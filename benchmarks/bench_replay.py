@@ -196,7 +196,9 @@ def _replay_section(sample_dir):
 
     import dbbkit
     import dbbkit.dbb.analyze as an
-    from dbbkit.sim.replay import _replay_all, replay
+    from dbbkit.control.variants import DesignCache
+    from dbbkit.sim.replay_folder import _replay_all
+    from dbbkit.sim.replay_log import replay
 
     ident = [os.path.join(sample_dir, f"{k}_{a}.pmc") for k in ("sweep", "prbs") for a in "XY"]
     logs = sorted(glob.glob(os.path.join(sample_dir, "*_P-VFF.pmc")))
@@ -207,7 +209,8 @@ def _replay_section(sample_dir):
     profile = dbbkit.identify([dbbkit.read_log(p) for p in ident]).profile
     t_ident = time.process_time() - t0
     recs = [dbbkit.read_log(p) for p in logs]
-    replay(recs[0], profile)                                   # warm-up
+    cache = DesignCache()                                      # designed once, as before
+    replay(recs[0], profile, design_cache=cache)               # warm-up
     spent = {"analyze": 0.0}
     real = an.analyze
 
@@ -221,7 +224,7 @@ def _replay_section(sample_dir):
     an.analyze = timed
     try:
         t0, w0 = time.process_time(), time.perf_counter()
-        results = [replay(r, profile) for r in recs]
+        results = [replay(r, profile, design_cache=cache) for r in recs]
         total, wall = time.process_time() - t0, time.perf_counter() - w0
     finally:
         an.analyze = real

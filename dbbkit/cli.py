@@ -214,7 +214,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from dbbkit.ident.profile import load_profile
     from dbbkit.log.registry import read_log
-    from dbbkit.sim.replay import replay_to_folder
+    from dbbkit.sim.replay_folder import replay_to_folder
     from dbbkit.report.text import format_comparison
     profile = load_profile(args.profile)
     logs = [read_log(p, map=args.map) for p in args.logs]

@@ -141,7 +141,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     from dbbkit.control.design import design, design_to_json
     from dbbkit.ident.identify import identify
     from dbbkit.report.report import Report
-    from dbbkit.sim.replay import replay_to_folder
+    from dbbkit.sim.replay_folder import replay_to_folder
 
     say = progress or (lambda line: None)
     out = Path(outdir)

@@ -3,7 +3,7 @@
 A :class:`ReplayCase` holds what every replay of one recorded test shares: the prepared
 reference, the identified plant with the recording's feedback quantum, the CCC geometry,
 the evaluation window and commanded path of the analysis, and the recording's actuator
-maxima and feedback noise (built by :func:`dbbkit.sim.replay.replay_case`).
+maxima and feedback noise (built by :func:`dbbkit.sim.replay_case.replay_case`).
 :func:`objective_metrics` replays one design in the closed-loop kernel and computes only the
 metrics the tuner needs (contour max/RMS, tracking max/RMS per axis, velocity-command and
 current maxima per axis) on exactly the samples and path the full analysis uses (a test

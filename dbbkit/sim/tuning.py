@@ -3,7 +3,7 @@
 :func:`tune` runs differential evolution over :class:`dbbkit.control.tune.TuningSpace`
 with the constraints of :class:`~dbbkit.control.tune.TuningConstraints`, scored by the
 worst predicted max contour error over all given tests (fast objective replays of
-:mod:`dbbkit.sim.prediction` on cases prepared by :func:`dbbkit.sim.replay.replay_case`),
+:mod:`dbbkit.sim.prediction` on cases prepared by :func:`dbbkit.sim.replay_case.replay_case`),
 then computes the prediction intervals of the final and the paper design.
 :func:`dbbkit.report.text.format_tuning` is the CLI's summary. docs/tuning.md explains the method.
 """
@@ -21,10 +21,10 @@ from dbbkit.ident.profile import MachineProfile
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.prediction import (OBJECTIVE_METRICS, ReplayCase, draw_plants,
                                    objective_metrics, predict_intervals)
-from dbbkit.sim.replay import noise_levels, replay_case
+from dbbkit.sim.replay_case import noise_levels, replay_case
 from dbbkit.sim.simulate import FULL, parse_controller
 
-#: :func:`dbbkit.sim.replay.replay_case` under its name in this module's first release
+#: :func:`dbbkit.sim.replay_case.replay_case` under its name in this module's first release
 make_case = replay_case
 
 __all__ = ["tune", "TuneResult", "make_case", "objective_metrics",

@@ -1,62 +1,40 @@
-"""Replay: known-truth agreement, reference preparation, validation, outputs, bad input.
+"""Replay of one log: known-truth agreement, smoothed commands, paths, bad input.
 
 Known truth: a log simulated on the built-in ``paper-vmc`` and replayed with its own
 profile and design must reproduce the direct simulation of every configuration (the
 identified plant ``PlantModel.from_profile(builtin_profile())`` equals ``paper_vmc()`` up
-to the 3-digit rounding of the plant friction, NOTES.md 3.1 item 14).
+to the 3-digit rounding of the plant friction, NOTES.md 3.1 item 14). The fixtures
+``truth`` and ``recorded`` are in ``tests/sim/conftest.py``.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _replay_logs import DDOB_UNREALISABLE, UNSTABLE, circle_log, quantised
 
 import dbbkit
-from dbbkit.cli import main
-from dbbkit.control.design import design
+from dbbkit.control.variants import DesignCache
 from dbbkit.dbb.analyze import analyze
-from dbbkit.errors import DesignError, OutputError, SimulationError
-from dbbkit.ident.profile import MachineProfile, builtin_profile
+from dbbkit.errors import DesignError, SimulationError
+from dbbkit.ident.profile import builtin_profile
 from dbbkit.log.model import ServoLog
-from dbbkit.log.registry import read_log, write_log
+from dbbkit.log.registry import read_log
+from dbbkit.sim.conditioning import prepare_reference
 from dbbkit.sim.machine import paper_vmc
-from dbbkit.sim.replay import (CONTOUR_DIFF_ABS_UM, METRICS, NRMSE_MAX, command_quantum_mm,
-                               fit_recorded_gains, improvement, metrics_of, prepare_reference,
-                               replay, replay_to_folder)
+from dbbkit.sim.replay_log import replay
+from dbbkit.sim.replay_metrics import metrics_of
 from dbbkit.sim.simulate import CONFIGURATIONS, simulate
 
-FEED, RADIUS = 8000.0, 50.0      # the shortest circle (3.6k samples) keeps this fast
+FEED, RADIUS = 8000.0, 50.0      # as the fixtures of conftest.py
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
-
-
-@pytest.fixture(scope="module")
-def truth():
-    plant = paper_vmc()
-    prof = plant.profile
-    return plant, prof, design(prof)
-
-
-@pytest.fixture(scope="module")
-def recorded(truth):
-    """A P+VFF circle 'recorded' on the true machine (float commands, 1 um feedback)."""
-    plant, _, des = truth
-    return simulate(plant, "circle", FEED, RADIUS, "ccw", "P+VFF", design=des)
 
 
 @pytest.fixture(scope="module")
 def replayed(truth, recorded):
     _, prof, des = truth
     return replay(recorded, prof, design=des)
-
-
-def quantised(log: ServoLog, q: float = 1e-3) -> ServoLog:
-    """The log as a PMC6000 recorder stores it: commands in whole counts."""
-    cols = dict(log.columns)
-    for a in log.axes:
-        cols[f"{a}_cmd"] = np.round(log[f"{a}_cmd"] / q) * q
-    return log.replace(columns=cols)
 
 
 # ---- known truth ------------------------------------------------------------------------
@@ -80,32 +58,11 @@ def test_validation_of_the_true_model_is_near_exact(replayed):
     assert v.fit_percent["x"] == pytest.approx(100 * (1 - v.nrmse["x"]))
 
 
-def test_fitted_recorded_gains_equal_the_design(truth, recorded):
-    _, _, des = truth
-    ref, _ = prepare_reference(recorded, ("x", "y"))
-    g = fit_recorded_gains(recorded, ref, frozenset({"P", "VFF"}))
-    for a in ("x", "y"):
-        assert g[a]["kp_rpm_per_mm"] == pytest.approx(des.axes[a].kp_rpm_per_mm, rel=1e-6)
-        assert g[a]["vff_rpm_per_mm_s"] == pytest.approx(des.axes[a].vff_gain, rel=1e-6)
-    # not a P/VFF configuration: no fit
-    assert fit_recorded_gains(recorded, ref, frozenset({"P", "ZPETC"})) is None
-
-
 def test_paper_directions_in_the_prediction(replayed):
     m = {c: r.metrics for c, r in replayed.runs.items()}
     assert m["P"]["tracking_x_max_um"] > 10 * m["P+ZPETC"]["tracking_x_max_um"]
     assert m["P+ZPETC+DDOB"]["contour_max_um"] < m["P+ZPETC"]["contour_max_um"]
     assert m["P+ZPETC+DDOB+CCC+NC"]["contour_max_um"] < m["P+VFF"]["contour_max_um"]
-
-
-# ---- reference preparation ----------------------------------------------------------------
-def test_command_quantum_detection():
-    t = np.linspace(0, 1, 2001)
-    x = 50 * np.cos(t)
-    assert command_quantum_mm(x) is None                      # float command
-    assert command_quantum_mm(np.round(x * 1000) / 1000) == pytest.approx(1e-3)
-    assert command_quantum_mm(np.round(x * 2 ** 24) / 2 ** 24) is None   # below 1 nm
-    assert command_quantum_mm(np.zeros(10)) is None
 
 
 def test_quantised_commands_are_smoothed_and_replay_the_same(truth, recorded, replayed):
@@ -131,37 +88,6 @@ def test_quantised_commands_are_smoothed_and_replay_the_same(truth, recorded, re
         assert spikes.max() > 20.0 and spikes.max() > 10 * smooth.max()
 
 
-# ---- improvement conventions ------------------------------------------------------------
-def test_both_percentage_conventions_paper_example():
-    # NOTES.md pitfall 11: 22.2 -> 8.2 um is "reduced by 63 %" and "by 171 %"
-    imp = improvement(22.2, 8.2)
-    assert imp["pct_of_before"] == pytest.approx(100 * 14.0 / 22.2)
-    assert imp["pct_of_after"] == pytest.approx(100 * 14.0 / 8.2)
-    assert round(imp["pct_of_before"]) == 63 and round(imp["pct_of_after"]) == 171
-    assert improvement(10.0, 20.0)["pct_of_before"] == pytest.approx(-100.0)
-    assert improvement(0.0, 1.0)["pct_of_before"] is None
-    assert improvement(None, 1.0) == {"pct_of_before": None, "pct_of_after": None}
-
-
-# ---- validation flags a wrong model -------------------------------------------------------
-def _modified_profile(prof: MachineProfile, *, inertia_factor=1.0, gain_factor=1.0):
-    data = prof.to_json()
-    for ax in data["axes"].values():
-        ax["drive"]["inertia_A_s2_per_rad"] *= inertia_factor
-        ax["velocity_model"]["num"] = [c * gain_factor for c in ax["velocity_model"]["num"]]
-    return MachineProfile.from_json(data)
-
-
-def test_validation_flags_a_model_that_does_not_explain_the_recording(truth, recorded):
-    _, prof, _ = truth
-    bad = _modified_profile(prof, inertia_factor=0.25)   # friction effects 4x too large
-    r = replay(recorded, bad, ["P"])
-    v = r.validation
-    assert not v.ok and v.reasons
-    assert max(v.nrmse.values()) > NRMSE_MAX or abs(v.max_contour_diff_um) > CONTOUR_DIFF_ABS_UM
-    assert any("MODEL NOT VALIDATED" in n for n in r.notes)
-
-
 # ---- paths that are not circles -----------------------------------------------------------
 def test_line_replay(truth):
     plant, prof, des = truth
@@ -175,74 +101,12 @@ def test_line_replay(truth):
             < r.runs["P"].metrics["tracking_x_max_um"])
 
 
-# ---- outputs -------------------------------------------------------------------------------
-def test_replay_to_folder_layout_and_no_overwrite(truth, recorded, tmp_path):
-    _, prof, des = truth
-    src = write_log(recorded, tmp_path / "rec.mcap")
-    log = read_log(src)
-    out = tmp_path / "out"
-    comp = replay_to_folder([log], prof, out, controllers=["P", "P+ZPETC+DDOB+CCC+NC"],
-                            design=des)
-    on_disk = json.loads((out / "comparison.json").read_text())
-    assert on_disk == json.loads(json.dumps(comp))
-    assert on_disk["controllers"] == ["P", "P+ZPETC+DDOB+CCC+NC"]
-    assert on_disk["baseline"] == "recorded"
-    assert set(on_disk["conventions"]) == {"pct_of_before", "pct_of_after"}
-    assert set(METRICS) <= set(on_disk["metrics"])
-    entry = on_disk["logs"][0]
-    assert entry["recorded_controller"] == "P+VFF" and entry["validation"]["ok"]
-    for c, d in entry["configurations"].items():
-        assert set(METRICS) <= set(d["metrics"])
-        imp = d["improvement_percent"]["contour_max_um"]
-        b, a = entry["recorded"]["contour_max_um"], d["metrics"]["contour_max_um"]
-        assert imp["pct_of_before"] == pytest.approx(100 * (b - a) / b)
-        assert imp["pct_of_after"] == pytest.approx(100 * (b - a) / a)
-        sim = read_log(out / d["files"]["log"])
-        assert sim.metadata.controller == c and sim.metadata.source == "dbbkit-replay"
-        res = json.loads((out / d["files"]["analysis"]).read_text())
-        for key in ("dbbkit_version", "logs", "tracking_um", "contour_um", "circle",
-                    "diagnosis"):
-            assert key in res
-        assert res["contour_um"]["max"] == pytest.approx(d["metrics"]["contour_max_um"])
-    assert (out / entry["validation"]["files"]["log"]).exists()
-    assert "table1" in on_disk["tables"] and on_disk["tables"]["contour_by_feed"]
-    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    with pytest.raises(OutputError, match="already exists"):
-        replay_to_folder([log], prof, out, controllers=["P"], design=des)
-    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
-    replay_to_folder([log], prof, out, controllers=["P"], design=des, force=True)
-
-
 # ---- bad input -----------------------------------------------------------------------------
-def _circle_log(ts=1e-3, n=400, cmd=True):
-    t = np.arange(n) * ts
-    th = np.linspace(0, 2 * np.pi, n)
-    cols = {"t": t, "x_fb": 50 * np.cos(th), "y_fb": 50 * np.sin(th)}
-    if cmd:
-        cols.update({"x_cmd": 50 * np.cos(th), "y_cmd": 50 * np.sin(th)})
-    return ServoLog(cols, dbbkit.Metadata(sample_period_s=ts, test="circle",
-                                          controller="P+VFF", lead_mm=10.0))
-
-
-def _profile_with(num=None, den=None):
-    data = builtin_profile().to_json()
-    for ax in data["axes"].values():
-        if num is not None:
-            ax["velocity_model"]["num"] = num
-        if den is not None:
-            ax["velocity_model"]["den"] = den
-    return MachineProfile.from_json(data)
-
-
-UNSTABLE = _profile_with(den=[1.0, -1.05])
-DDOB_UNREALISABLE = _profile_with(num=[0.0, 0.0, 0.0, 0.1, 0.1])   # zero at -1
-
-
 @pytest.mark.parametrize("log, profile, err, match", [
-    (_circle_log(cmd=False), builtin_profile(), SimulationError, "no commanded positions"),
-    (_circle_log(ts=2e-3), builtin_profile(), SimulationError, "resample the log"),
-    (_circle_log(), UNSTABLE, DesignError, "unstable"),
-    (_circle_log(), DDOB_UNREALISABLE, DesignError, "DDOB"),
+    (circle_log(cmd=False), builtin_profile(), SimulationError, "no commanded positions"),
+    (circle_log(ts=2e-3), builtin_profile(), SimulationError, "resample the log"),
+    (circle_log(), UNSTABLE, DesignError, "unstable"),
+    (circle_log(), DDOB_UNREALISABLE, DesignError, "DDOB"),
 ])
 def test_bad_input_raises(log, profile, err, match):
     with pytest.raises(err, match=match):
@@ -250,7 +114,7 @@ def test_bad_input_raises(log, profile, err, match):
 
 
 def test_commands_that_never_move():
-    log = _circle_log()
+    log = circle_log()
     cols = dict(log.columns)
     cols["x_cmd"] = np.zeros(log.n_samples)
     cols["y_cmd"] = np.zeros(log.n_samples)
@@ -267,45 +131,25 @@ def test_unknown_controller_and_recorded_gains_without_p_vff(truth, recorded):
         replay(nc, prof, ["P"], design="recorded-gains")
 
 
-def _cli(argv, capsys):
-    rc = main(argv)
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
-
-
-@pytest.mark.parametrize("case", ["no-commands", "period", "unstable", "ddob"])
-def test_cli_bad_input_exit_2(case, tmp_path, capsys):
-    log, prof = {"no-commands": (_circle_log(cmd=False), builtin_profile()),
-                 "period": (_circle_log(ts=2e-3), builtin_profile()),
-                 "unstable": (_circle_log(), UNSTABLE),
-                 "ddob": (_circle_log(), DDOB_UNREALISABLE)}[case]
-    lp = write_log(log, tmp_path / "log.csv")
-    pp = prof.save(tmp_path / "profile.json")
-    rc, out, err = _cli(["replay", str(lp), "--profile", str(pp), "-o",
-                         str(tmp_path / "out")], capsys)
-    assert rc == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("dbbkit: error:")
-    assert "Traceback" not in err
-    assert not (tmp_path / "out" / "comparison.json").exists()
-
-
-def test_cli_replay_writes_comparison(truth, recorded, tmp_path, capsys):
+# ---- the design cache the caller owns ------------------------------------------------------
+def test_replays_share_the_design_cache_they_are_given(truth, recorded):
     _, prof, _ = truth
-    lp = write_log(quantised(recorded), tmp_path / "rec.csv")
-    pp = prof.save(tmp_path / "profile.json")
-    out = tmp_path / "out"
-    argv = ["replay", str(lp), "--profile", str(pp), "--controllers", "p+zpetc+ddob",
-            "-o", str(out)]
-    rc, text, _ = _cli(argv, capsys)
-    assert rc == 0 and "validation (P+VFF" in text and "comparison.json" in text
-    comp = json.loads((out / "comparison.json").read_text())
-    assert comp["controllers"] == ["P+ZPETC+DDOB"]
-    assert comp["logs"][0]["reference"]["smoothed"] is True
-    rc, _, err = _cli(argv, capsys)
-    assert rc == 2 and "already exists" in err
-    rc, _, _ = _cli(argv + ["--force"], capsys)
-    assert rc == 0
+    cache = DesignCache()
+    a = replay(recorded, prof, ["P"], design_cache=cache, validate=False)
+    b = replay(recorded, prof, ["P"], design_cache=cache, validate=False)
+    assert len(cache) == 1 and a.design is b.design
+    assert a.reference["design"] == "design(profile)"
+    # recorded gains: a second entry, designed with the fitted gains to 4 digits
+    g = replay(recorded, prof, ["P"], design="recorded-gains", design_cache=cache,
+               validate=False)
+    assert len(cache) == 2 and g.reference["design"] == "recorded-gains"
+    for ax in ("x", "y"):
+        assert g.design.axes[ax].kp_rpm_per_mm == pytest.approx(
+            a.design.axes[ax].kp_rpm_per_mm, rel=1e-3)
+    # without a cache nothing is shared between calls (no process-wide state)
+    c = replay(recorded, prof, ["P"], validate=False)
+    assert c.design is not a.design
+    assert c.runs["P"].metrics == a.runs["P"].metrics
 
 
 # ---- end to end on the sample logs ----------------------------------------------------------

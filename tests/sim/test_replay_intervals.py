@@ -6,7 +6,7 @@ import pytest
 
 from dbbkit.ident.identify import identify
 from dbbkit.log.registry import read_log
-from dbbkit.sim.replay import replay_to_folder
+from dbbkit.sim.replay_folder import replay_to_folder
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
