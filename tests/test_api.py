@@ -185,12 +185,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "ReplayCase", "ReplayCase.label", "draw_plants", "objective_metric_names",
         "objective_metrics", "predict_intervals",
     ),
-    "dbbkit.sim.replay": (
-        "ConfigurationRun", "ReplayResult", "Validation", "Validation.to_json",
-        "build_comparison", "command_quantum_mm", "comparison_entry", "design_with_gains",
-        "fit_recorded_gains", "improvement", "metric_names", "noise_levels",
-        "prediction_intervals", "replay_case", "replay_to_folder", "slug",
-    ),
     "dbbkit.sim.samples": (
         "SampleSpec", "SampleSpec.kwargs", "generate", "main", "specs",
     ),

@@ -98,6 +98,21 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
                      design_cache: DesignCache | None = None) -> dict[str, Any]:
     """Replay every log and write the outputs into ``outdir`` (what ``dbbkit replay`` does).
 
+    ``jobs`` replays that many logs at once in worker processes (``None``: one per core);
+    the results are the same as with ``jobs=1``. ``n_draws`` plant draws give every metric
+    its 95 % prediction interval (:func:`~dbbkit.sim.replay_log.prediction_intervals`;
+    0 = none).
+
+    Writes per log (``<stem>/``) and configuration the simulated log (``<slug>.mcap``) and
+    its analysis (``<slug>.json``, DESIGN.md keys), the validation run
+    (``recorded-<slug>.*``), and ``OUTDIR/comparison.json`` (:mod:`dbbkit.sim.comparison`),
+    every file atomically (:mod:`dbbkit._io`).
+
+    ``written``, when given, receives for every file written ``path -> (object, sha256)``:
+    the simulated :class:`ServoLog` (sha256 None), the run's analysis object, and the
+    comparison dict (sha256 of the JSON text), so that a caller (the main job's report)
+    uses them without reading the folder back.
+
     Parameters
     ----------
     logs : ServoLog or sequence of ServoLog
@@ -117,28 +132,13 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
     smooth_hz : float, optional
         Low-pass cut-off for a quantised command [Hz] (default: automatic).
     jobs : int or None
-        Worker processes (see below).
+        Worker processes (see above).
     n_draws : int
-        Plant draws for the prediction intervals (see below).
+        Plant draws for the prediction intervals (see above).
     written : dict, optional
-        Receives what was written (see below).
+        Receives what was written (see above).
     design_cache : DesignCache, optional
         The designs shared by the replays (default: a new cache for this call).
-
-    ``jobs`` replays that many logs at once in worker processes (``None``: one per core);
-    the results are the same as with ``jobs=1``. ``n_draws`` plant draws give every metric
-    its 95 % prediction interval (:func:`~dbbkit.sim.replay_log.prediction_intervals`;
-    0 = none).
-
-    Writes per log (``<stem>/``) and configuration the simulated log (``<slug>.mcap``) and
-    its analysis (``<slug>.json``, DESIGN.md keys), the validation run
-    (``recorded-<slug>.*``), and ``OUTDIR/comparison.json`` (:mod:`dbbkit.sim.comparison`),
-    every file atomically (:mod:`dbbkit._io`).
-
-    ``written``, when given, receives for every file written ``path -> (object, sha256)``:
-    the simulated :class:`ServoLog` (sha256 None), the run's analysis object, and the
-    comparison dict (sha256 of the JSON text), so that a caller (the main job's report)
-    uses them without reading the folder back.
 
     Returns
     -------
