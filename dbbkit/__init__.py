@@ -46,6 +46,8 @@ _API = {
     "design": "dbbkit.control.design",
     "simulate": "dbbkit.sim.simulate",
     "replay": "dbbkit.sim.replay_log",
+    "ReplayResult": "dbbkit.sim.replay_result",
+    "Configuration": "dbbkit.log.configuration",
     "render_report": "dbbkit.report.html",
     "Report": "dbbkit.report.report",
     "run_batch": "dbbkit.batch",

@@ -16,9 +16,6 @@ from pathlib import Path
 from dbbkit import __version__
 from dbbkit.errors import DbbkitError
 
-CONTROLLERS = ("P", "P+ZPETC", "P+ZPETC+DDOB", "P+ZPETC+DDOB+CCC", "P+ZPETC+DDOB+CCC+NC", "P+VFF")
-
-
 def _emit_json(obj: object, dest: str, *, force: bool) -> None:
     """Write JSON to ``dest`` (``-`` = stdout) atomically."""
     text = json.dumps(obj, indent=1, allow_nan=False) + "\n"
@@ -202,7 +199,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from dbbkit.control.design import load_design
         design = load_design(design)
     log = simulate(machine=args.machine, test=args.test, feed_mm_min=args.feed,
-                   radius_mm=args.radius, direction=args.direction, controller=args.controller,
+                   radius_mm=args.radius, direction=args.direction,
+                   controller=_configuration(args.controller),
                    seed=args.seed, design=design, axis=args.axis,
                    center_mm=tuple(args.center))
     write_log(log, args.output, force=args.force)
@@ -218,8 +216,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from dbbkit.report.text import format_comparison
     profile = load_profile(args.profile)
     logs = [read_log(p, map=args.map) for p in args.logs]
-    controllers = [c for c in args.controllers.split(",") if c.strip()] \
-        if args.controllers else None
+    controllers = _configurations(args.controllers)
     design = "recorded-gains" if args.gains == "recorded" else None
     if args.design:
         from dbbkit.control.design import load_design
@@ -253,7 +250,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                              limit_factor=args.limit_factor, noise_ratio=args.noise_ratio)
     result = tune(logs, profile, space=space, constraints=cons, maxiter=args.maxiter,
                   popsize=args.popsize, seed=args.seed, n_draws=args.draws,
-                  controller=args.controller, progress=print)
+                  controller=_configuration(args.controller), progress=print)
     _emit_json(design_to_json(result.design), args.output, force=args.force)
     print(format_tuning(result.record))
     print(f"wrote {args.output}")
@@ -309,13 +306,26 @@ def _cmd_batch(args: argparse.Namespace) -> int:
 
 def _cmd_pipeline(args: argparse.Namespace) -> int:
     from dbbkit.pipeline import run_pipeline
-    controllers = args.controllers.split(",") if args.controllers else None
+    controllers = _configurations(args.controllers)
     result = run_pipeline(args.dir, args.output, force=args.force, controllers=controllers,
                           recorded=args.recorded.split(","), command_line=_command_line(),
                           jobs=args.jobs, progress=print,
                           allow_partial_arc=args.allow_partial_arc, tune=args.tune)
     print(f"open {result.report}")
     return 0
+
+
+def _configuration(text: str):
+    """A ``--controller`` value, parsed where it enters (a bad block is exit code 2)."""
+    from dbbkit.log.configuration import Configuration
+    return Configuration.parse(text)
+
+
+def _configurations(text: str | None) -> list | None:
+    """A comma-separated ``--controllers`` list, parsed (None when not given)."""
+    if not text:
+        return None
+    return [_configuration(c) for c in text.split(",") if c.strip()] or None
 
 
 def _command_line() -> str:
@@ -333,6 +343,8 @@ def _ballbar_options(sp: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and tests)."""
+    from dbbkit.log.configuration import CONFIGURATIONS, FULL
+    names = ", ".join(c.name for c in CONFIGURATIONS)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     common.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -415,8 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--feed", type=float, default=3000.0, help="feed [mm/min]")
     sp.add_argument("--radius", type=float, default=50.0, help="radius [mm]")
     sp.add_argument("--direction", default="ccw", choices=("ccw", "cw"))
-    sp.add_argument("--controller", default="P+ZPETC+DDOB+CCC+NC",
-                    help="P, P+ZPETC, P+ZPETC+DDOB, P+ZPETC+DDOB+CCC, P+ZPETC+DDOB+CCC+NC, P+VFF")
+    sp.add_argument("--controller", default=FULL.name, help=names)
     sp.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
     sp.add_argument("--design", default="auto", metavar="auto|paper-printed|DESIGN.json",
                     help="controller design: from the profile (dbbkit design), the paper's "
@@ -455,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--profile", required=True, metavar="PROFILE.json")
     sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json")
     sp.add_argument("--map", metavar="MAP.toml")
-    sp.add_argument("--controller", default="P+ZPETC+DDOB+CCC+NC",
+    sp.add_argument("--controller", default=FULL.name,
                     help="configuration tuned (default the full integrated controller)")
     sp.add_argument("--gain-margin-db", type=float, default=6.0,
                     help="gain margin every loop must keep (default 6 dB)")

@@ -125,6 +125,10 @@ class SimulationError(DbbkitError, ValueError):
     """A simulation or replay request is inconsistent (unknown controller, sample-period mismatch)."""
 
 
+class ConfigurationError(SimulationError):
+    """A controller configuration name is not blocks of DESIGN.md joined by ``+`` with ``P``."""
+
+
 class NotFittedError(DbbkitError, AttributeError):
     """An estimator was used before ``fit``."""
 

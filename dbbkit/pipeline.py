@@ -34,6 +34,7 @@ from pathlib import Path
 
 from dbbkit._io import check_writable, sha256_text, write_text
 from dbbkit.errors import DbbkitError
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import ServoLog
 
 IDENTIFICATION_TESTS = ("sweep", "prbs", "chirp")
@@ -82,23 +83,43 @@ def discover_logs(folder: str | os.PathLike) -> tuple[list[ServoLog], list[str]]
     return logs, [str(root / rel) for rel in found.skipped]
 
 
-def _blocks(controller: str) -> frozenset[str]:
-    return frozenset(b.strip().upper() for b in controller.split("+") if b.strip())
+def _controller_key(controller: str | Configuration) -> Configuration | str:
+    conf = Configuration.parse_or_none(controller)
+    return conf if conf is not None else str(controller).strip().upper()
 
 
-def is_recorded_test(log: ServoLog, recorded: Sequence[str] = RECORDED_CONTROLLERS) -> bool:
+def is_recorded_test(log: ServoLog,
+                     recorded: Sequence[str | Configuration] = RECORDED_CONTROLLERS) -> bool:
     """True for a path test run with one of the ``recorded`` controllers (the machine's
-    existing one), or one without controller metadata. Block order does not matter."""
+    existing one), or one without controller metadata.
+
+    Names compare as configurations (:meth:`Configuration.parse
+    <dbbkit.log.configuration.Configuration.parse>`: block order, case and ``+``/``-``
+    do not matter); a name that is not a configuration (a commercial controller's)
+    compares as text, ignoring case.
+
+    Parameters
+    ----------
+    log : ServoLog
+        A log of the folder.
+    recorded : sequence of str or Configuration
+        The machine's existing controller(s).
+
+    Returns
+    -------
+    bool
+    """
     if log.metadata.test not in REPLAYED_TESTS:
         return False
     ctrl = log.metadata.controller
     if not ctrl:
         return True
-    return _blocks(ctrl) in {_blocks(c) for c in recorded}
+    return _controller_key(ctrl) in {_controller_key(c) for c in recorded}
 
 
 def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
-                 force: bool = False, controllers: Sequence[str] | None = None,
+                 force: bool = False,
+                 controllers: Sequence[Configuration | str] | None = None,
                  recorded: Sequence[str] = RECORDED_CONTROLLERS,
                  command_line: str | None = None, jobs: int | None = None,
                  progress: Callable[[str], None] | None = None,
@@ -114,8 +135,9 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
         ``replay/`` and ``report.html``.
     force : bool
         Overwrite outputs that exist.
-    controllers : sequence of str, optional
-        Configurations to replay (default: all six of DESIGN.md).
+    controllers : sequence of Configuration or str, optional
+        Configurations to replay (default: all six of DESIGN.md); names are parsed first,
+        so that a bad one fails before the identification.
     recorded : sequence of str
         The machine's existing controller(s): path tests recorded with them are replayed.
     command_line : str, optional
@@ -144,6 +166,8 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     from dbbkit.sim.replay_folder import replay_to_folder
 
     say = progress or (lambda line: None)
+    if controllers is not None:
+        controllers = [Configuration.parse(c) for c in controllers]
     out = Path(outdir)
     try:
         out.mkdir(parents=True, exist_ok=True)

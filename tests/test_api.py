@@ -176,7 +176,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "survey",
     ),
     "dbbkit.pipeline": (
-        "PipelineResult", "discover_logs", "is_recorded_test",
+        "PipelineResult", "discover_logs",
     ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
@@ -189,9 +189,8 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "SampleSpec", "SampleSpec.kwargs", "generate", "main", "specs",
     ),
     "dbbkit.sim.simulate": (
-        "design_for", "kernel_inputs", "paper_printed_design", "parse_controller",
-        "plant_torque_unit", "resolve_machine", "round_to_recorder", "run_closed_loop",
-        "simulate",
+        "design_for", "kernel_inputs", "paper_printed_design", "plant_torque_unit",
+        "resolve_machine", "round_to_recorder", "run_closed_loop", "simulate",
     ),
     "dbbkit.sim.tables": (
         "contour_by_feed", "paper_tables", "table1",

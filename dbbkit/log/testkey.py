@@ -12,6 +12,7 @@ from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from dbbkit.log.configuration import canonical_controller
 from dbbkit.log.model import Metadata
 
 __all__ = ["PLANE_AXES", "DEFAULT_PLANE", "TestKey", "Pairing", "pair_directions"]
@@ -33,7 +34,11 @@ class TestKey:
 
     Attributes
     ----------
-    machine, test, controller, feedback : str or None
+    machine, test, feedback : str or None
+    controller : str or None
+        Canonical configuration name (:func:`dbbkit.log.configuration.canonical_controller`:
+        ``p+vff``, ``P-VFF`` and ``P+VFF`` are one controller); a name that is not a
+        configuration as written.
     plane : str
         ``'xy'``, ``'yz'`` or ``'zx'``; :data:`DEFAULT_PLANE` when not stated.
     radius_mm, center_x_mm, center_y_mm : float or None
@@ -70,7 +75,7 @@ class TestKey:
         md = _md(metadata)
         return cls(md.machine, md.test, md.plane or DEFAULT_PLANE, md.radius_mm,
                    md.center_x_mm, md.center_y_mm, md.feed_mm_min, md.feedback,
-                   md.controller)
+                   canonical_controller(md.controller))
 
 
 @dataclass(frozen=True)

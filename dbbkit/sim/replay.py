@@ -43,7 +43,7 @@ from dbbkit.sim.comparison import (CONVENTIONS, REPLAY_VERSION, build_comparison
 from dbbkit.sim.conditioning import (MIN_QUANTUM_MM, SMOOTH_HZ, SMOOTH_ORDER,  # noqa: F401
                                      command_quantum_mm, prepare_reference)
 from dbbkit.sim.replay_case import noise_levels, replay_case  # noqa: F401
-from dbbkit.sim.replay_folder import replay_to_folder, slug  # noqa: F401
+from dbbkit.sim.replay_folder import replay_to_folder  # noqa: F401
 from dbbkit.sim.replay_inputs import check_inputs as _check_inputs  # noqa: F401
 from dbbkit.sim.replay_inputs import log_name as _log_name  # noqa: F401
 from dbbkit.sim.replay_inputs import replay_plant as _plant  # noqa: F401

@@ -17,11 +17,12 @@ import numpy as np
 from dbbkit.control.design import ControllerDesign
 from dbbkit.errors import SimulationError
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.configuration import FULL, Configuration
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.conditioning import command_quantum_mm, prepare_reference
 from dbbkit.sim.prediction import ReplayCase
 from dbbkit.sim.replay_inputs import check_inputs, log_name, replay_plant
-from dbbkit.sim.simulate import FULL, run_closed_loop
+from dbbkit.sim.simulate import run_closed_loop
 
 __all__ = ["noise_levels", "replay_case"]
 
@@ -70,7 +71,8 @@ def noise_levels(log: ServoLog, axes: Sequence[str], quantum_mm: float
 
 
 def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesign | None = None,
-                controller: str = FULL, smooth_hz: float | None = None) -> ReplayCase:
+                controller: Configuration | str = FULL, smooth_hz: float | None = None
+                ) -> ReplayCase:
     """Prepare one recorded test for fast replays (module docstring).
 
     Parameters
@@ -82,8 +84,8 @@ def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesi
     paper : ControllerDesign, optional
         The design of the one full replay that finds the evaluation window (default
         ``design(profile)``).
-    controller : str
-        The configuration of that replay.
+    controller : Configuration or str
+        The configuration of that replay (default the full integrated controller).
     smooth_hz : float, optional
         Reference smoothing [Hz] (:func:`dbbkit.sim.conditioning.prepare_reference`).
 
@@ -99,6 +101,7 @@ def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesi
     from dbbkit.dbb.analyze import analyze_details
     from dbbkit.sim import trajectories as tr
 
+    conf = Configuration.parse(controller)
     name = log_name(log)
     cmd_axes = check_inputs(log, profile, name)
     axes = tuple(a for a in cmd_axes if a in profile.axes)
@@ -121,8 +124,8 @@ def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesi
     if paper is None:
         from dbbkit.control.design import design
         paper = design(profile)
-    sim = run_closed_loop(plant, paper, controller, reference,
-                          metadata={**md, "controller": controller}, geometry=geom)
+    sim = run_closed_loop(plant, paper, conf, reference,
+                          metadata={**md, "controller": conf.name}, geometry=geom)
     det = analyze_details(sim)
     if not det.runs:
         raise SimulationError("the replayed test has no evaluation window", path=name)

@@ -5,7 +5,7 @@ processes when asked), then writes per log (``<stem>/``) and configuration the s
 log (``<slug>.mcap``) and its analysis (``<slug>.json``, DESIGN.md keys), the validation
 run (``recorded-<slug>.*``), and ``OUTDIR/comparison.json``
 (:mod:`dbbkit.sim.comparison`), every file atomically (:mod:`dbbkit._io`). The slug of a
-configuration is its name with ``+`` replaced by ``-``.
+configuration is :attr:`dbbkit.log.configuration.Configuration.slug` (``+`` -> ``-``).
 """
 from __future__ import annotations
 
@@ -19,28 +19,13 @@ from dbbkit.control.design import ControllerDesign
 from dbbkit.control.variants import DesignCache
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.configuration import CONFIGURATIONS, Configuration
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.comparison import build_comparison
 from dbbkit.sim.replay_log import replay
 from dbbkit.sim.replay_result import ReplayResult
-from dbbkit.sim.simulate import CONFIGURATIONS, parse_controller
 
-__all__ = ["replay_to_folder", "slug"]
-
-
-def slug(controller: str) -> str:
-    """File-name form of a configuration (``P+ZPETC`` -> ``P-ZPETC``).
-
-    Parameters
-    ----------
-    controller : str
-        Canonical configuration name.
-
-    Returns
-    -------
-    str
-    """
-    return controller.replace("+", "-")
+__all__ = ["replay_to_folder"]
 
 
 def _stems(logs: Sequence[ServoLog]) -> list[str]:
@@ -65,7 +50,7 @@ def _replay_in_worker(args: tuple) -> ReplayResult:
 
 
 def _replay_all(logs: Sequence[ServoLog], profile: MachineProfile,
-                controllers: Sequence[str] | None, *, jobs: int | None,
+                controllers: Sequence[Configuration | str] | None, *, jobs: int | None,
                 design_cache: DesignCache | None = None,
                 **kwargs: Any) -> list[ReplayResult]:
     """:func:`replay` of every log, in ``jobs`` worker processes when that is > 1, all
@@ -90,7 +75,8 @@ def _replay_all(logs: Sequence[ServoLog], profile: MachineProfile,
 
 
 def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfile,
-                     outdir: str | os.PathLike, *, controllers: Sequence[str] | None = None,
+                     outdir: str | os.PathLike, *,
+                     controllers: Sequence[Configuration | str] | None = None,
                      force: bool = False, design: ControllerDesign | str | None = None,
                      seed: int = 0, smooth_hz: float | None = None,
                      jobs: int | None = 1, n_draws: int = 12,
@@ -121,8 +107,9 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
         The identified machine.
     outdir : str or path-like
         The folder to write (created if absent).
-    controllers : sequence of str, optional
-        Configurations to replay (default: the six of DESIGN.md).
+    controllers : sequence of Configuration or str, optional
+        Configurations to replay (default: the six of DESIGN.md); names are parsed once
+        (:meth:`~dbbkit.log.configuration.Configuration.parse`).
     force : bool
         Overwrite existing outputs.
     design : ControllerDesign or str, optional
@@ -165,21 +152,18 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
     out = Path(outdir)
     if out.exists() and not out.is_dir():
         raise OutputError("output must be a folder", path=out)
+    confs = list(dict.fromkeys(Configuration.parse(c) for c in (controllers or CONFIGURATIONS)))
     if not force:   # fail before the (slow) replays when the planned outputs exist
-        names = [parse_controller(c)[0] for c in (controllers or CONFIGURATIONS)]
         planned = [out / "comparison.json"]
         for stem, lg in zip(_stems(logs), logs):
-            try:
-                rec = [parse_controller(lg.metadata.controller or "")[0]]
-            except DbbkitError:
-                rec = []
-            for base in [slug(c) for c in names] + [f"recorded-{slug(c)}" for c in rec]:
+            rec = Configuration.parse_or_none(lg.metadata.controller)
+            for base in [c.slug for c in confs] + ([f"recorded-{rec.slug}"] if rec else []):
                 planned += [out / stem / f"{base}.mcap", out / stem / f"{base}.json"]
         for p in planned:
             if p.exists():
                 raise OutputError("output already exists; pass --force (force=True) to "
                                   "overwrite", path=p)
-    results = _replay_all(logs, profile, controllers, design=design, seed=seed,
+    results = _replay_all(logs, profile, confs, design=design, seed=seed,
                           smooth_hz=smooth_hz, jobs=jobs, n_draws=n_draws,
                           design_cache=design_cache)
     plan: list[tuple[Path, Any]] = []          # (path, ServoLog or text)
@@ -193,7 +177,7 @@ def replay_to_folder(logs: ServoLog | Sequence[ServoLog], profile: MachineProfil
             runs.append(r.validation.run)
             keys.append("__validation__")
         for key, run in zip(keys, runs):
-            base = ("recorded-" if key == "__validation__" else "") + slug(run.controller)
+            base = ("recorded-" if key == "__validation__" else "") + run.configuration.slug
             rel_log, rel_json = f"{stem}/{base}.mcap", f"{stem}/{base}.json"
             fmap[key] = {"log": rel_log, "analysis": rel_json}
             plan.append((out / rel_log, run.log))

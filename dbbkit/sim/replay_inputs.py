@@ -13,12 +13,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dbbkit.errors import DbbkitError, SimulationError
+from dbbkit.errors import SimulationError
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import AXES, ServoLog
 from dbbkit.sim.conditioning import command_quantum_mm
 from dbbkit.sim.machine import PlantModel
-from dbbkit.sim.simulate import parse_controller
 
 __all__ = ["log_name", "check_inputs", "recorded_configuration", "replay_plant"]
 
@@ -92,7 +92,8 @@ def check_inputs(log: ServoLog, profile: MachineProfile, name: str) -> tuple[str
     return cmd_axes
 
 
-def recorded_configuration(log: ServoLog, notes: list[str]) -> tuple[str | None, frozenset]:
+def recorded_configuration(log: ServoLog, notes: list[str]
+                           ) -> tuple[str | None, Configuration | None]:
     """The configuration a log was recorded with (metadata ``controller``).
 
     Parameters
@@ -107,22 +108,22 @@ def recorded_configuration(log: ServoLog, notes: list[str]) -> tuple[str | None,
     name : str or None
         Canonical name; the raw text when it is not a configuration dbbkit can simulate;
         None without metadata ``controller``.
-    blocks : frozenset of str
-        Its blocks (empty when it cannot be simulated).
+    configuration : Configuration or None
+        The configuration (None when there is none or it cannot be simulated).
     """
     ctrl = log.metadata.controller
     if not ctrl:
         notes.append("the log's metadata has no 'controller': the recorded configuration "
                      "cannot be replayed, so the model is not validated (set the metadata "
                      "'controller', e.g. P+VFF)")
-        return None, frozenset()
-    try:
-        return parse_controller(ctrl)
-    except DbbkitError:
-        notes.append(f"the recorded controller {ctrl!r} is not a configuration dbbkit can "
-                     f"simulate (blocks P, VFF, ZPETC, DDOB, CCC, NC): the model is not "
-                     f"validated; predictions are compared with the measured recording only")
-        return ctrl, frozenset()
+        return None, None
+    conf = Configuration.parse_or_none(ctrl)
+    if conf is not None:
+        return conf.name, conf
+    notes.append(f"the recorded controller {ctrl!r} is not a configuration dbbkit can "
+                 f"simulate (blocks P, VFF, ZPETC, DDOB, CCC, NC): the model is not "
+                 f"validated; predictions are compared with the measured recording only")
+    return ctrl, None
 
 
 def replay_plant(profile: MachineProfile, log: ServoLog, axes: Sequence[str]

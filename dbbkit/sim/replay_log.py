@@ -24,6 +24,7 @@ from dbbkit.control.variants import DesignCache
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.ident.recorded_gains import fit_recorded_gains
+from dbbkit.log.configuration import CONFIGURATIONS, Configuration
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.conditioning import prepare_reference
 from dbbkit.sim.replay_case import replay_case
@@ -31,7 +32,7 @@ from dbbkit.sim.replay_inputs import (check_inputs, log_name, recorded_configura
                                       replay_plant)
 from dbbkit.sim.replay_metrics import metric_names, metrics_of
 from dbbkit.sim.replay_result import ConfigurationRun, ReplayResult
-from dbbkit.sim.simulate import CONFIGURATIONS, parse_controller, run_closed_loop
+from dbbkit.sim.simulate import run_closed_loop
 from dbbkit.sim.validation import validate_replay
 
 __all__ = ["replay", "prediction_intervals"]
@@ -54,8 +55,10 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
         validation, ``a_fb``) of the contouring axes.
     profile : MachineProfile
         The identified machine (:func:`dbbkit.identify`), at the log's sample period.
-    controllers : sequence of str, optional
-        Configurations to predict (default :data:`~dbbkit.sim.simulate.CONFIGURATIONS`).
+    controllers : sequence of Configuration or str, optional
+        Configurations to predict (default the six of DESIGN.md,
+        :data:`dbbkit.log.configuration.CONFIGURATIONS`); names are parsed
+        (:meth:`~dbbkit.log.configuration.Configuration.parse`).
     design : ControllerDesign, ``'recorded-gains'`` or None
         None: ``dbbkit.design(profile)``; ``'recorded-gains'``: the same with the position
         gains estimated from the recorded P/P+VFF log
@@ -92,9 +95,8 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
     name = log_name(log)
     cmd_axes = check_inputs(log, profile, name)
     notes: list[str] = []
-    names = [parse_controller(c)[0] for c in (controllers or CONFIGURATIONS)]
-    names = list(dict.fromkeys(names))
-    rec_name, rec_blocks = recorded_configuration(log, notes)
+    confs = list(dict.fromkeys(Configuration.parse(c) for c in (controllers or CONFIGURATIONS)))
+    rec_name, rec_conf = recorded_configuration(log, notes)
 
     fb_axes = [a for a in cmd_axes if f"{a}_fb" in log.columns]
     # design first: its errors (unstable model, DDOB) are the ones that say what to do
@@ -117,8 +119,8 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
                      f"design and were not replayed")
     reference, ref_info = prepare_reference(log, axes, smooth_hz=smooth_hz)
     fitted = None
-    if rec_blocks and all(a in fb_axes for a in axes):
-        fitted = fit_recorded_gains(log, reference, rec_blocks)
+    if rec_conf is not None and all(a in fb_axes for a in axes):
+        fitted = fit_recorded_gains(log, reference, rec_conf.blocks)
     if des is None:
         if fitted is None:
             raise SimulationError("design='recorded-gains' needs a recorded P or P+VFF log "
@@ -138,11 +140,11 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
                "replay_profile": profile.machine})
     md.pop("sample_period_s", None)
 
-    def run(controller: str, d: ControllerDesign) -> ConfigurationRun:
-        sim = run_closed_loop(plant, d, controller, reference,
-                              metadata={**md, "controller": controller}, seed=seed)
-        res = analyze(sim, paths=[f"{name} [{controller} replayed]"])
-        return ConfigurationRun(controller, sim, res, metrics_of(res))
+    def run(conf: Configuration, d: ControllerDesign) -> ConfigurationRun:
+        sim = run_closed_loop(plant, d, conf, reference,
+                              metadata={**md, "controller": conf.name}, seed=seed)
+        res = analyze(sim, paths=[f"{name} [{conf.name} replayed]"])
+        return ConfigurationRun(conf, sim, res, metrics_of(res))
 
     recorded = recorded_metrics = None
     if fb_axes:
@@ -150,10 +152,11 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
         recorded_metrics = metrics_of(recorded)
     else:
         notes.append("the log has no feedback (a_fb): no recorded analysis and no validation")
-    runs = {c: run(c, des) for c in names}
+    runs = {c.name: run(c, des) for c in confs}
 
     validation = None
-    if validate and rec_blocks and recorded is not None:
+    validating = validate and rec_conf is not None and recorded is not None
+    if validating:
         vdes, gains = des, "design"
         if fitted is not None:
             vdes = replace(des, axes={a: replace(des.axes[a], kp_rpm_per_mm=g["kp_rpm_per_mm"],
@@ -163,20 +166,20 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
         else:
             notes.append(f"validation replays {rec_name} with the designed gains (the recorded "
                          f"gains cannot be estimated from this log)")
-        vrun = run(rec_name, vdes)
+        vrun = run(rec_conf, vdes)
     intervals: dict[str, Any] = {}
     vci = heldout = None
     if n_draws > 0:
-        vpair = (rec_name, vdes) if (validate and rec_blocks and recorded is not None) else None
+        vpair = (rec_conf, vdes) if validating else None
         try:
             intervals, vci, heldout = prediction_intervals(
-                log, profile, des, names, n_draws=n_draws, seed=seed, validation=vpair,
+                log, profile, des, confs, n_draws=n_draws, seed=seed, validation=vpair,
                 recorded=recorded_metrics, nominal={c: r.metrics for c, r in runs.items()},
                 nominal_validation=vrun.metrics if vpair is not None else None,
                 smooth_hz=smooth_hz)
         except DbbkitError as exc:
             notes.append(f"no prediction intervals: {exc.message}")
-    if validate and rec_blocks and recorded is not None:
+    if validating:
         validation = validate_replay(log, vrun, recorded_metrics, fitted, gains, axes, ci95=vci)
         if not validation.ok:
             notes.append("MODEL NOT VALIDATED: " + "; ".join(validation.reasons) +
@@ -185,12 +188,13 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
                         recorded_metrics=recorded_metrics, runs=runs, validation=validation,
                         design=des, reference={**ref_info, "design": des_kind},
                         notes=tuple(notes), intervals=intervals, validation_interval=vci,
-                        heldout_error=heldout)
+                        heldout_error=heldout, recorded_configuration=rec_conf)
 
 
 def prediction_intervals(log: ServoLog, profile: MachineProfile, des: ControllerDesign,
-                         controllers: Sequence[str], *, n_draws: int = 12, seed: int = 0,
-                         validation: tuple[str, ControllerDesign] | None = None,
+                         controllers: Sequence[Configuration | str], *, n_draws: int = 12,
+                         seed: int = 0,
+                         validation: tuple[Configuration | str, ControllerDesign] | None = None,
                          recorded: Mapping[str, float | None] | None = None,
                          nominal: Mapping[str, Mapping[str, float | None]] | None = None,
                          nominal_validation: Mapping[str, float | None] | None = None,
@@ -217,17 +221,17 @@ def prediction_intervals(log: ServoLog, profile: MachineProfile, des: Controller
         The identified machine, with its parameter covariances.
     des : ControllerDesign
         The design of the predicted configurations.
-    controllers : sequence of str
-        Canonical configuration names.
+    controllers : sequence of Configuration or str
+        The predicted configurations.
     n_draws : int
         Plants drawn.
     seed : int
         Seed of the draws and of the measurement noise.
-    validation : (str, ControllerDesign), optional
+    validation : (Configuration or str, ControllerDesign), optional
         The recorded configuration and the design it is replayed with.
     recorded : mapping metric -> float or None, optional
         The recording's metrics [µm] (for the held-out error).
-    nominal : mapping controller -> metric -> float or None, optional
+    nominal : mapping controller name -> metric -> float or None, optional
         The full analyses' metrics of the nominal replays [µm]; each interval is widened
         to hold them.
     nominal_validation : mapping metric -> float or None, optional
@@ -237,23 +241,24 @@ def prediction_intervals(log: ServoLog, profile: MachineProfile, des: Controller
 
     Returns
     -------
-    intervals : dict controller -> metric -> [lo, hi] or None
+    intervals : dict controller name -> metric -> [lo, hi] or None
         [µm]
     validation_interval : dict metric -> [lo, hi] or None, or None
         [µm]
     heldout_error : dict metric -> replayed - recorded [unit of the metric], or None
     """
     from dbbkit.sim import prediction as tu
-    case = replay_case(log, profile, paper=des, controller=controllers[0]
-                       if controllers else "P", smooth_hz=smooth_hz)
+    confs = [Configuration.parse(c) for c in controllers]
+    case = replay_case(log, profile, paper=des, controller=confs[0]
+                       if confs else Configuration.parse("P"), smooth_hz=smooth_hz)
     plants = tu.draw_plants(profile, case.plant, n_draws, seed=seed)
     names = metric_names(case.axes)
     vci = heldout = None
     rel: dict[str, float] = {}
     if validation is not None:
-        vname, vdes = validation
-        _, ci = tu.predict_intervals(case, vdes, profile, controller=vname, plants=plants,
-                                     seed=seed)
+        vconf, vdes = validation
+        _, ci = tu.predict_intervals(case, vdes, profile, controller=Configuration.parse(vconf),
+                                     plants=plants, seed=seed)
         vci = {m: ci.get(m) for m in names}
         if recorded is not None and nominal_validation is not None:
             heldout = {m: _sub(nominal_validation.get(m), recorded.get(m)) for m in names}
@@ -262,8 +267,9 @@ def prediction_intervals(log: ServoLog, profile: MachineProfile, des: Controller
                 if r and d is not None:
                     rel[m] = abs(d) / abs(r)
     out: dict[str, dict[str, list[float] | None]] = {}
-    for c in controllers:
-        nom, ci = tu.predict_intervals(case, des, profile, controller=c, plants=plants,
+    for conf in confs:
+        c = conf.name
+        nom, ci = tu.predict_intervals(case, des, profile, controller=conf, plants=plants,
                                        seed=seed)
         base = (nominal or {}).get(c) or nom
         row: dict[str, list[float] | None] = {}

@@ -11,6 +11,7 @@ from typing import Any
 
 from dbbkit.control.design import ControllerDesign
 from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import ServoLog
 
 __all__ = ["ConfigurationRun", "Validation", "ReplayResult"]
@@ -22,8 +23,9 @@ class ConfigurationRun:
 
     Attributes
     ----------
-    controller : str
-        Canonical name of the configuration (``'P+ZPETC'``).
+    configuration : Configuration
+        The configuration replayed (its ``name``, e.g. ``'P+ZPETC'``, is
+        :attr:`controller`).
     log : ServoLog
         The simulated log.
     analysis : CircleAnalysis or PathAnalysis
@@ -32,10 +34,15 @@ class ConfigurationRun:
         The comparison metrics of the analysis, in the unit their name ends in (µm).
     """
 
-    controller: str
+    configuration: Configuration
     log: ServoLog
     analysis: CircleAnalysis | PathAnalysis
     metrics: dict[str, float | None]
+
+    @property
+    def controller(self) -> str:
+        """Canonical name of the configuration."""
+        return self.configuration.name
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,8 +53,8 @@ class Validation:
 
     Attributes
     ----------
-    controller : str
-        Canonical name of the recorded configuration.
+    configuration : Configuration
+        The recorded configuration (its name is :attr:`controller`).
     gains : str
         ``'recorded'`` (gains fitted from the log) or ``'design'``.
     fitted_gains : dict or None
@@ -70,7 +77,7 @@ class Validation:
         Whether the recorded max contour error lies inside its interval.
     """
 
-    controller: str
+    configuration: Configuration
     gains: str
     fitted_gains: dict[str, dict[str, float]] | None
     nrmse: dict[str, float]
@@ -85,6 +92,11 @@ class Validation:
     metrics_ci95: Mapping[str, list[float] | None] | None = None
     #: whether the recorded max contour error lies inside its interval
     recorded_within_ci95: bool | None = None
+
+    @property
+    def controller(self) -> str:
+        """Canonical name of the recorded configuration."""
+        return self.configuration.name
 
     @property
     def fit_percent(self) -> dict[str, float]:
@@ -126,6 +138,9 @@ class ReplayResult:
         The same for the validation run.
     heldout_error : mapping metric -> float or None, or None
         Held-out prediction error of the validation run: replayed - recorded.
+    recorded_configuration : Configuration or None
+        The recorded configuration (None when the log names none or one dbbkit cannot
+        simulate).
     """
 
     name: str
@@ -144,6 +159,7 @@ class ReplayResult:
     validation_interval: Mapping[str, list[float] | None] | None = None
     #: held-out prediction error of the validation run: metric -> replayed - recorded
     heldout_error: Mapping[str, float | None] | None = None
+    recorded_configuration: Configuration | None = None
 
     @property
     def analyses(self) -> dict[str, CircleAnalysis | PathAnalysis]:

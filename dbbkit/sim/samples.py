@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dbbkit.errors import DbbkitError
+from dbbkit.log.configuration import Configuration
 from dbbkit.sim.simulate import CONFIGURATIONS, FULL
 
 FEEDS_MM_MIN = (1000, 3000, 5000, 8000)
@@ -57,10 +58,6 @@ class SampleSpec:
         return kw
 
 
-def _slug(controller: str) -> str:
-    return controller.replace("+", "-")
-
-
 def specs() -> Iterator[SampleSpec]:
     """Every file of ``sample_logs/``, in generation order."""
     for axis in ("x", "y"):
@@ -69,15 +66,17 @@ def specs() -> Iterator[SampleSpec]:
     for feed in FEEDS_MM_MIN:
         for ctrl in CONFIGURATIONS:
             dirs = ("ccw", "cw") if ctrl in (VFF, FULL) else ("ccw",)
+            slug = Configuration.parse(ctrl).slug
             for d in dirs:
                 ext = "pmc" if ctrl == VFF else "mcap"
-                yield SampleSpec(f"circle_R50_F{feed}_{d.upper()}_{_slug(ctrl)}.{ext}", "circle",
+                yield SampleSpec(f"circle_R50_F{feed}_{d.upper()}_{slug}.{ext}", "circle",
                                  ctrl, feed, 50.0, d)
     for feed in FEEDS_MM_MIN:
         for ctrl in (VFF, FULL):
+            slug = Configuration.parse(ctrl).slug
             for d in ("ccw", "cw"):
                 ext = "pmc" if ctrl == VFF else "mcap"
-                yield SampleSpec(f"dbb_R150_F{feed}_{d.upper()}_{_slug(ctrl)}.{ext}", "circle",
+                yield SampleSpec(f"dbb_R150_F{feed}_{d.upper()}_{slug}.{ext}", "circle",
                                  ctrl, feed, 150.0, d)
 
 

@@ -26,37 +26,47 @@ import numpy as np
 from dbbkit.control.design import (AxisDesign, ControllerDesign, DdobFilter, ZpetcFilter)
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile, load_profile
+from dbbkit.log import configuration as _conf
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import AXES, Metadata, ServoLog
 from dbbkit.sim import trajectories as tr
 from dbbkit.sim.machine import PlantModel, paper_vmc
 
-BLOCKS = ("P", "VFF", "ZPETC", "DDOB", "CCC", "NC")
-CONFIGURATIONS = ("P", "P+ZPETC", "P+ZPETC+DDOB", "P+ZPETC+DDOB+CCC", "P+ZPETC+DDOB+CCC+NC",
-                  "P+VFF")
-FULL = "P+ZPETC+DDOB+CCC+NC"
+#: the blocks and the configurations of DESIGN.md by name (:mod:`dbbkit.log.configuration`
+#: holds the one list; these are its names, for callers that name configurations as text)
+BLOCKS = _conf.BLOCKS
+CONFIGURATIONS = tuple(c.name for c in _conf.CONFIGURATIONS)
+FULL = _conf.FULL.name
 TESTS = ("circle", "line", "rectangle", "sweep", "prbs", "chirp")
 OPEN_LOOP = "open-loop"
 
 
-def parse_controller(controller: str) -> tuple[str, frozenset[str]]:
+def parse_controller(controller: str | Configuration) -> tuple[str, frozenset[str]]:
     """Canonical name and block set of a configuration (``'p+zpetc'`` -> ``'P+ZPETC'``).
+
+    :meth:`Configuration.parse <dbbkit.log.configuration.Configuration.parse>` as a
+    ``(name, blocks)`` pair, for callers that have not moved to the object.
+
+    Parameters
+    ----------
+    controller : str or Configuration
+        A configuration name (any form :meth:`~dbbkit.log.configuration.Configuration.parse`
+        reads).
+
+    Returns
+    -------
+    name : str
+        Canonical name.
+    blocks : frozenset of str
+        Its blocks.
 
     Raises
     ------
-    SimulationError
-        Unknown or repeated blocks, or no ``P``.
+    ConfigurationError
+        Unknown or repeated blocks, or no ``P`` (a :class:`~dbbkit.errors.SimulationError`).
     """
-    if not isinstance(controller, str) or not controller.strip():
-        raise SimulationError("controller must be a configuration such as "
-                              f"{', '.join(CONFIGURATIONS)}", field="controller")
-    parts = [p.strip().upper() for p in controller.split("+")]
-    bad = [p for p in parts if p not in BLOCKS]
-    if bad or len(set(parts)) != len(parts) or "P" not in parts:
-        raise SimulationError(f"unknown controller {controller!r}: blocks are "
-                              f"{', '.join(BLOCKS)} joined by '+', starting with P (e.g. "
-                              f"{', '.join(CONFIGURATIONS)})", field="controller")
-    blocks = frozenset(parts)
-    return "+".join(b for b in BLOCKS if b in blocks), blocks
+    conf = Configuration.parse(controller)
+    return conf.name, conf.blocks
 
 
 # ---- the kernel call ---------------------------------------------------------------------------
@@ -113,7 +123,8 @@ class KernelInputs:
     args: tuple
 
 
-def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller: str,
+def kernel_inputs(plant: PlantModel, design: ControllerDesign | None,
+                  controller: str | Configuration,
                     reference_mm: Mapping[str, np.ndarray], *,
                     metadata: Mapping[str, Any] | None = None, seed: int = 0,
                     geometry: tr.PathGeometry | None = None,
@@ -162,7 +173,8 @@ def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller
                                   field="velocity_command_rpm")
         name, blocks = OPEN_LOOP, frozenset({"DDOB"} if ddob_in_open_loop else ())
     else:
-        name, blocks = parse_controller(controller)
+        conf = Configuration.parse(controller)
+        name, blocks = conf.name, conf.blocks
     if design is None and (not open_loop or ddob_in_open_loop):
         raise SimulationError(f"controller {name} needs a design", field="design")
     if design is not None:
@@ -295,7 +307,8 @@ def kernel_inputs(plant: PlantModel, design: ControllerDesign | None, controller
     return KernelInputs(axes=axes, reference_mm=ref, t_s=t, controller=name, args=args)
 
 
-def run_closed_loop(plant: PlantModel, design: ControllerDesign | None, controller: str,
+def run_closed_loop(plant: PlantModel, design: ControllerDesign | None,
+                    controller: str | Configuration,
                     reference_mm: Mapping[str, np.ndarray], *,
                     metadata: Mapping[str, Any] | None = None, seed: int = 0,
                     geometry: tr.PathGeometry | None = None,
@@ -311,8 +324,9 @@ def run_closed_loop(plant: PlantModel, design: ControllerDesign | None, controll
     design : ControllerDesign or None
         Gains and filters per axis; required for every closed-loop configuration (None
         only for open-loop runs).
-    controller : str
-        Configuration (:func:`parse_controller`), or ``'open-loop'`` with
+    controller : str or Configuration
+        Configuration (:class:`~dbbkit.log.configuration.Configuration` or a name it
+        parses), or ``'open-loop'`` with
         ``velocity_command_rpm`` (identification runs: the position loop is open).
     reference_mm : mapping axis -> array
         Nominal reference positions [mm], one sample per ``plant.sample_period_s``; the
@@ -508,8 +522,9 @@ def simulate(machine: str | os.PathLike | MachineProfile | PlantModel = "paper-v
         (``controller`` is ignored and recorded as ``'open-loop'``).
     feed_mm_min, radius_mm, direction, center_mm
         Circle (and rectangle corner, line length = 2 radius) parameters.
-    controller : str
-        A configuration of DESIGN.md (:data:`CONFIGURATIONS`).
+    controller : str or Configuration
+        A configuration of DESIGN.md (:data:`CONFIGURATIONS`; any name
+        :meth:`~dbbkit.log.configuration.Configuration.parse` reads).
     seed : int
         Measurement-noise seed (the default plant has no noise; same seed, same log).
     design : ``'auto'``, ``'paper-printed'`` or ControllerDesign
@@ -566,7 +581,7 @@ def simulate(machine: str | os.PathLike | MachineProfile | PlantModel = "paper-v
                                         sample_period_s=ts, **options)
     except TypeError as exc:
         raise SimulationError(f"bad option for test {test!r}: {exc}", field="options") from None
-    name, _ = parse_controller(controller)
+    conf = Configuration.parse(controller)
     des = design_for(profile, design)
-    return run_closed_loop(plant, des, name, traj.reference_mm, metadata=traj.metadata,
+    return run_closed_loop(plant, des, conf, traj.reference_mm, metadata=traj.metadata,
                            seed=seed, geometry=traj.geometry)

@@ -51,10 +51,13 @@ from typing import Any
 
 import numpy as np
 
+from dbbkit.log.configuration import FULL as _FULL
+
 __all__ = ["paper_tables", "table1", "contour_by_feed", "STACK", "SIGNIFICANT_PCT",
            "IMPROVEMENT_PCT", "PAPER_TABLE1"]
 
-FULL = "P+ZPETC+DDOB+CCC+NC"
+#: the full integrated controller's name (:data:`dbbkit.log.configuration.FULL`)
+FULL = _FULL.name
 #: (block, before, after): the stack of the paper's Sect. 4, in the order of its Table 1
 STACK: tuple[tuple[str, str, str], ...] = (
     ("ZPETC", "P", "P+ZPETC"),

@@ -18,11 +18,12 @@ from typing import Any
 from dbbkit.control.design import ControllerDesign
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.prediction import (OBJECTIVE_METRICS, ReplayCase, draw_plants,
                                    objective_metrics, predict_intervals)
 from dbbkit.sim.replay_case import noise_levels, replay_case
-from dbbkit.sim.simulate import FULL, parse_controller
+from dbbkit.sim.simulate import FULL
 
 #: :func:`dbbkit.sim.replay_case.replay_case` under its name in this module's first release
 make_case = replay_case
@@ -117,7 +118,8 @@ def _limit_violation(cases, metrics, factor: float, bases) -> tuple[float, dict[
 
 def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, constraints=None,
          maxiter: int = 12, popsize: int = 6, seed: int = 0, n_draws: int = 16,
-         controller: str = FULL, progress: Callable[[str], None] | None = None,
+         controller: Configuration | str = FULL,
+         progress: Callable[[str], None] | None = None,
          progress_every_s: float = 2.0, smooth_hz: float | None = None) -> TuneResult:
     """Tune the integrated controller on recorded tests (``dbbkit tune``; module docstring).
 
@@ -133,7 +135,7 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
         Differential-evolution budget and seed (:func:`dbbkit.control.tune.optimise`).
     n_draws : int
         Plant draws for the prediction intervals of the final and the paper design.
-    controller : str
+    controller : Configuration or str
         Configuration tuned (default the full ``P+ZPETC+DDOB+CCC+NC``; its blocks decide
         which parameters matter).
     progress : callable, optional
@@ -153,7 +155,8 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
 
     space = space or ct.TuningSpace()
     constraints = constraints or ct.TuningConstraints()
-    name, blocks = parse_controller(controller)
+    conf = Configuration.parse(controller)
+    name, blocks = conf.name, conf.blocks
     if not logs:
         raise SimulationError("tune needs at least one recorded test", field="logs")
     paper = make_design(profile, axes=space.axes)

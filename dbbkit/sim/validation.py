@@ -114,7 +114,7 @@ def validate_replay(log: ServoLog, vrun: ConfigurationRun,
         elif abs(dmax) > lim:
             reasons.append(f"max contour error replayed {mc_sim:.2f} um vs recorded "
                            f"{mc_rec:.2f} um (difference {dmax:+.2f} um > {lim:.2f} um)")
-    return Validation(controller=vrun.controller, gains=gains, fitted_gains=fitted,
+    return Validation(configuration=vrun.configuration, gains=gains, fitted_gains=fitted,
                       nrmse=fit, max_contour_recorded_um=mc_rec,
                       max_contour_replayed_um=mc_sim, max_contour_diff_um=dmax,
                       rms_contour_diff_um=drms, ok=not reasons, reasons=tuple(reasons),

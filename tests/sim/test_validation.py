@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import Metadata, ServoLog
 from dbbkit.sim.replay_log import replay
 from dbbkit.sim.replay_result import ConfigurationRun
@@ -39,8 +40,8 @@ def _logs(err_scale: float):
 
 
 def _run(sim, max_um, rms_um=1.0):
-    return ConfigurationRun("P+VFF", sim, None, {"contour_max_um": max_um,
-                                                "contour_rms_um": rms_um})
+    return ConfigurationRun(Configuration.parse("P+VFF"), sim, None,
+                            {"contour_max_um": max_um, "contour_rms_um": rms_um})
 
 
 def test_thresholds_of_the_rule():
@@ -49,6 +50,7 @@ def test_thresholds_of_the_rule():
                         {"contour_max_um": 10.0, "contour_rms_um": 0.5}, None, "design",
                         ("x", "y"))
     assert v.ok and v.reasons == () and v.nrmse == {"x": 0.0, "y": 0.0}
+    assert v.controller == "P+VFF" and v.configuration == Configuration.parse("p+vff")
     assert v.max_contour_diff_um == pytest.approx(0.9 * CONTOUR_DIFF_ABS_UM)
     assert v.rms_contour_diff_um == pytest.approx(0.5)
     assert v.fit_percent == {"x": 100.0, "y": 100.0}
