@@ -13,20 +13,43 @@ identification, below the control design that uses its ``kp``
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
 from dbbkit.log.model import ServoLog
 
-__all__ = ["GAIN_FIT_MAX_RESIDUAL", "fit_recorded_gains"]
+__all__ = ["GAIN_FIT_MAX_RESIDUAL", "RecordedGains", "fit_recorded_gains"]
 
 #: a fit of the recorded P/VFF gains is used when its residual is below this fraction of
 #: the velocity command's standard deviation
 GAIN_FIT_MAX_RESIDUAL = 0.05
 
 
+@dataclass(frozen=True)
+class RecordedGains:
+    """The gains of one axis of a recorded P or P+VFF controller, fitted from its log.
+
+    Attributes
+    ----------
+    kp_rpm_per_mm : float
+        Position gain [rpm/mm].
+    vff_rpm_per_mm_s : float
+        Velocity feedforward gain [rpm/(mm/s)] (0 for a P controller).
+    residual_rms_rpm : float
+        RMS of the fit's residual [rpm].
+    relative_residual : float
+        The residual as a fraction of the velocity command's standard deviation.
+    """
+
+    kp_rpm_per_mm: float
+    vff_rpm_per_mm_s: float
+    residual_rms_rpm: float
+    relative_residual: float
+
+
 def fit_recorded_gains(log: ServoLog, reference: Mapping[str, np.ndarray], blocks: frozenset[str]
-                       ) -> dict[str, dict[str, float]] | None:
+                       ) -> dict[str, RecordedGains] | None:
     """Least-squares estimate of a recorded P or P+VFF controller's gains per axis.
 
     ``vcmd = kp (r - fb) + vff dr/dt`` (``vff`` only when ``'VFF'`` is in ``blocks``), with
@@ -45,11 +68,9 @@ def fit_recorded_gains(log: ServoLog, reference: Mapping[str, np.ndarray], block
 
     Returns
     -------
-    dict or None
-        axis -> ``kp_rpm_per_mm`` [rpm/mm], ``vff_rpm_per_mm_s`` [rpm/(mm/s)],
-        ``residual_rms_rpm`` [rpm], ``relative_residual`` (residual / spread of the
-        command); None when the log has no ``a_vcmd`` for every axis, the configuration
-        has other blocks, or a fit's residual exceeds :data:`GAIN_FIT_MAX_RESIDUAL` of the
+    dict axis -> RecordedGains, or None
+        None when the log has no ``a_vcmd`` for every axis, the configuration has other
+        blocks, or a fit's residual exceeds :data:`GAIN_FIT_MAX_RESIDUAL` of the
         command's spread.
     """
     if not blocks <= {"P", "VFF"}:
@@ -70,7 +91,7 @@ def fit_recorded_gains(log: ServoLog, reference: Mapping[str, np.ndarray], block
         spread = float(np.std(vcmd))
         if not spread > 0 or res > GAIN_FIT_MAX_RESIDUAL * spread or not coef[0] > 0:
             return None
-        out[a] = {"kp_rpm_per_mm": float(coef[0]),
-                  "vff_rpm_per_mm_s": float(coef[1]) if len(coef) > 1 else 0.0,
-                  "residual_rms_rpm": res, "relative_residual": res / spread}
+        out[a] = RecordedGains(kp_rpm_per_mm=float(coef[0]),
+                               vff_rpm_per_mm_s=float(coef[1]) if len(coef) > 1 else 0.0,
+                               residual_rms_rpm=res, relative_residual=res / spread)
     return out

@@ -69,14 +69,15 @@ from typing import Any
 
 from dbbkit._io import json_safe, sha256_file
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.ident.recorded_gains import RecordedGains
 from dbbkit.log.model import AXES
 from dbbkit.sim.replay_metrics import metric_names
-from dbbkit.sim.replay_result import ReplayResult, Validation
+from dbbkit.sim.replay_result import ReferenceInfo, ReplayResult, Validation
 from dbbkit.sim.tables import paper_tables
 from dbbkit.sim.validation import CONTOUR_DIFF_ABS_UM, CONTOUR_DIFF_REL, NRMSE_MAX
 
-__all__ = ["REPLAY_VERSION", "CONVENTIONS", "improvement", "validation_entry",
-           "comparison_entry", "build_comparison"]
+__all__ = ["REPLAY_VERSION", "CONVENTIONS", "improvement", "gains_entry", "reference_entry",
+           "validation_entry", "comparison_entry", "build_comparison"]
 
 #: ``dbbkit_replay`` of the document
 REPLAY_VERSION = 1
@@ -120,6 +121,46 @@ def _improvements(before: Mapping[str, float | None] | None,
             for m, v in after.items()}
 
 
+def gains_entry(gains: RecordedGains) -> dict[str, float]:
+    """One axis of ``validation.fitted_gains``.
+
+    Parameters
+    ----------
+    gains : RecordedGains
+        The fitted gains of one axis.
+
+    Returns
+    -------
+    dict
+        ``kp_rpm_per_mm`` [rpm/mm], ``vff_rpm_per_mm_s`` [rpm/(mm/s)],
+        ``residual_rms_rpm`` [rpm], ``relative_residual``.
+    """
+    return {"kp_rpm_per_mm": gains.kp_rpm_per_mm, "vff_rpm_per_mm_s": gains.vff_rpm_per_mm_s,
+            "residual_rms_rpm": gains.residual_rms_rpm,
+            "relative_residual": gains.relative_residual}
+
+
+def reference_entry(reference: ReferenceInfo, design_kind: str) -> dict[str, Any]:
+    """The ``reference`` object of a ``logs[]`` entry.
+
+    Parameters
+    ----------
+    reference : ReferenceInfo
+        How the reference was prepared.
+    design_kind : str
+        How the design was obtained.
+
+    Returns
+    -------
+    dict
+        ``smoothed``, ``quantum_mm`` [mm], ``smooth_hz`` [Hz], ``feedback_quantum_mm``
+        [mm], ``design``.
+    """
+    return {"smoothed": reference.smoothed, "quantum_mm": reference.quantum_mm,
+            "smooth_hz": reference.smooth_hz,
+            "feedback_quantum_mm": reference.feedback_quantum_mm, "design": design_kind}
+
+
 def validation_entry(validation: Validation) -> dict[str, Any]:
     """The ``validation`` object of a ``logs[]`` entry, without its ``files``.
 
@@ -135,7 +176,9 @@ def validation_entry(validation: Validation) -> dict[str, Any]:
     """
     v = validation
     return {"controller": v.controller, "gains": v.gains,
-            "fitted_gains": v.fitted_gains, "nrmse": dict(v.nrmse),
+            "fitted_gains": None if v.fitted_gains is None else
+            {a: gains_entry(g) for a, g in v.fitted_gains.items()},
+            "nrmse": dict(v.nrmse),
             "fit_percent": v.fit_percent,
             "max_contour_recorded_um": v.max_contour_recorded_um,
             "max_contour_replayed_um": v.max_contour_replayed_um,
@@ -184,7 +227,8 @@ def comparison_entry(result: ReplayResult, files: Mapping[str, Mapping[str, str]
             "sha256": src.sha256 or sha256_file(src.source_path),
             "samples": src.n_samples, "metadata": src.metadata.to_mapping(),
             "recorded_controller": result.recorded_controller,
-            "reference": dict(result.reference), "recorded": base, "validation": val,
+            "reference": reference_entry(result.reference, result.design_kind),
+            "recorded": base, "validation": val,
             "heldout_error": None if result.heldout_error is None else
             dict(result.heldout_error),
             "configurations": confs, "notes": list(result.notes)}
@@ -220,7 +264,7 @@ def build_comparison(results: Sequence[ReplayResult], profile: MachineProfile, *
     out = {"dbbkit_replay": REPLAY_VERSION, "dbbkit_version": __version__,
            "profile": {"machine": profile.machine, "sample_period_s": profile.sample_period_s,
                        "lead_mm": profile.lead_mm},
-           "design": design_kind or (results[0].reference.get("design") if results else None),
+           "design": design_kind or (results[0].design_kind if results else None),
            "controllers": controllers, "metrics": metric_names(axes or ("x", "y")),
            "baseline": "recorded", "conventions": dict(CONVENTIONS),
            "validation_thresholds": {"nrmse_max": NRMSE_MAX,

@@ -31,7 +31,7 @@ from dbbkit.sim.replay_case import replay_case
 from dbbkit.sim.replay_inputs import (check_inputs, log_name, recorded_configuration,
                                       replay_plant)
 from dbbkit.sim.replay_metrics import metric_names, metrics_of
-from dbbkit.sim.replay_result import ConfigurationRun, ReplayResult
+from dbbkit.sim.replay_result import ConfigurationRun, ReferenceInfo, ReplayResult
 from dbbkit.sim.simulate import run_closed_loop
 from dbbkit.sim.validation import validate_replay
 
@@ -126,14 +126,18 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
             raise SimulationError("design='recorded-gains' needs a recorded P or P+VFF log "
                                   "with velocity commands (a_vcmd) whose gains can be fitted",
                                   path=name, field="design")
-        des = cache.design(profile, {a: g["kp_rpm_per_mm"] for a, g in fitted.items()})
+        des = cache.design(profile, {a: g.kp_rpm_per_mm for a, g in fitted.items()})
     plant, fb_quantum = replay_plant(profile, log, axes)
-    ref_info["feedback_quantum_mm"] = fb_quantum
-    if ref_info["smoothed"]:
-        notes.append(f"the command is quantised ({ref_info['quantum_mm'] * 1e3:g} um): it was "
-                     f"smoothed by a zero-phase {ref_info['smooth_hz']:g} Hz low-pass before "
+    ref = ReferenceInfo.from_info(ref_info, fb_quantum)
+    if ref.smoothed and ref.quantum_mm is not None:
+        notes.append(f"the command is quantised ({ref.quantum_mm * 1e3:g} um): it was "
+                     f"smoothed by a zero-phase {ref.smooth_hz:g} Hz low-pass before "
                      f"the replay (the ZPETC would amplify the steps); replayed errors are "
                      f"against the smoothed command")
+    elif ref.smoothed:
+        notes.append(f"the command was smoothed by a zero-phase {ref.smooth_hz:g} Hz low-pass "
+                     f"before the replay (smooth_hz); replayed errors are against the "
+                     f"smoothed command")
     md = {k: v for k, v in log.metadata.to_mapping().items()
           if k not in ("controller", "source", "seed")}
     md.update({"source": "dbbkit-replay", "replay_of": name,
@@ -159,8 +163,8 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
     if validating:
         vdes, gains = des, "design"
         if fitted is not None:
-            vdes = replace(des, axes={a: replace(des.axes[a], kp_rpm_per_mm=g["kp_rpm_per_mm"],
-                                                 vff_gain=g["vff_rpm_per_mm_s"])
+            vdes = replace(des, axes={a: replace(des.axes[a], kp_rpm_per_mm=g.kp_rpm_per_mm,
+                                                 vff_gain=g.vff_rpm_per_mm_s)
                                       for a, g in fitted.items()})
             gains = "recorded"
         else:
@@ -186,7 +190,7 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
                          ": do not trust these predictions; re-identify the machine")
     return ReplayResult(name=name, source=log, recorded_controller=rec_name, recorded=recorded,
                         recorded_metrics=recorded_metrics, runs=runs, validation=validation,
-                        design=des, reference={**ref_info, "design": des_kind},
+                        design=des, reference=ref, design_kind=des_kind,
                         notes=tuple(notes), intervals=intervals, validation_interval=vci,
                         heldout_error=heldout, recorded_configuration=rec_conf)
 

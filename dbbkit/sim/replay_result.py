@@ -11,10 +11,53 @@ from typing import Any
 
 from dbbkit.control.design import ControllerDesign
 from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
+from dbbkit.ident.recorded_gains import RecordedGains
 from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import ServoLog
 
-__all__ = ["ConfigurationRun", "Validation", "ReplayResult"]
+__all__ = ["ReferenceInfo", "ConfigurationRun", "Validation", "ReplayResult"]
+
+
+@dataclass(frozen=True)
+class ReferenceInfo:
+    """How the reference of a replay was obtained from the recorded command.
+
+    Attributes
+    ----------
+    smoothed : bool
+        The command was low-passed (:func:`dbbkit.sim.conditioning.prepare_reference`).
+    quantum_mm : float or None
+        The command's quantum [mm] (largest over the axes; None if not quantised).
+    smooth_hz : float or None
+        Cut-off of the zero-phase low-pass [Hz] (None when not smoothed).
+    feedback_quantum_mm : float or None
+        The recorded feedback's quantum [mm], the replayed encoder's resolution (None
+        when not quantised).
+    """
+
+    smoothed: bool
+    quantum_mm: float | None
+    smooth_hz: float | None
+    feedback_quantum_mm: float | None = None
+
+    @classmethod
+    def from_info(cls, info: Mapping[str, Any],
+                  feedback_quantum_mm: float | None = None) -> "ReferenceInfo":
+        """The record of :func:`~dbbkit.sim.conditioning.prepare_reference`'s ``info``.
+
+        Parameters
+        ----------
+        info : mapping
+            ``smoothed``, ``quantum_mm`` [mm], ``smooth_hz`` [Hz].
+        feedback_quantum_mm : float, optional
+            The feedback quantum [mm].
+
+        Returns
+        -------
+        ReferenceInfo
+        """
+        return cls(bool(info["smoothed"]), info["quantum_mm"], info["smooth_hz"],
+                   feedback_quantum_mm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,8 +100,8 @@ class Validation:
         The recorded configuration (its name is :attr:`controller`).
     gains : str
         ``'recorded'`` (gains fitted from the log) or ``'design'``.
-    fitted_gains : dict or None
-        axis -> the fit of :func:`dbbkit.ident.recorded_gains.fit_recorded_gains`.
+    fitted_gains : dict axis -> RecordedGains, or None
+        The fit of :func:`dbbkit.ident.recorded_gains.fit_recorded_gains`.
     nrmse : dict axis -> float
         Normalised RMS difference of the replayed and recorded tracking errors.
     max_contour_recorded_um, max_contour_replayed_um : float or None
@@ -79,7 +122,7 @@ class Validation:
 
     configuration: Configuration
     gains: str
-    fitted_gains: dict[str, dict[str, float]] | None
+    fitted_gains: Mapping[str, RecordedGains] | None
     nrmse: dict[str, float]
     max_contour_recorded_um: float | None
     max_contour_replayed_um: float | None
@@ -127,9 +170,11 @@ class ReplayResult:
         None when the recorded configuration is unknown or the log has no feedback.
     design : ControllerDesign
         The design of the predicted configurations.
-    reference : dict
-        How the reference was prepared (:func:`dbbkit.sim.conditioning.prepare_reference`),
-        plus ``feedback_quantum_mm`` and ``design`` (how the design was obtained).
+    reference : ReferenceInfo
+        How the reference was prepared.
+    design_kind : str
+        How the design was obtained: ``'design(profile)'``, ``'recorded-gains'`` or
+        ``'given'``.
     notes : tuple of str
         What a reader of the result must know (smoothing, missing validation...).
     intervals : mapping controller -> metric -> [lo, hi] or None
@@ -151,7 +196,8 @@ class ReplayResult:
     runs: Mapping[str, ConfigurationRun]
     validation: Validation | None
     design: ControllerDesign
-    reference: dict[str, Any]
+    reference: ReferenceInfo
+    design_kind: str
     notes: tuple[str, ...] = field(default=())
     #: controller -> metric -> [lo, hi] (prediction intervals)
     intervals: Mapping[str, Mapping[str, list[float] | None]] = field(default_factory=dict)

@@ -19,10 +19,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
-
 import numpy as np
 
+from dbbkit.ident.recorded_gains import RecordedGains
 from dbbkit.log.model import ServoLog
 from dbbkit.sim.replay_result import ConfigurationRun, Validation
 
@@ -61,7 +60,8 @@ def _sub(a: float | None, b: float | None) -> float | None:
 
 
 def validate_replay(log: ServoLog, vrun: ConfigurationRun,
-                    recorded: Mapping[str, float | None], fitted: Any, gains: str,
+                    recorded: Mapping[str, float | None],
+                    fitted: Mapping[str, RecordedGains] | None, gains: str,
                     axes: Sequence[str], *,
                     ci95: Mapping[str, list[float] | None] | None = None) -> Validation:
     """Compare the replay of the recorded configuration with the recording.
@@ -74,7 +74,7 @@ def validate_replay(log: ServoLog, vrun: ConfigurationRun,
         The replay of its recorded configuration.
     recorded : mapping metric -> float or None
         The recording's metrics (:func:`dbbkit.sim.replay_metrics.metrics_of`) [µm].
-    fitted : dict or None
+    fitted : dict axis -> RecordedGains, or None
         The fitted recorded gains (:func:`dbbkit.ident.recorded_gains.fit_recorded_gains`).
     gains : str
         ``'recorded'`` or ``'design'``: which gains the validation run used.

@@ -26,9 +26,9 @@ def test_fitted_recorded_gains_equal_the_design(known):
     des, log, ref = known
     g = fit_recorded_gains(log, ref, frozenset({"P", "VFF"}))
     for a in ("x", "y"):
-        assert g[a]["kp_rpm_per_mm"] == pytest.approx(des.axes[a].kp_rpm_per_mm, rel=1e-6)
-        assert g[a]["vff_rpm_per_mm_s"] == pytest.approx(des.axes[a].vff_gain, rel=1e-6)
-        assert g[a]["relative_residual"] < 0.05
+        assert g[a].kp_rpm_per_mm == pytest.approx(des.axes[a].kp_rpm_per_mm, rel=1e-6)
+        assert g[a].vff_rpm_per_mm_s == pytest.approx(des.axes[a].vff_gain, rel=1e-6)
+        assert g[a].relative_residual < 0.05 and g[a].residual_rms_rpm >= 0
     # not a P/VFF configuration: no fit
     assert fit_recorded_gains(log, ref, frozenset({"P", "ZPETC"})) is None
 

@@ -50,6 +50,13 @@ def test_entry_has_the_documented_keys_in_order(result):
     assert list(e["validation"]) == VALIDATION_KEYS + ["files"]
     assert e["validation"]["files"] == files["__validation__"]
     assert e["recorded_controller"] == "P+VFF" and e["samples"] == result.source.n_samples
+    assert e["reference"] == {"smoothed": False, "quantum_mm": None, "smooth_hz": None,
+                              "feedback_quantum_mm": result.reference.feedback_quantum_mm,
+                              "design": "given"}
+    fit = e["validation"]["fitted_gains"]
+    assert list(fit) == ["x", "y"] and list(fit["x"]) == [
+        "kp_rpm_per_mm", "vff_rpm_per_mm_s", "residual_rms_rpm", "relative_residual"]
+    assert fit["x"]["kp_rpm_per_mm"] == result.validation.fitted_gains["x"].kp_rpm_per_mm
     assert list(e["configurations"]) == ["P", "P+ZPETC"]
     p = e["configurations"]["P"]
     assert list(p) == ["metrics", "metrics_ci95", "improvement_percent",

@@ -79,13 +79,21 @@ def test_quantised_commands_are_smoothed_and_replay_the_same(truth, recorded, re
             replayed.runs[c].metrics["contour_max_um"], abs=0.2), c
     # unsmoothed, the ZPETC amplifies the 1 um steps (NOTES.md pitfall 3)
     raw = replay(q, prof, ["P+ZPETC+DDOB+CCC+NC"], design=des, smooth_hz=0, validate=False)
-    assert raw.reference["smoothed"] is False
+    assert raw.reference.smoothed is False and raw.reference.quantum_mm == pytest.approx(1e-3)
     # into velocity-command spikes of tens of rpm, absent when smoothed
     full = "P+ZPETC+DDOB+CCC+NC"
     for a in ("x", "y"):
         spikes = np.abs(raw.runs[full].log[f"{a}_vcmd"] - replayed.runs[full].log[f"{a}_vcmd"])
         smooth = np.abs(r.runs[full].log[f"{a}_vcmd"] - replayed.runs[full].log[f"{a}_vcmd"])
         assert spikes.max() > 20.0 and spikes.max() > 10 * smooth.max()
+
+
+def test_smoothing_a_float_command_on_request(truth, recorded):
+    _, prof, des = truth
+    r = replay(recorded, prof, ["P"], design=des, smooth_hz=10.0, validate=False)
+    assert r.reference.smoothed and r.reference.smooth_hz == 10.0
+    assert r.reference.quantum_mm is None
+    assert any("smoothed by a zero-phase 10 Hz low-pass" in n for n in r.notes)
 
 
 # ---- paths that are not circles -----------------------------------------------------------
@@ -138,11 +146,11 @@ def test_replays_share_the_design_cache_they_are_given(truth, recorded):
     a = replay(recorded, prof, ["P"], design_cache=cache, validate=False)
     b = replay(recorded, prof, ["P"], design_cache=cache, validate=False)
     assert len(cache) == 1 and a.design is b.design
-    assert a.reference["design"] == "design(profile)"
+    assert a.design_kind == "design(profile)"
     # recorded gains: a second entry, designed with the fitted gains to 4 digits
     g = replay(recorded, prof, ["P"], design="recorded-gains", design_cache=cache,
                validate=False)
-    assert len(cache) == 2 and g.reference["design"] == "recorded-gains"
+    assert len(cache) == 2 and g.design_kind == "recorded-gains"
     for ax in ("x", "y"):
         assert g.design.axes[ax].kp_rpm_per_mm == pytest.approx(
             a.design.axes[ax].kp_rpm_per_mm, rel=1e-3)
