@@ -1,10 +1,33 @@
-"""Recorded-log helpers of the replay tests."""
+"""Fixtures and recorded-log helpers of the replay tests (imported by the test modules:
+a ``conftest.py`` here would shadow ``tests/report/conftest.py``, which tests import by
+name)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from dbbkit.control.design import design
 from dbbkit.ident.profile import MachineProfile, builtin_profile
 from dbbkit.log.model import Metadata, ServoLog
+from dbbkit.sim.machine import paper_vmc
+from dbbkit.sim.simulate import simulate
+
+FEED, RADIUS = 8000.0, 50.0      # the shortest circle (3.6k samples) keeps this fast
+
+
+@pytest.fixture(scope="session")
+def truth():
+    """The built-in machine, its profile and the design of that profile."""
+    plant = paper_vmc()
+    prof = plant.extra["profile"]
+    return plant, prof, design(prof)
+
+
+@pytest.fixture(scope="session")
+def recorded(truth):
+    """A P+VFF circle 'recorded' on the true machine (float commands, 1 um feedback)."""
+    plant, _, des = truth
+    return simulate(plant, "circle", FEED, RADIUS, "ccw", "P+VFF", design=des)
 
 
 def quantised(log: ServoLog, q: float = 1e-3) -> ServoLog:

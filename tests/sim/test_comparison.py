@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from _replay_logs import recorded, truth  # noqa: F401 (fixtures)
 
 from dbbkit.sim.comparison import (CONVENTIONS, REPLAY_VERSION, build_comparison,
                                    comparison_entry, improvement, validation_entry)

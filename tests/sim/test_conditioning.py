@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _replay_logs import quantised
+from _replay_logs import quantised, recorded, truth  # noqa: F401 (fixtures)
 
 from dbbkit.errors import SimulationError
 from dbbkit.sim.conditioning import SMOOTH_HZ, command_quantum_mm, prepare_reference

@@ -4,7 +4,7 @@ Known truth: a log simulated on the built-in ``paper-vmc`` and replayed with its
 profile and design must reproduce the direct simulation of every configuration (the
 identified plant ``PlantModel.from_profile(builtin_profile())`` equals ``paper_vmc()`` up
 to the 3-digit rounding of the plant friction, NOTES.md 3.1 item 14). The fixtures
-``truth`` and ``recorded`` are in ``tests/sim/conftest.py``.
+``truth`` and ``recorded`` are in ``tests/sim/_replay_logs.py``.
 """
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _replay_logs import DDOB_UNREALISABLE, UNSTABLE, circle_log, quantised
+from _replay_logs import (  # noqa: F401 (fixtures)
+    DDOB_UNREALISABLE, UNSTABLE, circle_log, quantised, recorded, truth)
 
 import dbbkit
 from dbbkit.control.variants import DesignCache
@@ -27,7 +28,7 @@ from dbbkit.sim.replay_log import replay
 from dbbkit.sim.replay_metrics import metrics_of
 from dbbkit.sim.simulate import CONFIGURATIONS, simulate
 
-FEED, RADIUS = 8000.0, 50.0      # as the fixtures of conftest.py
+FEED, RADIUS = 8000.0, 50.0      # as the fixtures of _replay_logs.py
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 
 

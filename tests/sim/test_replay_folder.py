@@ -4,7 +4,8 @@ from __future__ import annotations
 import json
 
 import pytest
-from _replay_logs import DDOB_UNREALISABLE, UNSTABLE, circle_log, quantised
+from _replay_logs import (  # noqa: F401 (fixtures)
+    DDOB_UNREALISABLE, UNSTABLE, circle_log, quantised, recorded, truth)
 
 from dbbkit.cli import main
 from dbbkit.errors import OutputError

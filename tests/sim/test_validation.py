@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from _replay_logs import recorded, truth  # noqa: F401 (fixtures)
 
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.log.configuration import Configuration
