@@ -19,13 +19,13 @@ def test_design_with_gains_uses_each_axis_gain():
         assert d.axes[a].kp_rpm_per_mm == pytest.approx(kp[a], rel=1e-9)
         # Kv = kp V(1) lead / 60: the loop the ZPETC inverts has that gain
         vm = PROFILE.axes[a].velocity_model
-        assert d.axes[a].extra["kv_per_s"] == pytest.approx(
+        assert d.axes[a].kv_per_s == pytest.approx(
             kp[a] * vm.dc_gain * PROFILE.lead_mm / 60.0, rel=1e-9)
-    kvs = [d.axes[a].extra["kv_per_s"] for a in ("x", "y")]
-    assert d.extra["gains"] == "recorded"
-    assert d.extra["kv_mismatch_percent"] == pytest.approx(
+    kvs = [d.axes[a].kv_per_s for a in ("x", "y")]
+    assert d.gains == "recorded"
+    assert d.kv_mismatch_percent == pytest.approx(
         100 * (max(kvs) - min(kvs)) / (sum(kvs) / 2))
-    assert d.extra["ccc_margins"]["max_pole_radius"] < 1.0
+    assert d.ccc_margins.max_pole_radius < 1.0
     # an axis without a gain: the plain design
     plain = design_with_gains(PROFILE, {"x": kp["x"]})
     assert plain.axes["x"].kp_rpm_per_mm == pytest.approx(base.axes["x"].kp_rpm_per_mm)

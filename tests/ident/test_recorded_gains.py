@@ -17,7 +17,7 @@ from dbbkit.sim.simulate import simulate
 @pytest.fixture(scope="module")
 def known():
     plant = paper_vmc()
-    des = design(plant.extra["profile"])
+    des = design(plant.profile)
     log = simulate(plant, "circle", 8000.0, 50.0, "ccw", "P+VFF", design=des)
     return des, log, {a: np.asarray(log[f"{a}_cmd"], float) for a in ("x", "y")}
 

@@ -19,7 +19,7 @@ FEED, RADIUS = 8000.0, 50.0      # the shortest circle (3.6k samples) keeps this
 def truth():
     """The built-in machine, its profile and the design of that profile."""
     plant = paper_vmc()
-    prof = plant.extra["profile"]
+    prof = plant.profile
     return plant, prof, design(prof)
 
 
