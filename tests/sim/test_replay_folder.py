@@ -61,10 +61,32 @@ def test_worker_processes_give_the_same_outputs(truth, recorded, tmp_path):
     two = replay_to_folder(logs, prof, tmp_path / "two", controllers=["P+ZPETC"], jobs=2,
                            n_draws=0)
     assert one == two and one["design"] == "design(profile)"
-    for name in ("comparison.json", "a/P-ZPETC.json", "b/recorded-P-VFF.json"):
+    assert (tmp_path / "one/comparison.json").read_bytes() == \
+        (tmp_path / "two/comparison.json").read_bytes()
+    for name in ("a/P-ZPETC.mcap", "b/P-ZPETC.mcap", "b/recorded-P-VFF.mcap"):  # simulations
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
-    assert (tmp_path / "one/a/P-ZPETC.mcap").read_bytes() == \
-        (tmp_path / "two/a/P-ZPETC.mcap").read_bytes()
+    # the analyses agree to rounding: the workers run BLAS single-threaded, and the
+    # diagnosis' cyclic error (a matrix product) differs in its last digit between thread
+    # counts
+    for name in ("a/P-ZPETC.json", "b/P-ZPETC.json", "b/recorded-P-VFF.json"):
+        _close(json.loads((tmp_path / "one" / name).read_text()),
+               json.loads((tmp_path / "two" / name).read_text()), name)
+
+
+def _close(a, b, where):
+    """Equal JSON values, floats to 1e-12 relative."""
+    if isinstance(a, dict):
+        assert list(a) == list(b), where
+        for k in a:
+            _close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), where
+        for i, (u, v) in enumerate(zip(a, b)):
+            _close(u, v, f"{where}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-15), where
+    else:
+        assert a == b, where
 
 
 def _cli(argv, capsys):
