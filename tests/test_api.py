@@ -176,7 +176,7 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "survey",
     ),
     "dbbkit.pipeline": (
-        "PipelineResult", "discover_logs", "is_recorded_test",
+        "PipelineResult", "discover_logs",
     ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
@@ -185,19 +185,12 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "ReplayCase", "ReplayCase.label", "draw_plants", "objective_metric_names",
         "objective_metrics", "predict_intervals",
     ),
-    "dbbkit.sim.replay": (
-        "ConfigurationRun", "ReplayResult", "Validation", "Validation.to_json",
-        "build_comparison", "command_quantum_mm", "comparison_entry", "design_with_gains",
-        "fit_recorded_gains", "improvement", "metric_names", "noise_levels",
-        "prediction_intervals", "replay_case", "replay_to_folder", "slug",
-    ),
     "dbbkit.sim.samples": (
         "SampleSpec", "SampleSpec.kwargs", "generate", "main", "specs",
     ),
     "dbbkit.sim.simulate": (
-        "design_for", "kernel_inputs", "paper_printed_design", "parse_controller",
-        "plant_torque_unit", "resolve_machine", "round_to_recorder", "run_closed_loop",
-        "simulate",
+        "design_for", "kernel_inputs", "paper_printed_design", "plant_torque_unit",
+        "resolve_machine", "round_to_recorder", "run_closed_loop", "simulate",
     ),
     "dbbkit.sim.tables": (
         "contour_by_feed", "paper_tables", "table1",
