@@ -354,13 +354,20 @@ def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     common.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    # the same flags after the command; SUPPRESS keeps a flag given before the command
+    # (a subparser's own default would otherwise overwrite it)
+    after = argparse.ArgumentParser(add_help=False)
+    after.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show tracebacks")
+    after.add_argument("--force", action="store_true", default=argparse.SUPPRESS,
+                       help="overwrite existing outputs")
     p = argparse.ArgumentParser(prog="dbbkit", parents=[common],
                                 description="Motion-accuracy analysis for CNC machine tools.")
     p.add_argument("--version", action="version", version=f"dbbkit {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def add(name: str, func, help: str) -> argparse.ArgumentParser:
-        sp = sub.add_parser(name, parents=[common], help=help, description=help)
+        sp = sub.add_parser(name, parents=[after], help=help, description=help)
         sp.set_defaults(func=func)
         return sp
 

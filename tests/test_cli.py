@@ -203,6 +203,19 @@ def test_convert_between_formats(tmp_path, capsys, suffix):
     assert main(["convert", str(src), str(out), "--force"]) == 0
 
 
+@pytest.mark.parametrize("where", ["before", "after"])
+def test_force_before_or_after_the_command(tmp_path, capsys, where):
+    src = tmp_path / "src.mcap"
+    write_log(_log(), src)
+    out = tmp_path / "out.parquet"
+    assert main(["convert", str(src), str(out)]) == 0
+    assert main(["convert", str(src), str(out)]) == 2      # exists, no --force
+    assert "exists" in capsys.readouterr().err
+    args = (["--force", "convert", str(src), str(out)] if where == "before"
+            else ["convert", str(src), str(out), "--force"])
+    assert main(args) == 0
+
+
 def test_convert_umich_with_map(tmp_path):
     out = tmp_path / "umich.parquet"
     assert main(["convert", str(UMICH), str(out), "--map", str(UMICH_MAP)]) == 0
