@@ -87,39 +87,13 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "mm_per_rpm_sample", "open_position_plant", "position_loop", "unacceptable_zeros",
         "zpetc_response",
     ),
-    "dbbkit.dbb.arc": (
-        "EvaluationArc", "EvaluationArc.mask", "EvaluationArc.n_samples",
-        "find_evaluation_arcs", "plateau_speed", "unwrap_rad",
-    ),
-    "dbbkit.dbb.ballbar": (
-        "BallbarAnalysis", "BallbarAnalysis.to_json", "analyze_ballbar",
-    ),
     "dbbkit.dbb.diagnosis": (
         "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
-    ),
-    "dbbkit.dbb.feed_sweep": (
-        "feed_sweep", "group_sweeps", "sweep_key", "verdict", "weighted_line", "weighted_mean",
-        "with_feed_sweep",
-    ),
-    "dbbkit.dbb.fusion": (
-        "Alignment", "Alignment.offset_for", "Alignment.to_json", "FusedTrace", "FusionResult",
-        "FusionResult.time_offset_s", "FusionResult.to_json", "servo_mismatch_ms_from_sin2",
-        "squareness_urad_from_sin2",
-    ),
-    "dbbkit.dbb.glitches": (
-        "CommandGlitches.describe", "repair_command", "repair_log",
-    ),
-    "dbbkit.dbb.iso230_4": (
-        "BidirectionalFigures", "DirectionFigures", "MinimumZone", "MinimumZone.zone_um",
-        "bidirectional_figures", "direction_figures", "figure_intervals", "minimum_zone",
     ),
     "dbbkit.dbb.noise": (
         "NoiseModel", "NoiseModel.coefficient_covariance", "NoiseModel.effective_samples",
         "NoiseModel.order", "NoiseModel.simulate", "NoiseModel.spectrum", "fit_ar",
         "running_mean_sigma",
-    ),
-    "dbbkit.dbb.result": (
-        "CircleAnalysis", "CircleFigures", "ContourStats", "EvaluationWindow", "MaxRms",
     ),
     "dbbkit.ident.arx": (
         "ArxModel.fit", "ArxModel.freqresp", "ArxModel.get_params", "ArxModel.n_params",
@@ -139,16 +113,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.ident.identify": (
         "ArxReport", "AxisReport", "FrictionReport", "LogUse", "simulate_velocity_rpm",
         "validate_friction_correction",
-    ),
-    "dbbkit.log.ballbar": (
-        "BallbarTest", "BallbarTest.arc_s", "BallbarTest.schedule", "BallbarTest.to_json",
-        "DirectionSchedule", "DirectionSchedule.sign", "ballbar_logs", "load_ballbar_test",
-        "locate_test", "nominal_angle_rad", "radial_deviation_um", "stretches_on_circle",
-        "whole_test_log",
-    ),
-    "dbbkit.log.ballbar_capture": (
-        "BallbarCapture.n_samples", "BallbarCapture.sample_period_s", "read_capture", "sniff",
-        "write_capture",
     ),
     "dbbkit.log.formats.dbbcsv": (
         "read", "sniff", "write",

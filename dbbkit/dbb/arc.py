@@ -42,7 +42,8 @@ class EvaluationArc:
 
     Attributes
     ----------
-    direction : 'ccw' or 'cw'
+    direction : {'ccw', 'cw'}
+        Direction of travel (ccw: positive angular speed about the centre).
     start, stop : int
         Sample slice ``start:stop`` of the log.
     sweep_deg : float
@@ -55,7 +56,11 @@ class EvaluationArc:
         Angle of the whole constant-feed run the window was taken from [deg].
     dropped_deg : tuple of float
         Constant-feed arc dropped before and after the window [deg] (overshoot arcs).
+    start_angle_deg : float
+        Command angle about the nominal centre at the window's first sample, in
+        ``[0, 360)`` [deg].
     notes : tuple of str
+        What the search noticed (metadata feed not reached, several runs, partial arc).
     """
 
     direction: str
@@ -71,10 +76,22 @@ class EvaluationArc:
 
     @property
     def n_samples(self) -> int:
+        """Samples in the window, ``stop - start``."""
         return self.stop - self.start
 
     def mask(self, n: int) -> np.ndarray:
-        """Boolean mask of the window over a log of ``n`` samples."""
+        """Boolean mask of the window over a log of ``n`` samples.
+
+        Parameters
+        ----------
+        n : int
+            Samples in the log.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            True on ``start:stop``.
+        """
         m = np.zeros(n, dtype=bool)
         m[self.start:self.stop] = True
         return m
@@ -96,6 +113,16 @@ def unwrap_rad(angle_rad: np.ndarray) -> np.ndarray:
     The correction is computed (by numpy's own formula) only at the steps of at least
     pi, where numpy's is non-zero; its running sum is then numpy's exactly, because
     adding the zeros in between changes no partial sum.
+
+    Parameters
+    ----------
+    angle_rad : array_like
+        Angles [rad], wrapped to any range.
+
+    Returns
+    -------
+    numpy.ndarray of float64
+        The unwrapped angles [rad]: consecutive differences below pi in magnitude.
     """
     p = np.asarray(angle_rad, dtype=np.float64)
     if p.size < 2:
@@ -125,10 +152,21 @@ def plateau_speed(speed: np.ndarray, tolerance: float = FEED_TOLERANCE) -> float
 
     Parameters
     ----------
-    speed : array
+    speed : array_like
         Path speeds of the moving samples (any unit; the result has the same unit).
+        Non-positive values are ignored.
     tolerance : float
         Relative half-width of the band (default 1 %, the constant-feed tolerance).
+
+    Returns
+    -------
+    float
+        The plateau speed, in the unit of ``speed``.
+
+    Raises
+    ------
+    AnalysisError
+        If no speed is positive (no commanded motion).
     """
     s = np.sort(np.asarray(speed, float)[np.asarray(speed, float) > 0])
     if s.size == 0:
@@ -148,28 +186,38 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
                          feed_mm_min: float | None = None, allow_partial: bool = False,
                          feed_tolerance: float = FEED_TOLERANCE,
                          source: str | None = None) -> list[EvaluationArc]:
-    """The evaluation arc of each direction present in a circle log (see module doc).
+    """The evaluation arc of each direction present in a circle log (method in the module doc).
 
     Parameters
     ----------
-    t_s, u_cmd_mm, v_cmd_mm : arrays
-        Time and the commanded coordinates of the circle's plane.
-    center_mm, radius_mm
-        Nominal circle.
+    t_s : numpy.ndarray
+        Sample times [s].
+    u_cmd_mm, v_cmd_mm : numpy.ndarray
+        Commanded coordinates in the circle's plane [mm].
+    center_mm : (float, float)
+        Nominal circle centre in that plane [mm].
+    radius_mm : float
+        Nominal circle radius [mm].
     feed_mm_min : float, optional
-        Programmed feed (metadata); checked against the commands.
+        Programmed feed (metadata) [mm/min]; used as the nominal feed when the commands
+        reach it, else noted and the commanded plateau used.
     allow_partial : bool
         Evaluate less than 360 degrees (flagged ``partial``) instead of raising.
+    feed_tolerance : float
+        Relative band about the nominal feed that counts as constant feed (default 1 %).
+    source : str, optional
+        Name of the log (file name) that error messages start with.
 
     Returns
     -------
-    list of EvaluationArc, ccw first.
+    list of EvaluationArc
+        One per direction found, ccw first.
 
     Raises
     ------
     AnalysisError
-        No constant-feed arc, less than one revolution (unless ``allow_partial``), or
-        fewer than :data:`MIN_ARC_SAMPLES` samples in the window.
+        No commanded motion, no constant-feed arc, less than one revolution (unless
+        ``allow_partial``), or fewer than :data:`MIN_ARC_SAMPLES` samples in the window.
     """
     where = f"{source}: " if source else ""
     n = t_s.size

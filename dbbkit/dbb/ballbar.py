@@ -30,6 +30,19 @@ class BallbarAnalysis:
     ``to_json()`` is the analysis dict of :func:`dbbkit.dbb.analyze.analyze` plus
     ``ballbar_test`` (the description and where the test was found) and, with encoder
     logs, ``fusion`` (:meth:`dbbkit.dbb.fusion.FusionResult.to_json`).
+
+    Attributes
+    ----------
+    details : dbbkit.dbb.analyze.AnalysisDetails
+        The circle analysis of the per-direction logs, with its intermediate arrays.
+    logs : tuple of ServoLog
+        One circle log per direction built from the capture (positions in mm).
+    located : dbbkit.log.ballbar.Located
+        Where the test's arcs were found in the capture, and how surely.
+    test : dbbkit.log.ballbar.BallbarTest
+        The test description (radius, feed, arcs) the capture was read with.
+    fusion : dbbkit.dbb.fusion.FusionResult or None
+        The fusion with the encoder logs; None without them.
     """
 
     details: AnalysisDetails
@@ -39,6 +52,13 @@ class BallbarAnalysis:
     fusion: FusionResult | None = None
 
     def to_json(self) -> dict[str, Any]:
+        """The JSON form written by ``dbbkit analyze --json`` for a ballbar capture.
+
+        Returns
+        -------
+        dict
+            The analysis keys plus ``ballbar_test`` (times in s) and, fused, ``fusion``.
+        """
         out = self.details.result.to_json()
         out["ballbar_test"] = json_safe({
             **self.test.to_json(),
@@ -53,9 +73,25 @@ class BallbarAnalysis:
 
 
 def analyze_ballbar(capture: BallbarCapture, test: BallbarTest,
-                    encoder_logs: Sequence[ServoLog] = (), *, allow_partial_arc: bool = False,
-                    encoder_paths: Sequence[str] | None = None) -> BallbarAnalysis:
+                    encoder_logs: Sequence[ServoLog] = (), *, allow_partial_arc: bool = False
+                    ) -> BallbarAnalysis:
     """Analyse a ballbar capture with its test description, fused with encoder logs if given.
+
+    Parameters
+    ----------
+    capture : BallbarCapture
+        The raw ballbar capture (length deviation over time).
+    test : BallbarTest
+        The test description (radius [mm], feed [mm/min], overshoot and data arcs [deg]).
+    encoder_logs : sequence of ServoLog
+        Encoder (feedback) logs of the same run to fuse with the capture; empty: no fusion.
+    allow_partial_arc : bool
+        Evaluate less than 360 degrees (implied when the test's data arc is shorter).
+
+    Returns
+    -------
+    BallbarAnalysis
+        The analysis, the logs built, where the test was found, and the fusion.
 
     Raises
     ------

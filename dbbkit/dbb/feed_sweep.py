@@ -67,7 +67,23 @@ def _sd(unc: Any) -> float | None:
 
 
 def weighted_mean(values: Sequence[float], sds: Sequence[float]) -> tuple[float, float]:
-    """Inverse-variance mean and its standard uncertainty (Birge-scaled when dof > 0)."""
+    """Inverse-variance mean and its standard uncertainty (Birge-scaled when dof > 0).
+
+    ``x = sum(x_i / u_i^2) / sum(1 / u_i^2)``, ``u(x)^2 = 1 / sum(1 / u_i^2)``, ``u`` scaled
+    by the Birge ratio ``sqrt(chi^2 / dof)`` when above 1 (GUM F.2.4.5).
+
+    Parameters
+    ----------
+    values : sequence of float
+        The single-feed values (any one unit).
+    sds : sequence of float
+        Their standard uncertainties (same unit), all positive.
+
+    Returns
+    -------
+    (float, float)
+        The mean and its standard uncertainty, in the unit of ``values``.
+    """
     v, s = np.asarray(values, float), np.asarray(sds, float)
     w = 1.0 / s ** 2
     mean = float(np.sum(w * v) / np.sum(w))
@@ -80,7 +96,24 @@ def weighted_mean(values: Sequence[float], sds: Sequence[float]) -> tuple[float,
 
 def weighted_line(x: Sequence[float], y: Sequence[float], sds: Sequence[float]
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted least squares ``y = a + b x``: ``([a, b], covariance)`` (Birge-scaled)."""
+    """Weighted least squares ``y = a + b x``: ``([a, b], covariance)`` (Birge-scaled).
+
+    Parameters
+    ----------
+    x : sequence of float
+        Abscissae (e.g. the feed squared [(m/min)^2]).
+    y : sequence of float
+        Values at ``x``.
+    sds : sequence of float
+        Standard uncertainties of ``y`` (its unit), all positive.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        ``[a, b]`` (intercept in the unit of ``y``, slope in that unit per unit of ``x``)
+        and their 2 x 2 covariance, scaled by ``chi^2 / dof`` when above 1 (more than two
+        points).
+    """
     x, y, s = (np.asarray(a, float) for a in (x, y, sds))
     w = 1.0 / s ** 2
     a = np.column_stack([np.ones_like(x), x])
@@ -99,8 +132,19 @@ def _as_json(result: Any) -> Mapping[str, Any]:
 
 
 def sweep_key(result: Mapping[str, Any]) -> tuple | None:
-    """What makes analyses the same circle (machine, controller, plane, radius, centre,
-    feedback), or None when the result is not a circle test."""
+    """What makes analyses the same circle: machine, controller, plane, radius, centre, feedback.
+
+    Parameters
+    ----------
+    result : CircleAnalysis, PathAnalysis or mapping
+        An analysis result or its JSON object.
+
+    Returns
+    -------
+    tuple or None
+        ``(machine, controller, plane, radius_mm, center_mm, feedback)`` with the lengths
+        rounded to 1e-6 mm, or None when the result is not a diagnosed circle test.
+    """
     result = _as_json(result)
     circ = result.get("circle")
     if not circ or not result.get("diagnosis"):
@@ -113,8 +157,21 @@ def sweep_key(result: Mapping[str, Any]) -> tuple | None:
 
 
 def with_feed_sweep(result: Any, sweep: Mapping[str, Any]) -> Any:
-    """``result`` with its ``feed_sweep`` (a JSON dict gets the key; a typed result its
-    ``feed_sweep`` field, when the type has one)."""
+    """``result`` with its ``feed_sweep``.
+
+    Parameters
+    ----------
+    result : CircleAnalysis or mapping
+        An analysis result or its JSON object.
+    sweep : mapping
+        The joint model of :func:`feed_sweep`.
+
+    Returns
+    -------
+    CircleAnalysis or dict
+        A JSON dict gets the ``feed_sweep`` key; a typed result its ``feed_sweep`` field
+        (when the type has one; any other object comes back unchanged).
+    """
     if isinstance(result, Mapping):
         return {**result, "feed_sweep": sweep}
     import dataclasses
@@ -125,7 +182,19 @@ def with_feed_sweep(result: Any, sweep: Mapping[str, Any]) -> Any:
 
 
 def group_sweeps(results: Sequence[Mapping[str, Any]]) -> list[list[int]]:
-    """Indices of analyses that form a feed sweep (same circle, >= 2 distinct feeds)."""
+    """Indices of analyses that form a feed sweep (same circle, two or more distinct feeds).
+
+    Parameters
+    ----------
+    results : sequence of CircleAnalysis, PathAnalysis or mapping
+        Analysis results in any order.
+
+    Returns
+    -------
+    list of list of int
+        One list of indices into ``results`` per circle (:func:`sweep_key`) analysed at
+        feeds differing by more than ``FEED_MATCH_REL`` (2 %).
+    """
     groups: dict[tuple, list[int]] = {}
     results = [_as_json(r) for r in results]
     for i, r in enumerate(results):
@@ -238,8 +307,26 @@ def _periodic(per: list[dict]) -> dict[str, Any] | None:
 
 
 def feed_sweep(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """The joint feed model of analyses of one circle at two or more feeds (module
-    docstring). ``results``: analysis results (:func:`dbbkit.dbb.analyze.analyze`)."""
+    """The joint feed model of analyses of one circle at two or more feeds (module docstring).
+
+    Parameters
+    ----------
+    results : sequence of CircleAnalysis or mapping
+        Analysis results (:func:`dbbkit.dbb.analyze.analyze`) of one circle (same
+        :func:`sweep_key`); results that are not circle tests are ignored.
+
+    Returns
+    -------
+    dict
+        The ``feed_sweep`` JSON object (module docstring): ``feeds_mm_min``, ``static``,
+        ``dynamic``, ``per_feed``, ``periodic_residual``, ``notes``, ``verdict``; every
+        figure ``{"value", "ci95"}`` in the unit its name states.
+
+    Raises
+    ------
+    AnalysisError
+        No circle analysis, analyses of different circles, or fewer than two feeds.
+    """
     results = [_as_json(r) for r in results]
     results = [r for r in results if sweep_key(r) is not None]
     if not results:
@@ -310,7 +397,19 @@ def feed_sweep(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def verdict(sweep: Mapping[str, Any]) -> str:
-    """One line: which errors are geometry (compensate) and which are servo (tune)."""
+    """One line: which errors are geometry (compensate) and which are servo (tune).
+
+    Parameters
+    ----------
+    sweep : mapping
+        The joint model of :func:`feed_sweep` (``static``, ``dynamic``, ``per_feed``).
+
+    Returns
+    -------
+    str
+        The significant geometry errors (to compensate) and servo errors (to tune), each
+        with its value and 95 % half-width in its unit.
+    """
     st, dy = sweep["static"], sweep["dynamic"]
     geo, servo = [], []
 

@@ -62,10 +62,10 @@ from dbbkit.dbb import arc as arcmod
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
 from dbbkit.errors import AnalysisError
 from dbbkit.geometry import fit_circle_lsq
-from dbbkit.log.ballbar import (PLANE_AXES, BallbarTest, Located, locate_test,
-                                radial_deviation_um)
+from dbbkit.log.ballbar import BallbarTest, Located, locate_test, radial_deviation_um
 from dbbkit.log.ballbar_capture import BallbarCapture
 from dbbkit.log.model import ServoLog
+from dbbkit.log.testkey import PLANE_AXES
 
 JACKKNIFE_BLOCKS = 10
 SCAN_STEP_S = 0.001
@@ -114,6 +114,22 @@ def servo_mismatch_ms_from_sin2(sin2_um: float, *, radius_mm: float, feed_mm_min
     (tau_x - tau_y) / 2`` (:mod:`dbbkit.dbb.diagnosis`), so ``tau_x - tau_y =
     asin(2 s M / R) / Omega`` for amplitude ``M``; valid when the ``sin 2t`` term holds no
     squareness (encoder data).
+
+    Parameters
+    ----------
+    sin2_um : float
+        Amplitude ``M`` of the ``sin 2t`` term of the radial deviation [µm].
+    radius_mm : float
+        Circle radius ``R`` [mm].
+    feed_mm_min : float
+        Feed [mm/min] (``Omega = F / 60 / R`` [rad/s]).
+    direction : {'ccw', 'cw'}
+        Direction of the test (the sign ``s``).
+
+    Returns
+    -------
+    float
+        ``tau_x - tau_y`` [ms] (the ``asin`` argument clipped into [-1, 1]).
     """
     s = 1.0 if direction == "ccw" else -1.0
     omega = feed_mm_min / 60.0 / radius_mm
@@ -122,19 +138,59 @@ def servo_mismatch_ms_from_sin2(sin2_um: float, *, radius_mm: float, feed_mm_min
 
 
 def squareness_urad_from_sin2(sin2_um: float, *, radius_mm: float) -> float:
-    """Squareness [µrad] from the ``sin 2t`` amplitude [µm]: ``alpha = 2 M / R`` (valid
-    when the term holds no servo mismatch: the ballbar-minus-encoder difference)."""
+    """Squareness [µrad] from the ``sin 2t`` amplitude [µm]: ``alpha = 2 M / R``.
+
+    Valid when the term holds no servo mismatch (the ballbar-minus-encoder difference).
+
+    Parameters
+    ----------
+    sin2_um : float
+        Amplitude ``M`` of the ``sin 2t`` term [µm].
+    radius_mm : float
+        Circle radius ``R`` [mm].
+
+    Returns
+    -------
+    float
+        The out-of-squareness ``alpha`` [µrad].
+    """
     return float(2.0 * sin2_um / (1000.0 * radius_mm) * 1e6)
 
 
 # ---- results --------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Alignment:
-    """The clock offset of one encoder log against the capture.
+    """The clock offset of one encoder log against the capture (module docstring, step 1).
 
-    ``time_offset_s`` = capture time minus log time of the same instant; ``ci95_s`` its
-    95 % interval; ``coarse_offset_s`` the first guess from the schedule; ``scan_s`` the
-    half-width searched; ``samples`` the ballbar samples used.
+    Attributes
+    ----------
+    log_index : int
+        Index of the encoder log among those fused.
+    path : str or None
+        Its name.
+    directions : tuple of str
+        Directions the log holds.
+    time_offset_s : float
+        Capture time minus log time of the same instant [s].
+    ci95_s : (float, float)
+        95 % interval of ``time_offset_s`` (delete-one-block jackknife) [s].
+    se_s : float
+        Jackknife standard error of ``time_offset_s`` [s].
+    coarse_offset_s : float
+        First guess from the schedule [s].
+    scan_s : float
+        Half-width of the window searched about the first guess [s].
+    samples : int
+        Ballbar samples used.
+    by_direction_s : dict of str to (float, float)
+        Direction -> its own offset and standard error [s] (logs with several directions).
+    drift_ppm : float or None
+        Rate difference of the two clocks [ppm], from the change of the per-direction offsets.
+    drift_ci95_ppm : (float, float) or None
+        95 % interval of ``drift_ppm`` [ppm].
+    drift_applied : bool
+        True when the drift is significant (beyond 2 SE) and each direction uses its own
+        offset.
     """
 
     log_index: int
@@ -152,12 +208,33 @@ class Alignment:
     drift_applied: bool = False
 
     def offset_for(self, direction: str) -> float:
-        """The offset used for ``direction``: its own when the drift is significant."""
+        """The offset used for ``direction``: its own when the drift is significant.
+
+        Parameters
+        ----------
+        direction : {'ccw', 'cw'}
+            The direction.
+
+        Returns
+        -------
+        float
+            The clock offset [s] (capture time minus log time).
+        """
         if self.drift_applied and direction in self.by_direction_s:
             return self.by_direction_s[direction][0]
         return self.time_offset_s
 
     def to_json(self) -> dict[str, Any]:
+        """The entry of the ``fusion.alignment`` JSON list.
+
+        Returns
+        -------
+        dict
+            ``log``, ``path``, ``directions``, ``time_offset_s``, ``ci95``, ``se_s``,
+            ``coarse_offset_s``, ``search_half_width_s``, ``samples``,
+            ``time_offset_by_direction_s``, ``se_by_direction_s``, ``drift_ppm``,
+            ``drift_ci95_ppm``, ``drift_applied`` (times in s, drift in ppm).
+        """
         return {"log": self.log_index, "path": self.path, "directions": list(self.directions),
                 "time_offset_s": self.time_offset_s, "ci95": list(self.ci95_s),
                 "se_s": self.se_s, "coarse_offset_s": self.coarse_offset_s,
@@ -174,9 +251,20 @@ class Alignment:
 class FusedTrace:
     """Per-sample arrays of one direction's data arc (ballbar samples).
 
-    ``t_s`` capture time; ``angle_rad`` the encoder's feedback angle at that instant
-    (about the nominal centre); ``ballbar_um``, ``encoder_um`` the radial deviations,
-    ``difference_um = ballbar_um - encoder_um``.
+    Attributes
+    ----------
+    direction : {'ccw', 'cw'}
+        The direction.
+    t_s : numpy.ndarray
+        Capture time of each ballbar sample [s].
+    angle_rad : numpy.ndarray
+        The encoder's feedback angle about the nominal centre at that instant [rad].
+    ballbar_um : numpy.ndarray
+        The ballbar's radial deviation [µm].
+    encoder_um : numpy.ndarray
+        The encoder's radial deviation resampled at the same instants [µm].
+    difference_um : numpy.ndarray
+        ``ballbar_um - encoder_um``: what the loop could not see [µm].
     """
 
     direction: str
@@ -189,7 +277,36 @@ class FusedTrace:
 
 @dataclass(frozen=True, eq=False)
 class FusionResult:
-    """A fused ballbar + encoder test; :meth:`to_json` gives the ``fusion`` JSON section."""
+    """A fused ballbar + encoder test; :meth:`to_json` gives the ``fusion`` JSON section.
+
+    Attributes
+    ----------
+    alignments : tuple of Alignment
+        One clock alignment per encoder log.
+    inside_loop : dict
+        Diagnosis JSON of the encoder's radial deviation (what the controller saw).
+    outside_loop : dict
+        Diagnosis JSON of the ballbar-minus-encoder difference (what it could not see).
+    agreement_um : float
+        RMS of ``ballbar - encoder`` over the data arcs [µm] (about each direction's mean
+        unless the ballbar zero was calibrated).
+    agreement_by_direction_um : dict of str to float
+        The same per direction [µm].
+    traces : tuple of FusedTrace
+        Per-sample arrays per direction, ccw first.
+    inside_diagnosis, outside_diagnosis : dbbkit.dbb.diagnosis.Diagnosis
+        The two diagnoses as objects.
+    radius_mm : float
+        Test radius [mm].
+    feed_mm_min : float
+        Test feed [mm/min].
+    encoder_feedback : str
+        The encoder log's feedback kind (``encoder`` by default).
+    zero_calibrated : bool
+        True when the test gave the ballbar's absolute length at the radius.
+    notes : tuple of str
+        What the fusion noticed.
+    """
 
     alignments: tuple[Alignment, ...]
     inside_loop: dict[str, Any]
@@ -207,9 +324,20 @@ class FusionResult:
 
     @property
     def time_offset_s(self) -> float:
+        """The first log's clock offset, capture minus log time [s]."""
         return self.alignments[0].time_offset_s
 
     def to_json(self) -> dict[str, Any]:
+        """The ``fusion`` JSON section (DESIGN.md).
+
+        Returns
+        -------
+        dict
+            ``time_offset_s``, ``uncertainty``, ``alignment``, ``directions``,
+            ``encoder_feedback``, ``inside_loop``, ``outside_loop``, ``agreement`` [µm],
+            ``agreement_by_direction_um``, ``sources`` (one row per diagnosed source) and
+            ``notes``.
+        """
         a0 = self.alignments[0]
         return {
             "time_offset_s": a0.time_offset_s,

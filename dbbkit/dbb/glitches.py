@@ -78,7 +78,18 @@ class CommandGlitches:
         return self.count > 0
 
     def describe(self, *, limit: int = 20) -> str:
-        """``"3 repeated samples (1200, 4803, 7010) and 3 skipped samples (...)"``."""
+        """The glitches in words, e.g. ``"3 repeated samples (1200, 4803, 7010) and 1 skipped sample (9001)"``.
+
+        Parameters
+        ----------
+        limit : int
+            Most sample indexes listed per kind; more are counted (``... 5 more``).
+
+        Returns
+        -------
+        str
+            Empty when there is no glitch.
+        """
         def part(idx: tuple[int, ...], what: str) -> str:
             shown = ", ".join(str(i) for i in idx[:limit])
             more = f", ... {len(idx) - limit} more" if len(idx) > limit else ""
@@ -183,6 +194,18 @@ def repair_command(u_cmd_mm: np.ndarray, v_cmd_mm: np.ndarray, glitches: Command
     """The commanded path re-timed at its glitches (module docstring, "Repair").
 
     Returns the inputs themselves when ``glitches`` is empty.
+
+    Parameters
+    ----------
+    u_cmd_mm, v_cmd_mm : numpy.ndarray
+        Commanded positions of the plane's two axes [mm].
+    glitches : CommandGlitches
+        The glitches found by :func:`find_command_glitches`.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The repaired commands [mm], of the inputs' length.
     """
     if not glitches:
         return u_cmd_mm, v_cmd_mm
@@ -219,6 +242,18 @@ def repair_log(log: ServoLog, plane: tuple[str, str]) -> tuple[ServoLog, Command
     """``log`` with the commands of ``plane`` repaired, and the glitches found.
 
     The log is returned unchanged (the same object) when no glitch is found.
+
+    Parameters
+    ----------
+    log : ServoLog
+        The log, with ``<axis>_cmd`` columns [mm] for both axes of ``plane``.
+    plane : (str, str)
+        The two axes of the circle's plane, e.g. ``("x", "y")``.
+
+    Returns
+    -------
+    (ServoLog, CommandGlitches)
+        The repaired log and the glitches found.
     """
     a, b = f"{plane[0]}_cmd", f"{plane[1]}_cmd"
     g = find_command_glitches(log[a], log[b])

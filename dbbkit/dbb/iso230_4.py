@@ -55,7 +55,21 @@ MM_TO_UM = 1000.0
 
 @dataclass(frozen=True)
 class MinimumZone:
-    """Minimum-zone circle pair of a point set."""
+    """Minimum-zone circle pair of a point set (ISO 230-4:2022, clause 3, circular deviation).
+
+    Attributes
+    ----------
+    center_x_mm, center_y_mm : float
+        Centre of the two concentric circles [mm].
+    r_inner_mm, r_outer_mm : float
+        Radii of the inscribed and circumscribed circles about that centre [mm]; every
+        point lies between them.
+    iterations : int
+        Linear programmes solved (one per centre step).
+    linearisation_bound_um : float
+        Linearisation error of the last step, ``|d|^2 / r_min`` [µm]: the zone found
+        exceeds the true minimum by at most about twice this.
+    """
 
     center_x_mm: float
     center_y_mm: float
@@ -66,12 +80,34 @@ class MinimumZone:
 
     @property
     def zone_um(self) -> float:
+        """Radial separation of the two circles, ``r_outer - r_inner`` [µm] (``G_mz``)."""
         return (self.r_outer_mm - self.r_inner_mm) * MM_TO_UM
 
 
 @dataclass(frozen=True)
 class DirectionFigures:
-    """ISO 230-4 figures of one direction (µm unless the name says otherwise)."""
+    """ISO 230-4:2022 figures of one direction (clause 3; µm unless the name says otherwise).
+
+    Attributes
+    ----------
+    direction : str
+        ``"ccw"`` or ``"cw"``.
+    G_lsc_um : float
+        Circular deviation G about the least-squares centre [µm].
+    G_mz_um : float
+        Circular deviation G about the minimum-zone centre [µm]; never above ``G_lsc_um``.
+    F_max_um, F_min_um : float
+        Largest and smallest radial deviation F from the nominal circle, measured from the
+        nominal centre, positive outward [µm].
+    lsc_center_mm : (float, float)
+        Least-squares centre (x, y) [mm].
+    lsc_radius_mm : float
+        Least-squares radius [mm].
+    mz_center_mm : (float, float)
+        Minimum-zone centre (x, y) [mm].
+    n_samples : int
+        Samples in the evaluation arc.
+    """
 
     direction: str
     G_lsc_um: float
@@ -215,10 +251,30 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
 
     Parameters
     ----------
-    x_mm, y_mm : arrays
-        Points (e.g. the feedback of one evaluation arc).
+    x_mm, y_mm : array_like
+        Points [mm] (e.g. the feedback of one evaluation arc), of equal length.
     start_center_mm : (float, float)
-        Starting centre, e.g. the least-squares centre.
+        Starting centre [mm], e.g. the least-squares centre.
+    bins : int
+        Angular bins whose extreme points seed the active set.
+    extremes : int
+        Points of largest and of smallest radius about the start that seed the active set.
+    add : int
+        Most violating points added to the active set after each step.
+    tol_um : float
+        Convergence tolerance on the centre step and on its linearisation error [µm].
+    max_iter : int
+        Iteration budget (the loop allows ``50 * max_iter`` steps in all).
+
+    Returns
+    -------
+    MinimumZone
+        The centre, the two radii and the convergence record.
+
+    Raises
+    ------
+    AnalysisError
+        If the linear programme fails or the centre does not converge.
     """
     x = np.asarray(x_mm, float)
     y = np.asarray(y_mm, float)
@@ -266,9 +322,33 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
 def direction_figures(direction: str, x_fb_mm: np.ndarray, y_fb_mm: np.ndarray,
                       nominal_center_mm: tuple[float, float], nominal_radius_mm: float
                       ) -> DirectionFigures:
-    """G (LSC, minimum zone) and F of one direction's evaluation arc.
+    """G (least-squares and minimum-zone centre) and F of one direction's evaluation arc.
 
-    The points are the feedback positions inside the evaluation window.
+    ISO 230-4:2022, clause 3: the circular deviation G is the zone of the radial distances
+    about a centre, the radial deviation F is measured from the nominal centre. The points
+    are the feedback positions inside the evaluation window.
+
+    Parameters
+    ----------
+    direction : str
+        ``"ccw"`` or ``"cw"``, stored in the result.
+    x_fb_mm, y_fb_mm : numpy.ndarray
+        Feedback positions of the evaluation arc [mm].
+    nominal_center_mm : (float, float)
+        Programmed circle centre [mm].
+    nominal_radius_mm : float
+        Programmed circle radius [mm].
+
+    Returns
+    -------
+    DirectionFigures
+        G_lsc, G_mz, F_max, F_min [µm] with the centres used.
+
+    Raises
+    ------
+    AnalysisError
+        If the minimum-zone programme fails, or (an internal inconsistency) its zone exceeds
+        the least-squares one by more than 1e-6 µm.
     """
     cx, cy, rl = fit_circle_lsq(x_fb_mm, y_fb_mm)
     r_lsc = np.hypot(x_fb_mm - cx, y_fb_mm - cy)
@@ -291,7 +371,26 @@ def direction_figures(direction: str, x_fb_mm: np.ndarray, y_fb_mm: np.ndarray,
 
 @dataclass(frozen=True)
 class BidirectionalFigures:
-    """G(b), H and D from both directions (µm)."""
+    """G(b), H and D of ISO 230-4:2022 (clause 3) from both directions together.
+
+    Attributes
+    ----------
+    G_b_um : float
+        Bi-directional circular deviation G(b): the zone of both paths about their common
+        least-squares centre [µm].
+    H_um : float
+        Circular hysteresis H: largest radial difference of the two paths at the same angle
+        [µm].
+    D_um : float
+        Mean bi-directional radial deviation D: common least-squares radius minus the
+        nominal radius [µm].
+    lsc_center_mm : (float, float)
+        Common least-squares centre [mm].
+    lsc_radius_mm : float
+        Common least-squares radius [mm].
+    overlap_deg : float
+        Angle over which both paths exist and H is evaluated [deg] (360 for full circles).
+    """
 
     G_b_um: float
     H_um: float
@@ -305,7 +404,31 @@ def bidirectional_figures(ccw_xy: tuple[np.ndarray, np.ndarray],
                           cw_xy: tuple[np.ndarray, np.ndarray],
                           nominal_radius_mm: float, *, grid_points: int = 3600
                           ) -> BidirectionalFigures:
-    """G(b), H and D of the two directions' evaluation arcs (module docstring terms)."""
+    """G(b), H and D of the two directions' evaluation arcs (terms in the module docstring).
+
+    Both paths are taken about their common least-squares centre; H compares their radial
+    distances interpolated onto a common angle grid, restricted to the angles both arcs
+    cover (a gap above 5 degrees marks a partial arc).
+
+    Parameters
+    ----------
+    ccw_xy, cw_xy : (numpy.ndarray, numpy.ndarray)
+        Feedback positions (x, y) [mm] of the counter-clockwise and clockwise evaluation arcs.
+    nominal_radius_mm : float
+        Programmed circle radius [mm].
+    grid_points : int
+        Points of the common angle grid on which H is evaluated.
+
+    Returns
+    -------
+    BidirectionalFigures
+        G(b), H, D [µm] with the common centre and the angle overlap.
+
+    Raises
+    ------
+    AnalysisError
+        If the two arcs do not overlap in angle.
+    """
     x = np.concatenate([ccw_xy[0], cw_xy[0]])
     y = np.concatenate([ccw_xy[1], cw_xy[1]])
     cx, cy, rb = fit_circle_lsq(x, y)
@@ -395,6 +518,33 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     It is the range of the values a repeat of the test would give under the same noise
     (a Type A evaluation, GUM 4.2). ``G_mz`` takes the replicate spread of ``G_lsc``
     (the minimum-zone centre moves little; an LP per replicate is not worth its cost).
+
+    Parameters
+    ----------
+    angle_rad : dict of str to numpy.ndarray
+        Direction -> angle of each evaluation sample about the centre [rad].
+    radial_um : dict of str to numpy.ndarray
+        Direction -> radial deviation from the nominal circle [µm].
+    noise_um : dict of str to numpy.ndarray
+        Direction -> the noise part of ``radial_um`` (the diagnosis residual) [µm].
+    noise_model : dbbkit.dbb.noise.NoiseModel
+        Fitted AR noise model whose ``simulate`` draws the replicate noise.
+    figures : dict of str to DirectionFigures
+        The observed figures per direction.
+    bidirectional : BidirectionalFigures or None
+        The observed bi-directional figures; None (or one direction) skips G(b), H and D.
+    seed : int
+        Seed of the random generator (the intervals are reproducible).
+    replicates : int, optional
+        Bootstrap replicates; by default at most ``BOOT_REPLICATES`` (at least 16) within
+        ``BOOT_BUDGET`` samples in all.
+
+    Returns
+    -------
+    dict
+        ``{"G_lsc_um": {dir: {"ci95": [lo, hi]}}, "G_mz_um": ..., "F_max_um": ...,
+        "F_min_um": ..., "G_b_um": {"ci95": ...} or None, "H_um": ..., "D_um": ...,
+        "method": str}``, bounds in µm.
     """
     dirs = list(figures)
     n_tot = sum(radial_um[d].size for d in dirs)
@@ -442,7 +592,6 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         # H: both traces about the joint centre on a common grid (linear interpolation)
         grid = (np.arange(720) + 0.5) * (2 * np.pi / 720)
         centred_rep, centred_obs = [], []
-        o = 0
         for d in dirs:
             n = obs[d].size
             a = np.mod(angle_rad[d], 2 * np.pi)
@@ -460,7 +609,6 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
             c1 = reps[d][:, at1] - coef_rep.T @ cs[at1].T
             centred_rep.append(c0 * (1 - w) + c1 * w)
             centred_obs.append(c_obs[at0] * (1 - w) + c_obs[at1] * w)
-            o += n
         h_rep = np.abs(centred_rep[0] - centred_rep[1]).max(axis=1)
         h_obs = float(np.abs(centred_obs[0] - centred_obs[1]).max())
         out["H_um"] = _pct(bidirectional.H_um + h_rep - h_obs)

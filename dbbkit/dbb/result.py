@@ -51,7 +51,15 @@ class LogEntry(JsonRecord):
 
 @dataclass(frozen=True)
 class MaxRms(JsonRecord):
-    """Maximum absolute value and RMS of an error signal [µm] (None: no samples)."""
+    """Maximum absolute value and RMS of an error signal [µm] (None: no samples).
+
+    Attributes
+    ----------
+    max : float or None
+        Largest absolute value [µm].
+    rms : float or None
+        Root mean square [µm].
+    """
 
     max: float | None
     rms: float | None
@@ -61,7 +69,17 @@ class MaxRms(JsonRecord):
 class ContourStats(JsonRecord):
     """Max and RMS contour error [µm] and the commanded-path model it is measured to.
 
-    ``path`` is ``'circle'``, ``'line'``, ``'polyline'``, or None for a one-axis log.
+    The contour error is the distance from the actual position to the commanded path
+    (never the norm of the tracking error).
+
+    Attributes
+    ----------
+    max : float or None
+        Largest absolute contour error [µm]; None for a one-axis log.
+    rms : float or None
+        RMS contour error [µm]; None for a one-axis log.
+    path : str or None
+        ``'circle'``, ``'line'``, ``'polyline'``, or None for a one-axis log.
     """
 
     max: float | None
@@ -75,6 +93,43 @@ class CircleFigures(JsonRecord):
 
     Per-direction figures map ``'ccw'``/``'cw'`` to µm; the bi-directional ones
     (``G_b_um``, ``H_um``, ``D_um``) are None unless both directions were analysed.
+    Terms as in ISO 230-4:2022, clause 3 (:mod:`dbbkit.dbb.iso230_4`).
+
+    Attributes
+    ----------
+    radius_mm : float
+        Nominal radius [mm].
+    center_mm : tuple of float
+        Nominal centre in the plane [mm].
+    feed_mm_min : float
+        Nominal (programmed) feed [mm/min].
+    measured_feed_mm_min : float or None
+        Mean commanded path speed over the evaluation arcs [mm/min].
+    directions : tuple of str
+        The directions analysed, ccw first.
+    G_lsc_um, G_mz_um : mapping of str to float
+        Circular deviation G about the least-squares and the minimum-zone centre [µm].
+    F_max_um, F_min_um : mapping of str to float
+        Largest and smallest radial deviation F from the nominal circle [µm].
+    G_b_um : float or None
+        Bi-directional circular deviation G(b) [µm].
+    H_um : float or None
+        Circular hysteresis H [µm].
+    D_um : float or None
+        Mean bi-directional radial deviation D [µm].
+    plane : str or None
+        The circle's plane, e.g. ``'xy'`` (omitted from JSON when None).
+    lsc_center_mm, mz_center_mm : mapping of str to tuple of float, or None
+        Least-squares and minimum-zone centre per direction [mm].
+    lsc_radius_mm : mapping of str to float, or None
+        Least-squares radius per direction [mm].
+    bidirectional_lsc_center_mm : tuple of float or None
+        Common least-squares centre of both directions [mm].
+    partial_arc : bool
+        True when less than 360 degrees was evaluated (``allow_partial_arc``).
+    uncertainty : mapping or None
+        95 % intervals of the figures, mirroring their paths (``{"ci95": [lo, hi]}`` in
+        µm), from :func:`dbbkit.dbb.iso230_4.figure_intervals`.
     """
 
     radius_mm: float
@@ -137,12 +192,15 @@ class CircleAnalysis(JsonRecord):
     Attributes
     ----------
     dbbkit_version : str
+        Version of dbbkit that made the result.
     logs : tuple of LogEntry
+        The analysed logs.
     tracking_um : mapping of axis to MaxRms
         Tracking error (command - feedback) over the evaluation windows [µm].
     contour_um : ContourStats
         Contour error (radial deviation from the nominal circle) [µm].
     circle : CircleFigures
+        The ISO 230-4 figures.
     diagnosis : mapping
         DESIGN.md's ``diagnosis`` block (:mod:`dbbkit.dbb.diagnosis`).
     iso230_4 : mapping
@@ -153,6 +211,9 @@ class CircleAnalysis(JsonRecord):
         What the analysis noticed (partial arcs, metadata disagreements...).
     command_glitches : tuple of CommandGlitches
         Recorder glitches re-timed in the command, per log that had any.
+    feed_sweep : mapping or None
+        The joint feed-sweep model (:mod:`dbbkit.dbb.feed_sweep`) when this circle was
+        analysed at several feeds; omitted from JSON when None.
     """
 
     dbbkit_version: str
@@ -214,7 +275,17 @@ def _error_columns(tracking: Mapping[str, MaxRms], contour: ContourStats) -> dic
 
 @dataclass(frozen=True)
 class EvaluationWindow(JsonRecord):
-    """The samples a path analysis evaluates (all of them) and why."""
+    """The samples a path analysis evaluates (all of them) and why.
+
+    Attributes
+    ----------
+    start, stop : int
+        Sample slice ``start:stop`` of the log.
+    samples : int
+        Samples evaluated.
+    rule : str
+        Why these samples (in words).
+    """
 
     start: int
     stop: int
@@ -229,19 +300,25 @@ class PathAnalysis(JsonRecord):
     Attributes
     ----------
     dbbkit_version : str
+        Version of dbbkit that made the result.
     logs : tuple of LogEntry
-    tracking_um : mapping of axis to MaxRms  [µm]
+        The analysed log.
+    tracking_um : mapping of axis to MaxRms
+        Tracking error (command - feedback) per axis [µm].
     contour_um : ContourStats
-        Signed distance to the commanded path [µm] (None for a one-axis log).
+        Distance to the commanded path [µm] (None for a one-axis log).
     circle : None
         Always None (the JSON key is kept: ``"circle": null``).
     diagnosis : None
         Always None.
     path_plane : str
         The axes of the path's plane (JSON key ``plane``), e.g. ``'xy'``.
-    evaluation_window : EvaluationWindow
+    evaluation_window : EvaluationWindow or None
+        The samples evaluated.
     notes : tuple of str
+        What the analysis noticed.
     command_glitches : tuple of CommandGlitches
+        Recorder glitches re-timed in the command, per log that had any.
     """
 
     dbbkit_version: str

@@ -48,6 +48,7 @@ import numpy as np
 from dbbkit.errors import LogValidationError
 from dbbkit.log.ballbar_capture import BallbarCapture
 from dbbkit.log.model import DIRECTIONS, PLANES, Metadata, ServoLog
+from dbbkit.log.testkey import PLANE_AXES
 
 STEP_MIN_UM = 200.0
 STEP_WINDOW_S = 0.2
@@ -59,7 +60,6 @@ _REQUIRED = ("radius_mm", "feed_mm_min", "directions", "lead_in_deg", "data_deg"
              "lead_out_deg", "start_deg", "pause_s")
 _OPTIONAL = ("start_s", "center_x_mm", "center_y_mm", "plane", "machine", "controller",
              "length_at_radius_um")
-PLANE_AXES = {"xy": ("x", "y"), "yz": ("y", "z"), "zx": ("z", "x")}
 
 __all__ = ["BallbarTest", "DirectionSchedule", "Located", "load_ballbar_test", "locate_test",
            "ballbar_logs", "whole_test_log", "radial_deviation_um"]
@@ -67,7 +67,19 @@ __all__ = ["BallbarTest", "DirectionSchedule", "Located", "load_ballbar_test", "
 
 @dataclass(frozen=True)
 class DirectionSchedule:
-    """Capture times [s] of one direction: lead-in start, data start and end, lead-out end."""
+    """Capture times [s] of one direction: lead-in start, data start and end, lead-out end.
+
+    Attributes
+    ----------
+    direction : {'ccw', 'cw'}
+        The direction run.
+    lead_in_s : float
+        Capture time at which the lead-in arc starts [s].
+    data_start_s, data_stop_s : float
+        Capture times at which the data arc starts and ends [s].
+    lead_out_stop_s : float
+        Capture time at which the lead-out arc ends [s].
+    """
 
     direction: str
     lead_in_s: float
@@ -77,12 +89,42 @@ class DirectionSchedule:
 
     @property
     def sign(self) -> float:
+        """``+1`` for ccw, ``-1`` for cw (the sign ``s`` of the angle's rate)."""
         return 1.0 if self.direction == "ccw" else -1.0
 
 
 @dataclass(frozen=True)
 class BallbarTest:
-    """A ballbar test description (module docstring); angles in degrees."""
+    """A ballbar test description (module docstring); angles in degrees.
+
+    Attributes
+    ----------
+    radius_mm : float
+        Bar length, the circle's radius [mm].
+    feed_mm_min : float
+        Feed [mm/min].
+    directions : tuple of str
+        ``'ccw'`` and/or ``'cw'`` in the order run.
+    lead_in_deg, data_deg, lead_out_deg : float
+        Per direction: the arcs before, of and after the data [deg].
+    start_deg : float
+        Machine angle where each data arc starts [deg].
+    pause_s : float
+        Still time between directions [s].
+    start_s : float or None
+        Capture time at which the first lead-in starts [s]; None: located from the signal.
+    center_x_mm, center_y_mm : float
+        Circle centre [mm].
+    plane : str
+        The circle's plane, ``'xy'``, ``'yz'`` or ``'zx'``.
+    machine, controller : str or None
+        Metadata copied into the logs built.
+    length_at_radius_um : float or None
+        The bar's reading at exactly ``radius_mm`` (from a calibrator) [µm]; None: the
+        radial deviation is taken about its mean over the data arcs.
+    path : str or None
+        The TOML file read.
+    """
 
     radius_mm: float
     feed_mm_min: float
@@ -107,7 +149,18 @@ class BallbarTest:
         return self.feed_mm_min / 60.0 / self.radius_mm
 
     def arc_s(self, deg: float) -> float:
-        """Time [s] to run ``deg`` degrees at the feed."""
+        """Time [s] to run ``deg`` degrees at the feed.
+
+        Parameters
+        ----------
+        deg : float
+            Arc [deg].
+
+        Returns
+        -------
+        float
+            ``radians(deg) / omega`` [s].
+        """
         return math.radians(deg) / self.omega_rad_s
 
     @property
@@ -123,8 +176,21 @@ class BallbarTest:
 
     def schedule(self, start_s: float, *, per_direction: tuple[float, ...] | None = None
                  ) -> list[DirectionSchedule]:
-        """Capture times of every direction, the first lead-in starting at ``start_s``
-        (or each direction's lead-in at ``per_direction[k]``)."""
+        """Capture times of every direction.
+
+        Parameters
+        ----------
+        start_s : float
+            Capture time at which the first lead-in starts [s].
+        per_direction : tuple of float, optional
+            Capture time of each direction's lead-in [s] (the bar fed in and out for each
+            direction); overrides ``start_s`` and the pauses.
+
+        Returns
+        -------
+        list of DirectionSchedule
+            One per direction, in the order run.
+        """
         out = []
         t = start_s
         for k, d in enumerate(self.directions):
@@ -138,6 +204,13 @@ class BallbarTest:
         return out
 
     def to_json(self) -> dict[str, Any]:
+        """The description's keys as in the TOML file (tuples as lists, None values left out).
+
+        Returns
+        -------
+        dict
+            Key -> value, in the order of the known keys.
+        """
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in
                 ((f, getattr(self, f)) for f in _REQUIRED + _OPTIONAL) if v is not None}
 
@@ -156,6 +229,16 @@ def _number(raw: Any, key: str, path: str, *, positive: bool = False,
 
 def load_ballbar_test(path: str | Path) -> BallbarTest:
     """Read and check a test description TOML (module docstring).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    BallbarTest
+        The description, ``path`` set to the file.
 
     Raises
     ------
@@ -226,13 +309,15 @@ class Located:
     Attributes
     ----------
     schedule : list of DirectionSchedule
+        Capture times of each direction.
     how : str
         ``'start_s'`` (given) or ``'radial moves'`` (located from the signal).
     uncertainty_s : float
-        Half the slack between the stretch found and the schedule (0 when given).
-    stretches : list of (start_s, stop_s)
-        The stretches on the circle that were found (located only).
+        Half the slack between the stretch found and the schedule [s] (0 when given).
+    stretches : list of (float, float)
+        The stretches on the circle that were found, start and stop [s] (located only).
     notes : tuple of str
+        How the test was located.
     """
 
     schedule: list[DirectionSchedule]
@@ -255,8 +340,18 @@ def stretches_on_circle(capture: BallbarCapture) -> tuple[list[tuple[int, int]],
     A sample is in a radial move when the length (10 ms running median) changes by more
     than :data:`STEP_MIN_UM` between ``STEP_WINDOW_S / 2`` before and after it; each move is
     then trimmed to where the length comes within the band of the neighbouring stretch.
+
+    Parameters
+    ----------
+    capture : BallbarCapture
+        The capture.
+
+    Returns
+    -------
+    (list of (int, int), list of bool)
+        Sample slices ``(start, stop)`` of the stretches, and per stretch whether a radial
+        move bounds it on both sides.
     """
-    t = capture.time_s
     rate = capture.nominal_sample_rate_hz
     x = _running_median(np.asarray(capture.length_delta_um), max(1, int(round(SMOOTH_S * rate))
                                                                | 1))
@@ -285,12 +380,23 @@ def stretches_on_circle(capture: BallbarCapture) -> tuple[list[tuple[int, int]],
             b += 1
         out.append((a, b))
         bounded.append(a > 0 and b < n and bool(jump[a - 1]) and bool(jump[b]))
-    del t
     return out, bounded
 
 
 def locate_test(capture: BallbarCapture, test: BallbarTest) -> Located:
     """The schedule of the test in the capture (module docstring).
+
+    Parameters
+    ----------
+    capture : BallbarCapture
+        The capture.
+    test : BallbarTest
+        The test description; with ``start_s`` the schedule is taken as given.
+
+    Returns
+    -------
+    Located
+        The schedule and how it was found.
 
     Raises
     ------
@@ -359,6 +465,20 @@ def radial_deviation_um(capture: BallbarCapture, test: BallbarTest,
 
     The zero is ``length_at_radius_um`` when given, else the mean reading over the data
     arcs (the bar's reading is relative).
+
+    Parameters
+    ----------
+    capture : BallbarCapture
+        The capture (length change [µm]).
+    test : BallbarTest
+        The test description.
+    schedule : list of DirectionSchedule
+        Where the data arcs are.
+
+    Returns
+    -------
+    (numpy.ndarray, float)
+        The radial deviation of every capture sample [µm] and the zero subtracted [µm].
     """
     L = np.asarray(capture.length_delta_um)
     if test.length_at_radius_um is not None:
@@ -406,7 +526,24 @@ def _columns(test: BallbarTest, t: np.ndarray, theta: np.ndarray, dr_um: np.ndar
 
 
 def nominal_angle_rad(test: BallbarTest, d: DirectionSchedule, t: np.ndarray) -> np.ndarray:
-    """Nominal angle [rad] at capture times ``t`` of direction ``d`` (moving arcs only)."""
+    """Nominal angle [rad] at capture times ``t`` of direction ``d`` (moving arcs only).
+
+    ``start_deg + s Omega (t - t_data)`` (module docstring, "Schedule").
+
+    Parameters
+    ----------
+    test : BallbarTest
+        The test description (start angle, feed, radius).
+    d : DirectionSchedule
+        The direction's schedule.
+    t : numpy.ndarray
+        Capture times [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Angles [rad], not wrapped.
+    """
     return math.radians(test.start_deg) + d.sign * test.omega_rad_s * (t - d.data_start_s)
 
 
@@ -417,6 +554,25 @@ def ballbar_logs(capture: BallbarCapture, test: BallbarTest, *,
     Each sample's nominal angle comes from its time and the feed; ``x_cmd, y_cmd`` are the
     nominal point, ``x_fb, y_fb`` the point at ``R + dr`` along the same angle (as for the
     polar trace); metadata ``feedback = ballbar``.
+
+    Parameters
+    ----------
+    capture : BallbarCapture
+        The capture.
+    test : BallbarTest
+        The test description.
+    located : Located, optional
+        Where the test is (default: :func:`locate_test`).
+
+    Returns
+    -------
+    list of ServoLog
+        One log per direction in the order run, positions in mm, time in s.
+
+    Raises
+    ------
+    LogValidationError
+        The test cannot be located (:func:`locate_test`).
     """
     loc = located or locate_test(capture, test)
     dr, zero = radial_deviation_um(capture, test, loc.schedule)
@@ -444,6 +600,26 @@ def whole_test_log(capture: BallbarCapture, test: BallbarTest, *,
     Analyses of this log evaluate the 360 degrees centred in each constant-feed run, which
     is the data arc when ``lead_in_deg == lead_out_deg``; :func:`ballbar_logs` gives the
     data arcs exactly.
+
+    Parameters
+    ----------
+    capture : BallbarCapture
+        The capture.
+    test : BallbarTest
+        The test description.
+    located : Located, optional
+        Where the test is (default: :func:`locate_test`).
+
+    Returns
+    -------
+    ServoLog
+        One log, positions in mm, time in s; metadata ``direction`` only for a
+        one-direction test.
+
+    Raises
+    ------
+    LogValidationError
+        The test cannot be located (:func:`locate_test`).
     """
     loc = located or locate_test(capture, test)
     dr, zero = radial_deviation_um(capture, test, loc.schedule)

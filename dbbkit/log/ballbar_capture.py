@@ -88,10 +88,12 @@ class BallbarCapture:
 
     @property
     def n_samples(self) -> int:
+        """Samples in the capture."""
         return int(self.time_s.size)
 
     @property
     def sample_period_s(self) -> float:
+        """Nominal sample period, ``1 / nominal_sample_rate_hz`` [s]."""
         return 1.0 / self.nominal_sample_rate_hz
 
     @property
@@ -103,7 +105,20 @@ class BallbarCapture:
 
 
 def sniff(head: bytes, path: Path) -> bool:
-    """True when the first line is exactly the QC20-W capture header."""
+    """True when the first line is exactly the QC20-W capture header.
+
+    Parameters
+    ----------
+    head : bytes
+        The file's first bytes (a UTF-8 byte-order mark is skipped).
+    path : pathlib.Path
+        The file (unused: the header alone decides; the registry's sniff signature).
+
+    Returns
+    -------
+    bool
+        Whether the file is a QC20-W ``ballbar.csv``.
+    """
     text = head.lstrip(b"\xef\xbb\xbf")
     first = text.split(b"\n", 1)[0].rstrip(b"\r").strip()
     return first.replace(b" ", b"") == HEADER.encode()
@@ -144,6 +159,16 @@ def _load_info(path: Path) -> dict[str, Any]:
 
 def read_capture(path: str | Path) -> BallbarCapture:
     """Read ``ballbar.csv`` and the ``capture.json`` beside it (module docstring checks).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``ballbar.csv`` file.
+
+    Returns
+    -------
+    BallbarCapture
+        The columns (time [s], length change [µm]) and ``capture.json``.
 
     Raises
     ------
@@ -222,9 +247,29 @@ def write_capture(folder: str | Path, length_delta_um: np.ndarray, *,
     For tests, simulations and conversions. ``time_s`` is written as ``sample_index /
     nominal_sample_rate_hz``; ``host_rx_elapsed_s`` defaults to ``time_s``.
 
+    Parameters
+    ----------
+    folder : str or pathlib.Path
+        Folder to write the two files into (created if missing; existing files of those
+        names are replaced, atomically).
+    length_delta_um : numpy.ndarray
+        Relative length change of the bar per sample [µm].
+    nominal_sample_rate_hz : float
+        The bar's sample rate [Hz].
+    first_index : int
+        ``sample_index`` of the first sample (when ``sample_index`` is not given).
+    sample_index : numpy.ndarray, optional
+        Index of every sample (gaps are dropped samples); default consecutive.
+    host_rx_elapsed_s : numpy.ndarray, optional
+        Host receive time per sample [s]; default ``time_s``.
+    downsampling_factor : int
+        Written to ``capture.json``.
+    extra : mapping, optional
+        More keys for ``capture.json``.
+
     Returns
     -------
-    Path
+    pathlib.Path
         The ``ballbar.csv`` written.
     """
     from dbbkit._io import write_text
