@@ -114,31 +114,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "ArxReport", "AxisReport", "FrictionReport", "LogUse", "simulate_velocity_rpm",
         "validate_friction_correction",
     ),
-    "dbbkit.log.formats.dbbcsv": (
-        "read", "sniff", "write",
-    ),
-    "dbbkit.log.formats.dspace": (
-        "Capture", "Signal.parts", "capture", "clean_name", "find_signal", "read", "sniff",
-    ),
-    "dbbkit.log.formats.mapped": (
-        "ColumnMap", "ColumnMap.absent", "load_map", "read", "shipped_maps", "text_layout",
-    ),
-    "dbbkit.log.formats.pmc6000": (
-        "PmcLayout", "read", "sniff", "write",
-    ),
-    "dbbkit.log.formats.polar": (
-        "read", "sniff", "write",
-    ),
-    "dbbkit.log.formats.qc20": (
-        "read",
-    ),
-    "dbbkit.log.info": (
-        "log_info",
-    ),
-    "dbbkit.log.survey": (
-        "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",
-        "survey",
-    ),
     "dbbkit.pipeline": (
         "PipelineResult", "discover_logs",
     ),

@@ -62,6 +62,16 @@ def log_info(log: ServoLog) -> dict[str, Any]:
     ``axes``, ``signals`` (per signal ``unit``, ``min``, ``max``), ``timing``
     (:class:`~dbbkit.log.validate.Timing` as a dict: jitter, jumps, dropped samples),
     ``metadata`` (set keys only) and ``warnings`` (from validation).
+
+    Parameters
+    ----------
+    log : ServoLog
+        A log as read (its ``source_path`` gives ``path``).
+
+    Returns
+    -------
+    dict
+        The summary, JSON-ready (times in s, signals in their units).
     """
     signals = {}
     for name, arr in log.columns.items():

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from dbbkit.errors import UnknownFormatError, excerpt
+from dbbkit.errors import UnknownFormatError
 from dbbkit.log.formats import _matfile as mf
 from dbbkit.log.formats._text import TextLayout, first_rows
 
@@ -53,6 +53,11 @@ def guess_signal(name: str) -> tuple[str | None, str]:
     cmd/command/ref/set/target -> ``_cmd``; act/enc/fb/pos -> ``_fb``; cur/iq/torque ->
     ``_cur``; vel/speed -> ``_vel`` (with a command word: ``_vcmd``). A position or
     velocity word ending in ``r`` (``xposr``, Simulink's reference naming) is a command.
+
+    Parameters
+    ----------
+    name : str
+        A source name (column header, MATLAB path or ControlDesk block path).
 
     Returns
     -------
@@ -108,6 +113,11 @@ def _numeric(token: str, decimal: str) -> bool:
 
 def detect_layout(lines: list[str]) -> tuple[TextLayout, int, int] | None:
     """The layout of a delimited text file from its first lines.
+
+    Parameters
+    ----------
+    lines : list of str
+        The file's first lines (without line ends).
 
     Returns
     -------
@@ -217,6 +227,11 @@ def _survey_mat(p: Path) -> dict[str, Any]:
 def survey(path: str | os.PathLike) -> dict[str, Any]:
     """What a file that needs a map holds (JSON-ready).
 
+    Parameters
+    ----------
+    path : str or path-like
+        The file (CSV/TSV text, MATLAB ``.mat`` or a ControlDesk capture).
+
     Returns
     -------
     dict
@@ -251,6 +266,21 @@ def capture_info(path: str | os.PathLike) -> dict[str, Any]:
     ``samples``, ``sample_period_s`` (median step of ``X.Data``), ``duration_s``, ``needs_map``
     (True) and ``signals``: a list of ``{"name", "unit", "samples", "min", "max",
     "x_index"}`` in capture order (names are cleaned block paths).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The capture (``.mat``).
+
+    Returns
+    -------
+    dict
+        The keys above; times in s, values in the signals' own units.
+
+    Raises
+    ------
+    LogParseError
+        Not a ControlDesk capture (:func:`dbbkit.log.formats.dspace.capture`).
     """
     from dbbkit.log.formats.dspace import capture
     cap = capture(path)
@@ -316,6 +346,16 @@ def suggest_map(info: dict[str, Any]) -> str:
     two sources would take) and unnamed columns are commented lines to edit. The time
     base is the capture's own (dSPACE), a time-named or increasing first column, or a
     commented ``period_s``.
+
+    Parameters
+    ----------
+    info : dict
+        What :func:`survey` returned for the file.
+
+    Returns
+    -------
+    str
+        The TOML text, with a comment header naming the file.
     """
     name = Path(info["path"]).name
     fmt = info["format"]
@@ -359,7 +399,7 @@ def suggest_map(info: dict[str, Any]) -> str:
                                           f"time [s]?{note}")
                         tvar = v
                         continue
-                    guesses.append((src, None, f"column {c['column']} of {dims(shape)}: "
+                    guesses.append((src, None, f"column {c['column']} of {mf.dims(shape)}: "
                                     f"{_g(c['min'])} .. {_g(c['max'])}{note}", ""))
         if tvar is not None and not time_lines:
             time_lines.append(f"column = {_toml_str(tvar['path'])}")
@@ -428,10 +468,6 @@ def suggest_map(info: dict[str, Any]) -> str:
     return "\n".join(out) + "\n"
 
 
-def dims(shape: list[int]) -> str:
-    return "x".join(str(s) for s in shape)
-
-
 def _g(v: Any) -> str:
     return "-" if v is None else f"{v:.6g}"
 
@@ -455,6 +491,16 @@ def _short_dspace_name(full: str, names: list[str]) -> str:
 
 def suggest_for(path: str | os.PathLike) -> tuple[str, str]:
     """The starter map for ``path`` and a one-line note on it (for standard error).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The data file.
+
+    Returns
+    -------
+    (str, str)
+        The starter TOML map and the note.
 
     Raises
     ------

@@ -32,6 +32,20 @@ UNIT_PREFIX = "unit."
 
 
 def sniff(head: bytes, path: Path) -> bool:
+    """True when the file starts with the dbbkit CSV magic line ``# dbbkit-log:`` (after a BOM).
+
+    Parameters
+    ----------
+    head : bytes
+        The first bytes of the file.
+    path : pathlib.Path
+        The file (not read again).
+
+    Returns
+    -------
+    bool
+        Whether this is a dbbkit CSV log.
+    """
     return head.lstrip(b"\xef\xbb\xbf").startswith(MAGIC.encode())
 
 
@@ -146,6 +160,24 @@ def read(path: Path) -> ServoLog:
 
     The data rows are streamed from the file by pyarrow (the file is never held in
     memory whole); only on a parse failure is it read as text and re-scanned.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The CSV file.
+
+    Returns
+    -------
+    ServoLog
+        Columns in their canonical units (DESIGN.md), or those the ``# unit.<column>``
+        lines name; metadata from the ``# key: value`` lines.
+
+    Raises
+    ------
+    LogParseError
+        A bad header, a non-numeric or missing value (with its line), a duplicate column.
+    LogValidationError
+        The columns or metadata fail the log's checks (``ServoLog``).
     """
     import pyarrow as pa
     head = _read_head(path)
@@ -197,7 +229,20 @@ def _check_key(key: str) -> None:
 
 
 def write(log: ServoLog, path: Path) -> None:
-    """Write ``log`` as dbbkit CSV (exact shortest float text)."""
+    """Write ``log`` as dbbkit CSV (exact shortest float text).
+
+    Parameters
+    ----------
+    log : ServoLog
+        The log to write.
+    path : pathlib.Path
+        The file written (the registry's ``write_log`` makes the write atomic).
+
+    Raises
+    ------
+    LogValidationError
+        A metadata key that cannot be written (a line break, a reserved ``unit.`` prefix).
+    """
     import pyarrow as pa
     import pyarrow.csv as pc
     head = ["# dbbkit-log: 1"]

@@ -62,12 +62,25 @@ class Signal:
 
     @property
     def parts(self) -> tuple[str, ...]:
+        """The components of ``name``, e.g. ``("Model Root", "EncoderX", "Pos")``."""
         return tuple(self.name.split("/"))
 
 
 @dataclass(frozen=True)
 class Capture:
-    """A ControlDesk capture: the top-level variable name, the time bases, the signals."""
+    """A ControlDesk capture: the top-level variable name, the time bases, the signals.
+
+    Attributes
+    ----------
+    variable : str
+        Name of the MATLAB variable holding the capture.
+    times : tuple of numpy.ndarray
+        The time bases ``X(k).Data`` (in their own units, usually s).
+    time_units : tuple of str
+        ``X(k).Unit`` of each time base (often empty).
+    signals : tuple of Signal
+        The signals ``Y(k)``.
+    """
 
     variable: str
     times: tuple[np.ndarray, ...]
@@ -80,6 +93,16 @@ def clean_name(raw: str) -> str:
 
     Quoted components may contain ``/``; unquoted paths are split at ``/``. Runs of
     white space (Simulink block names may hold line breaks) become one space.
+
+    Parameters
+    ----------
+    raw : str
+        ``Y(k).Name`` as stored.
+
+    Returns
+    -------
+    str
+        The block path, components joined by ``/``.
     """
     quoted = re.findall(r'"([^"]*)"', raw)
     parts = quoted if quoted else raw.split("/")
@@ -113,6 +136,16 @@ def _layout(tree: dict[str, Any]) -> tuple[str, mf.MatStruct, mf.MatStruct, mf.M
 
 def capture(path: str | Path) -> Capture:
     """Read a ControlDesk capture's signals.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.mat`` file (v5 or v7.3).
+
+    Returns
+    -------
+    Capture
+        The time bases and signals.
 
     Raises
     ------
@@ -156,9 +189,23 @@ def capture(path: str | Path) -> Capture:
 
 
 def find_signal(cap: Capture, query: str) -> Signal:
-    """The signal a map names by ``query``: its full path, a unique trailing part of the
-    path (``EncoderX/Pos``, ``Pos``) or a unique block name (``EncoderX``: the component
-    before the port name), compared case-insensitively, quotes and padding ignored.
+    """The signal a map names by ``query``.
+
+    ``query`` is its full path, a unique trailing part of the path (``EncoderX/Pos``,
+    ``Pos``) or a unique block name (``EncoderX``: the component before the port name),
+    compared case-insensitively, quotes and padding ignored.
+
+    Parameters
+    ----------
+    cap : Capture
+        The capture.
+    query : str
+        The name the map gives.
+
+    Returns
+    -------
+    Signal
+        The one signal that matches.
 
     Raises
     ------
@@ -247,8 +294,23 @@ def _h5_candidate(path: Path) -> bool:
 
 
 def sniff(head: bytes, path: Path) -> bool:
-    """True for a ControlDesk capture: a cheap check of the head (the first variable is
-    a struct with fields X and Y, or the v7.3 equivalent), then the full layout."""
+    """True for a ControlDesk capture.
+
+    A cheap check of the head (the first variable is a struct with fields X and Y, or
+    the v7.3 equivalent), then the full layout. Never raises.
+
+    Parameters
+    ----------
+    head : bytes
+        The first bytes of the file.
+    path : pathlib.Path
+        The file (not read again).
+
+    Returns
+    -------
+    bool
+        Whether this is a ControlDesk capture.
+    """
     try:
         if mf.is_hdf5(head):
             if not _h5_candidate(path):
@@ -263,7 +325,27 @@ def sniff(head: bytes, path: Path) -> bool:
 
 
 def read(path: Path, **_: Any) -> Any:
-    """A capture has no canonical names: reading it needs a map (the error says how)."""
+    """A capture has no canonical names: reading it needs a map (the error says how).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The capture.
+    **_ : Any
+        Reader options, ignored.
+
+    Returns
+    -------
+    NoReturn
+        Never returns.
+
+    Raises
+    ------
+    UsageError
+        Always: read it with ``--map MAP.toml`` (``format = "dspace"``).
+    LogParseError
+        The file is not a ControlDesk capture.
+    """
     cap = capture(path)
     raise UsageError(f"a dSPACE ControlDesk capture ({len(cap.signals)} signals) is read "
                      f"through a column map with format = \"dspace\" (--map MAP.toml); "

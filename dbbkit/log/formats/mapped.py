@@ -59,16 +59,41 @@ PMC_KEYS = {"section", "data_section", "index_column", "period_key", "period_uni
 
 # ---- the map ------------------------------------------------------------------------
 class ColumnMap:
-    """A parsed, checked TOML column map.
+    """A parsed, checked TOML column map (the layout in the module docstring).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The map file (named in every error).
+    data : mapping
+        The parsed TOML.
 
     Attributes
     ----------
-    path : Path
+    path : pathlib.Path
+        The map file.
     format : str or None
+        ``"csv"``, ``"tsv"``, ``"mat"``, ``"dspace"`` or ``"pmc6000"``; None: from the data
+        file's suffix.
     read : dict
+        The ``[read]`` table (text files).
     columns : dict of str to ColumnSpec
-    time : ColumnSpec or None (time column) ; period_s, start_s : float or None
-    metadata, units, pmc : dict
+        Canonical signal name -> its source, scale and offset.
+    time : ColumnSpec or None
+        The time source (scaled to s), or None with a fixed period.
+    period_s, start_s : float
+        Fixed sample period and first time [s] (``period_s`` None with a time column).
+    metadata : dict
+        Fixed metadata.
+    units : dict of str to str
+        Unit overrides per canonical column.
+    pmc : dict
+        The ``[pmc]`` table (``pmc6000`` maps).
+
+    Raises
+    ------
+    MapError
+        An unknown key, a bad value, no time base or no signal; naming the key.
     """
 
     def __init__(self, path: Path, data: Mapping[str, Any]):
@@ -174,6 +199,24 @@ class ColumnMap:
 
     def absent(self, key: str, spec: ColumnSpec, data_path: Path, available: list[str]
                ) -> MapError:
+        """The error for a source that the data file lacks.
+
+        Parameters
+        ----------
+        key : str
+            The map key naming the source (e.g. ``columns.x_fb``).
+        spec : ColumnSpec
+            The source.
+        data_path : pathlib.Path
+            The data file.
+        available : list of str
+            The names the data file has (the first 12 are quoted).
+
+        Returns
+        -------
+        MapError
+            To be raised by the caller.
+        """
         shown = ", ".join(excerpt(a, 30, quote=False) for a in available[:12]) + (
             " ..." if len(available) > 12 else "")
         return MapError(f"source {spec.label} is not in {data_path.name} (it has: {shown})",
@@ -184,18 +227,34 @@ MAPS_DIR = Path(__file__).resolve().parents[2] / "maps"
 
 
 def shipped_maps() -> dict[str, Path]:
-    """The maps shipped with dbbkit (``dbbkit/maps/*.toml``), by name."""
+    """The maps shipped with dbbkit (``dbbkit/maps/*.toml``), by name.
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        Map name (file stem, e.g. ``"umich_mill"``) -> its file, sorted by name.
+    """
     return {p.stem: p for p in sorted(MAPS_DIR.glob("*.toml"))}
 
 
 def load_map(path: str | Path) -> ColumnMap:
-    """Parse and check a TOML column map: a file, or the name of a shipped map
-    (``"umich_mill"``, see :func:`shipped_maps`).
+    """Parse and check a TOML column map.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A map file, or the name of a shipped map (``"umich_mill"``, see
+        :func:`shipped_maps`) when no such file exists.
+
+    Returns
+    -------
+    ColumnMap
+        The checked map.
 
     Raises
     ------
     MapError
-        Missing file, TOML syntax error, unknown keys or bad values.
+        Missing file, not UTF-8, TOML syntax error, unknown keys or bad values.
     """
     p = Path(path)
     if not p.exists() and str(path) in shipped_maps():
@@ -246,6 +305,18 @@ def _sources(cmap: ColumnMap) -> dict[str, ColumnSpec]:
 
 def text_layout(cmap: ColumnMap, fmt: str) -> TextLayout:
     """The ``[read]`` table of a map as a :class:`~dbbkit.log.formats._text.TextLayout`.
+
+    Parameters
+    ----------
+    cmap : ColumnMap
+        The map.
+    fmt : {'csv', 'tsv'}
+        The text format (sets the default delimiter).
+
+    Returns
+    -------
+    TextLayout
+        Delimiter, decimal mark, comment prefix, rows to skip, header flag, encoding.
 
     Raises
     ------
@@ -533,7 +604,27 @@ def _read_pmc(cmap: ColumnMap, path: Path) -> ServoLog:
 
 
 def read(path: Path, map_path: Path | str) -> ServoLog:
-    """Read ``path`` through the TOML map at ``map_path`` (see the module docstring)."""
+    """Read ``path`` through the TOML map at ``map_path`` (see the module docstring).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The data file (CSV, TSV, ``.mat``, ControlDesk capture or PMC6000-style trace).
+    map_path : pathlib.Path or str
+        The map file, or the name of a shipped map.
+
+    Returns
+    -------
+    ServoLog
+        Every mapped signal as ``raw * scale + offset`` in its canonical unit, time [s].
+
+    Raises
+    ------
+    MapError
+        A bad map, or a source the data file lacks.
+    LogParseError
+        The data file is malformed (with its line, where known).
+    """
     cmap = load_map(map_path)
     fmt = cmap.format
     if fmt is None:

@@ -70,6 +70,8 @@ class PmcLayout:
         Sample counter column; ``t = N * period``. Absent -> row number.
     period_key : str
         Header key of the sample period, in units of ``period_unit_s`` seconds.
+    period_unit_s : float
+        Seconds per unit of the header's sample period (1e-6: microseconds).
     signals : mapping
         Signal suffix -> column name pattern with ``{AXIS}``.
     keys : mapping
@@ -99,6 +101,20 @@ DEFAULT_LAYOUT = PmcLayout()
 
 
 def sniff(head: bytes, path: Path) -> bool:
+    """True when the text starts with the ``[PMC6000 TRACE]`` section (after a BOM and blanks).
+
+    Parameters
+    ----------
+    head : bytes
+        The first bytes of the file.
+    path : pathlib.Path
+        The file (not read again).
+
+    Returns
+    -------
+    bool
+        Whether this is a PMC6000 trace.
+    """
     text = head.lstrip(b"\xef\xbb\xbf").lstrip()
     return text.upper().startswith(b"[PMC6000 TRACE]")
 
@@ -227,7 +243,29 @@ def _fast_single_space(body: str, ncol: int) -> np.ndarray | None:
 
 
 def read(path: Path, layout: PmcLayout | None = None) -> ServoLog:
-    """Read a PMC6000 trace; see the module docstring for the layout and scaling."""
+    """Read a PMC6000 trace; see the module docstring for the layout and scaling.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The trace file.
+    layout : PmcLayout, optional
+        Section, column and key names and scales (default: DESIGN.md's layout; a column
+        map builds another).
+
+    Returns
+    -------
+    ServoLog
+        Positions [mm], velocities [mm/min], currents [A] scaled from the integer counts
+        by the header's ``CountsPerMM``, ``RpmPerCount``, ``AmpsPerCount`` (or the map's
+        scales); time ``N * Ts`` [s].
+
+    Raises
+    ------
+    LogParseError
+        Not UTF-8, a missing section or header key, an unknown or duplicate column, a
+        non-integer value (with its line), no data rows.
+    """
     layout = layout or DEFAULT_LAYOUT
     try:
         text = path.read_bytes().decode("utf-8-sig")
@@ -355,8 +393,30 @@ def _counts(values: np.ndarray, scale: float, divide: bool, name: str) -> np.nda
 
 def write(log: ServoLog, path: Path, *, counts_per_mm: float | None = None,
           rpm_per_count: float | None = None, amps_per_count: float | None = None) -> None:
-    """Write a PMC6000 trace. Scales default to the source trace's (if it was one) or
-    1000 counts/mm, 0.01 rpm/count, 0.001 A/count."""
+    """Write a PMC6000 trace (integer counts, DESIGN.md's layout).
+
+    Scales default to the source trace's (if it was one) or 1000 counts/mm, 0.01
+    rpm/count, 0.001 A/count.
+
+    Parameters
+    ----------
+    log : ServoLog
+        The log to write; its time must advance by whole sample periods.
+    path : pathlib.Path
+        The file written (the registry's ``write_log`` makes the write atomic).
+    counts_per_mm : float, optional
+        Position resolution [counts/mm].
+    rpm_per_count : float, optional
+        Velocity resolution [rpm/count].
+    amps_per_count : float, optional
+        Current resolution [A/count].
+
+    Raises
+    ------
+    LogValidationError
+        Time not on whole sample periods, a value beyond 2**53 counts, or metadata a
+        ``Key=Value`` header cannot hold.
+    """
     scales = {"CountsPerMM": _scale(log, "CountsPerMM", counts_per_mm),
               "RpmPerCount": _scale(log, "RpmPerCount", rpm_per_count),
               "AmpsPerCount": _scale(log, "AmpsPerCount", amps_per_count)}

@@ -40,11 +40,45 @@ COLUMNS = ("angle_deg", "radial_deviation_um")
 
 
 def sniff(head: bytes, path: Path) -> bool:
+    """True when the file starts with ``# dbbkit-polar:`` (after a BOM).
+
+    Parameters
+    ----------
+    head : bytes
+        The first bytes of the file.
+    path : pathlib.Path
+        The file (not read again).
+
+    Returns
+    -------
+    bool
+        Whether this is a polar trace.
+    """
     return head.lstrip(b"\xef\xbb\xbf").startswith(MAGIC.encode())
 
 
 def read(path: Path) -> ServoLog:
-    """Read a polar trace as a ServoLog on the nominal circle (module docstring)."""
+    """Read a polar trace as a ServoLog on the nominal circle (module docstring).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The ``.polar.csv`` file (angle [deg], radial deviation [µm]).
+
+    Returns
+    -------
+    ServoLog
+        ``x_cmd, y_cmd`` on the nominal circle and ``x_fb, y_fb`` at ``R + dr`` [mm]; time
+        from the arc length and ``feed_mm_min``, or from ``sample_period_s`` [s];
+        metadata ``feedback = ballbar``, ``test = circle``.
+
+    Raises
+    ------
+    LogParseError
+        An unsupported version, wrong columns, no rows, a non-numeric value.
+    LogValidationError
+        No ``radius_mm``, or neither ``feed_mm_min`` nor ``sample_period_s``.
+    """
     data = path.read_bytes()
     meta, hdr_line, header, body_at = _split_header(data, path)
     version = meta.pop("dbbkit-polar", None)
@@ -98,7 +132,20 @@ def read(path: Path) -> ServoLog:
 
 
 def write(log: ServoLog, path: Path) -> None:
-    """Write the feedback of a circle log as a polar trace (needs ``radius_mm``)."""
+    """Write the feedback of a circle log as a polar trace (needs ``radius_mm``).
+
+    Parameters
+    ----------
+    log : ServoLog
+        A circle log with ``x_fb``, ``y_fb`` [mm] and metadata ``radius_mm``.
+    path : pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    LogValidationError
+        No ``radius_mm`` metadata or no ``x_fb``/``y_fb`` columns.
+    """
     md = log.metadata
     if md.radius_mm is None:
         raise LogValidationError("writing a polar trace needs metadata 'radius_mm'",

@@ -22,6 +22,25 @@ def read(path: Path, *, ballbar_test: str | Path | None = None) -> ServoLog:
 
     The test description is ``ballbar_test`` or, when not given, ``ballbar_test.toml``
     beside the capture (:func:`dbbkit.log.ballbar.whole_test_log`).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The ``ballbar.csv`` capture (with ``capture.json`` beside it).
+    ballbar_test : str or pathlib.Path, optional
+        The test description TOML.
+
+    Returns
+    -------
+    ServoLog
+        The whole test as a circle log, positions in mm.
+
+    Raises
+    ------
+    LogValidationError
+        No test description, or the test cannot be located in the capture.
+    LogParseError
+        A malformed capture or description.
     """
     if ballbar_test is None:
         cand = path.parent / TEST_TOML
