@@ -95,25 +95,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "NoiseModel.order", "NoiseModel.simulate", "NoiseModel.spectrum", "fit_ar",
         "running_mean_sigma",
     ),
-    "dbbkit.ident.arx": (
-        "ArxModel.fit", "ArxModel.freqresp", "ArxModel.get_params", "ArxModel.n_params",
-        "ArxModel.predict", "ArxModel.residual_test", "ArxModel.residuals",
-        "ArxModel.simulate", "FrequencyBand", "H1Estimate", "OrderCandidate", "OrderSelection",
-        "ResidualTest", "draw_parameters", "freqresp", "frequency_band", "h1_estimate",
-        "information_criteria", "nrmse_fit_percent", "residual_test", "select_order",
-    ),
-    "dbbkit.ident.drive": (
-        "InertiaEstimate", "LoopFit", "estimate_inertia", "fit_p_loop", "p_loop_tf",
-    ),
-    "dbbkit.ident.friction": (
-        "FrictionFit", "PiecewiseFit", "Plateau", "PlateauCriteria", "SegmentFit", "SidedFit",
-        "SidedFit.torque", "detect_plateaus", "fit_coulomb_viscous", "fit_friction",
-        "fit_piecewise", "fit_stribeck",
-    ),
-    "dbbkit.ident.identify": (
-        "ArxReport", "AxisReport", "FrictionReport", "LogUse", "simulate_velocity_rpm",
-        "validate_friction_correction",
-    ),
     "dbbkit.pipeline": (
         "PipelineResult", "discover_logs",
     ),

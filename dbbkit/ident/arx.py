@@ -114,7 +114,20 @@ def _check_excitation(us: list[np.ndarray], n_params: int, nb: int, rows: int) -
 
 
 def nrmse_fit_percent(y: Sequence[np.ndarray], yhat: Sequence[np.ndarray]) -> float:
-    """MATLAB's NRMSE fit ``100 (1 - |y - yhat| / |y - mean(y)|)`` pooled over experiments."""
+    """MATLAB's NRMSE fit ``100 (1 - |y - yhat| / |y - mean(y)|)`` pooled over experiments.
+
+    Parameters
+    ----------
+    y : sequence of numpy.ndarray
+        Measured outputs, one array per experiment.
+    yhat : sequence of numpy.ndarray
+        Model outputs, aligned with ``y`` (same unit).
+
+    Returns
+    -------
+    float
+        The fit [%]: 100 is perfect, 0 no better than the mean, negative worse.
+    """
     num = sum(float(np.sum((a - b) ** 2)) for a, b in zip(y, yhat))
     den = sum(float(np.sum((a - np.mean(a)) ** 2)) for a in y)
     if den == 0.0:
@@ -123,7 +136,22 @@ def nrmse_fit_percent(y: Sequence[np.ndarray], yhat: Sequence[np.ndarray]) -> fl
 
 
 def information_criteria(loss: float, n_rows: int, n_params: int) -> dict[str, float]:
-    """FPE, AIC, BIC of a single-output model with loss ``V = |e|^2/N`` (MATLAB 'raw')."""
+    """FPE, AIC, BIC of a single-output model with loss ``V = |e|^2/N`` (MATLAB 'raw').
+
+    Parameters
+    ----------
+    loss : float
+        ``V``, mean squared one-step residual (the output's unit squared).
+    n_rows : int
+        ``N``, regression rows.
+    n_params : int
+        ``d``, estimated parameters.
+
+    Returns
+    -------
+    dict of str to float
+        ``fpe = V (1 + d/N) / (1 - d/N)``, ``aic = N ln V + 2 d``, ``bic = N ln V + d ln N``.
+    """
     n, d = n_rows, n_params
     logv = np.log(loss) if loss > 0 else -np.inf
     const = n * (np.log(2 * np.pi) + 1.0)
@@ -177,6 +205,7 @@ class ArxModel:
 
     @property
     def n_params(self) -> int:
+        """Estimated parameters, ``na + nb``."""
         return int(self.na + self.nb)
 
     @property
@@ -185,6 +214,13 @@ class ArxModel:
         return int(max(self.na, self.nk + self.nb - 1))
 
     def get_params(self) -> dict:
+        """The constructor parameters (scikit-learn's ``get_params``).
+
+        Returns
+        -------
+        dict
+            ``na``, ``nb``, ``nk``, ``detrend``.
+        """
         return {"na": self.na, "nb": self.nb, "nk": self.nk, "detrend": self.detrend}
 
     # ---- fitting -------------------------------------------------------------------
@@ -197,6 +233,11 @@ class ArxModel:
             Input and output; a sequence means several experiments.
         sample_time_s : float
             Sample period [s]; used by :meth:`freqresp`.
+
+        Returns
+        -------
+        ArxModel
+            ``self``, fitted.
 
         Raises
         ------
@@ -304,6 +345,22 @@ class ArxModel:
 
         With ``detrend=True`` each given experiment's own means are removed first and the
         output mean is added back (the model describes deviations from the means).
+
+        Parameters
+        ----------
+        u, y : array or sequence of arrays
+            Input and measured output (one experiment, or a sequence of them).
+
+        Returns
+        -------
+        numpy.ndarray or list of numpy.ndarray
+            The prediction in the unit of ``y``; the first ``n0`` samples of each experiment
+            are the measured ones.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
         """
         self.check_fitted()
         single = isinstance(u, np.ndarray) and u.ndim == 1
@@ -326,6 +383,16 @@ class ArxModel:
             ``fit_percent_simulation_``). Without it the initial state is zero.
             With ``detrend=True`` the input mean is removed and the output mean added
             back (that of ``y_init``, else the steady state ``B(1)/A(1) mean(u)``).
+
+        Returns
+        -------
+        numpy.ndarray
+            The simulated output, ``u``'s length, in the unit of the fitted output.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
         """
         self.check_fitted()
         u = np.asarray(u, dtype=float)
@@ -338,23 +405,81 @@ class ArxModel:
         return self._simulate_detrended(u - uo, None if yi is None else yi - yo) + yo
 
     def freqresp(self, f_hz) -> np.ndarray:
-        """Complex frequency response ``B/A`` at ``f_hz`` [Hz]."""
+        """Complex frequency response ``B/A`` at ``f_hz`` [Hz].
+
+        Parameters
+        ----------
+        f_hz : array_like
+            Frequencies [Hz], below the Nyquist frequency ``1 / (2 sample_time_s)``.
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            ``B(e^{-j w T}) / A(e^{-j w T})`` (output unit per input unit).
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
         self.check_fitted()
         return freqresp(self.num_, self.den_, f_hz, self.sample_time_s_)
 
     def residuals(self) -> list[np.ndarray]:
-        """One-step residuals on the estimation data, per experiment (from sample ``n0``)."""
+        """One-step residuals on the estimation data, per experiment (from sample ``n0``).
+
+        Returns
+        -------
+        list of numpy.ndarray
+            One array per experiment, in the output's unit.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
         self.check_fitted()
         return [r.copy() for r in self._residuals]
 
     def residual_test(self, max_lag: int = 25) -> "ResidualTest":
-        """Whiteness and independence tests of the estimation residuals (:func:`residual_test`)."""
+        """Whiteness and independence tests of the estimation residuals (:func:`residual_test`).
+
+        Parameters
+        ----------
+        max_lag : int
+            Largest lag tested.
+
+        Returns
+        -------
+        ResidualTest
+            Autocorrelation and input cross-correlation with their 99 % bounds.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
         self.check_fitted()
         return residual_test(self._residuals, self._inputs, max_lag=max_lag)
 
 
 def freqresp(num, den, f_hz, sample_time_s: float) -> np.ndarray:
-    """Frequency response of ``num/den`` (ascending z^-1) at ``f_hz`` [Hz]."""
+    """Frequency response of ``num/den`` (ascending z^-1) at ``f_hz`` [Hz].
+
+    Parameters
+    ----------
+    num, den : array_like
+        Numerator and denominator coefficients, ascending powers of z^-1.
+    f_hz : array_like
+        Frequencies [Hz].
+    sample_time_s : float
+        Sample period ``T`` [s].
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        ``num(e^{-j 2 pi f T}) / den(e^{-j 2 pi f T})``.
+    """
     f = np.atleast_1d(np.asarray(f_hz, dtype=float))
     _, h = scipy.signal.freqz(num, den, worN=f, fs=1.0 / sample_time_s)
     return h
@@ -363,7 +488,19 @@ def freqresp(num, den, f_hz, sample_time_s: float) -> np.ndarray:
 # ---- order selection --------------------------------------------------------------------
 @dataclass(frozen=True)
 class OrderCandidate:
-    """One grid point of the order search: orders, loss and criteria."""
+    """One grid point of the order search: orders, loss and criteria.
+
+    Attributes
+    ----------
+    na, nb, nk : int
+        The ARX orders and delay [samples].
+    n_params : int
+        ``na + nb``.
+    loss : float
+        Mean squared one-step residual on the common rows (output unit squared).
+    fpe, aic, bic : float
+        Final prediction error, Akaike and Bayesian criteria (:func:`information_criteria`).
+    """
 
     na: int
     nb: int
@@ -377,7 +514,23 @@ class OrderCandidate:
 
 @dataclass(frozen=True)
 class OrderSelection:
-    """Result of :func:`select_order`: the chosen model, the whole table and why."""
+    """Result of :func:`select_order`: the chosen model, the whole table and why.
+
+    Attributes
+    ----------
+    model : ArxModel
+        The chosen orders refitted on all rows.
+    na, nb, nk : int
+        The chosen orders and delay [samples].
+    criterion : str
+        ``'bic'``, ``'aic'`` or ``'fpe'``.
+    candidates : tuple of OrderCandidate
+        Every grid point.
+    best_by_criterion : (int, int, int)
+        The orders with the minimum criterion (before the parsimony rule).
+    reason : str
+        Why these orders, in words (and a warning when one is at the grid's edge).
+    """
 
     model: ArxModel
     na: int
@@ -402,6 +555,27 @@ def select_order(u, y, *, sample_time_s: float, na=DEFAULT_NA, nb=DEFAULT_NB, nk
     ties broken by the criterion. The loss is floored at ``1e-13 var(y)`` so that on
     noise-free data all exact models tie and the smallest exact one wins.
     The chosen orders are then refitted on all rows.
+
+    Parameters
+    ----------
+    u, y : array or sequence of arrays
+        Input and output (one experiment or several).
+    sample_time_s : float
+        Sample period [s].
+    na, nb, nk : int or sequence of int
+        The grid of each order (a single value fixes it).
+    criterion : {'bic', 'aic', 'fpe'}
+        The information criterion.
+    parsimony : float
+        Tolerance on the criterion for preferring fewer parameters (absolute for
+        ``'bic'``/``'aic'``, percent for ``'fpe'``).
+    detrend : bool
+        Fit deviations from each experiment's means (:class:`ArxModel`).
+
+    Returns
+    -------
+    OrderSelection
+        The chosen model, the table and the reason.
 
     Raises
     ------
@@ -508,17 +682,19 @@ class ResidualTest:
 
     Attributes
     ----------
-    lags : ndarray
+    lags : numpy.ndarray
         ``0..max_lag`` for :attr:`acf`.
-    acf : ndarray
+    acf : numpy.ndarray
         Normalised autocorrelation of the residuals (``acf[0] == 1``).
-    ccf_lags : ndarray
+    ccf_lags : numpy.ndarray
         ``-max_lag..max_lag``; positive lag ``k`` correlates ``e(t)`` with ``u(t-k)``.
-    ccf : ndarray
+    ccf : numpy.ndarray
         Normalised cross-correlation residual/input.
     bound : float
         99 % confidence bound ``z_0.995 / sqrt(N)`` under the hypothesis (Ljung 2nd ed.,
         Sect. 16.6; MATLAB ``resid``).
+    n : int
+        ``N``, residual samples pooled over the experiments.
     acf_outside, ccf_outside : int
         Lags (``acf``: 1..max_lag) outside the bound.
     acf_allowed, ccf_allowed : int
@@ -528,6 +704,8 @@ class ResidualTest:
         Verdicts: residuals white / uncorrelated with the input.
     ljung_box_p : float
         Ljung-Box portmanteau p-value on lags 1..max_lag.
+    verdict : str
+        Both verdicts in words, with the counts.
     """
 
     lags: np.ndarray
@@ -568,6 +746,11 @@ def residual_test(residuals, inputs, *, max_lag: int = 25,
         Largest lag (MATLAB ``resid`` default 25).
     confidence : float
         Two-sided confidence of the bound (0.99).
+
+    Returns
+    -------
+    ResidualTest
+        The correlations, bounds and verdicts.
     """
     es, us = _as_experiments(inputs, residuals)[::-1]
     n = sum(e.size for e in es)
@@ -602,7 +785,21 @@ def residual_test(residuals, inputs, *, max_lag: int = 25,
 # ---- nonparametric estimate -------------------------------------------------------------
 @dataclass(frozen=True)
 class H1Estimate:
-    """Welch H1 estimate ``G = S_uy / S_uu`` and the magnitude-squared coherence."""
+    """Welch H1 estimate ``G = S_uy / S_uu`` and the magnitude-squared coherence.
+
+    Attributes
+    ----------
+    f_hz : numpy.ndarray
+        Frequencies [Hz].
+    h : numpy.ndarray of complex
+        The frequency response (output unit per input unit).
+    coherence : numpy.ndarray
+        ``gamma^2`` in [0, 1].
+    nperseg : int
+        Samples per Welch segment.
+    n_segments : int
+        Segments averaged over all experiments.
+    """
 
     f_hz: np.ndarray
     h: np.ndarray
@@ -618,6 +815,20 @@ def h1_estimate(u, y, *, sample_time_s: float, nperseg: int | None = None) -> H1
     noise), ``gamma^2 = |S_uy|^2 / (S_uu S_yy)``. Hann window, 50 % overlap; several
     experiments are averaged spectrum-wise, weighted by their segment counts.
     ``nperseg`` defaults to ``min(1024, shortest experiment // 4)``.
+
+    Parameters
+    ----------
+    u, y : array or sequence of arrays
+        Input and output (one experiment or several).
+    sample_time_s : float
+        Sample period [s].
+    nperseg : int, optional
+        Samples per segment.
+
+    Returns
+    -------
+    H1Estimate
+        Response and coherence from 0 to the Nyquist frequency.
     """
     us, ys = _as_experiments(u, y)
     if nperseg is None:
@@ -650,9 +861,18 @@ def h1_estimate(u, y, *, sample_time_s: float, nperseg: int | None = None) -> H1
 class FrequencyBand:
     """Pointwise 95 % band of a model's frequency response from its parameter covariance.
 
-    ``mag_db_lo/hi`` and ``phase_deg_lo/hi`` are the 2.5 and 97.5 percentiles over
-    ``n_draws`` Gaussian draws of the parameters; ``rel_halfwidth`` is half the width of
-    the magnitude band relative to the nominal magnitude.
+    Attributes
+    ----------
+    f_hz : numpy.ndarray
+        Frequencies [Hz].
+    mag_db_lo, mag_db_hi : numpy.ndarray
+        2.5 and 97.5 percentiles of the magnitude over the draws [dB].
+    phase_deg_lo, phase_deg_hi : numpy.ndarray
+        2.5 and 97.5 percentiles of the phase [deg].
+    rel_halfwidth : numpy.ndarray
+        Half the width of the magnitude band relative to the nominal magnitude.
+    n_draws : int
+        Gaussian parameter draws used.
     """
 
     f_hz: np.ndarray
@@ -671,6 +891,24 @@ def draw_parameters(num, den, nk: int, coef_cov, n_draws: int, *, seed: int = 0
     Parameters are ``[a_1..a_na, b_1..b_nb]`` (``den[1:]`` and ``num[nk:nk+nb]``, the
     order of :attr:`ArxModel.coef_cov_`); draws whose denominator is unstable are redrawn
     (at most ``10 n_draws`` tries; the truncation is negligible for a well-determined fit).
+
+    Parameters
+    ----------
+    num, den : array_like
+        The model, ascending powers of z^-1 (``num`` with ``nk`` leading zeros).
+    nk : int
+        Input delay [samples].
+    coef_cov : array_like
+        Covariance of ``[a_1..a_na, b_1..b_nb]``.
+    n_draws : int
+        Draws wanted.
+    seed : int
+        Seed of the random generator.
+
+    Returns
+    -------
+    list of (numpy.ndarray, numpy.ndarray)
+        Up to ``n_draws`` stable ``(num, den)`` pairs.
     """
     num = np.asarray(num, float)
     den = np.asarray(den, float)
@@ -700,7 +938,30 @@ def frequency_band(num, den, nk: int, coef_cov, f_hz, sample_time_s: float, *,
                    n_draws: int = 400, seed: int = 0) -> FrequencyBand:
     """95 % band of ``num/den`` at ``f_hz`` [Hz] by Monte Carlo over the parameter
     covariance (Ljung 1999, Sect. 9.4: the covariance of the estimate carries over to
-    the frequency response; Monte Carlo avoids the linearisation)."""
+    the frequency response; Monte Carlo avoids the linearisation).
+
+    Parameters
+    ----------
+    num, den : array_like
+        The model, ascending powers of z^-1.
+    nk : int
+        Input delay [samples].
+    coef_cov : array_like
+        Covariance of ``[a_1..a_na, b_1..b_nb]``.
+    f_hz : array_like
+        Frequencies [Hz].
+    sample_time_s : float
+        Sample period [s].
+    n_draws : int
+        Monte Carlo draws.
+    seed : int
+        Seed of the random generator.
+
+    Returns
+    -------
+    FrequencyBand
+        The band at ``f_hz``.
+    """
     f = np.atleast_1d(np.asarray(f_hz, float))
     h0 = freqresp(num, den, f, sample_time_s)
     draws = draw_parameters(num, den, nk, coef_cov, n_draws, seed=seed)

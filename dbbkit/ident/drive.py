@@ -32,7 +32,20 @@ from dbbkit.ident.profile import DriveModel
 
 @dataclass(frozen=True)
 class InertiaEstimate:
-    """Result of :func:`estimate_inertia`."""
+    """Result of :func:`estimate_inertia`.
+
+    Attributes
+    ----------
+    inertia_A_s2_per_rad : float
+        Effective inertia ``J`` [current (torque) unit s^2 per rad, A s^2/rad for currents
+        in A].
+    lag_samples : int
+        Alignment ``L`` between current and acceleration [samples].
+    r2 : float
+        Coefficient of determination of the fit.
+    n_samples : int
+        Samples used (moving faster than ``min_speed_rpm``).
+    """
 
     inertia_A_s2_per_rad: float
     lag_samples: int
@@ -47,10 +60,24 @@ def estimate_inertia(velocity_rpm: Sequence[np.ndarray], current: Sequence[np.nd
 
     Parameters
     ----------
-    velocity_rpm, current : sequences of arrays
-        Per experiment; experiments with accelerations (PRBS, chirp, sweep steps).
+    velocity_rpm : sequence of numpy.ndarray
+        Motor velocity per experiment [rpm]; experiments with accelerations (PRBS, chirp,
+        sweep steps).
+    current : sequence of numpy.ndarray
+        Current (torque) command per experiment, aligned with ``velocity_rpm`` [A].
     friction : callable
-        ``tau_f(v_rpm)``, e.g. ``FrictionModel.torque``.
+        ``tau_f(v_rpm)`` [A], e.g. ``FrictionModel.torque``.
+    sample_period_s : float
+        Sample period ``Ts`` [s].
+    min_speed_rpm : float
+        Samples slower than this are dropped (stiction) [rpm].
+    max_lag : int
+        Largest alignment ``L`` tried [samples].
+
+    Returns
+    -------
+    InertiaEstimate
+        ``J`` with the alignment and the fit quality.
 
     Raises
     ------
@@ -98,7 +125,23 @@ def estimate_inertia(velocity_rpm: Sequence[np.ndarray], current: Sequence[np.nd
 
 
 def p_loop_tf(g: float, p: float) -> tuple[np.ndarray, np.ndarray]:
-    """``T = g D M / (1 + g D M)`` as ascending z^-1 lists (num with 2 leading zeros)."""
+    """``T = g D M / (1 + g D M)`` as ascending z^-1 lists (num with 2 leading zeros).
+
+    ``D = z^-1 (1-p) / (1 - p z^-1)`` the drive's delay and lag, ``M = z^-1 / (1 - z^-1)``
+    the rigid inertia (module docstring; NOTES.md 1.7).
+
+    Parameters
+    ----------
+    g : float
+        Loop gain (dimensionless, per sample).
+    p : float
+        Lag pole of ``D``, ``0 <= p < 1``.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Numerator and denominator of ``T``.
+    """
     num = np.array([0.0, 0.0, g * (1 - p)])
     den = np.array([1.0, -(1 + p), p + g * (1 - p)])
     return num, den
@@ -106,7 +149,19 @@ def p_loop_tf(g: float, p: float) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class LoopFit:
-    """Result of :func:`fit_p_loop`."""
+    """Result of :func:`fit_p_loop`.
+
+    Attributes
+    ----------
+    loop_gain : float
+        ``g`` of ``T = g D M / (1 + g D M)``.
+    lag_pole : float
+        ``p`` of ``D``.
+    max_error : float
+        Largest ``|T(f) - V(f)|`` over the band (dimensionless).
+    f_max_hz : float
+        Upper end of the band fitted [Hz].
+    """
 
     loop_gain: float
     lag_pole: float
@@ -121,6 +176,22 @@ def fit_p_loop(num, den, *, sample_period_s: float, f_max_hz: float = 10.0,
     Minimises ``sum |T(f) - V(f)|^2`` over ``n_freq`` frequencies on
     ``(0, f_max_hz]`` with ``0 < g <= 4`` and ``0 <= p < 1``; reports the largest
     ``|T - V|`` there (NOTES.md 1.7 quotes 0.004 for the paper's Vx).
+
+    Parameters
+    ----------
+    num, den : array_like
+        The identified velocity model ``V``, ascending powers of z^-1.
+    sample_period_s : float
+        Sample period [s].
+    f_max_hz : float
+        Upper end of the band fitted [Hz].
+    n_freq : int
+        Frequencies on the band.
+
+    Returns
+    -------
+    LoopFit
+        ``g``, ``p`` and the largest error.
     """
     f = np.linspace(f_max_hz / n_freq, f_max_hz, n_freq)
     v = freqresp(num, den, f, sample_period_s)

@@ -57,6 +57,25 @@ class PlateauCriteria:
     ``max(cur_rel_tol |i|, 4 sigma_i / sqrt(w))`` (sigma from the last half, ``w`` window
     samples). A plateau needs ``min_steady_s`` of steady data; one with
     ``|v| < standstill_rpm`` is flagged standstill and not used for fitting.
+
+    Attributes
+    ----------
+    min_steady_s : float
+        Steady data a plateau needs [s].
+    settle_min_s : float
+        Settling time always dropped at a run's start [s].
+    window_s : float
+        Moving-mean window [s].
+    v_abs_tol_rpm : float
+        Absolute velocity band [rpm].
+    v_rel_tol : float
+        Relative velocity band (fraction of ``|v|``).
+    cur_rel_tol : float
+        Relative current band (fraction of ``|i|``).
+    standstill_rpm : float
+        Plateaus slower than this are standstill [rpm].
+    vcmd_tol_rpm : float
+        Largest per-sample change of a constant velocity command [rpm].
     """
 
     min_steady_s: float = 0.2
@@ -71,7 +90,26 @@ class PlateauCriteria:
 
 @dataclass(frozen=True)
 class Plateau:
-    """A steady constant-velocity stretch: samples ``start:stop`` and its statistics."""
+    """A steady constant-velocity stretch: samples ``start:stop`` and its statistics.
+
+    Attributes
+    ----------
+    start, stop : int
+        Sample slice of the steady part.
+    t_start_s, t_stop_s : float
+        Its first and last time [s].
+    v_mean_rpm, v_std_rpm : float
+        Mean and standard deviation of the velocity [rpm].
+    cur_mean, cur_std : float
+        Mean and standard deviation of the current (torque command) [A, or the log's
+        current unit].
+    n : int
+        Samples.
+    vcmd_rpm : float
+        The constant velocity command [rpm] (NaN without a command).
+    standstill : bool
+        ``|v| < standstill_rpm``: not used for fitting.
+    """
 
     start: int
     stop: int
@@ -106,18 +144,26 @@ def detect_plateaus(v_rpm, cur, *, sample_period_s: float, vcmd_rpm=None, t=None
 
     Parameters
     ----------
-    v_rpm, cur : array
-        Motor velocity [rpm] and current (torque command) per sample.
+    v_rpm, cur : array_like
+        Motor velocity [rpm] and current (torque command) [A] per sample.
     sample_period_s : float
-    vcmd_rpm : array, optional
-        Velocity command; used to cut runs when it is piecewise constant.
-    t : array, optional
+        Sample period [s].
+    vcmd_rpm : array_like, optional
+        Velocity command [rpm]; used to cut runs when it is piecewise constant.
+    t : array_like, optional
         Time [s] for the plateau times (default ``n * sample_period_s``).
+    criteria : PlateauCriteria
+        The thresholds.
 
     Returns
     -------
     list of Plateau
         In time order, standstill plateaus included (flagged).
+
+    Raises
+    ------
+    IdentificationError
+        ``v_rpm`` and ``cur`` are not 1-D arrays of equal length.
     """
     v = np.asarray(v_rpm, dtype=float)
     i = np.asarray(cur, dtype=float)
@@ -179,7 +225,23 @@ def detect_plateaus(v_rpm, cur, *, sample_period_s: float, vcmd_rpm=None, t=None
 # ---- piecewise polynomial --------------------------------------------------------------
 @dataclass(frozen=True)
 class SegmentFit:
-    """How one segment was fitted: its points, the order used and any note."""
+    """How one segment was fitted: its points, the order used and any note.
+
+    Attributes
+    ----------
+    lo, hi : float or None
+        Segment bounds [rpm] (None: unbounded on that side).
+    n_points : int
+        Plateaus in the segment.
+    order_requested, order_used : int
+        Polynomial order asked for and fitted (lower for a data-poor segment).
+    scale_rpm : float
+        ``s``, the largest ``|v|`` of the segment used to scale ``x = v / s`` [rpm].
+    data_poor : bool
+        Fewer points than ``order + 1``.
+    note : str
+        What was done about it.
+    """
 
     lo: float | None
     hi: float | None
@@ -193,7 +255,29 @@ class SegmentFit:
 
 @dataclass(frozen=True)
 class PiecewiseFit:
-    """Least-squares piecewise polynomial friction model and its statistics."""
+    """Least-squares piecewise polynomial friction model and its statistics.
+
+    Attributes
+    ----------
+    model : FrictionModel
+        The fitted model (coefficients per segment, ascending powers of v [rpm]).
+    segments : tuple of SegmentFit
+        How each segment was fitted.
+    n_points : int
+        Plateaus fitted.
+    n_params : int
+        Coefficients estimated (less the continuity constraints).
+    rss : float
+        Residual sum of squares [A^2].
+    rms_residual : float
+        RMS residual [A].
+    aic, aicc : float
+        Akaike criterion and its small-sample correction.
+    continuous : bool
+        Whether equal values were forced at the joints.
+    notes : tuple of str
+        What the fit noticed.
+    """
 
     model: FrictionModel
     segments: tuple[SegmentFit, ...]
@@ -227,10 +311,15 @@ def fit_piecewise(v_rpm, tau, *, bounds: Sequence[float] = PAPER_BOUNDS_RPM,
                   torque_unit: str = "A") -> PiecewiseFit:
     """Fit ``tau = sum_k c_k v^k`` per velocity segment (paper Sect. 3.2) by least squares.
 
+    Each segment is fitted in ``x = v / s`` with ``s`` its largest ``|v|`` (bound or data)
+    so the Vandermonde matrix is well conditioned, and the coefficients are converted
+    back to ``v``. Data-poor segments (fewer points than ``order + 1``) are handled as the
+    module docstring says.
+
     Parameters
     ----------
-    v_rpm, tau : array
-        Plateau velocities [rpm] and friction torques (mean currents).
+    v_rpm, tau : array_like
+        Plateau velocities [rpm] and friction torques (mean currents) [A].
     bounds : sequence of float
         Ascending segment bounds [rpm]; ``len(bounds) + 1`` segments. A bound belongs to
         the segment nearer zero (the paper's ``-300 <= v < -5``, ``5 < v <= 300``).
@@ -239,11 +328,13 @@ def fit_piecewise(v_rpm, tau, *, bounds: Sequence[float] = PAPER_BOUNDS_RPM,
     continuous : bool
         Force equal values at every joint (equality-constrained least squares, solved in
         the null space of the constraints).
+    torque_unit : str
+        Unit of ``tau``, recorded in the model (``"A"`` for motor current).
 
-    Each segment is fitted in ``x = v / s`` with ``s`` its largest ``|v|`` (bound or data)
-    so the Vandermonde matrix is well conditioned, and the coefficients are converted
-    back to ``v``. Data-poor segments (fewer points than ``order + 1``) are handled as the
-    module docstring says.
+    Returns
+    -------
+    PiecewiseFit
+        The model and its statistics.
 
     Raises
     ------
@@ -372,7 +463,26 @@ def _aic(rss: float, n: int, k: int) -> tuple[float, float]:
 # ---- physical models -------------------------------------------------------------------
 @dataclass(frozen=True)
 class SidedFit:
-    """A per-direction physical friction model: parameters by name, per side."""
+    """A per-direction physical friction model: parameters by name, per side.
+
+    Attributes
+    ----------
+    name : str
+        ``"coulomb+viscous"`` or ``"coulomb+viscous+stribeck"``.
+    positive, negative : dict
+        Parameter name -> value for ``v > 0`` and ``v < 0`` (torques in A, velocities in
+        rpm, viscous slopes in A/rpm).
+    n_params : int
+        Parameters estimated.
+    rss : float
+        Residual sum of squares [A^2].
+    rms_residual : float
+        RMS residual [A].
+    aic, aicc : float
+        Akaike criterion and its small-sample correction.
+    n_points : int
+        Plateaus fitted.
+    """
 
     name: str
     positive: dict
@@ -385,7 +495,18 @@ class SidedFit:
     n_points: int
 
     def torque(self, v_rpm) -> np.ndarray:
-        """Model torque at ``v_rpm`` (zero at exactly 0 rpm)."""
+        """Model torque at ``v_rpm`` (zero at exactly 0 rpm).
+
+        Parameters
+        ----------
+        v_rpm : array_like
+            Velocities [rpm].
+
+        Returns
+        -------
+        numpy.ndarray
+            Friction torque [A].
+        """
         v = np.asarray(v_rpm, dtype=float)
         out = np.zeros(v.shape)
         for side, sgn in ((self.positive, 1.0), (self.negative, -1.0)):
@@ -412,7 +533,19 @@ def _sides(v, y, min_points: int):
 
 
 def fit_coulomb_viscous(v_rpm, tau) -> SidedFit:
-    """``tau = s Fc_s + b_s v`` per direction ``s`` (linear least squares)."""
+    """``tau = s Fc_s + b_s v`` per direction ``s`` (linear least squares).
+
+    Parameters
+    ----------
+    v_rpm, tau : array_like
+        Plateau velocities [rpm] and friction torques [A].
+
+    Returns
+    -------
+    SidedFit
+        ``Fc`` [A] and ``b`` [A/rpm] per side (the caller, :func:`fit_friction`, checks
+        that each side has at least two plateaus).
+    """
     v, y = np.asarray(v_rpm, float), np.asarray(tau, float)
     pos, neg = _sides(v, y, 2)
     params = {}
@@ -437,7 +570,20 @@ def fit_coulomb_viscous(v_rpm, tau) -> SidedFit:
 def fit_stribeck(v_rpm, tau, *, start: SidedFit | None = None) -> SidedFit:
     """``tau = s (Fc + (Fs - Fc) exp(-(|v|/vs)^2)) + b v`` per direction (Armstrong-Helouvry
     et al. 1994, Eq. 2; Gaussian Stribeck shape), by ``scipy.optimize.least_squares``
-    with ``0 <= Fc <= Fs`` and ``vs`` in ``[0.01, max|v|]`` rpm."""
+    with ``0 <= Fc <= Fs`` and ``vs`` in ``[0.01, max|v|]`` rpm.
+
+    Parameters
+    ----------
+    v_rpm, tau : array_like
+        Plateau velocities [rpm] and friction torques [A].
+    start : SidedFit, optional
+        Coulomb + viscous fit to start from (default: fitted here).
+
+    Returns
+    -------
+    SidedFit
+        ``Fc``, ``Fs`` [A], ``vs`` [rpm] and ``b`` [A/rpm] per side.
+    """
     v, y = np.asarray(v_rpm, float), np.asarray(tau, float)
     pos, neg = _sides(v, y, 4)
     start = start or fit_coulomb_viscous(v, y)
@@ -470,7 +616,25 @@ def fit_stribeck(v_rpm, tau, *, start: SidedFit | None = None) -> SidedFit:
 # ---- all together ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class FrictionFit:
-    """Result of :func:`fit_friction`: the models, the comparison table and the data."""
+    """Result of :func:`fit_friction`: the models, the comparison table and the data.
+
+    Attributes
+    ----------
+    piecewise : PiecewiseFit
+        The paper's piecewise polynomial model (the profile's).
+    coulomb_viscous : SidedFit
+        Coulomb + viscous per side.
+    stribeck : SidedFit or None
+        Stribeck per side (None when it could not be fitted).
+    plateaus : tuple of Plateau
+        The moving plateaus used.
+    comparison : tuple of dict
+        One row per model: ``model``, ``n_params``, ``rms_residual`` [A], ``aic``, ``aicc``.
+    recommended : str
+        The model with the lowest AICc.
+    notes : tuple of str
+        What the fits noticed.
+    """
 
     piecewise: PiecewiseFit
     coulomb_viscous: SidedFit
@@ -493,6 +657,26 @@ def fit_friction(plateaus: Sequence[Plateau], *, bounds: Sequence[float] = PAPER
 
     Standstill plateaus are dropped. The comparison rows carry ``model``, ``n_params``,
     ``rms_residual``, ``aic`` and ``aicc``; ``recommended`` is the lowest AICc.
+
+    Parameters
+    ----------
+    plateaus : sequence of Plateau
+        From :func:`detect_plateaus`.
+    bounds : sequence of float
+        Segment bounds of the piecewise model [rpm] (default the paper's).
+    orders : sequence of int
+        Polynomial orders per segment (default the paper's).
+    continuous : bool
+        Force the piecewise model continuous at the joints.
+    torque_unit : str
+        Unit of the plateau currents (``"A"``).
+    min_plateaus : int
+        Moving plateaus needed.
+
+    Returns
+    -------
+    FrictionFit
+        The three models and their comparison.
 
     Raises
     ------

@@ -72,7 +72,21 @@ HF_SPLIT_HZ = 5.0
 
 @dataclass(frozen=True)
 class LogUse:
-    """How one input log was used."""
+    """How one input log was used.
+
+    Attributes
+    ----------
+    path : str
+        The log's name.
+    test : str or None
+        Its ``test`` metadata.
+    role : {'arx', 'sweep', 'unused'}
+        What it was used for.
+    axes : tuple of str
+        The axes it was used for.
+    reason : str
+        Why (metadata, or what its signals showed).
+    """
 
     path: str
     test: str | None
@@ -83,7 +97,41 @@ class LogUse:
 
 @dataclass(frozen=True)
 class ArxReport:
-    """ARX results of one axis (see the module docstring)."""
+    """ARX results of one axis (see the module docstring).
+
+    Attributes
+    ----------
+    selection : OrderSelection or None
+        The order search (None with fixed orders).
+    model : ArxModel
+        The fitted velocity model ``vcmd [rpm] -> vel [rpm]``.
+    na, nb, nk : int
+        Its orders and delay [samples].
+    reason : str
+        Why these orders.
+    fit_percent_prediction, fit_percent_simulation : float
+        NRMSE fits of the one-step prediction and the free run [%].
+    t_s : numpy.ndarray
+        Time of the first ARX log [s].
+    measured_rpm, simulated_rpm : numpy.ndarray
+        Its measured and free-run simulated velocity [rpm].
+    f_hz : numpy.ndarray
+        Frequencies of the Bode data [Hz].
+    model_mag_db, model_phase_deg : numpy.ndarray
+        The model's magnitude [dB] and phase [deg].
+    h1_mag_db, h1_phase_deg : numpy.ndarray
+        The Welch H1 estimate's magnitude [dB] and phase [deg] on the same frequencies.
+    coherence : numpy.ndarray
+        Magnitude-squared coherence on the same frequencies.
+    h1 : H1Estimate
+        The H1 estimate on its own grid.
+    residuals : ResidualTest
+        Whiteness and independence of the residuals.
+    n_experiments : int
+        ARX logs fitted together.
+    band : FrequencyBand or None
+        95 % band of the model's response from its parameter covariance.
+    """
 
     selection: OrderSelection | None
     model: ArxModel
@@ -111,7 +159,22 @@ class ArxReport:
 
 @dataclass(frozen=True)
 class FrictionReport:
-    """Friction results of one axis (Fig. 8 data and the fits)."""
+    """Friction results of one axis (Fig. 8 data and the fits).
+
+    Attributes
+    ----------
+    plateaus : tuple of Plateau
+        Every plateau found (standstill ones flagged).
+    v_curve_rpm : numpy.ndarray
+        Velocity grid of the model curves [rpm].
+    curves : mapping of str to numpy.ndarray
+        Model name -> its torque on that grid (``piecewise``, ``coulomb+viscous``,
+        ``coulomb+viscous+stribeck``) [torque unit].
+    fit : FrictionFit
+        The fits and their comparison.
+    torque_unit : str
+        Unit of the currents (``"A"``).
+    """
 
     plateaus: tuple[Plateau, ...]
     v_curve_rpm: np.ndarray
@@ -122,7 +185,24 @@ class FrictionReport:
 
 @dataclass(frozen=True)
 class AxisReport:
-    """Everything identified for one axis."""
+    """Everything identified for one axis.
+
+    Attributes
+    ----------
+    axis : str
+        ``"x"``, ``"y"`` or ``"z"``.
+    arx : ArxReport or None
+        The velocity model (None without ARX logs).
+    friction : FrictionReport or None
+        The friction model (None without sweeps).
+    drive : DriveModel or None
+        The drive model (None without current).
+    notes : tuple of str
+        What the identification noticed for the axis.
+    arx_apparent : ArxReport or None
+        The uncorrected ARX fit when the friction-feedback correction was applied
+        (:func:`validate_friction_correction`); None otherwise.
+    """
 
     axis: str
     arx: ArxReport | None
@@ -320,6 +400,24 @@ def simulate_velocity_rpm(num, den, vcmd_rpm: np.ndarray, *, friction=None,
     rejected by the drive). With ``friction`` (a callable ``tau(v_rpm)``) and ``drive``:
     ``vel = V vcmd - G_d tau_f(vel)`` (NOTES.md 3.1 (12)), the plant the replay
     simulates; ``G_d`` is strictly proper, so ``tau_f`` at sample n acts from n + 1 on.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Velocity model ``V``, ascending powers of z^-1.
+    vcmd_rpm : numpy.ndarray
+        Velocity command [rpm].
+    friction : callable, optional
+        ``tau_f(v_rpm)`` [A].
+    drive : DriveModel, optional
+        The drive model giving ``G_d`` (needed with ``friction``).
+    sample_period_s : float
+        Sample period [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Velocity [rpm], ``vcmd_rpm``'s length.
     """
     import scipy.signal
     u = np.asarray(vcmd_rpm, float)
@@ -367,6 +465,21 @@ def validate_friction_correction(apparent: ArxModel, corrected: ArxModel, fr: "F
     with the friction inside it, :func:`simulate_velocity_rpm`). The errors are compared as
     NRMSE ``||v_sim - v|| / ||v - mean v||`` over all logs together (a sweep's plateaus
     show the Coulomb offset ``G_d(1) F_c`` that only a loop with friction inside has).
+
+    Parameters
+    ----------
+    apparent : ArxModel
+        The ARX model fitted to the recording as it is.
+    corrected : ArxModel
+        The model fitted with the friction fed back through the drive.
+    fr : FrictionReport
+        The axis' friction model.
+    drive : DriveModel
+        The axis' drive model.
+    runs : sequence of (numpy.ndarray, numpy.ndarray)
+        Velocity command and measured velocity [rpm] of each identification log.
+    sample_period_s : float
+        Sample period [s].
 
     Returns
     -------
