@@ -60,33 +60,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.cli": (
         "build_parser", "main",
     ),
-    "dbbkit.control.ccc": (
-        "ccc_gains", "cetf", "contour_error_estimate",
-    ),
-    "dbbkit.control.ddob": (
-        "butter_lpf",
-    ),
-    "dbbkit.control.friction_comp": (
-        "friction_compensator",
-    ),
-    "dbbkit.control.lti": (
-        "DiscreteTF", "DiscreteTF.dc_gain", "DiscreteTF.feedback", "DiscreteTF.freqresp",
-        "DiscreteTF.freqresp_hz", "DiscreteTF.impulse", "DiscreteTF.is_stable",
-        "DiscreteTF.lfilter", "DiscreteTF.max_pole_radius", "DiscreteTF.mean_delay",
-        "DiscreteTF.normalized", "DiscreteTF.parallel", "DiscreteTF.poles",
-        "DiscreteTF.scaled", "DiscreteTF.series", "DiscreteTF.step", "DiscreteTF.to_json",
-        "DiscreteTF.zeros", "leading_zeros", "poly_add", "reverse", "trim",
-    ),
-    "dbbkit.control.tune": (
-        "OptimisationResult", "TuningConstraints", "TuningConstraints.to_json", "TuningSpace",
-        "TuningSpace.bounds", "TuningSpace.decode", "TuningSpace.encode",
-        "TuningSpace.integrality", "TuningSpace.names", "TuningSpace.to_json",
-        "candidate_design", "linear_constraints", "optimise", "paper_parameters",
-    ),
-    "dbbkit.control.zpetc": (
-        "mm_per_rpm_sample", "open_position_plant", "position_loop", "unacceptable_zeros",
-        "zpetc_response",
-    ),
     "dbbkit.dbb.diagnosis": (
         "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
     ),

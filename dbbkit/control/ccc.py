@@ -89,6 +89,12 @@ def ccc_gains(ex, ey, theta_tangent, radius=math.inf, *, ccw: bool = True):
         Circle radius [mm]; ``inf`` for a line (Eqs. 7-8).
     ccw : bool
         Circle direction (ignored for lines).
+
+    Returns
+    -------
+    (float or numpy.ndarray, float or numpy.ndarray)
+        ``C_x = sin theta - s E_x / 2R`` and ``C_y = cos theta + s E_y / 2R`` (``s = +1``
+        ccw), dimensionless; ``sin theta``, ``cos theta`` for a line.
     """
     s = math.sin if np.isscalar(theta_tangent) else np.sin
     c = math.cos if np.isscalar(theta_tangent) else np.cos
@@ -101,7 +107,20 @@ def ccc_gains(ex, ey, theta_tangent, radius=math.inf, *, ccw: bool = True):
 
 
 def contour_error_estimate(ex, ey, cx, cy):
-    """``eps = -E_x C_x + E_y C_y`` [mm] (module docstring for its sign)."""
+    """``eps = -E_x C_x + E_y C_y`` [mm] (module docstring for its sign).
+
+    Parameters
+    ----------
+    ex, ey : float or numpy.ndarray
+        Tracking errors ``r - x`` [mm].
+    cx, cy : float or numpy.ndarray
+        Cross-coupling gains from :func:`ccc_gains`.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The estimated contour error [mm].
+    """
     return -ex * cx + ey * cy
 
 
@@ -139,6 +158,20 @@ def cetf(loop_x: DiscreteTF, loop_y: DiscreteTF, C: float, theta: float) -> Disc
 
     ``1 / (1 + C (sin^2 theta T_x + cos^2 theta T_y))`` with ``T_i`` the closed position
     loops (the correction acting at position-error level).
+
+    Parameters
+    ----------
+    loop_x, loop_y : DiscreteTF
+        Closed position loops of the two axes (reference -> position).
+    C : float
+        CCC gain (paper: 1.3).
+    theta : float
+        Tangent angle of the path [rad].
+
+    Returns
+    -------
+    DiscreteTF
+        The CETF at ``theta``.
     """
     sx, sy = math.sin(theta) ** 2, math.cos(theta) ** 2
     ax, bx = loop_x.den, loop_x.num

@@ -107,6 +107,21 @@ def butter_lpf(cutoff_hz: float, sample_period_s: float, order: int = 3
                ) -> tuple[np.ndarray, np.ndarray]:
     """Digital Butterworth low-pass (bilinear with prewarping), DC gain exactly 1.
 
+    Parameters
+    ----------
+    cutoff_hz : float
+        Cut-off [Hz].
+    sample_period_s : float
+        Sample period [s].
+    order : int
+        Filter order.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Numerator and denominator, ascending powers of z^-1 (30 Hz, 1 ms, order 3 is the
+        paper's LPF, ``scipy.signal.butter(3, 30, fs=1000)``).
+
     Raises
     ------
     DesignError

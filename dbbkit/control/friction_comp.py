@@ -81,6 +81,22 @@ def friction_compensator(model: FrictionModel, *, blend_rpm: float = BLEND_RPM,
                          axis: str = "") -> FrictionCompensator:
     """Check a piecewise friction model and wrap it as a compensator.
 
+    Parameters
+    ----------
+    model : FrictionModel
+        The profile's piecewise model of the axis.
+    blend_rpm : float
+        Width of the blend at each joint [rpm].
+    standstill_rpm : float
+        Fade-out velocity at standstill [rpm].
+    axis : str
+        Axis name for error messages.
+
+    Returns
+    -------
+    FrictionCompensator
+        The checked compensator.
+
     Raises
     ------
     DesignError

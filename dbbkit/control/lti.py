@@ -27,7 +27,20 @@ __all__ = ["DiscreteTF", "poly_add", "trim", "leading_zeros", "reverse"]
 
 
 def trim(c: np.ndarray, tol: float = 0.0) -> np.ndarray:
-    """Drop trailing coefficients with ``|c| <= tol`` (highest powers of z^-1); keeps one."""
+    """Drop trailing coefficients with ``|c| <= tol`` (highest powers of z^-1); keeps one.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Polynomial coefficients, ascending powers of z^-1.
+    tol : float
+        Magnitude at or below which a trailing coefficient is dropped.
+
+    Returns
+    -------
+    numpy.ndarray
+        The coefficients, at least one.
+    """
     c = np.atleast_1d(np.asarray(c, dtype=float))
     n = len(c)
     while n > 1 and abs(c[n - 1]) <= tol:
@@ -36,14 +49,36 @@ def trim(c: np.ndarray, tol: float = 0.0) -> np.ndarray:
 
 
 def leading_zeros(c: np.ndarray) -> int:
-    """Number of exact leading zero coefficients (the delay of a numerator)."""
+    """Number of exact leading zero coefficients (the delay of a numerator).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Polynomial coefficients, ascending powers of z^-1.
+
+    Returns
+    -------
+    int
+        Leading coefficients equal to 0 (``c.size`` when all are).
+    """
     c = np.asarray(c, dtype=float)
     nz = np.flatnonzero(c)
     return int(nz[0]) if nz.size else len(c)
 
 
 def poly_add(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Sum of two z^-1 polynomials (pads the shorter one at its high-power end)."""
+    """Sum of two z^-1 polynomials (pads the shorter one at its high-power end).
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray
+        Polynomial coefficients, ascending powers of z^-1.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``a + b``, the longer one's length.
+    """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     n = max(len(a), len(b))
@@ -55,6 +90,16 @@ def reverse(c: np.ndarray) -> np.ndarray:
 
     This is the "[.]^*" of the paper's Eq. 18 and the ``B_u(z)`` of Eq. 4 shifted by
     ``z^-p``: the roots are mirrored, ``z_i -> 1/z_i``.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Polynomial coefficients, ascending powers of z^-1.
+
+    Returns
+    -------
+    numpy.ndarray
+        The coefficients of ``c`` (trailing zeros trimmed) in reverse order.
     """
     return trim(np.asarray(c, dtype=float))[::-1].copy()
 
@@ -63,9 +108,9 @@ def reverse(c: np.ndarray) -> np.ndarray:
 class DiscreteTF:
     """A SISO discrete transfer function ``num(z^-1)/den(z^-1)``.
 
-    Parameters
+    Attributes
     ----------
-    num, den : array_like
+    num, den : numpy.ndarray
         Coefficients in ascending powers of z^-1, delay zeros included in ``num``.
     ts : float
         Sample period [s] (used by :meth:`freqresp_hz`).
@@ -92,47 +137,121 @@ class DiscreteTF:
         return leading_zeros(self.num)
 
     def zeros(self) -> np.ndarray:
-        """Finite zeros in the z-plane, the delay excluded."""
+        """Finite zeros in the z-plane, the delay excluded.
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            The roots of ``num`` in z, the delay's zeros at the origin left out.
+        """
         return np.roots(trim(self.num))
 
     def poles(self) -> np.ndarray:
         """Poles in the z-plane (``den`` of degree n gives n poles; zeros at the origin
-        for trailing-zero coefficients are not produced because :func:`trim` drops them)."""
+        for trailing-zero coefficients are not produced because :func:`trim` drops them).
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            The roots of ``den`` in z.
+        """
         return np.roots(trim(self.den))
 
     def dc_gain(self) -> float:
-        """``num(1)/den(1)``; ``inf`` for an integrator."""
+        """``num(1)/den(1)``; ``inf`` for an integrator.
+
+        Returns
+        -------
+        float
+            The static gain (output unit per input unit).
+        """
         d = float(np.sum(self.den))
         n = float(np.sum(self.num))
         return n / d if d != 0.0 else float(np.copysign(np.inf, n))
 
     def max_pole_radius(self) -> float:
-        """Largest pole magnitude (0 for an FIR)."""
+        """Largest pole magnitude (0 for an FIR).
+
+        Returns
+        -------
+        float
+            ``max |p_i|``.
+        """
         p = self.poles()
         return float(np.max(np.abs(p))) if p.size else 0.0
 
     def is_stable(self, margin: float = 0.0) -> bool:
-        """True when every pole has magnitude ``< 1 - margin``."""
+        """True when every pole has magnitude ``< 1 - margin``.
+
+        Parameters
+        ----------
+        margin : float
+            Distance from the unit circle required.
+
+        Returns
+        -------
+        bool
+            Whether every pole lies inside the circle of radius ``1 - margin``.
+        """
         return self.max_pole_radius() < 1.0 - margin
 
     # ---- algebra ------------------------------------------------------------------------
     def normalized(self) -> "DiscreteTF":
-        """Same transfer function with ``den[0] == 1``."""
+        """Same transfer function with ``den[0] == 1``.
+
+        Returns
+        -------
+        DiscreteTF
+            ``num / den[0]`` over ``den / den[0]``.
+        """
         return DiscreteTF(self.num / self.den[0], self.den / self.den[0], self.ts)
 
     def series(self, other: "DiscreteTF") -> "DiscreteTF":
-        """``self * other`` (polynomial products)."""
+        """``self * other`` (polynomial products).
+
+        Parameters
+        ----------
+        other : DiscreteTF
+            The second factor (same sample period).
+
+        Returns
+        -------
+        DiscreteTF
+            The product.
+        """
         return DiscreteTF(np.convolve(self.num, other.num), np.convolve(self.den, other.den),
                           self.ts)
 
     __mul__ = series
 
     def scaled(self, k: float) -> "DiscreteTF":
-        """``k * self``."""
+        """``k * self``.
+
+        Parameters
+        ----------
+        k : float
+            The gain.
+
+        Returns
+        -------
+        DiscreteTF
+            ``k num / den``.
+        """
         return DiscreteTF(self.num * float(k), self.den, self.ts)
 
     def parallel(self, other: "DiscreteTF") -> "DiscreteTF":
-        """``self + other``."""
+        """``self + other``.
+
+        Parameters
+        ----------
+        other : DiscreteTF
+            The second term (same sample period).
+
+        Returns
+        -------
+        DiscreteTF
+            The sum, over the product of the denominators.
+        """
         num = poly_add(np.convolve(self.num, other.den), np.convolve(other.num, self.den))
         return DiscreteTF(num, np.convolve(self.den, other.den), self.ts)
 
@@ -141,6 +260,18 @@ class DiscreteTF:
 
         With the default negative feedback this is ``G/(1 + G H)``, computed as
         ``nG dH / (dG dH + nG nH)``.
+
+        Parameters
+        ----------
+        other : DiscreteTF, optional
+            ``H``, the feedback path (default 1).
+        sign : {-1, 1}
+            ``-1`` for negative feedback.
+
+        Returns
+        -------
+        DiscreteTF
+            The closed loop.
         """
         h = other if other is not None else DiscreteTF([1.0], [1.0], self.ts)
         num = np.convolve(self.num, h.den)
@@ -150,36 +281,104 @@ class DiscreteTF:
     # ---- responses ----------------------------------------------------------------------
     def freqresp(self, w_rad_per_sample: np.ndarray) -> np.ndarray:
         """Complex response at normalised angular frequencies [rad/sample]
-        (:func:`scipy.signal.freqz`)."""
+        (:func:`scipy.signal.freqz`).
+
+        Parameters
+        ----------
+        w_rad_per_sample : numpy.ndarray
+            Angular frequencies ``w = 2 pi f ts`` [rad/sample], in ``[0, pi]``.
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            ``num(e^{-jw}) / den(e^{-jw})``.
+        """
         _, h = scipy.signal.freqz(self.num, self.den, worN=np.asarray(w_rad_per_sample, float))
         return h
 
     def freqresp_hz(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex response at frequencies in Hz (uses ``ts``)."""
+        """Complex response at frequencies in Hz (uses ``ts``).
+
+        Parameters
+        ----------
+        f_hz : numpy.ndarray
+            Frequencies [Hz], up to the Nyquist frequency ``1 / (2 ts)``.
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            The response at ``w = 2 pi f ts``.
+        """
         return self.freqresp(2.0 * np.pi * np.asarray(f_hz, dtype=float) * self.ts)
 
     def lfilter(self, x: np.ndarray) -> np.ndarray:
-        """Filter a signal from rest (:func:`scipy.signal.lfilter`)."""
+        """Filter a signal from rest (:func:`scipy.signal.lfilter`).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Input samples.
+
+        Returns
+        -------
+        numpy.ndarray
+            Output samples, ``x``'s length.
+        """
         return scipy.signal.lfilter(self.num, self.den, np.asarray(x, dtype=float))
 
     def impulse(self, n: int) -> np.ndarray:
-        """First ``n`` samples of the impulse response."""
+        """First ``n`` samples of the impulse response.
+
+        Parameters
+        ----------
+        n : int
+            Samples.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``h[0..n-1]``.
+        """
         x = np.zeros(int(n))
         if n:
             x[0] = 1.0
         return self.lfilter(x)
 
     def step(self, n: int) -> np.ndarray:
-        """First ``n`` samples of the unit step response."""
+        """First ``n`` samples of the unit step response.
+
+        Parameters
+        ----------
+        n : int
+            Samples.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``s[0..n-1]``, the running sum of the impulse response.
+        """
         return self.lfilter(np.ones(int(n)))
 
     def mean_delay(self) -> float:
         """Low-frequency group delay [samples]: ``-d(phase)/dw`` at w = 0, i.e.
-        ``sum(k num_k)/sum(num_k) - sum(k den_k)/sum(den_k)``."""
+        ``sum(k num_k)/sum(num_k) - sum(k den_k)/sum(den_k)``.
+
+        Returns
+        -------
+        float
+            The delay [samples] (multiply by ``ts`` for seconds).
+        """
         kn = np.arange(len(self.num))
         kd = np.arange(len(self.den))
         return float(np.dot(kn, self.num) / np.sum(self.num)
                      - np.dot(kd, self.den) / np.sum(self.den))
 
     def to_json(self) -> dict[str, list[float]]:
+        """The JSON form used in profiles and designs.
+
+        Returns
+        -------
+        dict of str to list of float
+            ``{"num": [...], "den": [...]}``, ascending powers of z^-1.
+        """
         return {"num": [float(c) for c in self.num], "den": [float(c) for c in self.den]}

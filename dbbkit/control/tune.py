@@ -48,8 +48,23 @@ PENALTY = 1.0e6
 
 @dataclass(frozen=True)
 class TuningSpace:
-    """Bounds of the tuned parameters (``(lo, hi)``; an axis missing from ``kv_per_s``
-    uses ``kv_default``)."""
+    """Bounds of the tuned parameters, each ``(lo, hi)``.
+
+    Attributes
+    ----------
+    kv_per_s : (float, float)
+        Velocity constant ``Kv`` of each axis' position loop [1/s].
+    ccc_gain : (float, float)
+        CCC gain ``C`` (dimensionless).
+    ddob_cutoff_hz : (float, float)
+        DDOB low-pass cut-off [Hz].
+    ddob_order : (int, int)
+        DDOB low-pass order (an integer variable).
+    nc_blend_rpm : (float, float)
+        Friction-compensation joint blend [rpm].
+    axes : (str, str)
+        The axes tuned (one ``Kv`` each).
+    """
 
     kv_per_s: tuple[float, float] = (15.0, 60.0)
     ccc_gain: tuple[float, float] = (0.0, 4.0)
@@ -59,25 +74,69 @@ class TuningSpace:
     axes: tuple[str, str] = ("x", "y")
 
     def names(self) -> list[str]:
-        """Parameter names in the optimiser's vector order."""
+        """Parameter names in the optimiser's vector order.
+
+        Returns
+        -------
+        list of str
+            ``kv_<axis>_per_s`` per axis, ``ccc_gain``, ``ddob_cutoff_hz``, ``ddob_order``,
+            ``nc_blend_rpm``.
+        """
         return [f"kv_{a}_per_s" for a in self.axes] + ["ccc_gain", "ddob_cutoff_hz",
                                                         "ddob_order", "nc_blend_rpm"]
 
     def bounds(self) -> list[tuple[float, float]]:
+        """The bounds in the optimiser's vector order.
+
+        Returns
+        -------
+        list of (float, float)
+            One ``(lo, hi)`` per name of :meth:`names`.
+        """
         return ([tuple(map(float, self.kv_per_s))] * len(self.axes)
                 + [tuple(map(float, self.ccc_gain)), tuple(map(float, self.ddob_cutoff_hz)),
                    tuple(map(float, self.ddob_order)), tuple(map(float, self.nc_blend_rpm))])
 
     def integrality(self) -> list[bool]:
+        """Which parameters are integers, in the optimiser's vector order.
+
+        Returns
+        -------
+        list of bool
+            True for ``ddob_order`` only.
+        """
         return [False] * len(self.axes) + [False, False, True, False]
 
     def decode(self, x: np.ndarray) -> dict[str, float]:
-        """Vector -> named parameters (the order rounded to an integer)."""
+        """Vector -> named parameters (the order rounded to an integer).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            A parameter vector in the order of :meth:`names`.
+
+        Returns
+        -------
+        dict of str to float
+            Name -> value (``ddob_order`` an int).
+        """
         out = {n: float(v) for n, v in zip(self.names(), np.asarray(x, float))}
         out["ddob_order"] = int(round(out["ddob_order"]))
         return out
 
     def encode(self, params: Mapping[str, float]) -> np.ndarray:
+        """Named parameters -> vector (the inverse of :meth:`decode`).
+
+        Parameters
+        ----------
+        params : mapping of str to float
+            A value for every name of :meth:`names`.
+
+        Returns
+        -------
+        numpy.ndarray
+            The vector.
+        """
         return np.array([float(params[n]) for n in self.names()])
 
     def check(self) -> None:
@@ -93,12 +152,40 @@ class TuningSpace:
             raise DesignError("C must be >= 0 and the DDOB order in 1..8", field="bounds")
 
     def to_json(self) -> dict[str, Any]:
+        """The bounds by name (the tuning record's ``space``).
+
+        Returns
+        -------
+        dict of str to list of float
+            Name -> ``[lo, hi]``.
+        """
         return {n: list(b) for n, b in zip(self.names(), self.bounds())}
 
 
 @dataclass(frozen=True)
 class TuningConstraints:
-    """What a tuned design must satisfy (module docstring)."""
+    """What a tuned design must satisfy (module docstring).
+
+    Attributes
+    ----------
+    gain_margin_db : float
+        Least gain margin of every loop [dB].
+    phase_margin_deg : float
+        Least phase margin of every loop [deg].
+    extra_delay_samples : int
+        Unmodelled delay of the robust-stability weight [samples].
+    gain_error : float
+        Unmodelled relative gain error of that weight.
+    limit_factor : float
+        Factor on the actuator limit bases (velocity command, current).
+    noise_ratio : float
+        Largest standstill velocity-command noise relative to the paper design's.
+    robust_peak_max : float
+        Largest peak of the robust-stability test (below 1 is robustly stable).
+    limit_base : {'recorded', 'recorded-or-paper'}
+        What the actuator limits multiply: the recorded maxima, or the larger of the
+        recorded and the paper design's predicted maximum.
+    """
 
     gain_margin_db: float = 6.0
     phase_margin_deg: float = 40.0
@@ -112,11 +199,32 @@ class TuningConstraints:
     limit_base: str = "recorded-or-paper"
 
     def to_json(self) -> dict[str, Any]:
+        """The constraints by name (the tuning record's ``constraints``).
+
+        Returns
+        -------
+        dict
+            Field name -> value.
+        """
         return asdict(self)
 
 
-def paper_parameters(profile, paper: ControllerDesign, axes=("x", "y")) -> dict[str, float]:
-    """The tuning parameters of a design (the paper design's starting point)."""
+def paper_parameters(paper: ControllerDesign, axes=("x", "y")) -> dict[str, float]:
+    """The tuning parameters of a design (the paper design's starting point).
+
+    Parameters
+    ----------
+    paper : ControllerDesign
+        The design whose parameters are read (``Kv`` from each axis).
+    axes : tuple of str
+        The axes tuned.
+
+    Returns
+    -------
+    dict of str to float
+        A value for every name of :meth:`TuningSpace.names` (blend 2 rpm without friction
+        compensation).
+    """
     out = {f"kv_{a}_per_s": float(paper.axes[a].kv_per_s) for a in axes}
     fc = paper.axes[axes[0]].friction_comp
     out.update({"ccc_gain": float(paper.ccc_gain),
@@ -128,8 +236,31 @@ def paper_parameters(profile, paper: ControllerDesign, axes=("x", "y")) -> dict[
 
 def candidate_design(profile, params: Mapping[str, float], *, axes=("x", "y"),
                      final: bool = False, **design_options: Any) -> ControllerDesign:
-    """The design of one candidate (:func:`dbbkit.control.design.design` with the
-    parameters; ``final`` also computes the design's own CETF margins)."""
+    """The design of one candidate (:func:`dbbkit.control.design.design` with the parameters).
+
+    Parameters
+    ----------
+    profile : MachineProfile
+        The identified machine.
+    params : mapping of str to float
+        A value for every name of :meth:`TuningSpace.names`.
+    axes : tuple of str
+        The axes designed.
+    final : bool
+        Also compute the design's own CETF margins (the chosen design).
+    **design_options
+        Further keywords of :func:`dbbkit.control.design.design`.
+
+    Returns
+    -------
+    ControllerDesign
+        The candidate's design.
+
+    Raises
+    ------
+    DesignError
+        The design cannot be made (e.g. an unstable loop).
+    """
     kv = {a: float(params[f"kv_{a}_per_s"]) for a in axes}
     opts = dict(design_options)
     if any(ax.friction is not None for ax in profile.axes.values()):
@@ -145,6 +276,24 @@ def linear_constraints(profile, des: ControllerDesign, constraints: TuningConstr
                        noise_reference_rpm: Mapping[str, float] | None = None,
                        band_cache: dict | None = None) -> dict[str, Any]:
     """Margins, robust stability and noise amplification of a design (no simulation).
+
+    Parameters
+    ----------
+    profile : MachineProfile
+        The identified machine (its models' parameter bands give the robust-stability test).
+    des : ControllerDesign
+        The candidate design.
+    constraints : TuningConstraints
+        The limits.
+    noise_fb_mm : mapping of str to float
+        Recorded position-feedback noise RMS per axis [mm].
+    noise_vel_rpm : mapping of str to float
+        Recorded velocity noise RMS per axis [rpm].
+    noise_reference_rpm : mapping of str to float, optional
+        The paper design's standstill velocity-command noise RMS per axis [rpm] (the base
+        of ``noise_ratio``); without it the noise is computed but not constrained.
+    band_cache : dict, optional
+        Cache of the models' frequency bands shared between candidates.
 
     Returns
     -------
@@ -197,7 +346,27 @@ def linear_constraints(profile, des: ControllerDesign, constraints: TuningConstr
 
 @dataclass(frozen=True)
 class OptimisationResult:
-    """What :func:`optimise` found."""
+    """What :func:`optimise` found.
+
+    Attributes
+    ----------
+    params : dict of str to float
+        The best parameters.
+    score : float
+        Their score (``PENALTY`` plus the violation when infeasible).
+    evaluations : int
+        Candidates scored.
+    feasible_evaluations : int
+        Of those, the feasible ones.
+    seconds : float
+        Wall time of the search [s].
+    converged : bool
+        Whether differential evolution reported convergence.
+    message : str
+        Its message.
+    history : tuple of (int, float)
+        ``(evaluations so far, best score)`` at every improvement.
+    """
 
     params: dict[str, float]
     score: float
@@ -228,6 +397,32 @@ def optimise(score: Callable[[dict[str, float]], tuple[float, bool]] | None,
     ``start`` (e.g. the paper design, clipped to the bounds) replaces one member of the
     initial population, so the result is never worse than it when it is feasible.
     ``progress`` receives lines "evaluated N candidates (F feasible), best S".
+
+    Parameters
+    ----------
+    score : callable or None
+        ``score(params) -> (value, feasible)``; None when ``score_batch`` is given.
+    space : TuningSpace
+        Parameters and bounds.
+    maxiter : int
+        Generations of differential evolution.
+    popsize : int
+        Population size per parameter.
+    seed : int
+        Seed (the search is reproducible).
+    start : mapping of str to float, optional
+        A starting member of the population.
+    progress : callable, optional
+        Receives progress lines.
+    progress_every_s : float
+        Least time between progress lines [s].
+    score_batch : callable, optional
+        Scores a whole generation at once.
+
+    Returns
+    -------
+    OptimisationResult
+        The best parameters and the search's record.
 
     Raises
     ------

@@ -101,12 +101,38 @@ class ZpetcFilter(JsonRecord):
 
 
 def mm_per_rpm_sample(lead_mm: float, sample_period_s: float) -> float:
-    """Position advance per sample of 1 rpm: ``lead_mm / 60 * Ts`` [mm]."""
+    """Position advance per sample of 1 rpm: ``lead_mm / 60 * Ts`` [mm].
+
+    Parameters
+    ----------
+    lead_mm : float
+        Table travel per motor revolution [mm].
+    sample_period_s : float
+        Sample period ``Ts`` [s].
+
+    Returns
+    -------
+    float
+        ``g`` [mm per rpm per sample].
+    """
     return float(lead_mm) / 60.0 * float(sample_period_s)
 
 
 def open_position_plant(v: DiscreteTF, lead_mm: float) -> DiscreteTF:
-    """Velocity command [rpm] -> position [mm]: ``g V / (1 - z^-1)``, ``g = lead Ts/60``."""
+    """Velocity command [rpm] -> position [mm]: ``g V / (1 - z^-1)``, ``g = lead Ts/60``.
+
+    Parameters
+    ----------
+    v : DiscreteTF
+        Velocity model, rpm -> rpm.
+    lead_mm : float
+        Table travel per motor revolution [mm].
+
+    Returns
+    -------
+    DiscreteTF
+        Velocity command [rpm] -> position [mm].
+    """
     g = mm_per_rpm_sample(lead_mm, v.ts)
     return DiscreteTF(g * v.num, np.convolve(v.den, [1.0, -1.0]), v.ts)
 
@@ -122,13 +148,33 @@ def position_loop(v: DiscreteTF, kp_rpm_per_mm: float, lead_mm: float) -> Discre
         Proportional position gain.
     lead_mm : float
         Table travel per motor revolution.
+
+    Returns
+    -------
+    DiscreteTF
+        Reference [mm] -> position [mm].
     """
     return open_position_plant(v, lead_mm).scaled(kp_rpm_per_mm).feedback()
 
 
 def unacceptable_zeros(zeros: np.ndarray, *, max_zero_radius: float = MAX_ZERO_RADIUS,
                        minus_one_distance: float = MINUS_ONE_DISTANCE) -> np.ndarray:
-    """Boolean mask of the zeros that ZPETC must not cancel (see module docstring)."""
+    """Boolean mask of the zeros that ZPETC must not cancel (see module docstring).
+
+    Parameters
+    ----------
+    zeros : numpy.ndarray
+        Zeros of the loop's numerator (complex).
+    max_zero_radius : float
+        Zeros at or beyond this magnitude are unacceptable.
+    minus_one_distance : float
+        Zeros closer than this to -1 are unacceptable.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        True for each unacceptable zero.
+    """
     z = np.asarray(zeros, dtype=complex)
     return (np.abs(z) >= max_zero_radius) | (np.abs(z + 1.0) < minus_one_distance)
 
@@ -212,7 +258,20 @@ def zpetc(loop: DiscreteTF, *, max_zero_radius: float = MAX_ZERO_RADIUS,
 
 
 def zpetc_response(z: ZpetcFilter, w_rad_per_sample: np.ndarray) -> np.ndarray:
-    """Frequency response of the FIR ZPETC including its preview ``z^preview``."""
+    """Frequency response of the FIR ZPETC including its preview ``z^preview``.
+
+    Parameters
+    ----------
+    z : ZpetcFilter
+        The feedforward.
+    w_rad_per_sample : numpy.ndarray
+        Angular frequencies [rad/sample].
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        ``z^preview sum_i coef[i] z^-i`` at ``z = e^{jw}``.
+    """
     w = np.asarray(w_rad_per_sample, dtype=float)
     k = np.arange(len(z.coef))
     return np.exp(1j * np.outer(w, z.preview - k)) @ z.coef

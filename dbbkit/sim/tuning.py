@@ -168,7 +168,7 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
     paper_lin = ct.linear_constraints(profile, paper, constraints, noise_fb_mm=noise_fb,
                                       noise_vel_rpm=noise_vel, band_cache=band_cache)
     noise_ref = paper_lin["noise_vcmd_rms_rpm"]
-    start = ct.paper_parameters(profile, paper, space.axes)
+    start = ct.paper_parameters(paper, space.axes)
     from dbbkit.sim.objective import prepare_replay
     preps = [prepare_replay(lg, profile, smooth_hz=smooth_hz) for lg in logs]
     paper_ms = [objective_metrics(c, paper, controller=name) for c in cases]
