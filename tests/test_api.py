@@ -74,27 +74,9 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
     ),
-    "dbbkit.sim.prediction": (
-        "ReplayCase", "ReplayCase.label", "draw_plants", "objective_metric_names",
-        "objective_metrics", "predict_intervals",
-    ),
-    "dbbkit.sim.samples": (
-        "SampleSpec", "SampleSpec.kwargs", "generate", "main", "specs",
-    ),
     "dbbkit.sim.simulate": (
         "design_for", "kernel_inputs", "paper_printed_design", "plant_torque_unit",
         "resolve_machine", "round_to_recorder", "run_closed_loop", "simulate",
-    ),
-    "dbbkit.sim.tables": (
-        "contour_by_feed", "paper_tables", "table1",
-    ),
-    "dbbkit.sim.trajectories": (
-        "PathGeometry", "chirp_excitation", "circle", "circle_geometry", "feed_profile",
-        "line", "prbs_excitation", "prbs_sequence", "rounded_rectangle", "sampled_geometry",
-        "velocity_sweep",
-    ),
-    "dbbkit.sim.tuning": (
-        "TuneResult", "limit_bases", "objective_batch", "stderr_progress", "tune",
     ),
 }
 

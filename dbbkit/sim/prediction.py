@@ -40,6 +40,19 @@ MM_TO_UM = 1000.0
 
 
 def objective_metric_names(axes: Sequence[str]) -> list[str]:
+    """The names of the objective metrics for ``axes``, in the order the tuner reports them.
+
+    Parameters
+    ----------
+    axes : sequence of str
+        The replayed axes.
+
+    Returns
+    -------
+    list of str
+        ``tracking_<a>_max_um``, ``tracking_<a>_rms_um`` per axis, ``contour_max_um``,
+        ``contour_rms_um``, then ``vcmd_<a>_max_rpm``, ``cur_<a>_max`` per axis.
+    """
     out = []
     for a in axes:
         out += [f"tracking_{a}_max_um", f"tracking_{a}_rms_um"]
@@ -54,7 +67,43 @@ OBJECTIVE_METRICS = tuple(objective_metric_names(("x", "y")))
 
 @dataclass(frozen=True, eq=False)
 class ReplayCase:
-    """Everything the replays of one recorded test share (module docstring)."""
+    """Everything the replays of one recorded test share (module docstring).
+
+    Built by :func:`dbbkit.sim.replay.replay_case`.
+
+    Attributes
+    ----------
+    name : str
+        The recorded log's name.
+    log : ServoLog
+        The recording.
+    axes : tuple of str
+        The two replayed axes (those of the profile in the test's plane).
+    reference : dict of str to numpy.ndarray
+        Prepared reference position per axis [mm].
+    plant : PlantModel
+        The identified plant, with the recording's feedback quantum.
+    metadata : dict
+        Metadata of the replayed logs (``source = dbbkit-tune``, ``replay_of``).
+    geometry : PathGeometry
+        CCC geometry of the reference.
+    window : numpy.ndarray of bool
+        Samples the analysis evaluates.
+    path : object
+        The commanded-path model the analysis measures the contour error to.
+    recorded_max : dict of str to float
+        ``vcmd_<a>`` [rpm] and ``cur_<a>`` [torque unit] maxima of the recording.
+    noise_fb_mm : dict of str to float
+        Feedback noise RMS per axis [mm].
+    noise_vel_rpm : dict of str to float
+        Velocity noise RMS per axis [rpm].
+    feed_mm_min : float or None
+        The test's feed [mm/min].
+    direction : str or None
+        The test's direction.
+    quantum_mm : float
+        Feedback quantum (encoder count) [mm]; 0 when unknown.
+    """
 
     name: str
     log: ServoLog
@@ -74,6 +123,7 @@ class ReplayCase:
 
     @property
     def label(self) -> str:
+        """The case in words: name, feed and direction (``"circle.mcap F3000 CCW"``)."""
         f = "" if self.feed_mm_min is None else f"F{self.feed_mm_min:g}"
         d = (self.direction or "").upper()
         return " ".join(x for x in (self.name, f, d) if x)
@@ -82,10 +132,32 @@ class ReplayCase:
 def objective_metrics(case: ReplayCase, des: ControllerDesign, *, controller: str = FULL,
                       plant: PlantModel | None = None, offset_mm: Mapping[str, float] | None
                       = None, seed: int = 0) -> dict[str, float]:
-    """Replay ``des`` on the case's plant (or ``plant``) and compute the objective metrics
-    (module docstring; errors in um, ``vcmd_<a>_max_rpm`` rpm, ``cur_<a>_max`` in the
-    friction model's torque unit). ``offset_mm`` shifts the machine against the encoder
-    grid (the errors are computed back in the commanded frame)."""
+    """Replay ``des`` on the case's plant (or ``plant``) and compute the objective metrics.
+
+    Module docstring; the metrics are those of :func:`objective_metric_names`.
+
+    Parameters
+    ----------
+    case : ReplayCase
+        The recorded test.
+    des : ControllerDesign
+        The design replayed.
+    controller : str
+        The controller configuration (default the full integrated controller).
+    plant : PlantModel, optional
+        Another plant (e.g. a draw of :func:`draw_plants`).
+    offset_mm : mapping of str to float, optional
+        Shift of the machine against the encoder grid per axis [mm] (the errors are
+        computed back in the commanded frame).
+    seed : int
+        Measurement-noise seed.
+
+    Returns
+    -------
+    dict of str to float
+        Errors in µm, ``vcmd_<a>_max_rpm`` in rpm, ``cur_<a>_max`` in the friction model's
+        torque unit.
+    """
     pl = case.plant if plant is None else plant
     off = {a: 0.0 for a in case.axes} if offset_mm is None else dict(offset_mm)
     ref = {a: case.reference[a] + off.get(a, 0.0) for a in case.axes}
@@ -111,9 +183,27 @@ def objective_metrics(case: ReplayCase, des: ControllerDesign, *, controller: st
 # ---- draws of the identified plant -------------------------------------------------------
 def draw_plants(profile: MachineProfile, plant: PlantModel, n_draws: int, *, seed: int = 0
                 ) -> list[PlantModel]:
-    """``n_draws`` plants with the profile's parameter uncertainty (module docstring):
-    velocity models from ``velocity_model.coef_cov``, Coulomb + viscous friction from
-    ``friction_coulomb_viscous.<side>.cov``; axes without a covariance keep their model."""
+    """``n_draws`` plants with the profile's parameter uncertainty (module docstring).
+
+    Velocity models are drawn from ``velocity_model.coef_cov``, Coulomb + viscous friction
+    from ``friction_coulomb_viscous.<side>.cov``; axes without a covariance keep their model.
+
+    Parameters
+    ----------
+    profile : MachineProfile
+        The identified machine, with its covariances.
+    plant : PlantModel
+        The nominal plant.
+    n_draws : int
+        Plants wanted.
+    seed : int
+        Seed of the random generator.
+
+    Returns
+    -------
+    list of PlantModel
+        The drawn plants.
+    """
     from dbbkit.ident.arx import draw_parameters
     rng = np.random.default_rng([int(seed), 7])
     per_axis: dict[str, list] = {}
@@ -165,10 +255,31 @@ def predict_intervals(case: ReplayCase, des: ControllerDesign, profile: MachineP
                       ) -> tuple[dict[str, float], dict[str, list[float]]]:
     """Nominal objective metrics and their ``ci95`` (module docstring).
 
+    Parameters
+    ----------
+    case : ReplayCase
+        The recorded test.
+    des : ControllerDesign
+        The design replayed.
+    profile : MachineProfile
+        The identified machine (covariances of the draws).
+    controller : str
+        The controller configuration.
+    n_draws : int
+        Plant draws.
+    seed : int
+        Seed of the draws, quantiser phases and noise.
+    model_error_um : mapping of str to float, optional
+        Metric -> model error [µm] by which each side of the interval is widened.
+    plants : sequence of PlantModel, optional
+        Draws already made (default :func:`draw_plants`).
+
     Returns
     -------
-    nominal : dict metric -> value
-    ci95 : dict metric -> [lo, hi]
+    nominal : dict of str to float
+        Metric -> nominal prediction (units as :func:`objective_metrics`).
+    ci95 : dict of str to list of float
+        Metric -> ``[lo, hi]``.
     """
     nominal = objective_metrics(case, des, controller=controller)
     draws = list(plants) if plants is not None else draw_plants(profile, case.plant, n_draws,

@@ -40,7 +40,25 @@ PMC_OPTIONS = {"counts_per_mm": 1000.0, "rpm_per_count": 0.1, "amps_per_count": 
 
 @dataclass(frozen=True)
 class SampleSpec:
-    """One sample file: its name and the :func:`dbbkit.sim.simulate.simulate` arguments."""
+    """One sample file: its name and the :func:`dbbkit.sim.simulate.simulate` arguments.
+
+    Attributes
+    ----------
+    name : str
+        File name in ``sample_logs/`` (its suffix picks the format).
+    test : str
+        ``circle``, ``sweep``, ``prbs``...
+    controller : str
+        Controller configuration simulated (default the full integrated controller).
+    feed_mm_min : float
+        Feed [mm/min].
+    radius_mm : float
+        Circle radius [mm].
+    direction : {'ccw', 'cw'}
+        Direction of a circle.
+    axis : str
+        Axis of a sweep or PRBS test.
+    """
 
     name: str
     test: str
@@ -51,6 +69,14 @@ class SampleSpec:
     axis: str = "x"
 
     def kwargs(self) -> dict:
+        """The keyword arguments of :func:`dbbkit.sim.simulate.simulate` for this file.
+
+        Returns
+        -------
+        dict
+            ``test``, ``controller``, ``feed_mm_min``, ``radius_mm``, ``direction`` (and
+            ``axis`` for sweep and PRBS tests).
+        """
         kw = {"test": self.test, "controller": self.controller, "feed_mm_min": self.feed_mm_min,
               "radius_mm": self.radius_mm, "direction": self.direction}
         if self.test in ("sweep", "prbs"):
@@ -59,7 +85,13 @@ class SampleSpec:
 
 
 def specs() -> Iterator[SampleSpec]:
-    """Every file of ``sample_logs/``, in generation order."""
+    """Every file of ``sample_logs/``, in generation order.
+
+    Yields
+    ------
+    SampleSpec
+        One per file.
+    """
     for axis in ("x", "y"):
         yield SampleSpec(f"sweep_{axis.upper()}.pmc", "sweep", axis=axis)
         yield SampleSpec(f"prbs_{axis.upper()}.pmc", "prbs", axis=axis)
@@ -83,6 +115,26 @@ def specs() -> Iterator[SampleSpec]:
 def generate(folder: str | Path, *, force: bool = False, only: list[str] | None = None,
              verbose: bool = False) -> list[Path]:
     """Write the sample logs (or those whose names are in ``only``) into ``folder``.
+
+    Every log is simulated on the paper's machine (:func:`dbbkit.sim.machine.paper_vmc`)
+    with seed 0 and rounded to the recorder's resolution, so regenerating gives the same
+    files.
+
+    Parameters
+    ----------
+    folder : str or pathlib.Path
+        Output folder (created if missing).
+    force : bool
+        Overwrite existing files.
+    only : list of str, optional
+        File names to write (default all of :func:`specs`).
+    verbose : bool
+        Print each file written, its samples and size.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
 
     Raises
     ------
@@ -112,6 +164,18 @@ def generate(folder: str | Path, *, force: bool = False, only: list[str] | None 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m dbbkit.sim.samples [FOLDER] [--force] [--only NAME ...] [--list]``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0, or 2 on a :class:`~dbbkit.errors.DbbkitError` (one line on stderr).
+    """
     p = argparse.ArgumentParser(prog="python -m dbbkit.sim.samples",
                                 description="regenerate dbbkit's sample logs")
     p.add_argument("folder", nargs="?", default="sample_logs")

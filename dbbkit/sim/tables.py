@@ -136,7 +136,18 @@ def _metrics_of(entry: Mapping[str, Any], name: str) -> Mapping[str, Any] | None
 
 
 def table1(comparison: Mapping[str, Any]) -> dict[str, Any]:
-    """The paper's Table 1 computed from a comparison object (module docstring)."""
+    """The paper's Table 1 computed from a comparison object (module docstring).
+
+    Parameters
+    ----------
+    comparison : mapping
+        The comparison object of :mod:`dbbkit.sim.replay` (``comparison.json``).
+
+    Returns
+    -------
+    dict
+        ``{"rows", "marks", "columns"}`` (module docstring; errors in µm, changes in %).
+    """
     rows = []
     for block, before, after in STACK:
         cols = {}
@@ -170,7 +181,20 @@ def table1(comparison: Mapping[str, Any]) -> dict[str, Any]:
 
 def contour_by_feed(comparison: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Max and RMS contour error per configuration and feed, grouped by (test, radius,
-    direction) (module docstring)."""
+    direction) (module docstring).
+
+    Parameters
+    ----------
+    comparison : mapping
+        The comparison object of :mod:`dbbkit.sim.replay`.
+
+    Returns
+    -------
+    list of dict
+        One entry per (test, radius, direction): ``radius_mm``, ``direction``, ``test``,
+        ``feeds_mm_min``, ``paper_figures`` and ``series`` (configuration -> ``max_um``,
+        ``rms_um`` and their 95 % intervals per feed, µm).
+    """
     groups: dict[tuple, dict[str, Any]] = {}
     for e in comparison.get("logs", []):
         md = e.get("metadata") or {}
@@ -224,7 +248,18 @@ def _pick(groups: list[dict[str, Any]], radius: float) -> int | None:
 
 
 def paper_tables(comparison: Mapping[str, Any]) -> dict[str, Any]:
-    """``{"table1", "contour_by_feed", "figures"}`` of a comparison object."""
+    """``{"table1", "contour_by_feed", "figures"}`` of a comparison object.
+
+    Parameters
+    ----------
+    comparison : mapping
+        The comparison object of :mod:`dbbkit.sim.replay`.
+
+    Returns
+    -------
+    dict
+        ``comparison["tables"]`` (module docstring).
+    """
     groups = contour_by_feed(comparison)
     return {"table1": table1(comparison), "contour_by_feed": groups,
             "figures": {"15_16": _pick(groups, 50.0), "19_20": _pick(groups, 150.0)}}

@@ -36,8 +36,12 @@ from dbbkit.log.testkey import PLANE_AXES
 class PathGeometry:
     """Per-sample geometry of the reference path, for the CCC's variable gains.
 
-    ``sin_t``, ``cos_t``: the tangent angle of the path in the direction of travel;
-    ``kappa``: signed curvature [1/mm] (+1/R for a CCW arc, -1/R for CW, 0 on a line).
+    Attributes
+    ----------
+    sin_t, cos_t : numpy.ndarray
+        Sine and cosine of the path's tangent angle in the direction of travel.
+    kappa : numpy.ndarray
+        Signed curvature [1/mm] (+1/R for a CCW arc, -1/R for CW, 0 on a line).
     """
 
     sin_t: np.ndarray
@@ -75,6 +79,19 @@ class Trajectory:
 def feed_profile(length_mm: float, feed_mm_min: float, sample_period_s: float, *,
                  ramp_s: float = 0.2, dwell_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """Arc length ``s(t)`` [mm] and time [s] of a raised-cosine-ramped move of ``length_mm``.
+
+    Parameters
+    ----------
+    length_mm : float
+        Path length of the move [mm].
+    feed_mm_min : float
+        Feed at constant speed [mm/min].
+    sample_period_s : float
+        Sample period ``Ts`` [s].
+    ramp_s : float
+        Duration of each raised-cosine ramp (up and down) [s].
+    dwell_s : float
+        Standstill before and after the move [s].
 
     Returns
     -------
@@ -181,6 +198,38 @@ def circle(radius_mm: float = 50.0, feed_mm_min: float = 3000.0, direction: str 
     larger of ``overshoot_deg`` and the angle covering the feed ramp plus ``settle_s`` at
     constant feed. Metadata ``eval_start_s`` / ``eval_stop_s`` give the evaluation window.
 
+    Parameters
+    ----------
+    radius_mm : float
+        Circle radius [mm].
+    feed_mm_min : float
+        Feed [mm/min].
+    direction : {'ccw', 'cw'}
+        Direction of travel.
+    center_mm : (float, float)
+        Circle centre in the plane [mm].
+    start_angle_deg : float
+        Polar angle where the evaluation arc starts [deg].
+    revolutions : float
+        Revolutions at constant feed evaluated.
+    settle_s : float
+        Time at constant feed after the ramp before the evaluation arc [s].
+    overshoot_deg : float, optional
+        Least overshoot arc before and after the evaluation arc [deg].
+    ramp_s : float
+        Duration of each raised-cosine feed ramp [s].
+    dwell_s : float
+        Standstill before and after the move [s].
+    sample_period_s : float
+        Sample period ``Ts`` [s].
+    plane : {'xy', 'yz', 'zx'}
+        The plane of the path (its two axes get the reference).
+
+    Returns
+    -------
+    Trajectory
+        Reference positions [mm], the CCC geometry and the metadata of a circle test.
+
     Raises
     ------
     SimulationError
@@ -215,7 +264,33 @@ def circle(radius_mm: float = 50.0, feed_mm_min: float = 3000.0, direction: str 
 def line(start_mm: tuple[float, float], end_mm: tuple[float, float], feed_mm_min: float, *,
          ramp_s: float = 0.2, dwell_s: float = 0.1, sample_period_s: float = 1e-3,
          plane: str = "xy") -> Trajectory:
-    """A straight move from ``start_mm`` to ``end_mm`` with raised-cosine feed ramps."""
+    """A straight move from ``start_mm`` to ``end_mm`` with raised-cosine feed ramps.
+
+    Parameters
+    ----------
+    start_mm, end_mm : (float, float)
+        End points in the plane [mm].
+    feed_mm_min : float
+        Feed [mm/min].
+    ramp_s : float
+        Duration of each raised-cosine feed ramp [s].
+    dwell_s : float
+        Standstill before and after the move [s].
+    sample_period_s : float
+        Sample period ``Ts`` [s].
+    plane : {'xy', 'yz', 'zx'}
+        The plane of the path (its two axes get the reference).
+
+    Returns
+    -------
+    Trajectory
+        Reference positions [mm] and the line's geometry (test ``line``).
+
+    Raises
+    ------
+    SimulationError
+        Non-positive feed, a move too short for its ramps, or an unknown plane.
+    """
     dx, dy = end_mm[0] - start_mm[0], end_mm[1] - start_mm[1]
     length = math.hypot(dx, dy)
     if length <= 0:
@@ -232,7 +307,39 @@ def rounded_rectangle(width_mm: float = 100.0, height_mm: float = 60.0,
                       ramp_s: float = 0.2, dwell_s: float = 0.1, sample_period_s: float = 1e-3,
                       plane: str = "xy") -> Trajectory:
     """One lap of a ``width_mm`` x ``height_mm`` rectangle with rounded corners about
-    ``center_mm``, starting and ending at the middle of the bottom edge (test ``path``)."""
+    ``center_mm``, starting and ending at the middle of the bottom edge (test ``path``).
+
+    Parameters
+    ----------
+    width_mm, height_mm : float
+        Outer size of the rectangle [mm].
+    corner_radius_mm : float
+        Corner radius [mm], above 0 and below half the smaller side.
+    feed_mm_min : float
+        Feed [mm/min].
+    center_mm : (float, float)
+        Centre in the plane [mm].
+    direction : {'ccw', 'cw'}
+        Direction of travel.
+    ramp_s : float
+        Duration of each raised-cosine feed ramp [s].
+    dwell_s : float
+        Standstill before and after the move [s].
+    sample_period_s : float
+        Sample period ``Ts`` [s].
+    plane : {'xy', 'yz', 'zx'}
+        The plane of the path (its two axes get the reference).
+
+    Returns
+    -------
+    Trajectory
+        Reference positions [mm] and the path's geometry (curvature ``+-1/R`` on corners).
+
+    Raises
+    ------
+    SimulationError
+        Bad sizes, feed, direction or plane.
+    """
     r = corner_radius_mm
     if not (width_mm > 2 * r and height_mm > 2 * r and r > 0):
         raise SimulationError("need width, height > 2 corner radius > 0", field="corner_radius_mm")
@@ -288,6 +395,34 @@ def velocity_sweep(axis: str = "x", *, levels_rpm: tuple[float, ...] = SWEEP_LEV
     For each level ``v`` in ``levels_rpm`` the command goes to ``+v`` and then ``-v`` (each
     held ``plateau_s``), joined by raised-cosine transitions of ``ramp_s``, starting and
     ending at rest. The other axes are commanded zero.
+
+    Parameters
+    ----------
+    axis : str
+        The axis swept.
+    levels_rpm : tuple of float
+        Plateau velocities [rpm], each run in both directions.
+    plateau_s : float
+        Duration of each plateau [s].
+    ramp_s : float
+        Duration of each transition [s].
+    sample_period_s : float
+        Sample period [s].
+    lead_mm : float
+        Table travel per motor revolution [mm] (reference position = integral of the
+        command).
+    axes : tuple of str
+        All axes of the trajectory (the others are commanded zero).
+
+    Returns
+    -------
+    Trajectory
+        Velocity-command mode trajectory (test ``sweep``).
+
+    Raises
+    ------
+    SimulationError
+        ``axis`` not in ``axes``.
     """
     if axis not in axes:
         raise SimulationError(f"axis {axis!r} not in {axes}", field="axis")
@@ -321,8 +456,30 @@ def _ident_envelope(excitation: np.ndarray, offset_rpm: float, ts: float, lead_s
 
 
 def prbs_sequence(n: int, *, bits: int = 11, period: int = 1) -> np.ndarray:
-    """A maximum-length PRBS of +-1 from a ``bits``-bit Fibonacci LFSR (taps for 7, 9, 10, 11,
-    15 bits), each value held ``period`` samples, deterministic (all-ones start)."""
+    """A maximum-length PRBS of +-1 from a ``bits``-bit Fibonacci LFSR.
+
+    Taps are known for 7, 9, 10, 11 and 15 bits; each value is held ``period`` samples;
+    deterministic (all-ones start).
+
+    Parameters
+    ----------
+    n : int
+        Samples wanted.
+    bits : int
+        LFSR length (the sequence repeats after ``2**bits - 1`` values).
+    period : int
+        Samples each value is held.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``n`` values of +1 or -1.
+
+    Raises
+    ------
+    SimulationError
+        No taps known for ``bits``.
+    """
     taps = {7: (7, 6), 9: (9, 5), 10: (10, 7), 11: (11, 9), 15: (15, 14)}
     if bits not in taps:
         raise SimulationError(f"bits must be one of {sorted(taps)}", field="bits")
@@ -347,6 +504,36 @@ def prbs_excitation(axis: str = "x", *, duration_s: float = 8.0, offset_rpm: flo
 
     0.5 s raised-cosine ramp to the offset and 0.5 s settling, ``duration_s`` of PRBS of
     +-``amplitude_rpm``, then the ramp back to rest. The excitation window is in ``notes``.
+
+    Parameters
+    ----------
+    axis : str
+        The axis excited.
+    duration_s : float
+        Duration of the PRBS [s].
+    offset_rpm : float
+        Mean velocity command [rpm].
+    amplitude_rpm : float
+        PRBS amplitude about the offset [rpm].
+    period_samples : int
+        Samples each PRBS value is held.
+    sample_period_s : float
+        Sample period [s].
+    lead_mm : float
+        Table travel per motor revolution [mm] (reference position = integral of the
+        command).
+    axes : tuple of str
+        All axes of the trajectory (the others are commanded zero).
+
+    Returns
+    -------
+    Trajectory
+        Velocity-command mode trajectory (test ``prbs``).
+
+    Raises
+    ------
+    SimulationError
+        Not ``0 < amplitude_rpm < |offset_rpm|`` (the axis must never reverse).
     """
     if not 0 < amplitude_rpm < abs(offset_rpm):
         raise SimulationError("need 0 < amplitude_rpm < |offset_rpm| so the axis never "
@@ -365,7 +552,38 @@ def chirp_excitation(axis: str = "x", *, duration_s: float = 8.0, offset_rpm: fl
                      amplitude_rpm: float = 100.0, f0_hz: float = 0.5, f1_hz: float = 200.0,
                      sample_period_s: float = 1e-3, lead_mm: float = 10.0,
                      axes: tuple[str, ...] = ("x", "y")) -> Trajectory:
-    """Logarithmic chirp ``f0_hz`` -> ``f1_hz`` around ``offset_rpm`` (as :func:`prbs_excitation`)."""
+    """Logarithmic chirp ``f0_hz`` -> ``f1_hz`` around ``offset_rpm`` (as :func:`prbs_excitation`).
+
+    Parameters
+    ----------
+    axis : str
+        The axis excited.
+    duration_s : float
+        Duration of the chirp [s].
+    offset_rpm : float
+        Mean velocity command [rpm].
+    amplitude_rpm : float
+        Chirp amplitude about the offset [rpm].
+    f0_hz, f1_hz : float
+        Start and end frequencies [Hz].
+    sample_period_s : float
+        Sample period [s].
+    lead_mm : float
+        Table travel per motor revolution [mm] (reference position = integral of the
+        command).
+    axes : tuple of str
+        All axes of the trajectory (the others are commanded zero).
+
+    Returns
+    -------
+    Trajectory
+        Velocity-command mode trajectory (test ``chirp``).
+
+    Raises
+    ------
+    SimulationError
+        Not ``0 < amplitude_rpm < |offset_rpm|``.
+    """
     from scipy.signal import chirp
 
     if not 0 < amplitude_rpm < abs(offset_rpm):
@@ -384,7 +602,24 @@ def chirp_excitation(axis: str = "x", *, duration_s: float = 8.0, offset_rpm: fl
 
 def circle_geometry(x_mm: np.ndarray, y_mm: np.ndarray, center_mm: tuple[float, float],
                     radius_mm: float, direction: str) -> PathGeometry:
-    """CCC geometry of a circular reference: tangent = polar angle +- 90 deg, kappa = +-1/R."""
+    """CCC geometry of a circular reference: tangent = polar angle +- 90 deg, kappa = +-1/R.
+
+    Parameters
+    ----------
+    x_mm, y_mm : numpy.ndarray
+        Reference positions in the plane [mm].
+    center_mm : (float, float)
+        Circle centre [mm].
+    radius_mm : float
+        Circle radius [mm].
+    direction : {'ccw', 'cw'}
+        Direction of travel.
+
+    Returns
+    -------
+    PathGeometry
+        Tangent per sample and constant curvature.
+    """
     sgn = 1.0 if direction == "ccw" else -1.0
     phi = np.arctan2(np.asarray(y_mm) - center_mm[1], np.asarray(x_mm) - center_mm[0])
     th = phi + sgn * np.pi / 2
@@ -393,9 +628,25 @@ def circle_geometry(x_mm: np.ndarray, y_mm: np.ndarray, center_mm: tuple[float, 
 
 def sampled_geometry(x_mm: np.ndarray, y_mm: np.ndarray, sample_period_s: float, *,
                      min_speed_mm_s: float = 1e-3) -> PathGeometry:
-    """CCC geometry of an arbitrary sampled reference: tangent from central differences
-    (held through standstill), ``kappa = 0`` (Koren's line gains; curvature is not
-    estimated from samples, which may be quantised)."""
+    """CCC geometry of an arbitrary sampled reference.
+
+    The tangent comes from central differences (held through standstill), ``kappa = 0``
+    (Koren's line gains; curvature is not estimated from samples, which may be quantised).
+
+    Parameters
+    ----------
+    x_mm, y_mm : numpy.ndarray
+        Reference positions in the plane [mm].
+    sample_period_s : float
+        Sample period [s].
+    min_speed_mm_s : float
+        Speed below which the previous tangent is held [mm/s].
+
+    Returns
+    -------
+    PathGeometry
+        Tangent per sample, zero curvature.
+    """
     dx = np.gradient(np.asarray(x_mm, float))
     dy = np.gradient(np.asarray(y_mm, float))
     moving = np.hypot(dx, dy) > min_speed_mm_s * sample_period_s

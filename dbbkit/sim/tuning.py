@@ -10,7 +10,6 @@ then computes the prediction intervals of the final and the paper design.
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -36,7 +35,20 @@ __all__ = ["tune", "TuneResult", "make_case", "objective_metrics",
 # ---- tune ---------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class TuneResult:
-    """What :func:`tune` found: the tuned design and its ``tuning`` record."""
+    """What :func:`tune` found: the tuned design and its ``tuning`` record.
+
+    Attributes
+    ----------
+    design : ControllerDesign
+        The tuned design (its ``tuning`` record attached).
+    paper : ControllerDesign
+        The paper design on the same profile (the starting point and the reference).
+    record : dict
+        The ``tuning`` record: space, constraints, search, predicted metrics and intervals
+        of both designs (errors in µm).
+    cases : tuple of ReplayCase
+        The recorded tests tuned on.
+    """
 
     design: ControllerDesign
     paper: ControllerDesign
@@ -68,7 +80,25 @@ def objective_batch(cases: Sequence[ReplayCase], designs: Sequence[ControllerDes
     designs of a case run in one call of the batched kernel
     (:func:`dbbkit.sim.objective.replay_objectives`, threads across the cores); without,
     one run per pair through :func:`dbbkit.sim.prediction.objective_metrics` (the same
-    numbers, a test checks it)."""
+    numbers, a test checks it).
+
+    Parameters
+    ----------
+    cases : sequence of ReplayCase
+        The recorded tests.
+    designs : sequence of ControllerDesign
+        The candidate designs.
+    controller : str
+        The controller configuration replayed.
+    preps : sequence, optional
+        :func:`dbbkit.sim.objective.prepare_replay` of each case's log.
+
+    Returns
+    -------
+    list of list of dict
+        ``out[design][case]``: metric -> value (units as
+        :func:`dbbkit.sim.prediction.objective_metrics`).
+    """
     if preps is None:
         return [[objective_metrics(c, d, controller=controller) for c in cases]
                 for d in designs]
@@ -86,7 +116,22 @@ def limit_bases(cases, paper_metrics, base: str = "recorded-or-paper"
     ``vcmd_<a>`` / ``cur_<a>``, or (``base='recorded-or-paper'``, the default) the larger
     of it and the paper design's predicted maximum, so that the paper design itself is
     always within the limits (on the sample logs it needs 1.4 x the recorded P+VFF current
-    on Y at the reversals, where its friction compensation steps)."""
+    on Y at the reversals, where its friction compensation steps).
+
+    Parameters
+    ----------
+    cases : sequence of ReplayCase
+        The recorded tests (their ``recorded_max``).
+    paper_metrics : sequence of dict
+        The paper design's objective metrics per case.
+    base : {'recorded', 'recorded-or-paper'}
+        Which maximum the limits refer to.
+
+    Returns
+    -------
+    list of dict of str to float
+        Per case, ``vcmd_<a>`` [rpm] and ``cur_<a>`` [torque unit] -> the limit base.
+    """
     out = []
     for c, pm in zip(cases, paper_metrics):
         d = {}
@@ -130,8 +175,10 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
     profile : MachineProfile
         The identified machine (with covariances for the intervals and robust stability).
     space : TuningSpace, optional
+        Parameters and bounds (default :class:`~dbbkit.control.tune.TuningSpace`).
     constraints : TuningConstraints, optional
-    maxiter, popsize, seed
+        Margins and limits (default :class:`~dbbkit.control.tune.TuningConstraints`).
+    maxiter, popsize, seed : int
         Differential-evolution budget and seed (:func:`dbbkit.control.tune.optimise`).
     n_draws : int
         Plant draws for the prediction intervals of the final and the paper design.
@@ -140,10 +187,16 @@ def tune(logs: Sequence[ServoLog], profile: MachineProfile, *, space=None, const
         which parameters matter).
     progress : callable, optional
         Receives progress lines (candidates evaluated, best so far).
+    progress_every_s : float
+        Least time between progress lines [s].
+    smooth_hz : float, optional
+        Smoothing of quantised commands (:func:`dbbkit.sim.replay.prepare_reference`: None
+        smooths only a quantised command, 0 never, a positive value at that cut-off [Hz]).
 
     Returns
     -------
     TuneResult
+        The tuned design, the paper design and the record.
 
     Raises
     ------
@@ -295,7 +348,3 @@ def _satisfied(value: float, limit: Sequence[Any]) -> bool:
 
 def _improvement_pct(before: float, after: float) -> float | None:
     return None if not before else 100.0 * (before - after) / before
-
-
-def stderr_progress(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
