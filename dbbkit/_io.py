@@ -22,7 +22,26 @@ def _umask() -> int:
 
 
 def check_writable(path: str | os.PathLike, *, force: bool = False) -> Path:
-    """Raise :class:`OutputError` if ``path`` exists (without ``force``) or its folder is unusable."""
+    """Raise :class:`OutputError` if ``path`` exists (without ``force``) or its folder is unusable.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The destination file.
+    force : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        The file exists (without ``force``), is a directory, or its folder is missing or
+        not writable.
+    """
     p = Path(path)
     if p.exists() and not force:
         raise OutputError("output already exists; pass --force (force=True) to overwrite",
@@ -40,6 +59,27 @@ def check_writable(path: str | os.PathLike, *, force: bool = False) -> Path:
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, force: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; move it into place when the block succeeds.
+
+    The temporary file is removed on any error; a destination that appeared meanwhile is
+    not overwritten without ``force``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The destination file.
+    force : bool
+        Replace an existing file.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write (created empty, with the usual permissions).
+
+    Raises
+    ------
+    OutputError
+        The file exists (without ``force``), is a directory, or its folder is missing or
+        not writable; or the temporary file cannot be made or moved.
 
     Examples
     --------
@@ -69,21 +109,74 @@ def atomic_path(path: str | os.PathLike, *, force: bool = False) -> Iterator[Pat
 
 
 def write_text(path: str | os.PathLike, text: str, *, force: bool = False) -> Path:
-    """Atomically write UTF-8 text."""
+    """Atomically write UTF-8 text.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The destination file.
+    text : str
+        The content.
+    force : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        The file exists (without ``force``), is a directory, or its folder is missing or
+        not writable.
+    """
     with atomic_path(path, force=force) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes, *, force: bool = False) -> Path:
-    """Atomically write bytes."""
+    """Atomically write bytes.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The destination file.
+    data : bytes
+        The content.
+    force : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    OutputError
+        The file exists (without ``force``), is a directory, or its folder is missing or
+        not writable.
+    """
     with atomic_path(path, force=force) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
 def sha256_file(path: str | os.PathLike | None) -> str | None:
-    """Hex SHA-256 of a file's bytes, streamed; None when there is no readable file."""
+    """Hex SHA-256 of a file's bytes, streamed; None when there is no readable file.
+
+    Parameters
+    ----------
+    path : str or path-like or None
+        The file.
+
+    Returns
+    -------
+    str or None
+        64 hex digits, or None for no path or an unreadable file.
+    """
     import hashlib
     if not path:
         return None
@@ -98,14 +191,36 @@ def sha256_file(path: str | os.PathLike | None) -> str | None:
 
 
 def sha256_text(text: str) -> str:
-    """Hex SHA-256 of the file :func:`write_text` writes for ``text`` (its UTF-8 bytes)."""
+    """Hex SHA-256 of the file :func:`write_text` writes for ``text`` (its UTF-8 bytes).
+
+    Parameters
+    ----------
+    text : str
+        The text.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
     import hashlib
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def json_safe(obj):
     """Plain JSON values: mappings and sequences recursed, numpy scalars to int/float/bool,
-    NaN and inf to None (JSON has no NaN; dbbkit writes ``null``)."""
+    NaN and inf to None (JSON has no NaN; dbbkit writes ``null``).
+
+    Parameters
+    ----------
+    obj : object
+        A value made of mappings, sequences, numpy arrays and scalars, str, None.
+
+    Returns
+    -------
+    object
+        The same structure of dict, list, int, float, bool, str and None.
+    """
     import math
     from collections.abc import Mapping
 

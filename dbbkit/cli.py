@@ -348,7 +348,13 @@ def _ballbar_options(sp: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (exposed for the docs and tests)."""
+    """The argument parser (exposed for the docs and tests).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``dbbkit`` with every subcommand of DESIGN.md.
+    """
     from dbbkit.log.configuration import CONFIGURATIONS, FULL
     names = ", ".join(c.name for c in CONFIGURATIONS)
     common = argparse.ArgumentParser(add_help=False)
@@ -552,7 +558,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; return the exit code."""
+    """Run the CLI; return the exit code.
+
+    Every :class:`~dbbkit.errors.DbbkitError` becomes exit code 2 and one line on stderr
+    (a traceback only with ``--debug``); a batch regression beyond its tolerance is exit
+    code 1.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 1 for a regression, 2 for bad input.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     from dbbkit._blas import single_threaded_blas_for_process

@@ -46,7 +46,31 @@ PIPELINE_TUNE_BUDGET = {"maxiter": 6, "popsize": 4, "n_draws": 12}
 
 @dataclass
 class PipelineResult:
-    """What :func:`run_pipeline` wrote and used."""
+    """What :func:`run_pipeline` wrote and used.
+
+    Attributes
+    ----------
+    outdir : pathlib.Path
+        The output folder.
+    report : pathlib.Path
+        ``report.html``.
+    profile : pathlib.Path
+        ``profile.json`` (the identified machine).
+    design : pathlib.Path
+        ``design.json`` (the paper's controller designed on it).
+    replay : pathlib.Path or None
+        The ``replay/`` folder (None when no recorded test was replayed).
+    logs : list of str
+        Every log read.
+    identification_logs : list of str
+        Those used for identification.
+    replayed_logs : list of str
+        Those replayed.
+    skipped : list of str
+        Files skipped (not logs).
+    tuned_design : pathlib.Path or None
+        ``tuned_design.json`` with ``tune=True``.
+    """
 
     outdir: Path
     report: Path
@@ -67,6 +91,21 @@ def discover_logs(folder: str | os.PathLike) -> tuple[list[ServoLog], list[str]]
     Files that no format recognises (READMEs, baselines) are skipped and listed; a file
     that looks like a log but cannot be read, or a recognised but malformed one, raises
     its :class:`~dbbkit.errors.DbbkitError`.
+
+    Parameters
+    ----------
+    folder : str or path-like
+        The folder.
+
+    Returns
+    -------
+    (list of ServoLog, list of str)
+        The logs, and the paths of the files skipped.
+
+    Raises
+    ------
+    DbbkitError
+        Not a folder, no log in it, or a file that looks like a log but cannot be read.
     """
     from dbbkit.batch.discover import discover_logs as find
     from dbbkit.log.registry import read_log
@@ -108,6 +147,7 @@ def is_recorded_test(log: ServoLog,
     Returns
     -------
     bool
+        Whether the log is a circle, line or path test recorded with one of them.
     """
     if log.metadata.test not in REPLAYED_TESTS:
         return False

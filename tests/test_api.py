@@ -53,13 +53,6 @@ DOCUMENTED_PRIVATE_MODULES = ("dbbkit._io", "dbbkit._record")
 #: module -> names still undocumented ("Class.method" for methods, "*" for the whole module).
 #: It only shrinks.
 EXEMPT: dict[str, tuple[str, ...]] = {
-    "dbbkit._io": (
-        "atomic_path", "check_writable", "json_safe", "sha256_file", "sha256_text",
-        "write_bytes", "write_text",
-    ),
-    "dbbkit.cli": (
-        "build_parser", "main",
-    ),
     "dbbkit.dbb.diagnosis": (
         "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
     ),
@@ -67,9 +60,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
         "NoiseModel", "NoiseModel.coefficient_covariance", "NoiseModel.effective_samples",
         "NoiseModel.order", "NoiseModel.simulate", "NoiseModel.spectrum", "fit_ar",
         "running_mean_sigma",
-    ),
-    "dbbkit.pipeline": (
-        "PipelineResult", "discover_logs",
     ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
