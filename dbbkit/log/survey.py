@@ -33,7 +33,6 @@ ROLE_WORDS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("cmd", ("cmd", "command", "ref", "set", "target", "soll", "demand")),
     ("fb", ("act", "enc", "fb", "feedback", "pos", "ist", "meas")),
 )
-CMD_WORDS = ROLE_WORDS[2][1]
 TIME_NAMES = ("t", "time", "times", "zeit", "timestamp", "sec", "seconds", "ms", "us")
 
 

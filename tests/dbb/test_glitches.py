@@ -42,7 +42,6 @@ def test_nothing_found_on_clean_commands(case):
         log = circle_log(50.0, 3000.0, "ccw")
         u, v = log["x_cmd"], log["y_cmd"]
     elif case == "quantised_slow":  # 1 um counts, 0.6 count per sample: steps of 0 and 1
-        t = np.arange(20000) * 1e-3
         u = np.round(0.6e-3 * np.arange(20000) / 1e-3) * 1e-3
         v = np.zeros_like(u)
     elif case == "every_other":  # recorded at twice the interpolator rate

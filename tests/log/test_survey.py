@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from hypothesis import strategies as st
 from dbbkit import read_log, write_log
 from dbbkit.cli import main
 from dbbkit.errors import UnknownFormatError
-from dbbkit.log.survey import detect_layout, guess_signal, survey, suggest_map
+from dbbkit.log.survey import detect_layout, guess_signal, survey
 from .formats.test_mapped import SEMICOLON, _tsv_headerless
 from .matlab_fixtures import write_dspace, write_dspace_v73
 

@@ -70,9 +70,6 @@ class PathError(LookupError):
     """A path into a MATLAB tree that does not resolve; the message says where and why."""
 
 
-_CLASS = {"f": "double", "i": "int", "u": "uint", "b": "logical", "c": "complex"}
-
-
 def dims(shape: tuple[int, ...]) -> str:
     """MATLAB's ``20000x7`` notation."""
     return "x".join(str(int(s)) for s in shape) if shape else "1x1"
