@@ -4,12 +4,17 @@ The library API (everything the CLI does):
 
 - :func:`read_log`, :func:`write_log` -- any supported log format (:mod:`dbbkit.log`)
 - :func:`analyze` -- tracking/contour error, ISO 230-4 circular test, diagnosis
+- :func:`analyze_ballbar` -- a ballbar capture (:func:`read_capture`, :func:`load_ballbar_test`),
+  fused with encoder logs; :func:`feed_sweep` -- one circle at several feeds
 - :func:`identify` -- ARX velocity models and friction models -> machine profile
 - :func:`design` -- the integrated controller (P, ZPETC, DDOB, CCC, NC, VFF)
 - :func:`simulate` -- closed-loop simulation of a built-in or identified machine
 - :func:`replay` -- what-if: recorded commands through every controller configuration
+- :func:`tune` -- the integrated controller's parameters tuned on recorded tests
 - :func:`render_report` -- self-contained HTML report of files; :class:`Report` of objects
 - :func:`run_batch` -- folders of logs against a baseline
+- :func:`run_pipeline` -- identify, design, replay and report a folder (``dbbkit pipeline``)
+- ``format_*`` -- the plain-text summaries the CLI prints (:mod:`dbbkit.report.text`)
 """
 from __future__ import annotations
 
@@ -29,6 +34,10 @@ _API = {
     "builtin_profile": "dbbkit.ident.profile",
     "analyze": "dbbkit.dbb.analyze",
     "analyze_details": "dbbkit.dbb.analyze",
+    "analyze_ballbar": "dbbkit.dbb.ballbar",
+    "load_ballbar_test": "dbbkit.log.ballbar",
+    "read_capture": "dbbkit.log.ballbar_capture",
+    "feed_sweep": "dbbkit.dbb.feed_sweep",
     "CircleAnalysis": "dbbkit.dbb.result",
     "PathAnalysis": "dbbkit.dbb.result",
     "analysis_from_json": "dbbkit.dbb.result",
@@ -40,6 +49,10 @@ _API = {
     "ControllerDesign": "dbbkit.control.design",
     "design_to_json": "dbbkit.control.design",
     "design_from_json": "dbbkit.control.design",
+    "load_design": "dbbkit.control.design",
+    "tune": "dbbkit.sim.tuning",
+    "TuningSpace": "dbbkit.control.tune",
+    "TuningConstraints": "dbbkit.control.tune",
     "replay_to_folder": "dbbkit.sim.replay_folder",
     "run_pipeline": "dbbkit.pipeline",
     "identify": "dbbkit.ident.identify",
@@ -50,6 +63,7 @@ _API = {
     "Configuration": "dbbkit.log.configuration",
     "render_report": "dbbkit.report.html",
     "Report": "dbbkit.report.report",
+    "render_ballbar_report": "dbbkit.report.fusion",
     "run_batch": "dbbkit.batch",
     "format_info": "dbbkit.report.text",
     "format_summary": "dbbkit.report.text",

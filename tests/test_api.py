@@ -246,11 +246,34 @@ def test_public_name_resolves(name):
     assert getattr(dbbkit, name) is not None
 
 
+#: each CLI subcommand -> the library calls it makes (all exported from ``dbbkit``)
+CLI_FUNCTIONS = {
+    "info": ("file_info", "format_info"),
+    "convert": ("read_log", "write_log"),
+    "analyze": ("analyze", "analyze_details", "pair_directions", "format_summary",
+                "feed_sweep", "format_feed_sweep", "analyze_ballbar", "load_ballbar_test",
+                "read_capture", "format_fusion", "render_report", "render_ballbar_report"),
+    "identify": ("identify", "format_identification"),
+    "design": ("design", "load_profile", "format_design"),
+    "simulate": ("simulate", "load_profile", "write_log"),
+    "replay": ("replay", "replay_to_folder", "format_comparison"),
+    "tune": ("tune", "load_design", "TuningSpace", "TuningConstraints", "format_tuning"),
+    "report": ("render_report", "render_ballbar_report"),
+    "batch": ("run_batch", "format_batch"),
+    "pipeline": ("run_pipeline",),
+}
+
+
 def test_what_the_cli_does_is_exported():
-    for name in ("read_log", "write_log", "file_info", "analyze", "analyze_details",
-                 "pair_directions", "identify", "design", "simulate", "replay",
-                 "replay_to_folder", "render_report", "run_batch", "run_pipeline"):
-        assert name in dbbkit.__all__, name
+    import argparse
+
+    from dbbkit.cli import build_parser
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == set(CLI_FUNCTIONS), "a subcommand is missing from CLI_FUNCTIONS"
+    for command, names in CLI_FUNCTIONS.items():
+        for name in names:
+            assert name in dbbkit.__all__, (command, name)
+            assert callable(getattr(dbbkit, name)), (command, name)
 
 
 def test_the_walk_finds_every_module_and_the_exemptions_name_real_ones():
