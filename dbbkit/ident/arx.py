@@ -100,7 +100,7 @@ def _detrended(us, ys, detrend: bool):
             umeans, ymeans)
 
 
-def _check_excitation(us: list[np.ndarray], n_params: int, nb: int, rows: int) -> None:
+def _check_excitation(us: list[np.ndarray], n_params: int, rows: int) -> None:
     if all(np.ptp(e) == 0.0 for e in us):
         raise IdentificationError(
             "the input (velocity command) is constant: ARX identification needs an exciting "
@@ -150,7 +150,9 @@ def information_criteria(loss: float, n_rows: int, n_params: int) -> dict[str, f
     Returns
     -------
     dict of str to float
-        ``fpe = V (1 + d/N) / (1 - d/N)``, ``aic = N ln V + 2 d``, ``bic = N ln V + d ln N``.
+        ``fpe = V (1 + d/N) / (1 - d/N)`` (inf for ``d >= N``), ``aic = N ln V + 2 d + c``,
+        ``bic = N ln V + d ln N + c`` with ``c = N (ln 2 pi + 1)`` (the Gaussian
+        log-likelihood's constant).
     """
     n, d = n_rows, n_params
     logv = np.log(loss) if loss > 0 else -np.inf
@@ -255,7 +257,7 @@ class ArxModel:
         blocks = [(_regressor(ue, ye, self.na, self.nb, self.nk, n0))
                   for ue, ye in zip(us, ys) if ye.size > n0]
         rows = sum(b[1].size for b in blocks)
-        _check_excitation(us, self.n_params, self.nb, rows)
+        _check_excitation(us, self.n_params, rows)
         phi = np.vstack([b[0] for b in blocks])
         target = np.concatenate([b[1] for b in blocks])
         scale = np.sqrt(np.mean(phi ** 2, axis=0))
@@ -611,7 +613,7 @@ def select_order(u, y, *, sample_time_s: float, na=DEFAULT_NA, nb=DEFAULT_NB, nk
             phi[:, cols_y + lag] = ue[n0 - lag:n - lag]
         blocks.append((phi, ye[n0:]))
     rows = sum(b[1].size for b in blocks)
-    _check_excitation(us, max_params, max(nb_g), rows)
+    _check_excitation(us, max_params, rows)
     phi = np.vstack([b[0] for b in blocks])
     target = np.concatenate([b[1] for b in blocks])
     scale = np.sqrt(np.mean(phi ** 2, axis=0))

@@ -522,7 +522,7 @@ def _stribeck(av: np.ndarray, sgn: float, p: dict) -> np.ndarray:
     return sgn * (fc + (fs - fc) * np.exp(-(av / vs) ** 2)) + p["viscous_per_rpm"] * sgn * av
 
 
-def _sides(v, y, min_points: int):
+def _sides(v, min_points: int):
     pos, neg = v > 0, v < 0
     for name, m in (("positive", pos), ("negative", neg)):
         if m.sum() < min_points:
@@ -543,11 +543,15 @@ def fit_coulomb_viscous(v_rpm, tau) -> SidedFit:
     Returns
     -------
     SidedFit
-        ``Fc`` [A] and ``b`` [A/rpm] per side (the caller, :func:`fit_friction`, checks
-        that each side has at least two plateaus).
+        ``Fc`` [A] and ``b`` [A/rpm] per side.
+
+    Raises
+    ------
+    IdentificationError
+        Fewer than two plateaus on a side.
     """
     v, y = np.asarray(v_rpm, float), np.asarray(tau, float)
-    pos, neg = _sides(v, y, 2)
+    pos, neg = _sides(v, 2)
     params = {}
     rss = 0.0
     for name, m, sgn in (("positive", pos, 1.0), ("negative", neg, -1.0)):
@@ -583,9 +587,14 @@ def fit_stribeck(v_rpm, tau, *, start: SidedFit | None = None) -> SidedFit:
     -------
     SidedFit
         ``Fc``, ``Fs`` [A], ``vs`` [rpm] and ``b`` [A/rpm] per side.
+
+    Raises
+    ------
+    IdentificationError
+        Fewer than four plateaus on a side.
     """
     v, y = np.asarray(v_rpm, float), np.asarray(tau, float)
-    pos, neg = _sides(v, y, 4)
+    pos, neg = _sides(v, 4)
     start = start or fit_coulomb_viscous(v, y)
     params = {}
     rss = 0.0

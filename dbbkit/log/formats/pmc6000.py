@@ -179,8 +179,7 @@ def _hget(header: Mapping[str, str], key: str) -> str | None:
     return None
 
 
-def _hfloat(header: Mapping[str, str], key: str, path: Path, *, line: int | None = None
-            ) -> float | None:
+def _hfloat(header: Mapping[str, str], key: str, path: Path) -> float | None:
     raw = _hget(header, key)
     if raw is None or raw == "":
         return None
