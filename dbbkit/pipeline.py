@@ -194,6 +194,7 @@ def run_pipeline(folder: str | os.PathLike, outdir: str | os.PathLike, *,
     Returns
     -------
     PipelineResult
+        The files written and the logs used.
 
     Raises
     ------

@@ -624,6 +624,7 @@ def fuse(capture: BallbarCapture, test: BallbarTest, encoder_logs: Sequence[Serv
     Returns
     -------
     FusionResult
+        Alignments, inside/outside-loop diagnoses, agreement [µm] and per-sample traces.
 
     Raises
     ------

@@ -190,8 +190,11 @@ class ArxModel:
     fit_percent_ : float
         Alias of ``fit_percent_simulation_`` (the figure recorded in the profile).
     loss_, fpe_, aic_, bic_ : float
+        Loss ``V`` and the criteria of :func:`information_criteria`.
     n_rows_ : int
+        Regression rows of the fit.
     sample_time_s_ : float
+        Sample period given to :meth:`fit` [s].
     """
 
     _constraints = {"na": ">= 0 int", "nb": ">= 1 int", "nk": ">= 0 int", "detrend": "bool"}

@@ -221,6 +221,7 @@ class IdentificationResult:
     profile : MachineProfile
         The identified machine (``profile.save(path)`` writes ``dbbkit identify``'s JSON).
     machine : str
+        The profile's machine name.
     sample_period_s : float
         Common sample period of the logs [s].
     lead_mm : float
@@ -232,6 +233,7 @@ class IdentificationResult:
     axes : mapping of axis to AxisReport
         Fits, curves and spectra per axis (what the HTML report plots).
     notes : tuple of str
+        What the identification noticed (unused logs, estimated lead...).
     """
 
     profile: MachineProfile
@@ -625,6 +627,7 @@ def identify(logs, *, machine: str | None = None,
     Parameters
     ----------
     logs : ServoLog, path, or sequence of them
+        Identification logs (sweeps, PRBS, chirps); others are noted and not used.
     machine : str, optional
         Profile name; default the logs' ``machine`` metadata, else ``'unknown'``.
     lead_mm : float, optional
@@ -632,6 +635,7 @@ def identify(logs, *, machine: str | None = None,
     orders : (na, nb, nk) or mapping axis -> (na, nb, nk), optional
         Fixed ARX orders instead of automatic selection.
     criterion : {'bic', 'aic', 'fpe'}
+        Information criterion of the ARX order selection.
     friction_bounds, friction_orders, continuous, plateau_criteria
         Passed to :func:`dbbkit.ident.friction.fit_friction` / ``detect_plateaus``.
 

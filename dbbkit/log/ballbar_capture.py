@@ -63,6 +63,7 @@ class BallbarCapture:
     Attributes
     ----------
     sample_index : ndarray of int64
+        The bar's sample counter (a gap is a dropped sample).
     time_s : ndarray
         The bar's clock [s] (``sample_index / nominal_sample_rate_hz``).
     length_delta_um : ndarray
@@ -70,7 +71,9 @@ class BallbarCapture:
     host_rx_elapsed_s : ndarray
         Host receive time [s].
     nominal_sample_rate_hz : float
+        The bar's sample rate [Hz] (``capture.json``).
     downsampling_factor : int
+        Samples of the bar per recorded sample (``capture.json``).
     info : mapping
         ``capture.json`` as read.
     path : str or None

@@ -23,6 +23,7 @@ def file_info(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     Parameters
     ----------
     path : str or path-like
+        The file.
     map : str or path-like, optional
         A TOML column map.
     allow_time_jumps : bool

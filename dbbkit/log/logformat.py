@@ -30,6 +30,7 @@ class LogFormat:
         True if ``head`` (the first :data:`SNIFF_BYTES` of the file) is this format.
         Must not raise.
     read : callable(path: Path, **options) -> ServoLog, or None if write-only
+        Parses the file (reader options such as ``map`` or ``ballbar_test``).
     write : callable(log: ServoLog, path: Path, **options) -> None, or None if read-only
         Writes to exactly ``path`` (the registry handles atomicity and ``force``).
     description : str

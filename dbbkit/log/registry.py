@@ -347,6 +347,7 @@ def write_log(log: ServoLog, path: str | os.PathLike, *, format: str | None = No
     Parameters
     ----------
     log : ServoLog
+        The log to write.
     path : str or path-like
         The file to write.
     format : str, optional

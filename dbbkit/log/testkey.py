@@ -35,6 +35,7 @@ class TestKey:
     Attributes
     ----------
     machine, test, feedback : str or None
+        The metadata keys of those names.
     controller : str or None
         Canonical configuration name (:func:`dbbkit.log.configuration.canonical_controller`:
         ``p+vff``, ``P-VFF`` and ``P+VFF`` are one controller); a name that is not a
@@ -123,6 +124,7 @@ def pair_directions(metadatas: Sequence[Metadata | Mapping[str, Any]], *,
     Returns
     -------
     Pairing
+        The groups (pairs and single logs) and the warnings.
     """
     mds = [_md(m) for m in metadatas]
     n = len(mds)

@@ -63,6 +63,7 @@ class Trajectory:
     velocity_command_rpm : mapping axis -> ndarray or None
         Open-loop (velocity-command mode) input; None for closed-loop tests.
     geometry : PathGeometry or None
+        Tangent and curvature per sample for the CCC (None for velocity-command tests).
     metadata : mapping
         DESIGN.md metadata keys (``test``, ``feed_mm_min``, ``radius_mm``...), and extra
         keys (``eval_start_s``, ``eval_stop_s`` for circles).
