@@ -63,7 +63,7 @@ _API = {
     "Configuration": "dbbkit.log.configuration",
     "render_report": "dbbkit.report.html",
     "Report": "dbbkit.report.report",
-    "render_ballbar_report": "dbbkit.report.fusion",
+    "render_ballbar_report": "dbbkit.report.html",
     "run_batch": "dbbkit.batch",
     "format_info": "dbbkit.report.text",
     "format_summary": "dbbkit.report.text",
