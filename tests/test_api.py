@@ -56,11 +56,6 @@ EXEMPT: dict[str, tuple[str, ...]] = {
     "dbbkit.dbb.diagnosis": (
         "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
     ),
-    "dbbkit.dbb.noise": (
-        "NoiseModel", "NoiseModel.coefficient_covariance", "NoiseModel.effective_samples",
-        "NoiseModel.order", "NoiseModel.simulate", "NoiseModel.spectrum", "fit_ar",
-        "running_mean_sigma",
-    ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
     ),

@@ -43,11 +43,20 @@ MAX_ORDER = 8
 
 @dataclass(frozen=True)
 class NoiseModel:
-    """A fitted AR(p) noise model (module docstring); units of the residual (µm).
+    """A fitted AR(p) noise model (module docstring); the residual's unit is µm.
 
-    ``phi`` are the AR coefficients ``phi_1..phi_p``, ``innovation_sigma_um`` the
-    innovation standard deviation, ``sigma_um`` the marginal standard deviation,
-    ``innovations`` the fitted innovations (for resampling), ``n`` the samples used.
+    Attributes
+    ----------
+    phi : numpy.ndarray
+        AR coefficients ``phi_1..phi_p`` (empty for white noise).
+    innovation_sigma_um : float
+        Standard deviation of the innovations ``w_t`` [µm].
+    sigma_um : float
+        Marginal standard deviation of the process, ``sqrt(gamma(0))`` [µm].
+    n : int
+        Samples the fit used (those kept).
+    innovations : numpy.ndarray
+        Fitted innovations [µm], resampled by :meth:`simulate`.
     """
 
     phi: np.ndarray
@@ -58,6 +67,7 @@ class NoiseModel:
 
     @property
     def order(self) -> int:
+        """The AR order ``p``."""
         return int(self.phi.size)
 
     @property
@@ -74,11 +84,35 @@ class NoiseModel:
         return float(max(s0 / self.sigma_um ** 2, 1e-3))
 
     def effective_samples(self, n: int) -> float:
-        """Effective number of independent samples of a mean of ``n`` consecutive ones."""
+        """Effective number of independent samples of a mean of ``n`` consecutive ones.
+
+        ``n / tau`` with ``tau`` the integrated correlation time (at least 1).
+
+        Parameters
+        ----------
+        n : int
+            Consecutive samples averaged.
+
+        Returns
+        -------
+        float
+            ``n_eff``, at least 1.
+        """
         return float(max(1.0, n / max(self.correlation_time, 1.0)))
 
     def spectrum(self, freq_cycles_per_sample: np.ndarray) -> np.ndarray:
-        """Two-sided power spectral density ``S(f)`` [µm^2 per cycle/sample]."""
+        """Two-sided power spectral density ``S(f) = sigma_w^2 / |1 - sum phi_k e^{-2 pi i f k}|^2``.
+
+        Parameters
+        ----------
+        freq_cycles_per_sample : array_like
+            Frequencies [cycles/sample] (0.5 is the Nyquist frequency).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``S(f)`` [µm^2 per cycle/sample].
+        """
         f = np.asarray(freq_cycles_per_sample, float)
         k = np.arange(1, self.order + 1)
         z = np.exp(-2j * np.pi * np.outer(f, k))
@@ -89,8 +123,8 @@ class NoiseModel:
                                angles_rad: Sequence[np.ndarray] | None = None) -> np.ndarray:
         """``X' Sigma X`` of a design given per independent run (rows in time order).
 
-        ``blocks``: one array ``(n_d, p)`` per direction, the rows excluded from the fit
-        set to zero (so they carry no weight). Returns ``sigma_w^2 sum_d Z_d' Z_d``.
+        ``Sigma`` is the covariance of the modelled noise (module docstring), computed as
+        ``sigma_w^2 sum_d Z_d' Z_d`` with ``Z_d = L^-T X_d`` (one backward all-pole filter).
 
         With ``angles_rad`` (the polar angle of each row) the noise is taken to be in
         the **axes**, ``r = e_x cos t + e_y sin t`` with ``e_x``, ``e_y`` independent
@@ -98,6 +132,20 @@ class NoiseModel:
         ``X' Sigma X = (X cos t)' Gamma (X cos t) + (X sin t)' Gamma (X sin t)``. Its
         spectrum is the model's shifted by the revolution frequency, which the residual
         cannot show (the fit removes the residual's content at that frequency).
+
+        Parameters
+        ----------
+        blocks : sequence of numpy.ndarray
+            One design matrix ``(n_d, p)`` per direction, rows in time order, the rows
+            excluded from the fit set to zero (so they carry no weight).
+        angles_rad : sequence of numpy.ndarray, optional
+            Polar angle of each row of each block [rad]; given, the noise is in the axes.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(p, p)`` matrix ``X' Sigma X`` [µm^2 times the squared unit of the design]; the
+            sandwich ``(X'X)^-1 X' Sigma X (X'X)^-1`` is the coefficients' covariance.
         """
         if angles_rad is not None:
             # both projections filtered in one pass (side by side), then each one's Gram
@@ -146,8 +194,23 @@ class NoiseModel:
         return w * radial, w * axial
 
     def simulate(self, rng: np.random.Generator, n: int, replicates: int) -> np.ndarray:
-        """AR-sieve bootstrap noise, shape ``(replicates, n)``: resampled innovations
-        (centred), filtered by the AR model, after a burn-in of ``5 tau`` samples."""
+        """AR-sieve bootstrap noise (Buehlmann 1997): resampled, centred innovations filtered by
+        the AR model after a burn-in of about ``5 tau`` samples.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Source of the resampling indices.
+        n : int
+            Samples per replicate.
+        replicates : int
+            Replicates drawn.
+
+        Returns
+        -------
+        numpy.ndarray
+            Noise of shape ``(replicates, n)`` [µm].
+        """
         burn = int(min(5 * max(self.correlation_time, 1.0) + 5 * self.order, 20000))
         w = self.innovations - self.innovations.mean()
         if w.size < 2:
@@ -198,6 +261,12 @@ def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int 
     innovations : bool
         Keep the fitted innovations (for :meth:`NoiseModel.simulate`); without them the
         model still gives spectra, correlation times and covariances.
+
+    Returns
+    -------
+    NoiseModel
+        The order minimising the BIC up to ``min(max_order, n // 10)``; a zero-variance
+        residual gives an order-0 model with zero sigmas.
     """
     segments = [(np.asarray(e, float), np.asarray(k, bool)) for e, k in segments]
     kept = [e[k] for e, k in segments]
@@ -241,25 +310,6 @@ def fit_ar(segments: Sequence[tuple[np.ndarray, np.ndarray]], *, max_order: int 
     if innovations.size < 2:
         innovations = np.array([-1.0, 1.0]) * np.sqrt(best_v)
     return NoiseModel(best_phi, float(np.sqrt(best_v)), float(np.sqrt(g0)), n, innovations)
-
-
-def running_mean_sigma(model: NoiseModel, w: int) -> float:
-    """Standard deviation of a running mean of ``w`` samples of the modelled noise."""
-    if w <= 1 or model.sigma_um <= 0:
-        return model.sigma_um
-    acf = _model_acov(model, w)
-    k = np.arange(1, w)
-    var = (w * acf[0] + 2.0 * float(((w - k) * acf[1:w]).sum())) / (w * w)
-    return float(np.sqrt(max(var, 0.0)))
-
-
-def _model_acov(model: NoiseModel, lags: int) -> np.ndarray:
-    """Autocovariance of the AR model at lags ``0..lags-1`` (via its impulse response)."""
-    m = max(lags + int(20 * max(model.correlation_time, 1.0)), 64)
-    m = min(m, 200000)
-    h = allpole_filter(model.filter_a, np.r_[1.0, np.zeros(m - 1)])
-    out = np.array([float(h[:m - k] @ h[k:]) for k in range(lags)])
-    return model.innovation_sigma_um ** 2 * out
 
 
 # ---- the AR filters (no scipy.signal: its import costs more than an analysis) ---------

@@ -229,6 +229,8 @@ def drive_model(inertia: InertiaEstimate, loop: LoopFit) -> DriveModel:
     Returns
     -------
     DriveModel
+        ``J`` [A s^2/rad], loop gain ``g``, lag pole ``p``, loop type ``"P"`` and the fit
+        figures (r2, alignment, largest loop error, band).
     """
     return DriveModel(float(inertia.inertia_A_s2_per_rad), loop.loop_gain, loop.lag_pole, "P",
                       inertia_r2=inertia.r2, inertia_lag_samples=inertia.lag_samples,

@@ -316,6 +316,7 @@ def format_for_output(path: str | os.PathLike, format: str | None = None) -> Log
     Returns
     -------
     LogFormat
+        A format with a writer.
 
     Raises
     ------

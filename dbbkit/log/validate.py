@@ -35,6 +35,7 @@ class Timing:
     period_s : float
         Reference period: metadata ``sample_period_s`` if given, else the median step.
     median_step_s : float
+        Median step of the time base [s].
     jitter_max_s, jitter_rms_s : float
         Max and RMS deviation of the regular steps (jumps excluded) from the period.
     jumps : int
@@ -59,6 +60,7 @@ class Timing:
         Returns
         -------
         dict
+            Field name -> value (times in s).
         """
         return asdict(self)
 
@@ -79,6 +81,7 @@ def timing(t: np.ndarray, period_s: float | None = None, *,
     Returns
     -------
     Timing
+        Period, jitter and jumps of ``t``.
     """
     own = dt is None
     if own:

@@ -68,6 +68,7 @@ def sniff(head: bytes, path: Path) -> bool:
     Returns
     -------
     bool
+        Whether this is an MCAP file (dbbkit's own or not: :func:`read` checks).
     """
     return head.startswith(MAGIC)
 
