@@ -46,10 +46,6 @@ __all__ = ["DdobFilter", "butter_lpf", "ddob", "UNIT_CIRCLE_TOL"]
 UNIT_CIRCLE_TOL = 1e-3
 
 
-def _tf(group: str) -> dict:
-    return {"group": group}
-
-
 @dataclass(frozen=True)
 class DdobFilter(JsonRecord):
     """Digital disturbance observer (paper Eqs. 16-18), realised without an algebraic loop

@@ -132,22 +132,6 @@ def two_sided_p(value: float, sd: float) -> float:
     return min(1.0, 2.0 * normal_sf(abs(value) / sd))
 
 
-def chi2_2dof_p(q: float) -> float:
-    """Upper tail of a chi-square with two degrees of freedom: ``exp(-q / 2)``.
-
-    Parameters
-    ----------
-    q : float
-        The statistic (negative values count as 0).
-
-    Returns
-    -------
-    float
-        The probability.
-    """
-    return float(math.exp(-0.5 * max(q, 0.0)))
-
-
 def holm(pvalues: Mapping[str, float], alpha: float = ALPHA, *, m: int | None = None
          ) -> dict[str, bool]:
     """Holm step-down rejections (True = significant) of named p-values.
