@@ -53,155 +53,15 @@ DOCUMENTED_PRIVATE_MODULES = ("dbbkit._io", "dbbkit._record")
 #: module -> names still undocumented ("Class.method" for methods, "*" for the whole module).
 #: It only shrinks.
 EXEMPT: dict[str, tuple[str, ...]] = {
-    "dbbkit._io": (
-        "atomic_path", "check_writable", "json_safe", "sha256_file", "sha256_text",
-        "write_bytes", "write_text",
-    ),
-    "dbbkit.cli": (
-        "build_parser", "main",
-    ),
-    "dbbkit.control.ccc": (
-        "ccc_gains", "cetf", "contour_error_estimate",
-    ),
-    "dbbkit.control.ddob": (
-        "butter_lpf",
-    ),
-    "dbbkit.control.friction_comp": (
-        "friction_compensator",
-    ),
-    "dbbkit.control.lti": (
-        "DiscreteTF", "DiscreteTF.dc_gain", "DiscreteTF.feedback", "DiscreteTF.freqresp",
-        "DiscreteTF.freqresp_hz", "DiscreteTF.impulse", "DiscreteTF.is_stable",
-        "DiscreteTF.lfilter", "DiscreteTF.max_pole_radius", "DiscreteTF.mean_delay",
-        "DiscreteTF.normalized", "DiscreteTF.parallel", "DiscreteTF.poles",
-        "DiscreteTF.scaled", "DiscreteTF.series", "DiscreteTF.step", "DiscreteTF.to_json",
-        "DiscreteTF.zeros", "leading_zeros", "poly_add", "reverse", "trim",
-    ),
-    "dbbkit.control.tune": (
-        "OptimisationResult", "TuningConstraints", "TuningConstraints.to_json", "TuningSpace",
-        "TuningSpace.bounds", "TuningSpace.decode", "TuningSpace.encode",
-        "TuningSpace.integrality", "TuningSpace.names", "TuningSpace.to_json",
-        "candidate_design", "linear_constraints", "optimise", "paper_parameters",
-    ),
-    "dbbkit.control.zpetc": (
-        "mm_per_rpm_sample", "open_position_plant", "position_loop", "unacceptable_zeros",
-        "zpetc_response",
-    ),
-    "dbbkit.dbb.arc": (
-        "EvaluationArc", "EvaluationArc.mask", "EvaluationArc.n_samples",
-        "find_evaluation_arcs", "plateau_speed", "unwrap_rad",
-    ),
-    "dbbkit.dbb.ballbar": (
-        "BallbarAnalysis", "BallbarAnalysis.to_json", "analyze_ballbar",
-    ),
     "dbbkit.dbb.diagnosis": (
         "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
-    ),
-    "dbbkit.dbb.feed_sweep": (
-        "feed_sweep", "group_sweeps", "sweep_key", "verdict", "weighted_line", "weighted_mean",
-        "with_feed_sweep",
-    ),
-    "dbbkit.dbb.fusion": (
-        "Alignment", "Alignment.offset_for", "Alignment.to_json", "FusedTrace", "FusionResult",
-        "FusionResult.time_offset_s", "FusionResult.to_json", "servo_mismatch_ms_from_sin2",
-        "squareness_urad_from_sin2",
-    ),
-    "dbbkit.dbb.glitches": (
-        "CommandGlitches.describe", "repair_command", "repair_log",
-    ),
-    "dbbkit.dbb.iso230_4": (
-        "BidirectionalFigures", "DirectionFigures", "MinimumZone", "MinimumZone.zone_um",
-        "bidirectional_figures", "direction_figures", "figure_intervals", "minimum_zone",
-    ),
-    "dbbkit.dbb.noise": (
-        "NoiseModel", "NoiseModel.coefficient_covariance", "NoiseModel.effective_samples",
-        "NoiseModel.order", "NoiseModel.simulate", "NoiseModel.spectrum", "fit_ar",
-        "running_mean_sigma",
-    ),
-    "dbbkit.dbb.result": (
-        "CircleAnalysis", "CircleFigures", "ContourStats", "EvaluationWindow", "MaxRms",
-    ),
-    "dbbkit.ident.arx": (
-        "ArxModel.fit", "ArxModel.freqresp", "ArxModel.get_params", "ArxModel.n_params",
-        "ArxModel.predict", "ArxModel.residual_test", "ArxModel.residuals",
-        "ArxModel.simulate", "FrequencyBand", "H1Estimate", "OrderCandidate", "OrderSelection",
-        "ResidualTest", "draw_parameters", "freqresp", "frequency_band", "h1_estimate",
-        "information_criteria", "nrmse_fit_percent", "residual_test", "select_order",
-    ),
-    "dbbkit.ident.drive": (
-        "InertiaEstimate", "LoopFit", "estimate_inertia", "fit_p_loop", "p_loop_tf",
-    ),
-    "dbbkit.ident.friction": (
-        "FrictionFit", "PiecewiseFit", "Plateau", "PlateauCriteria", "SegmentFit", "SidedFit",
-        "SidedFit.torque", "detect_plateaus", "fit_coulomb_viscous", "fit_friction",
-        "fit_piecewise", "fit_stribeck",
-    ),
-    "dbbkit.ident.identify": (
-        "ArxReport", "AxisReport", "FrictionReport", "LogUse", "simulate_velocity_rpm",
-        "validate_friction_correction",
-    ),
-    "dbbkit.log.ballbar": (
-        "BallbarTest", "BallbarTest.arc_s", "BallbarTest.schedule", "BallbarTest.to_json",
-        "DirectionSchedule", "DirectionSchedule.sign", "ballbar_logs", "load_ballbar_test",
-        "locate_test", "nominal_angle_rad", "radial_deviation_um", "stretches_on_circle",
-        "whole_test_log",
-    ),
-    "dbbkit.log.ballbar_capture": (
-        "BallbarCapture.n_samples", "BallbarCapture.sample_period_s", "read_capture", "sniff",
-        "write_capture",
-    ),
-    "dbbkit.log.formats.dbbcsv": (
-        "read", "sniff", "write",
-    ),
-    "dbbkit.log.formats.dspace": (
-        "Capture", "Signal.parts", "capture", "clean_name", "find_signal", "read", "sniff",
-    ),
-    "dbbkit.log.formats.mapped": (
-        "ColumnMap", "ColumnMap.absent", "load_map", "read", "shipped_maps", "text_layout",
-    ),
-    "dbbkit.log.formats.pmc6000": (
-        "PmcLayout", "read", "sniff", "write",
-    ),
-    "dbbkit.log.formats.polar": (
-        "read", "sniff", "write",
-    ),
-    "dbbkit.log.formats.qc20": (
-        "read",
-    ),
-    "dbbkit.log.info": (
-        "log_info",
-    ),
-    "dbbkit.log.survey": (
-        "capture_info", "detect_layout", "dims", "guess_signal", "suggest_for", "suggest_map",
-        "survey",
-    ),
-    "dbbkit.pipeline": (
-        "PipelineResult", "discover_logs",
     ),
     "dbbkit.sim.objective": (
         "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
     ),
-    "dbbkit.sim.prediction": (
-        "ReplayCase", "ReplayCase.label", "draw_plants", "objective_metric_names",
-        "objective_metrics", "predict_intervals",
-    ),
-    "dbbkit.sim.samples": (
-        "SampleSpec", "SampleSpec.kwargs", "generate", "main", "specs",
-    ),
     "dbbkit.sim.simulate": (
         "design_for", "kernel_inputs", "paper_printed_design", "plant_torque_unit",
         "resolve_machine", "round_to_recorder", "run_closed_loop", "simulate",
-    ),
-    "dbbkit.sim.tables": (
-        "contour_by_feed", "paper_tables", "table1",
-    ),
-    "dbbkit.sim.trajectories": (
-        "PathGeometry", "chirp_excitation", "circle", "circle_geometry", "feed_profile",
-        "line", "prbs_excitation", "prbs_sequence", "rounded_rectangle", "sampled_geometry",
-        "velocity_sweep",
-    ),
-    "dbbkit.sim.tuning": (
-        "TuneResult", "limit_bases", "objective_batch", "stderr_progress", "tune",
     ),
 }
 
@@ -381,11 +241,34 @@ def test_public_name_resolves(name):
     assert getattr(dbbkit, name) is not None
 
 
+#: each CLI subcommand -> the library calls it makes (all exported from ``dbbkit``)
+CLI_FUNCTIONS = {
+    "info": ("file_info", "format_info"),
+    "convert": ("read_log", "write_log"),
+    "analyze": ("analyze", "analyze_details", "pair_directions", "format_summary",
+                "feed_sweep", "format_feed_sweep", "analyze_ballbar", "load_ballbar_test",
+                "read_capture", "format_fusion", "render_report", "render_ballbar_report"),
+    "identify": ("identify", "format_identification"),
+    "design": ("design", "load_profile", "format_design"),
+    "simulate": ("simulate", "load_profile", "write_log"),
+    "replay": ("replay", "replay_to_folder", "format_comparison"),
+    "tune": ("tune", "load_design", "TuningSpace", "TuningConstraints", "format_tuning"),
+    "report": ("render_report", "render_ballbar_report"),
+    "batch": ("run_batch", "format_batch"),
+    "pipeline": ("run_pipeline",),
+}
+
+
 def test_what_the_cli_does_is_exported():
-    for name in ("read_log", "write_log", "file_info", "analyze", "analyze_details",
-                 "pair_directions", "identify", "design", "simulate", "replay",
-                 "replay_to_folder", "render_report", "run_batch", "run_pipeline"):
-        assert name in dbbkit.__all__, name
+    import argparse
+
+    from dbbkit.cli import build_parser
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == set(CLI_FUNCTIONS), "a subcommand is missing from CLI_FUNCTIONS"
+    for command, names in CLI_FUNCTIONS.items():
+        for name in names:
+            assert name in dbbkit.__all__, (command, name)
+            assert callable(getattr(dbbkit, name)), (command, name)
 
 
 def test_the_walk_finds_every_module_and_the_exemptions_name_real_ones():

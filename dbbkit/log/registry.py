@@ -316,6 +316,7 @@ def format_for_output(path: str | os.PathLike, format: str | None = None) -> Log
     Returns
     -------
     LogFormat
+        A format with a writer.
 
     Raises
     ------
@@ -347,6 +348,7 @@ def write_log(log: ServoLog, path: str | os.PathLike, *, format: str | None = No
     Parameters
     ----------
     log : ServoLog
+        The log to write.
     path : str or path-like
         The file to write.
     format : str, optional
