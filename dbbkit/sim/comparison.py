@@ -68,10 +68,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from dbbkit._io import json_safe, sha256_file
+from dbbkit.dbb.metric_registry import comparison_names
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.ident.recorded_gains import RecordedGains
 from dbbkit.log.model import AXES
-from dbbkit.sim.replay_metrics import metric_names
 from dbbkit.sim.replay_result import ReferenceInfo, ReplayResult, Validation
 from dbbkit.sim.tables import paper_tables
 from dbbkit.sim.validation import CONTOUR_DIFF_ABS_UM, CONTOUR_DIFF_REL, NRMSE_MAX
@@ -265,7 +265,7 @@ def build_comparison(results: Sequence[ReplayResult], profile: MachineProfile, *
            "profile": {"machine": profile.machine, "sample_period_s": profile.sample_period_s,
                        "lead_mm": profile.lead_mm},
            "design": design_kind or (results[0].design_kind if results else None),
-           "controllers": controllers, "metrics": metric_names(axes or ("x", "y")),
+           "controllers": controllers, "metrics": comparison_names(axes or ("x", "y")),
            "baseline": "recorded", "conventions": dict(CONVENTIONS),
            "validation_thresholds": {"nrmse_max": NRMSE_MAX,
                                      "contour_diff_abs_um": CONTOUR_DIFF_ABS_UM,

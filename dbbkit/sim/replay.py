@@ -17,8 +17,9 @@ The replay's public API, gathered from the modules that each own one part of it
                                             :func:`prediction_intervals`
 :mod:`dbbkit.sim.validation`                the recorded configuration replayed against
                                             the recording (:data:`NRMSE_MAX`...)
-:mod:`dbbkit.sim.replay_metrics`            the compared metrics of an analysis
-                                            (:func:`metrics_of`)
+:mod:`dbbkit.dbb.metric_registry`           the compared metrics of an analysis
+                                            (``comparison_values``, here
+                                            :func:`metrics_of`)
 :mod:`dbbkit.sim.replay_result`             :class:`ReplayResult`,
                                             :class:`ConfigurationRun`, :class:`Validation`
 :mod:`dbbkit.sim.comparison`                the comparison.json schema
@@ -37,6 +38,7 @@ from __future__ import annotations
 # noqa: F401 throughout: the names the module had before it was split stay importable,
 # and the three private helpers dbbkit.sim.objective imports from here
 from dbbkit.control.variants import design_with_gains  # noqa: F401
+from dbbkit.dbb.metric_registry import comparison_names, comparison_values
 from dbbkit.ident.recorded_gains import GAIN_FIT_MAX_RESIDUAL, fit_recorded_gains  # noqa: F401
 from dbbkit.sim.comparison import (CONVENTIONS, REPLAY_VERSION, build_comparison,  # noqa: F401
                                    comparison_entry, improvement)
@@ -48,7 +50,6 @@ from dbbkit.sim.replay_inputs import check_inputs as _check_inputs  # noqa: F401
 from dbbkit.sim.replay_inputs import log_name as _log_name  # noqa: F401
 from dbbkit.sim.replay_inputs import replay_plant as _plant  # noqa: F401
 from dbbkit.sim.replay_log import prediction_intervals, replay  # noqa: F401
-from dbbkit.sim.replay_metrics import METRICS, metric_names, metrics_of  # noqa: F401
 from dbbkit.sim.replay_result import ConfigurationRun, ReplayResult, Validation  # noqa: F401
 from dbbkit.sim.validation import CONTOUR_DIFF_ABS_UM, CONTOUR_DIFF_REL, NRMSE_MAX  # noqa: F401
 
@@ -56,3 +57,10 @@ __all__ = ["replay", "replay_to_folder", "ReplayResult",
            "ConfigurationRun", "Validation", "prepare_reference", "command_quantum_mm",
            "fit_recorded_gains", "comparison_entry", "METRICS", "NRMSE_MAX",
            "CONTOUR_DIFF_ABS_UM", "CONTOUR_DIFF_REL", "SMOOTH_HZ"]
+
+#: the comparison metrics of an analysis (:func:`dbbkit.dbb.metric_registry.comparison_values`)
+metrics_of = comparison_values
+#: their names for given axes (:func:`dbbkit.dbb.metric_registry.comparison_names`)
+metric_names = comparison_names
+#: the comparison metrics of an XY test
+METRICS = tuple(comparison_names(("x", "y")))

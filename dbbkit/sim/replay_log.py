@@ -21,6 +21,7 @@ from typing import Any
 
 from dbbkit.control.design import ControllerDesign
 from dbbkit.control.variants import DesignCache
+from dbbkit.dbb.metric_registry import comparison_names, comparison_values
 from dbbkit.errors import DbbkitError, SimulationError
 from dbbkit.ident.profile import MachineProfile
 from dbbkit.ident.recorded_gains import fit_recorded_gains
@@ -30,7 +31,6 @@ from dbbkit.sim.conditioning import prepare_reference
 from dbbkit.sim.replay_case import replay_case
 from dbbkit.sim.replay_inputs import (check_inputs, log_name, recorded_configuration,
                                       replay_plant)
-from dbbkit.sim.replay_metrics import metric_names, metrics_of
 from dbbkit.sim.replay_result import ConfigurationRun, ReferenceInfo, ReplayResult
 from dbbkit.sim.simulate import run_closed_loop
 from dbbkit.sim.validation import validate_replay
@@ -148,12 +148,12 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
         sim = run_closed_loop(plant, d, conf, reference,
                               metadata={**md, "controller": conf.name}, seed=seed)
         res = analyze(sim, paths=[f"{name} [{conf.name} replayed]"])
-        return ConfigurationRun(conf, sim, res, metrics_of(res))
+        return ConfigurationRun(conf, sim, res, comparison_values(res))
 
     recorded = recorded_metrics = None
     if fb_axes:
         recorded = analyze(log, paths=[name])
-        recorded_metrics = metrics_of(recorded)
+        recorded_metrics = comparison_values(recorded)
     else:
         notes.append("the log has no feedback (a_fb): no recorded analysis and no validation")
     runs = {c.name: run(c, des) for c in confs}
@@ -256,7 +256,7 @@ def prediction_intervals(log: ServoLog, profile: MachineProfile, des: Controller
     case = replay_case(log, profile, paper=des, controller=confs[0]
                        if confs else Configuration.parse("P"), smooth_hz=smooth_hz)
     plants = tu.draw_plants(profile, case.plant, n_draws, seed=seed)
-    names = metric_names(case.axes)
+    names = comparison_names(case.axes)
     vci = heldout = None
     rel: dict[str, float] = {}
     if validation is not None:

@@ -73,7 +73,8 @@ def validate_replay(log: ServoLog, vrun: ConfigurationRun,
     vrun : ConfigurationRun
         The replay of its recorded configuration.
     recorded : mapping metric -> float or None
-        The recording's metrics (:func:`dbbkit.sim.replay_metrics.metrics_of`) [µm].
+        The recording's metrics
+        (:func:`dbbkit.dbb.metric_registry.comparison_values`) [µm].
     fitted : dict axis -> RecordedGains, or None
         The fitted recorded gains (:func:`dbbkit.ident.recorded_gains.fit_recorded_gains`).
     gains : str

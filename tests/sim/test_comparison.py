@@ -6,10 +6,10 @@ import json
 import pytest
 from _replay_logs import recorded, truth  # noqa: F401 (fixtures)
 
+from dbbkit.dbb.metric_registry import comparison_names
 from dbbkit.sim.comparison import (CONVENTIONS, REPLAY_VERSION, build_comparison,
                                    comparison_entry, improvement, validation_entry)
 from dbbkit.sim.replay_log import replay
-from dbbkit.sim.replay_metrics import METRICS
 from dbbkit.sim.validation import CONTOUR_DIFF_ABS_UM, CONTOUR_DIFF_REL, NRMSE_MAX
 
 
@@ -22,6 +22,9 @@ def test_both_percentage_conventions_paper_example():
     assert improvement(10.0, 20.0)["pct_of_before"] == pytest.approx(-100.0)
     assert improvement(0.0, 1.0)["pct_of_before"] is None
     assert improvement(None, 1.0) == {"pct_of_before": None, "pct_of_after": None}
+
+
+METRICS = comparison_names(("x", "y"))
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ from _replay_logs import (  # noqa: F401 (fixtures)
 import dbbkit
 from dbbkit.control.variants import DesignCache
 from dbbkit.dbb.analyze import analyze
+from dbbkit.dbb.metric_registry import comparison_values as metrics_of
 from dbbkit.errors import DesignError, SimulationError
 from dbbkit.ident.profile import builtin_profile
 from dbbkit.log.model import ServoLog
@@ -25,7 +26,6 @@ from dbbkit.log.registry import read_log
 from dbbkit.sim.conditioning import prepare_reference
 from dbbkit.sim.machine import paper_vmc
 from dbbkit.sim.replay_log import replay
-from dbbkit.sim.replay_metrics import metrics_of
 from dbbkit.sim.simulate import CONFIGURATIONS, simulate
 
 FEED, RADIUS = 8000.0, 50.0      # as the fixtures of _replay_logs.py

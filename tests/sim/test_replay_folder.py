@@ -8,11 +8,13 @@ from _replay_logs import (  # noqa: F401 (fixtures)
     DDOB_UNREALISABLE, UNSTABLE, circle_log, quantised, recorded, truth)
 
 from dbbkit.cli import main
+from dbbkit.dbb.metric_registry import comparison_names
 from dbbkit.errors import OutputError
 from dbbkit.ident.profile import builtin_profile
 from dbbkit.log.registry import read_log, write_log
 from dbbkit.sim.replay_folder import replay_to_folder
-from dbbkit.sim.replay_metrics import METRICS
+
+METRICS = comparison_names(("x", "y"))
 
 
 def test_replay_to_folder_layout_and_no_overwrite(truth, recorded, tmp_path):
