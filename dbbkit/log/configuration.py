@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from dbbkit.errors import ConfigurationError, excerpt
 
 __all__ = ["BLOCKS", "Configuration", "CONFIGURATIONS", "FULL", "canonical_controller",
-           "order_controllers"]
+           "controller_rank", "order_controllers"]
 
 #: the blocks, in the order of a canonical name
 BLOCKS = ("P", "VFF", "ZPETC", "DDOB", "CCC", "NC")
@@ -188,6 +188,28 @@ def canonical_controller(text: str | None) -> str | None:
     return text.strip() if isinstance(text, str) else text
 
 
+def controller_rank(name: str | Configuration) -> int:
+    """The place of a controller in tables: its index in :data:`CONFIGURATIONS`.
+
+    Parameters
+    ----------
+    name : str or Configuration
+        A canonical configuration name (as results carry it) or a configuration.
+
+    Returns
+    -------
+    int
+        0 to 5 for the configurations of DESIGN.md; ``len(CONFIGURATIONS)`` for any
+        other configuration or text (a name that is not canonical included).
+    """
+    if isinstance(name, Configuration):
+        return name.sort_key[0]
+    conf = Configuration.parse_or_none(name)
+    if conf is None or conf.name != name:
+        return len(CONFIGURATIONS)
+    return conf.sort_key[0]
+
+
 def order_controllers(names: Iterable[str | Configuration]) -> list[str]:
     """Controller names deduplicated, in table order.
 
@@ -203,10 +225,4 @@ def order_controllers(names: Iterable[str | Configuration]) -> list[str]:
         configuration and any other text, sorted by name.
     """
     uniq = list(dict.fromkeys(n.name if isinstance(n, Configuration) else n for n in names))
-
-    def key(n: str) -> tuple[int, str]:
-        conf = Configuration.parse_or_none(n)
-        if conf is None or conf.name != n:
-            return len(CONFIGURATIONS), n
-        return conf.sort_key
-    return sorted(uniq, key=key)
+    return sorted(uniq, key=lambda n: (controller_rank(n), n))

@@ -353,7 +353,7 @@ def circle_sections(runs: Sequence[Run]) -> list[Section]:
     list of Section
         The index section and one page per test (empty without circle runs).
     """
-    from dbbkit.report.runs import CONTROLLER_ORDER
+    from dbbkit.log.configuration import controller_rank
     circ = [r for r in runs if r.is_circle]
     if not circ:
         return []
@@ -362,7 +362,7 @@ def circle_sections(runs: Sequence[Run]) -> list[Section]:
         k = r.key
         c = r.controller
         return (k.machine, k.radius_mm, k.feed_mm_min,
-                CONTROLLER_ORDER.index(c) if c in CONTROLLER_ORDER else 99, c)
+                controller_rank(c), c)
 
     top = Section("Circle tests")
     top.blocks.append(Paragraph(f"{len(circ)} circle test(s). Each shows the DBB polar plot, "

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from dbbkit.log.configuration import order_controllers  # noqa: F401 (the table order)
 from dbbkit.log.model import ServoLog
 
 
@@ -174,24 +175,3 @@ SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
     ("contour_rms", "RMS contour"),
     ("G", "circular deviation G"),
 )
-
-#: Controller configurations in the paper's order (others follow alphabetically).
-CONTROLLER_ORDER = ("P", "P+ZPETC", "P+ZPETC+DDOB", "P+ZPETC+DDOB+CCC", "P+ZPETC+DDOB+CCC+NC",
-                    "P+VFF")
-
-
-def order_controllers(names: Sequence[str]) -> list[str]:
-    """Controller names in the paper's order.
-
-    Parameters
-    ----------
-    names : sequence of str
-
-    Returns
-    -------
-    list of str
-        ``names`` deduplicated, in :data:`CONTROLLER_ORDER`, unknown names after, sorted.
-    """
-    uniq = list(dict.fromkeys(names))
-    known = [c for c in CONTROLLER_ORDER if c in uniq]
-    return known + sorted(c for c in uniq if c not in CONTROLLER_ORDER)

@@ -7,7 +7,8 @@ from hypothesis import strategies as st
 
 from dbbkit.errors import ConfigurationError, DbbkitError, SimulationError
 from dbbkit.log.configuration import (BLOCKS, CONFIGURATIONS, FULL, Configuration,
-                                      canonical_controller, order_controllers)
+                                      canonical_controller, controller_rank,
+                                      order_controllers)
 from dbbkit.log.model import Metadata
 from dbbkit.log.testkey import TestKey
 
@@ -66,6 +67,9 @@ def test_table_order():
     assert order_controllers(["recorded", "P+VFF", "P+ZPETC+CCC", "P", FULL, "P+VFF",
                               "Fanuc 31i"]) == ["P", "P+ZPETC+DDOB+CCC+NC", "P+VFF",
                                                 "Fanuc 31i", "P+ZPETC+CCC", "recorded"]
+    assert [controller_rank(c.name) for c in CONFIGURATIONS] == list(range(6))
+    assert controller_rank(FULL) == 4 and controller_rank("p+vff") == 6   # not canonical
+    assert controller_rank("P+ZPETC+CCC") == controller_rank("Fanuc 31i") == 6
 
 
 def test_canonical_controller_and_the_test_key():
