@@ -53,12 +53,6 @@ DOCUMENTED_PRIVATE_MODULES = ("dbbkit._io", "dbbkit._record")
 #: module -> names still undocumented ("Class.method" for methods, "*" for the whole module).
 #: It only shrinks.
 EXEMPT: dict[str, tuple[str, ...]] = {
-    "dbbkit.dbb.diagnosis": (
-        "Diagnosis", "Diagnosis.to_json", "DirectionData", "DirectionData.sign", "Spike",
-    ),
-    "dbbkit.sim.objective": (
-        "ObjectiveMetrics.to_json", "prepare_replay", "replay_objectives",
-    ),
     "dbbkit.sim.simulate": (
         "design_for", "kernel_inputs", "paper_printed_design", "plant_torque_unit",
         "resolve_machine", "round_to_recorder", "run_closed_loop", "simulate",

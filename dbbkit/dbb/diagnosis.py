@@ -107,6 +107,23 @@ class DirectionData:
     ``angle_rad`` the polar angle of the feedback point, ``cmd_angle_rad`` of the
     command point, about the nominal centre; ``u_cmd_mm``, ``v_cmd_mm`` the commanded
     positions of the plane's two axes (for the cyclic-error spectrum).
+
+    Attributes
+    ----------
+    direction : str
+        ``'ccw'`` or ``'cw'``.
+    t_s : ndarray
+        Time of each sample [s].
+    angle_rad : ndarray
+        Polar angle of the feedback point about the nominal centre [rad].
+    cmd_angle_rad : ndarray
+        Polar angle of the command point about the nominal centre [rad].
+    radial_um : ndarray
+        Radial deviation from the nominal circle [µm], outward positive.
+    u_cmd_mm, v_cmd_mm : ndarray
+        Commanded positions of the plane's first and second axis [mm].
+    feed_mm_min : float
+        Feed of this direction [mm/min].
     """
 
     direction: str
@@ -120,12 +137,32 @@ class DirectionData:
 
     @property
     def sign(self) -> float:
+        """+1 for a counter-clockwise circle, -1 for a clockwise one."""
         return 1.0 if self.direction == "ccw" else -1.0
 
 
 @dataclass(frozen=True)
 class Spike:
-    """One reversal spike (residual after the smooth model)."""
+    """One reversal spike: the residual after the smooth model, just past an axis reversal.
+
+    Attributes
+    ----------
+    axis : str
+        The axis that reverses (``'x'`` or ``'y'``).
+    direction : str
+        The direction of the circle it was found in (``'ccw'`` or ``'cw'``).
+    angle_deg : float
+        Polar angle of the reversal about the nominal centre [deg], in [0, 360).
+    quadrant : int
+        The quadrant (1-4) the feedback enters at the reversal.
+    height_um : float
+        Signed peak of the residual after the reversal [µm] (outward positive).
+    width_deg : float
+        Width of the spike at half its height [deg of arc].
+    significant : bool
+        Whether ``|height_um|`` exceeds the threshold of the analysis
+        (``diagnosis.reversal_spike_threshold_um``).
+    """
 
     axis: str
     direction: str
@@ -138,7 +175,31 @@ class Spike:
 
 @dataclass(eq=False)
 class Diagnosis:
-    """Fitted error sources; :meth:`to_json` gives DESIGN.md's ``diagnosis`` block."""
+    """Fitted error sources; :meth:`to_json` gives DESIGN.md's ``diagnosis`` block.
+
+    Attributes
+    ----------
+    json : dict
+        The ``diagnosis`` JSON block (sources in µm, µrad, ppm, ms; uncertainties).
+    model_um : dict of str to ndarray
+        Per direction, the fitted model of the radial deviation over the evaluation
+        window [µm].
+    smooth_model_um : dict of str to ndarray
+        The same without the reversal steps (harmonics only) [µm].
+    residual_um : dict of str to ndarray
+        Per direction, radial deviation minus the model [µm].
+    spikes : list of Spike
+        Every reversal spike found, significant or not.
+    cyclic_spectrum : dict of str to (ndarray, ndarray)
+        Per axis, trial wavelengths [mm] and the amplitude of a cyclic error at each [µm].
+    vibration_spectrum : dict of str to (ndarray, ndarray)
+        Per direction, frequencies [Hz] and the amplitude spectrum of the residual [µm].
+    noise : NoiseModel or None
+        The AR noise model of the full-rate residual (:mod:`dbbkit.dbb.noise`).
+    exclude : dict of str to ndarray
+        Per direction, a bool mask of the samples inside significant reversal spikes,
+        left out of the fit.
+    """
 
     json: dict[str, Any]
     model_um: dict[str, np.ndarray] = field(default_factory=dict)
@@ -151,6 +212,13 @@ class Diagnosis:
     exclude: dict[str, np.ndarray] = field(default_factory=dict)  # samples of reversal spikes
 
     def to_json(self) -> dict[str, Any]:
+        """The ``diagnosis`` JSON block.
+
+        Returns
+        -------
+        dict
+            DESIGN.md's ``diagnosis`` keys (``backlash_um``, ``squareness_urad`` ...).
+        """
         return self.json
 
 

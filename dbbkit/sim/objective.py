@@ -72,7 +72,14 @@ class ObjectiveMetrics:
     cur_max_A: Mapping[str, float]
 
     def to_json(self) -> dict[str, Any]:
-        """A JSON-ready dict (the attribute names as keys)."""
+        """A JSON-ready dict (the attribute names as keys).
+
+        Returns
+        -------
+        dict
+            ``contour_max_um``, ``contour_rms_um`` [µm] and per-axis dicts
+            ``tracking_max_um``, ``tracking_rms_um`` [µm], ``vcmd_max_rpm``, ``cur_max_A``.
+        """
         return {"contour_max_um": self.contour_max_um, "contour_rms_um": self.contour_rms_um,
                 "tracking_max_um": dict(self.tracking_max_um),
                 "tracking_rms_um": dict(self.tracking_rms_um),
@@ -124,6 +131,22 @@ def prepare_replay(log: ServoLog, profile: MachineProfile, *, smooth_hz: float |
     preparation, plant from the profile with the recording's feedback quantum), and the
     window of the full analysis of the simulated log (which depends only on the commands
     and the metadata).
+
+    Parameters
+    ----------
+    log : ServoLog
+        The recorded test (commands in mm, sample period equal to the profile's).
+    profile : MachineProfile
+        The identified machine whose plant the replays simulate.
+    smooth_hz : float, optional
+        Cut-off of the zero-phase smoothing of the quantised command [Hz]; the default
+        of :func:`dbbkit.sim.replay.replay`.
+
+    Returns
+    -------
+    PreparedReplay
+        The reference, plant, geometry and evaluation window, reusable by
+        :func:`replay_objectives`.
 
     Raises
     ------
@@ -220,6 +243,9 @@ def replay_objectives(log: ServoLog | PreparedReplay, designs: Sequence[Any], *,
     seed : int
         Measurement-noise seed, the same for every design (common random numbers; the
         identified plants have no noise).
+    smooth_hz : float, optional
+        Command smoothing cut-off [Hz] when ``log`` is a ServoLog (as
+        :func:`prepare_replay`).
     threads : int, optional
         Replays at once (default one per core).
 
