@@ -841,13 +841,19 @@ def _ess(design: np.ndarray, y: np.ndarray) -> float:
     return float(fit @ fit)
 
 
-def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm) -> float:
+def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
+                        stop_above: float = np.inf) -> float:
     """Sum of squares of ``target`` that cyclic errors (best wavelength of each axis,
     fitted one axis after the other) explain.
 
     Each trial is a two-column least squares (``proj sin``, ``proj cos`` of the phase at
     the spectrum's peak wavelength) over the rows not excluded, solved by its normal
     equations; its explained sum of squares is ``coef . X'y``.
+
+    The sum only grows from one axis to the next, so once it exceeds ``stop_above`` the
+    comparison ``sum > stop_above`` is decided: the partial sum is returned (it is then
+    a lower bound, exceeding ``stop_above``) and the second axis's spectra, which would
+    not change that comparison, are not computed.
     """
     sizes = [d.radial_um.size for d in data]
     cuts = np.cumsum(sizes)[:-1]
@@ -880,6 +886,8 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm)
         if best[1] is None:
             break
         total += best[0]
+        if total > stop_above:
+            break
         xs, xc, coef = best[1]
         part = part - (xs * coef[0] + xc * coef[1])
     return total
@@ -1022,7 +1030,9 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     if f_vib is not None and p_vib_detect < alpha_m:
         # which explains the residual better: this frequency, or fixed wavelengths?
         ess_v, _ = _vibration_alternative(data, res, exclude, f_lo, f_vib)
-        ess_c = _cyclic_alternative(data, res, exclude, radius_mm)
+        # only compared with ess_v below: past this bound the comparisons are decided
+        ess_c = _cyclic_alternative(data, res, exclude, radius_mm,
+                                    stop_above=PERIODIC_DECISION_RATIO * ess_v)
         cfg["vib"] = f_vib
         names, coef, cols = _fit(data, both, cfg, exclude)
         if ess_c > PERIODIC_DECISION_RATIO * ess_v:
@@ -1108,8 +1118,9 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         cyc_names = {n for n in names if n.startswith("cyc_")}
         target = {d.direction: res[d.direction] + _evaluate(names, coef, cols[d.direction],
                                                              cyc_names) for d in data}
-        ess_c = _cyclic_alternative(data, target, exclude, radius_mm)
         ess_v, _ = _vibration_alternative(data, target, exclude, f_lo)
+        ess_c = _cyclic_alternative(data, target, exclude, radius_mm,
+                                    stop_above=PERIODIC_DECISION_RATIO * ess_v)
         periodic_kind = "cyclic" if ess_c > PERIODIC_DECISION_RATIO * ess_v else AMBIGUOUS
     c = dict(zip(names, coef))
     # ---- noise model and the covariance of the coefficients ----------------------------

@@ -193,3 +193,25 @@ def test_numpy_helpers_match_the_scipy_routines_they_replace():
         got = dg._dft_uniform_grid(pos, w, f0, df, nf)
         ref = np.array([w @ np.exp(-2j * np.pi * (f0 + k * df) * pos) for k in range(nf)])
         assert np.max(np.abs(got - ref)) <= 1e-11 * np.sum(np.abs(w))
+
+
+def test_cyclic_alternative_stops_only_once_the_comparison_is_decided():
+    """The early stop returns the partial sum only when it already exceeds the bound:
+    ``ess > bound`` is the same as for the full two-axis sum, for every bound."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(5)
+    n, r_mm = 6000, 50.0
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    u, v = r_mm * np.cos(ang), r_mm * np.sin(ang)
+    # cyclic errors of both axes (x: 2 um at 10 mm, y: 1 um at 8 mm) seen in the radius
+    radial = (2.0 * np.sin(2 * np.pi * u / 10.0) * np.cos(ang)
+              + 1.0 * np.sin(2 * np.pi * v / 8.0) * np.sin(ang) + rng.normal(0, 0.3, n))
+    d = dg.DirectionData("ccw", np.arange(n) * 1e-3, ang, ang, radial, u, v, 1000.0)
+    excl = {"ccw": np.zeros(n, bool)}
+    full = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm)
+    first = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=0.0)
+    assert 0.0 < first < full  # the second axis adds to the sum
+    for bound in (0.0, 0.5 * first, first, 0.5 * (first + full), full, 2 * full):
+        got = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=bound)
+        assert (got > bound) == (full > bound)
+        assert got == (first if first > bound else full)
