@@ -79,6 +79,7 @@ class Configuration:
         Returns
         -------
         Configuration
+            The configuration of the blocks named (the object itself for one).
 
         Raises
         ------
@@ -125,6 +126,7 @@ class Configuration:
         Returns
         -------
         Configuration or None
+            None when ``text`` is None or not a configuration.
         """
         if text is None:
             return None

@@ -92,6 +92,7 @@ def replay_case(log: ServoLog, profile: MachineProfile, *, paper: ControllerDesi
     Returns
     -------
     ReplayCase
+        What every fast replay of the test shares.
 
     Raises
     ------

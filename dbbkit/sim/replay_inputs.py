@@ -36,6 +36,7 @@ def log_name(log: ServoLog, k: int = 0) -> str:
     Returns
     -------
     str
+        The file name of ``log.source_path``, or ``log<k>`` for a log in memory.
     """
     return os.path.basename(log.source_path) if log.source_path else f"log{k}"
 

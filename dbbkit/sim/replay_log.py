@@ -80,6 +80,7 @@ def replay(log: ServoLog, profile: MachineProfile, controllers: Sequence[str] | 
     Returns
     -------
     ReplayResult
+        The predictions, the validation, the recorded analysis and the design.
 
     Raises
     ------

@@ -55,6 +55,7 @@ class ReferenceInfo:
         Returns
         -------
         ReferenceInfo
+            The record (``feedback_quantum_mm`` as given).
         """
         return cls(bool(info["smoothed"]), info["quantum_mm"], info["smooth_hz"],
                    feedback_quantum_mm)
