@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -294,12 +294,8 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     sel = _select(logs, names, plane, path_kind, allow_partial_arc, notes)
     clock.lap("path")
     if sel.arcs:
-        out = _analyze_circle(logs, names, plane, sel, notes, clock)
-    else:
-        out = _analyze_path(logs[0], names[0], plane, sel.path, notes)
-    res = out.result
-    res = type(res).from_json({**res.to_json(), "command_glitches": json_safe(glitch_json)})
-    return replace(out, result=res)
+        return _analyze_circle(logs, names, plane, sel, notes, clock, glitch_json)
+    return _analyze_path(logs[0], names[0], plane, sel.path, notes, glitch_json)
 
 
 # ---- the commanded path and the evaluation window(s) -------------------------------------
@@ -470,7 +466,8 @@ def _tracking(logs, windows) -> tuple[dict[str, Any], dict[int, dict[str, np.nda
     return out, per_log
 
 
-def _analyze_path(log: ServoLog, name: str, plane, path, notes) -> AnalysisDetails:
+def _analyze_path(log: ServoLog, name: str, plane, path, notes, glitch_json
+                  ) -> AnalysisDetails:
     n = log.n_samples
     window = np.ones(n, dtype=bool)
     tracking, per_log = _tracking([log], [(0, window)])
@@ -495,6 +492,7 @@ def _analyze_path(log: ServoLog, name: str, plane, path, notes) -> AnalysisDetai
         "evaluation_window": {"start": 0, "stop": n, "samples": n,
                               "rule": "every sample (not a circular test)"},
         "notes": list(notes),
+        "command_glitches": glitch_json,
     }
     run = RunDetails(log_index=0, direction=None, t_s=log.t, window=window, start=0, stop=n,
                      angle_rad=None, path_length_mm=s, radial_deviation_um=None,
@@ -505,7 +503,8 @@ def _analyze_path(log: ServoLog, name: str, plane, path, notes) -> AnalysisDetai
                            runs=(run,), diagnosis=None, notes=tuple(notes))
 
 
-def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock) -> AnalysisDetails:
+def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_json
+                    ) -> AnalysisDetails:
     circles, arcs, directions = sel.circles, sel.arcs, list(sel.directions)
     ref = circles[0]
     feeds = [a.feed_mm_min for _, a in arcs.values()]
@@ -637,6 +636,7 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock) -> Analys
                                    if sum(1 for e in directions
                                           if arcs[e][0] == arcs[d][0]) == 1}}},
         "notes": list(notes),
+        "command_glitches": glitch_json,
     }
     runs = []
     for d in directions:
