@@ -236,8 +236,8 @@ def analyze(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str] | None 
         one revolution, both directions but different radii or feeds, several logs
         that are not one circle test.
     """
-    return analyze_details(logs, paths=paths, path_kind=path_kind,
-                           allow_partial_arc=allow_partial_arc).result
+    # only the result is wanted: the per-sample arrays of analyze_details are not built
+    return _details(logs, paths, path_kind, allow_partial_arc, None, per_sample=False).result
 
 
 def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str] | None = None,
@@ -258,6 +258,13 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     AnalysisDetails
         ``.result`` is :func:`analyze`'s result; the rest are the arrays behind it.
     """
+    return _details(logs, paths, path_kind, allow_partial_arc, timings, per_sample=True)
+
+
+def _details(logs, paths, path_kind, allow_partial_arc, timings, *, per_sample: bool
+             ) -> AnalysisDetails:
+    """:func:`analyze_details`; without ``per_sample`` a circle's ``runs`` are left empty
+    (the result is the same: it never reads them)."""
     clock = _Clock(timings)
     if isinstance(logs, ServoLog):
         logs = [logs]
@@ -294,7 +301,8 @@ def analyze_details(logs: ServoLog | Sequence[ServoLog], *, paths: Sequence[str]
     sel = _select(logs, names, plane, path_kind, allow_partial_arc, notes)
     clock.lap("path")
     if sel.arcs:
-        return _analyze_circle(logs, names, plane, sel, notes, clock, glitch_json)
+        return _analyze_circle(logs, names, plane, sel, notes, clock, glitch_json,
+                               per_sample)
     return _analyze_path(logs[0], names[0], plane, sel.path, notes, glitch_json)
 
 
@@ -503,8 +511,8 @@ def _analyze_path(log: ServoLog, name: str, plane, path, notes, glitch_json
                            runs=(run,), diagnosis=None, notes=tuple(notes))
 
 
-def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_json
-                    ) -> AnalysisDetails:
+def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_json,
+                    per_sample: bool = True) -> AnalysisDetails:
     circles, arcs, directions = sel.circles, sel.arcs, list(sel.directions)
     ref = circles[0]
     feeds = [a.feed_mm_min for _, a in arcs.values()]
@@ -518,7 +526,8 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
         u, v = lg[f"{plane[0]}_fb"], lg[f"{plane[1]}_fb"]
         ce_log[i] = c.contour_error_mm(u, v) * MM_TO_UM
         ang_log[i] = np.mod(np.arctan2(v - c.center_y_mm, u - c.center_x_mm), 2 * np.pi)
-        s_log[i] = path_length_mm(lg[f"{plane[0]}_cmd"], lg[f"{plane[1]}_cmd"])
+        if per_sample:
+            s_log[i] = path_length_mm(lg[f"{plane[0]}_cmd"], lg[f"{plane[1]}_cmd"])
     ce_all = np.concatenate([ce_log[i][w] for i, w in windows])
     contour = {**max_rms_um(ce_all), "path": "circle"}
     clock.lap("metrics")
@@ -639,7 +648,7 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
         "command_glitches": glitch_json,
     }
     runs = []
-    for d in directions:
+    for d in directions if per_sample else ():
         i, a = arcs[d]
         lg = logs[i]
         n = lg.n_samples
