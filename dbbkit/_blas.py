@@ -31,9 +31,18 @@ def single_threaded_blas_for_process() -> Any:
     """One BLAS thread for this process, cheaply: before numpy is loaded the thread-count
     environment variables suffice (read when each BLAS loads, and inherited by worker
     processes), so a command that never does linear algebra pays no scipy import; once
-    numpy is loaded, :func:`single_threaded_blas`. A thread count the user set is kept."""
+    numpy is loaded, its BLAS is limited with :mod:`threadpoolctl`, and a BLAS loaded
+    later (scipy's) still reads the variables, so scipy is not imported for it. A thread
+    count the user set is kept (then :func:`single_threaded_blas`, as before)."""
+    user_set = any(var in os.environ for var in _THREAD_VARS)
     for var in _THREAD_VARS:
         os.environ.setdefault(var, "1")
     if "numpy" in sys.modules:
-        return single_threaded_blas()
+        if user_set:
+            return single_threaded_blas()
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:
+            return contextlib.nullcontext()
+        return threadpool_limits(limits=1)
     return contextlib.nullcontext()

@@ -1,0 +1,30 @@
+"""One BLAS thread per CLI process, without importing scipy for it."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = """
+import sys
+import numpy
+from threadpoolctl import threadpool_info
+from dbbkit._blas import single_threaded_blas_for_process
+with single_threaded_blas_for_process():
+    loaded = any(m.startswith("scipy") for m in sys.modules)
+    import scipy.linalg  # its own BLAS, loaded after the limit was set
+    threads = sorted({i["num_threads"] for i in threadpool_info()})
+    apis = len(threadpool_info())
+print(loaded, threads, apis)
+"""
+
+
+def test_numpy_loaded_first_one_thread_everywhere_and_no_scipy_import():
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
+                         text=True, check=True).stdout.split(maxsplit=1)
+    assert out[0] == "False"  # the limit itself imported no scipy
+    threads, apis = out[1].rsplit(maxsplit=1)
+    assert threads == "[1]" and int(apis) >= 2  # numpy's BLAS and scipy's: one thread each
