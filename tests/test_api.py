@@ -52,12 +52,7 @@ DOCUMENTED_PRIVATE_MODULES = ("dbbkit._io", "dbbkit._record")
 
 #: module -> names still undocumented ("Class.method" for methods, "*" for the whole module).
 #: It only shrinks.
-EXEMPT: dict[str, tuple[str, ...]] = {
-    "dbbkit.sim.simulate": (
-        "design_for", "kernel_inputs", "paper_printed_design", "plant_torque_unit",
-        "resolve_machine", "round_to_recorder", "run_closed_loop", "simulate",
-    ),
-}
+EXEMPT: dict[str, tuple[str, ...]] = {}
 
 
 def _module_names() -> list[str]:

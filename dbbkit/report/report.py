@@ -104,7 +104,7 @@ class Report(Document):
     --------
     >>> from dbbkit import Report, simulate                        # doctest: +SKIP
     >>> rep = Report(title="Simulated circle")
-    >>> rep.add_logs(simulate("paper-vmc", "P+ZPETC", test="circle", radius_mm=50,
+    >>> rep.add_logs(simulate("paper-vmc", "circle", controller="P+ZPETC", radius_mm=50,
     ...                       feed_mm_min=3000))
     >>> rep.save("circle.html")
     """

@@ -35,6 +35,7 @@ import numpy as np
 from dbbkit.control.design import ControllerDesign
 from dbbkit.errors import SimulationError
 from dbbkit.ident.profile import MachineProfile
+from dbbkit.log.configuration import Configuration
 from dbbkit.log.model import Metadata, ServoLog
 from dbbkit.metrics import MM_TO_UM, max_rms_um
 from dbbkit.sim.machine import PlantModel
@@ -157,18 +158,19 @@ def prepare_replay(log: ServoLog, profile: MachineProfile, *, smooth_hz: float |
         The commanded path cannot be analysed (as :func:`dbbkit.dbb.analyze.analyze`).
     """
     from dbbkit.dbb.analyze import evaluation_of
-    from dbbkit.sim.replay import _check_inputs, _log_name, _plant, prepare_reference
+    from dbbkit.sim.conditioning import prepare_reference
+    from dbbkit.sim.replay_inputs import check_inputs, log_name, replay_plant
     from dbbkit.sim.simulate import _default_geometry
 
-    name = _log_name(log)
-    cmd_axes = _check_inputs(log, profile, name)
+    name = log_name(log)
+    cmd_axes = check_inputs(log, profile, name)
     axes = tuple(a for a in cmd_axes if a in profile.axes)
     if not axes:
         raise SimulationError(f"the log's axes ({', '.join(cmd_axes)}) are not in the profile "
                               f"'{profile.machine}' ({', '.join(profile.axes)})", path=name,
                               field="axes")
     reference, info = prepare_reference(log, axes, smooth_hz=smooth_hz)
-    plant, fb_quantum = _plant(profile, log, axes)
+    plant, fb_quantum = replay_plant(profile, log, axes)
     info["feedback_quantum_mm"] = fb_quantum
     md = {k: v for k, v in log.metadata.to_mapping().items()
           if k not in ("controller", "source", "seed", "sample_period_s")}
@@ -261,7 +263,7 @@ def replay_objectives(log: ServoLog | PreparedReplay, designs: Sequence[Any], *,
         Bad designs or plants (axes missing, another sample period), unknown controller.
     """
     from dbbkit.sim.kernel import closed_loop_batch
-    from dbbkit.sim.simulate import kernel_inputs, parse_controller
+    from dbbkit.sim.simulate import kernel_inputs
 
     if isinstance(log, PreparedReplay):
         prep = log
@@ -270,7 +272,7 @@ def replay_objectives(log: ServoLog | PreparedReplay, designs: Sequence[Any], *,
             raise SimulationError("replay_objectives needs the profile with a ServoLog (or a "
                                   "prepare_replay result)", field="profile")
         prep = prepare_replay(log, profile, smooth_hz=smooth_hz)
-    name, _ = parse_controller(controller)
+    name = Configuration.parse(controller).name
     pairs = _pairs(prep, designs, plants)
     ts = prep.plant.sample_period_s
     for k, (p, _) in enumerate(pairs):

@@ -35,8 +35,7 @@ Every name below stays importable from here.
 """
 from __future__ import annotations
 
-# noqa: F401 throughout: the names the module had before it was split stay importable,
-# and the three private helpers dbbkit.sim.objective imports from here
+# noqa: F401 throughout: the names the module had before it was split stay importable
 from dbbkit.control.variants import design_with_gains  # noqa: F401
 from dbbkit.dbb.metric_registry import comparison_names, comparison_values
 from dbbkit.ident.recorded_gains import GAIN_FIT_MAX_RESIDUAL, fit_recorded_gains  # noqa: F401
@@ -46,9 +45,6 @@ from dbbkit.sim.conditioning import (MIN_QUANTUM_MM, SMOOTH_HZ, SMOOTH_ORDER,  #
                                      command_quantum_mm, prepare_reference)
 from dbbkit.sim.replay_case import noise_levels, replay_case  # noqa: F401
 from dbbkit.sim.replay_folder import replay_to_folder  # noqa: F401
-from dbbkit.sim.replay_inputs import check_inputs as _check_inputs  # noqa: F401
-from dbbkit.sim.replay_inputs import log_name as _log_name  # noqa: F401
-from dbbkit.sim.replay_inputs import replay_plant as _plant  # noqa: F401
 from dbbkit.sim.replay_log import prediction_intervals, replay  # noqa: F401
 from dbbkit.sim.replay_result import ConfigurationRun, ReplayResult, Validation  # noqa: F401
 from dbbkit.sim.validation import CONTOUR_DIFF_ABS_UM, CONTOUR_DIFF_REL, NRMSE_MAX  # noqa: F401

@@ -143,6 +143,21 @@ def kernel_inputs(plant: PlantModel, design: ControllerDesign | None,
     many at once, :func:`dbbkit.sim.kernel.closed_loop_batch` (what
     :mod:`dbbkit.sim.objective` does for parameter draws and tuning candidates).
 
+    Parameters
+    ----------
+    plant, design, controller, reference_mm, metadata, seed, geometry
+        As :func:`run_closed_loop`.
+    velocity_command_rpm, x0_mm, load_torque, ddob_in_open_loop
+        As :func:`run_closed_loop`.
+    memo : dict, optional
+        Kept by the caller across the runs of one reference (see above).
+
+    Returns
+    -------
+    KernelInputs
+        The kernel's arguments, the axes, the reference [mm], the time base [s] and the
+        canonical controller name.
+
     Raises
     ------
     SimulationError
@@ -347,6 +362,9 @@ def run_closed_loop(plant: PlantModel, design: ControllerDesign | None,
         Initial position; default the first reference sample.
     load_torque : mapping axis -> array, optional
         Extra disturbance torque per sample (added to each axis's ``CuttingForce``).
+    ddob_in_open_loop : bool
+        With ``controller='open-loop'``: keep the disturbance observer in the velocity
+        loop (an identification run of the DDOB-compensated drive).
 
     Returns
     -------
@@ -389,7 +407,20 @@ def run_closed_loop(plant: PlantModel, design: ControllerDesign | None,
 
 
 def plant_torque_unit(plant: PlantModel, axis: str) -> str:
-    """Torque unit of the plant's friction model (``A`` unless the profile says otherwise)."""
+    """Torque unit of the plant's friction model (``A`` unless the profile says otherwise).
+
+    Parameters
+    ----------
+    plant : PlantModel
+        The simulated machine.
+    axis : str
+        ``'x'``, ``'y'`` or ``'z'``.
+
+    Returns
+    -------
+    str
+        The unit of the ``<axis>_cur`` signal the simulation writes.
+    """
     prof = plant.profile
     if isinstance(prof, MachineProfile) and axis in prof.axes and prof.axes[axis].friction:
         return prof.axes[axis].friction.torque_unit
@@ -414,11 +445,23 @@ RECORDER_LSB = {"cmd": 2.0 ** -24, "fb": 2.0 ** -24, "vcmd": 2.0 ** -12, "vel": 
 
 
 def round_to_recorder(log: ServoLog, lsb: Mapping[str, float] = RECORDER_LSB) -> ServoLog:
-    """``log`` with every signal rounded to the nearest multiple of its recorder LSB
-    (by suffix: ``cmd``, ``fb``, ``vcmd``, ``vel``, ``cur``; ``t`` unchanged).
+    """``log`` with every signal rounded to the nearest multiple of its recorder LSB.
 
     A fixed-point recorder model: the rounding is exact in binary, so the float64 values
     carry trailing zero bits (what makes the sample logs compress 2-2.5x in MCAP).
+
+    Parameters
+    ----------
+    log : ServoLog
+        A simulated log.
+    lsb : mapping of str to float
+        The resolution per signal suffix (``cmd``, ``fb`` [mm], ``vcmd``, ``vel`` [rpm],
+        ``cur`` [A]); ``t`` is never rounded.
+
+    Returns
+    -------
+    ServoLog
+        The same log with rounded signals.
     """
     cols = {}
     for name, arr in log.columns.items():
@@ -430,7 +473,26 @@ def round_to_recorder(log: ServoLog, lsb: Mapping[str, float] = RECORDER_LSB) ->
 # ---- machines and designs by name ------------------------------------------------------------
 def resolve_machine(machine: str | os.PathLike | MachineProfile | PlantModel
                     ) -> tuple[PlantModel, MachineProfile]:
-    """The plant and profile of ``'paper-vmc'``, a profile path, a profile or a plant."""
+    """The plant and profile of ``'paper-vmc'``, a profile path, a profile or a plant.
+
+    Parameters
+    ----------
+    machine : str, path, MachineProfile or PlantModel
+        ``'paper-vmc'`` (the built-in machine), a profile JSON file, a profile (its
+        identified plant) or a plant that carries its profile.
+
+    Returns
+    -------
+    plant : PlantModel
+        The machine to simulate.
+    profile : MachineProfile
+        The profile the controller is designed from.
+
+    Raises
+    ------
+    SimulationError
+        Unknown machine name or missing file; a plant without a profile.
+    """
     if isinstance(machine, PlantModel):
         prof = machine.profile
         if not isinstance(prof, MachineProfile):
@@ -451,8 +513,27 @@ def resolve_machine(machine: str | os.PathLike | MachineProfile | PlantModel
 
 def design_for(profile: MachineProfile, design: str | ControllerDesign | None = "auto"
                ) -> ControllerDesign:
-    """``'auto'``: :func:`dbbkit.control.design.design` of the profile; ``'paper-printed'``:
-    the paper's printed coefficients (:func:`paper_printed_design`); or a design as is."""
+    """The controller design a simulation runs.
+
+    Parameters
+    ----------
+    profile : MachineProfile
+        The machine the design is for.
+    design : ``'auto'``, ``'paper-printed'``, ControllerDesign or None
+        ``'auto'`` (or None): :func:`dbbkit.control.design.design` of the profile;
+        ``'paper-printed'``: the paper's printed coefficients
+        (:func:`paper_printed_design`); a design is returned as is.
+
+    Returns
+    -------
+    ControllerDesign
+        Gains and filters per axis.
+
+    Raises
+    ------
+    SimulationError
+        An unknown design name.
+    """
     if isinstance(design, ControllerDesign):
         return design
     if design in (None, "auto"):
@@ -476,6 +557,17 @@ def paper_printed_design(profile: MachineProfile | None = None) -> ControllerDes
     Z(1) = 1 with 3 samples of preview; DDOB ``F1 = LPF D_n/(b0 N)``, ``F2 = z^-3 LPF``;
     C = 1.3; NC the paper's piecewise friction, blended (control.friction_comp); VFF the
     plain velocity feedforward ``60 / lead`` rpm per mm/s.
+
+    Parameters
+    ----------
+    profile : MachineProfile, optional
+        The machine (its lead, sample period, friction model and position increment per
+        velocity unit); default the built-in ``paper-vmc``.
+
+    Returns
+    -------
+    ControllerDesign
+        The printed design, ``source='paper-printed'``.
     """
     from dbbkit.control.friction_comp import friction_compensator
     from dbbkit.ident.profile import builtin_profile, paper_models
@@ -528,6 +620,9 @@ def simulate(machine: str | os.PathLike | MachineProfile | PlantModel = "paper-v
     seed : int
         Measurement-noise seed (the default plant has no noise; same seed, same log).
     design : ``'auto'``, ``'paper-printed'`` or ControllerDesign
+        The controller (:func:`design_for`).
+    axis : str
+        The axis of a single-axis identification run (``sweep``, ``prbs``, ``chirp``).
     plant_options : mapping, optional
         AxisPlant fields applied to every axis (``noise_fb_mm``, ``backlash_mm``,
         ``encoder_resolution_mm``...), plus ``feedback``.
