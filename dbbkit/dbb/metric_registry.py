@@ -53,7 +53,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Tolerance", "Metric", "METRICS", "metric", "checked", "checked_values",
+__all__ = ["Tolerance", "Metric", "METRICS", "metric", "label_of", "checked", "checked_values",
            "comparison_names", "comparison_values", "per_direction_circle_metrics",
            "bidirectional_circle_metrics", "circle_key", "AXIS", "DIRECTION"]
 
@@ -422,6 +422,37 @@ def metric(name: str) -> Metric:
                 if key and "." not in key and "_" not in key:
                     return m
     raise KeyError(f"no metric named {name!r}")
+
+
+def label_of(name: str) -> str:
+    """The table label of one concrete metric name or path (``'max tracking Y'``).
+
+    Parameters
+    ----------
+    name : str
+        As :func:`metric` takes it, for one axis or direction (``'tracking_y_max_um'``,
+        ``'circle.G_lsc_um.cw'``) or a single value (``'contour_max_um'``).
+
+    Returns
+    -------
+    str
+        :meth:`Metric.label_for` of the axis or direction the name holds.
+
+    Raises
+    ------
+    KeyError
+        No metric has that name or path.
+    """
+    m = metric(name)
+    if m.placeholder is None:
+        return m.label_for()
+    for template in (m.name, m.path):
+        if template is None:
+            continue
+        head, _, tail = template.partition(m.placeholder)
+        if name.startswith(head) and name.endswith(tail) and len(name) > len(head) + len(tail):
+            return m.label_for(name[len(head):len(name) - len(tail)])
+    return m.label
 
 
 def checked(*, pair: bool = False) -> tuple[Metric, ...]:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from dbbkit.dbb.metric_registry import label_of
 from dbbkit.errors import DbbkitError
 from dbbkit.log.model import ServoLog
 from dbbkit.report import plots
@@ -203,11 +204,10 @@ def improvement_table(entries: Sequence[Mapping[str, Any]], controllers: Sequenc
                  notes=notes)
 
 
-HELDOUT_METRICS = (("contour_max_um", "max contour"), ("contour_rms_um", "RMS contour"),
-                   ("tracking_x_max_um", "max tracking X"), ("tracking_y_max_um",
-                                                             "max tracking Y"),
-                   ("tracking_x_rms_um", "RMS tracking X"), ("tracking_y_rms_um",
-                                                             "RMS tracking Y"))
+#: (comparison metric, table label) of the held-out error table, labels from the registry
+HELDOUT_METRICS = tuple((m, label_of(m)) for m in (
+    "contour_max_um", "contour_rms_um", "tracking_x_max_um", "tracking_y_max_um",
+    "tracking_x_rms_um", "tracking_y_rms_um"))
 
 
 def heldout_blocks(entries: Sequence[Mapping[str, Any]]) -> list[Any]:

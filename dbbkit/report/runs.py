@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from dbbkit.dbb.metric_registry import label_of, metric
 from dbbkit.log.configuration import order_controllers  # noqa: F401 (the table order)
 from dbbkit.log.model import ServoLog
 
@@ -146,32 +147,25 @@ class Run:
         """
         a = self.analysis
         try:
-            if name.startswith("tracking_"):
-                _, axis, stat = name.split("_")
-                v = a["tracking_um"][axis][stat]
-            elif name.startswith("contour_"):
-                v = a["contour_um"][name.split("_")[1]]
-            elif name == "G":
+            if name == "G":
                 circ = a.get("circle") or {}
                 if circ.get("G_b_um") is not None and len(self.directions) > 1:
                     v = circ["G_b_um"]
                 else:
                     vals = [x for x in (circ.get("G_lsc_um") or {}).values() if x is not None]
                     v = max(vals) if vals else None
-            else:
-                raise KeyError(name)
+            else:   # tracking and contour figures, read through the metric registry
+                v = metric(f"{name}_um").values(a).get(f"{name}_um")
         except (KeyError, TypeError, AttributeError):
             return None
         return None if v is None else float(v)
 
 
 #: (metric name, row label) for the summary table, in display order.
+#: Tracking and contour rows take their labels from :mod:`dbbkit.dbb.metric_registry`; G is
+#: the summary's own figure (G(b) of a direction pair, else the largest one-direction G).
 SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
-    ("tracking_x_max", "max tracking X"),
-    ("tracking_x_rms", "RMS tracking X"),
-    ("tracking_y_max", "max tracking Y"),
-    ("tracking_y_rms", "RMS tracking Y"),
-    ("contour_max", "max contour"),
-    ("contour_rms", "RMS contour"),
+    *((m, label_of(f"{m}_um")) for m in ("tracking_x_max", "tracking_x_rms", "tracking_y_max",
+                                           "tracking_y_rms", "contour_max", "contour_rms")),
     ("G", "circular deviation G"),
 )

@@ -225,3 +225,12 @@ def test_per_direction_figures_and_lookup():
     assert len(set(names)) == len(names)
     paths = [m.path for m in METRICS if m.path]
     assert len(set(paths)) == len(paths)
+
+
+def test_label_of_names_the_axis_or_direction():
+    from dbbkit.dbb.metric_registry import label_of
+    assert label_of("tracking_y_max_um") == "max tracking Y"
+    assert label_of("tracking_um.x.rms") == "RMS tracking X"
+    assert label_of("contour_max_um") == "max contour"
+    with pytest.raises(KeyError):
+        label_of("no_such_metric_um")
