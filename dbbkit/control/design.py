@@ -84,9 +84,9 @@ class LoopPolynomials(JsonRecord):
 
 
 @dataclass(frozen=True)
-class PositionLoop(JsonRecord):
+class PositionLoop(LoopPolynomials):
     """The closed position loop ``T = kp g V / (1 - z^-1 + kp g V)`` of one axis
-    (:func:`dbbkit.control.zpetc.position_loop`).
+    (:func:`dbbkit.control.zpetc.position_loop`): its polynomials and two figures.
 
     Attributes
     ----------
@@ -98,25 +98,8 @@ class PositionLoop(JsonRecord):
         Largest closed-loop pole magnitude [-].
     """
 
-    num: tuple[float, ...]
-    den: tuple[float, ...]
     lag_ms: float
     max_pole_radius: float
-
-    def tf(self, sample_period_s: float) -> DiscreteTF:
-        """The loop as a :class:`~dbbkit.control.lti.DiscreteTF`.
-
-        Parameters
-        ----------
-        sample_period_s : float
-            Sample period [s].
-
-        Returns
-        -------
-        DiscreteTF
-        """
-        return DiscreteTF(np.asarray(self.num, float), np.asarray(self.den, float),
-                          sample_period_s)
 
 
 @dataclass(frozen=True)
