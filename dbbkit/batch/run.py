@@ -137,23 +137,6 @@ def readable_name(metadata: Sequence[Mapping[str, Any]], paths: Sequence[str]) -
     return " ".join(parts) if parts else " + ".join(Path(p).stem for p in paths)
 
 
-def group_key(metadata: Mapping[str, Any]) -> dict[str, Any]:
-    """The grouping key of a log: :data:`~dbbkit.batch.entry.GROUP_KEYS` of its metadata.
-
-    Parameters
-    ----------
-    metadata : mapping
-        The log's metadata.
-
-    Returns
-    -------
-    dict
-        ``machine``, ``test``, ``radius_mm``, ``feed_mm_min``, ``direction``,
-        ``controller`` (None where absent).
-    """
-    return {k: metadata.get(k) for k in GROUP_KEYS}
-
-
 def _sort_key(key: Mapping[str, Any]) -> tuple:
     out = []
     for k in GROUP_KEYS:

@@ -252,7 +252,6 @@ class ControllerDesign(JsonRecord):
 #: velocity constant the P gains are matched to when the profile gives no paper gain [1/s]
 DEFAULT_KV_PER_S = 30.5
 ZPETC_SOURCES = ("velocity-model", "printed")
-DESIGN_VERSION = ControllerDesign.json_version[1]
 
 
 def _velocity_tf(profile, name: str):

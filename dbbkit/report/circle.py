@@ -116,13 +116,6 @@ def _label(source: str) -> str:
     return source.replace("_", " ").replace(" or ", " / ")
 
 
-def _value_text(val: Any) -> str:
-    if isinstance(val, Mapping):
-        return ", ".join(f"{str(k).upper()} {fmt_num(v)}" for k, v in val.items()
-                         if not isinstance(v, Mapping))
-    return fmt_num(val)
-
-
 def _obs_text(obs: Any, key: str = "", feedback: str | None = None) -> str:
     if key == "backlash" and (feedback or "encoder") == "encoder":
         # the step at a reversal is real and measured; what the motor encoder cannot

@@ -527,4 +527,5 @@ def paper_vmc(*, encoder_resolution_mm: float = 0.001) -> PlantModel:
     return plant
 
 
+#: the former name of :class:`PlantModel`, kept for scripts that import it
 MachineModel = PlantModel
