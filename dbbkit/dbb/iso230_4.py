@@ -467,38 +467,6 @@ BOOT_REPLICATES = 32
 BOOT_BUDGET = 2_000_000
 
 
-def _lsc_zone(r: np.ndarray, q: np.ndarray, coef: np.ndarray | None = None,
-              rows_per_chunk: int | None = None) -> np.ndarray:
-    """Zone (max - min) of each row of ``r`` after removing its least-squares part on the
-    orthonormal columns ``q`` ([1, cos t, sin t]): the linearised LSC zone.
-
-    ``coef`` (rows x 3) is that part's coefficients when known (``r @ q``, or over more
-    samples than ``r`` has, for a zone over several arcs: see :func:`_zones`). The rows
-    are done a few at a time (one temporary of a few megabytes).
-    """
-    return np.subtract(*_zones([r], [q], coef, rows_per_chunk)[::-1])
-
-
-def _zones(parts: list[np.ndarray], qs: list[np.ndarray], coef: np.ndarray | None = None,
-           rows_per_chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(min, max) per row over the arcs ``parts[i]`` (rows x samples) after removing
-    ``coef @ qs[i].T`` from each (``coef`` = ``sum_i parts[i] @ qs[i]`` by default)."""
-    if coef is None:
-        coef = sum(r @ q for r, q in zip(parts, qs))
-    b = coef.shape[0]
-    n = max(r.shape[1] for r in parts)
-    step = rows_per_chunk or int(max(1, min(b, 2 ** 19 // max(n, 1))))
-    lo = np.full(b, np.inf)
-    hi = np.full(b, -np.inf)
-    for i in range(0, b, step):
-        for r, q in zip(parts, qs):
-            t = coef[i:i + step] @ q.T
-            np.subtract(r[i:i + step], t, out=t)
-            lo[i:i + step] = np.minimum(lo[i:i + step], t.min(axis=1))
-            hi[i:i + step] = np.maximum(hi[i:i + step], t.max(axis=1))
-    return lo, hi
-
-
 def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.ndarray],
                      noise_um: dict[str, np.ndarray], noise_model, figures:
                      dict[str, DirectionFigures], bidirectional: BidirectionalFigures | None,
@@ -510,7 +478,9 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     ``r* = s + e*`` draw ``e*`` from the fitted AR model with resampled innovations
     (:meth:`dbbkit.dbb.noise.NoiseModel.simulate`; Buehlmann 1997, the sieve form of the
     block bootstrap of Kuensch 1989), independently per direction. Each figure is
-    recomputed on every replicate in one vectorised pass (``F``: extremes about the
+    recomputed on every replicate (two passes over blocks of samples of all replicates:
+    the extremes and the least-squares products, then the zones, exactly, on the blocks
+    that can hold an extreme: :func:`_residual_extremes`) (``F``: extremes about the
     nominal centre; ``G``: the zone after removing the least-squares ``[1, cos, sin]``
     part, i.e. the linearised LSC; ``G(b)``, ``D``: the same over both directions; ``H``:
     the largest difference of the two centred traces on a common angle grid); the
@@ -551,49 +521,69 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     b = replicates or int(max(16, min(BOOT_REPLICATES, BOOT_BUDGET // max(n_tot, 1))))
     rng = np.random.default_rng(seed)
     out: dict = {k: {} for k in ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")}
-    reps: dict[str, np.ndarray] = {}
     obs: dict[str, np.ndarray] = {}
-    qs: dict[str, np.ndarray] = {}
+    sig: dict[str, np.ndarray] = {}
+    noise: dict = {}
+    xs: dict[str, np.ndarray] = {}
+    grams: dict[str, np.ndarray] = {}
+    projs: dict[str, np.ndarray] = {}
+    blk_ext: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    # pass 1 per direction, a block of samples of every replicate at a time: each
+    # block's extremes (F, and the bounds that spare pass 2 most blocks) and the
+    # replicate's products with the design (the LSC coefficients)
     for d in dirs:
         r = np.asarray(radial_um[d], float)
-        e = np.asarray(noise_um[d], float)
-        s = r - e
-        sim = noise_model.simulate(rng, r.size, b)
-        sim += s[None, :]
-        reps[d], obs[d] = sim, r
-        th = angle_rad[d]
-        q, _ = np.linalg.qr(np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)]))
-        qs[d] = q
-        g_rep = _lsc_zone(sim, q)
-        g_obs = float(_lsc_zone(r[None, :], q)[0])
+        sig[d] = r - np.asarray(noise_um[d], float)
+        obs[d] = r
+        noise[d] = noise_model.replicate_noise(rng, r.size, b)
+        x = _design(angle_rad[d])
+        xs[d], grams[d] = x, x @ x.T
+        proj = np.zeros((b, 3))
+        hi, lo = [], []
+        for j0, j1, blk in _replicate_blocks(noise[d], sig[d]):
+            proj += blk @ x[:, j0:j1].T
+            hi.append(blk.max(axis=1))
+            lo.append(blk.min(axis=1))
+        projs[d], blk_ext[d] = proj, (np.column_stack(lo), np.column_stack(hi))
+    joint = bidirectional is not None and len(dirs) == 2
+    if joint:
+        gram_j = grams[dirs[0]] + grams[dirs[1]]
+        coef_rep = np.linalg.solve(gram_j, (projs[dirs[0]] + projs[dirs[1]]).T)  # (3, b)
+        coef_obs = np.linalg.solve(gram_j, sum(xs[d] @ obs[d] for d in dirs))
+    # pass 2: the zones after removing the fitted [1, cos, sin] part (own, and joint),
+    # exactly, over the blocks that can hold an extreme
+    jlo = np.full(b, np.inf)
+    jhi = np.full(b, -np.inf)
+    for d in dirs:
+        x = xs[d]
+        coef = np.linalg.solve(grams[d], projs[d].T).T  # (b, 3)
+        coefs = [coef, coef_rep.T] if joint else [coef]
+        zones = _residual_extremes(noise[d], sig[d], x, *blk_ext[d], coefs)
+        (zlo, zhi) = zones[0]
+        if joint:
+            np.minimum(jlo, zones[1][0], out=jlo)
+            np.maximum(jhi, zones[1][1], out=jhi)
+        res_obs = obs[d] - np.linalg.solve(grams[d], x @ obs[d]) @ x
+        g_obs = float(res_obs.max() - res_obs.min())
         fig = figures[d]
-        shift = g_rep - g_obs
+        shift = (zhi - zlo) - g_obs
         out["G_lsc_um"][d] = _pct(fig.G_lsc_um + shift)
         out["G_mz_um"][d] = _pct(fig.G_mz_um + shift)
-        out["F_max_um"][d] = _pct(sim.max(axis=1))
-        out["F_min_um"][d] = _pct(sim.min(axis=1))
+        out["F_max_um"][d] = _pct(blk_ext[d][1].max(axis=1))
+        out["F_min_um"][d] = _pct(blk_ext[d][0].min(axis=1))
     out["G_b_um"] = out["H_um"] = out["D_um"] = None
-    if bidirectional is not None and len(dirs) == 2:
-        th = np.concatenate([angle_rad[d] for d in dirs])
-        q, rr = np.linalg.qr(np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)]))
-        cut = obs[dirs[0]].size
-        q_d = [q[:cut], q[cut:]]
-        r = np.concatenate([obs[d] for d in dirs])
-        # the joint fit over both arcs without joining the replicates: q' sim' is the
-        # sum of the arcs' products, the zone the extremes over both
-        proj_rep = reps[dirs[0]] @ q_d[0] + reps[dirs[1]] @ q_d[1]  # (b, 3)
-        lo, hi = _zones([reps[d] for d in dirs], q_d, proj_rep)
-        out["G_b_um"] = _pct(bidirectional.G_b_um + (hi - lo)
-                             - float(_lsc_zone(r[None, :], q)[0]))
+    if joint:
+        # the joint fit over both arcs without joining the replicates: its products are
+        # the sum of the arcs', the zone the extremes over both
+        res_obs = [obs[d] - coef_obs @ xs[d] for d in dirs]
+        gb_obs = float(max(v.max() for v in res_obs) - min(v.min() for v in res_obs))
+        out["G_b_um"] = _pct(bidirectional.G_b_um + (jhi - jlo) - gb_obs)
         # D: the constant of the joint [1, cos, sin] fit (the LSC radius, linearised)
-        coef_rep = np.linalg.solve(rr, proj_rep.T)  # (3, b)
-        coef_obs = np.linalg.solve(rr, q.T @ r)
         out["D_um"] = _pct(bidirectional.D_um + coef_rep[0] - coef_obs[0])
         # H: both traces about the joint centre on a common grid (linear interpolation)
         grid = (np.arange(720) + 0.5) * (2 * np.pi / 720)
         centred_rep, centred_obs = [], []
-        for d in dirs:
-            n = obs[d].size
+        for d, c_obs in zip(dirs, res_obs):
             a = np.mod(angle_rad[d], 2 * np.pi)
             order = np.argsort(a)
             a_s = a[order]
@@ -601,12 +591,10 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
             j = np.clip(np.searchsorted(ext, grid) - 1, 0, ext.size - 2)
             w = (grid - ext[j]) / np.maximum(ext[j + 1] - ext[j], 1e-12)
             idx = np.concatenate([order[-1:], order, order[:1]])
-            cs = np.column_stack([np.ones(n), np.cos(angle_rad[d]), np.sin(angle_rad[d])])
-            c_obs = obs[d] - cs @ coef_obs
             # the centred replicates at the samples the grid interpolates between only
             at0, at1 = idx[j], idx[j + 1]
-            c0 = reps[d][:, at0] - coef_rep.T @ cs[at0].T
-            c1 = reps[d][:, at1] - coef_rep.T @ cs[at1].T
+            c0 = noise[d].columns(at0) + sig[d][at0] - coef_rep.T @ xs[d][:, at0]
+            c1 = noise[d].columns(at1) + sig[d][at1] - coef_rep.T @ xs[d][:, at1]
             centred_rep.append(c0 * (1 - w) + c1 * w)
             centred_obs.append(c_obs[at0] * (1 - w) + c_obs[at1] * w)
         h_rep = np.abs(centred_rep[0] - centred_rep[1]).max(axis=1)
@@ -614,6 +602,84 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         out["H_um"] = _pct(bidirectional.H_um + h_rep - h_obs)
     out["method"] = (f"AR-sieve residual bootstrap, {b} replicates, 2.5-97.5 % range of "
                      f"repeated tests under the fitted noise")
+    return out
+
+
+#: samples of all replicates together in one block of :func:`_replicate_blocks`
+BLOCK_ELEMENTS = 1 << 16
+
+
+def _design(angle_rad: np.ndarray) -> np.ndarray:
+    """The rows ``[1, cos t, sin t]`` (3 x n) of the linearised least-squares circle."""
+    th = np.asarray(angle_rad, float)
+    x = np.empty((3, th.size))
+    x[0] = 1.0
+    np.cos(th, out=x[1])
+    np.sin(th, out=x[2])
+    return x
+
+
+def _block_width(replicates: int) -> int:
+    return max(1, BLOCK_ELEMENTS // replicates)
+
+
+def _replicate_blocks(noise, signal: np.ndarray):
+    """``(start, stop, signal + noise)`` of every replicate over consecutive sample blocks
+    of :func:`_block_width` (one buffer, reused: it stays in the processor's cache)."""
+    b, n = noise.shape
+    width = _block_width(b)
+    buf = np.empty((b, min(width, n)))
+    for j0 in range(0, n, width):
+        j1 = min(n, j0 + width)
+        blk = noise.block(j0, j1, out=buf if j1 - j0 == buf.shape[1] else None)
+        blk += signal[j0:j1]
+        yield j0, j1, blk
+
+
+def _residual_extremes(noise, signal: np.ndarray, x: np.ndarray, blk_min: np.ndarray,
+                       blk_max: np.ndarray, coefs: list[np.ndarray]
+                       ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(min, max) per replicate of ``signal + noise - coef @ x`` for each ``coef`` (b x 3).
+
+    Exact, but computed only on the blocks of :func:`_replicate_blocks` that can hold an
+    extreme: on a block the fitted part ``coef @ x`` lies in an interval (interval
+    arithmetic on the block's ranges of ``cos`` and ``sin``), so the residual's maximum
+    there lies between ``blk_max - fit_hi`` and ``blk_max - fit_lo``; a block whose upper
+    bound is below the largest lower bound of the replicate (less a rounding margin)
+    cannot hold the maximum (the minimum likewise). The blocks left are recomputed in
+    full, sample by sample, as a full pass would.
+    """
+    b, n = noise.shape
+    width = _block_width(b)
+    starts = np.arange(0, n, width)
+    ranges = [(np.minimum.reduceat(x[i], starts), np.maximum.reduceat(x[i], starts))
+              for i in (1, 2)]
+    need = np.zeros(blk_max.shape, bool)
+    for c in coefs:
+        f_lo = c[:, :1].copy()
+        f_hi = f_lo.copy()
+        for i, (r_lo, r_hi) in zip((1, 2), ranges):
+            u, v = c[:, i:i + 1] * r_lo, c[:, i:i + 1] * r_hi
+            f_lo = f_lo + np.minimum(u, v)
+            f_hi = f_hi + np.maximum(u, v)
+        margin = 1e-9 * (1.0 + np.abs(blk_max).max() + np.abs(blk_min).max()
+                         + np.abs(c).sum(axis=1, keepdims=True))
+        top = (blk_max - f_hi).max(axis=1, keepdims=True)   # the maximum is at least this
+        need |= blk_max - f_lo >= top - margin
+        bottom = (blk_min - f_lo).min(axis=1, keepdims=True)  # the minimum at most this
+        need |= blk_min - f_hi <= bottom + margin
+    out = [(np.full(b, np.inf), np.full(b, -np.inf)) for _ in coefs]
+    for j in np.flatnonzero(need.any(axis=0)):
+        rows = np.flatnonzero(need[:, j])
+        j0, j1 = int(starts[j]), int(min(n, starts[j] + width))
+        blk = noise.block(j0, j1)[rows] if rows.size == b else noise.rows_block(rows, j0, j1)
+        blk += signal[j0:j1]
+        xb = x[:, j0:j1]
+        for c, (lo, hi) in zip(coefs, out):
+            t = c[rows] @ xb
+            np.subtract(blk, t, out=t)
+            lo[rows] = np.minimum(lo[rows], t.min(axis=1))
+            hi[rows] = np.maximum(hi[rows], t.max(axis=1))
     return out
 
 

@@ -211,22 +211,140 @@ class NoiseModel:
         numpy.ndarray
             Noise of shape ``(replicates, n)`` [µm].
         """
+        return self.replicate_noise(rng, n, replicates).block(0, n)
+
+    def replicate_noise(self, rng: np.random.Generator, n: int, replicates: int
+                        ) -> ReplicateNoise:
+        """The replicates of :meth:`simulate` (the same draws from ``rng``, the same
+        values), held compactly and read a block of samples at a time.
+
+        White noise (order 0) keeps only the resampling indices (4 bytes a sample) and
+        gathers a block's innovations when asked; an AR model filters the draws at once
+        (as :meth:`simulate` does) and keeps the filtered noise.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Source of the resampling indices (drawn now, in :meth:`simulate`'s order).
+        n : int
+            Samples per replicate.
+        replicates : int
+            Replicates drawn.
+
+        Returns
+        -------
+        ReplicateNoise
+            The replicates, ``(replicates, n)`` [µm] when read.
+        """
         burn = int(min(5 * max(self.correlation_time, 1.0) + 5 * self.order, 20000))
         w = self.innovations - self.innovations.mean()
         if w.size < 2:
             w = np.array([-1.0, 1.0]) * self.innovation_sigma_um
-        # a few replicates at a time (the generator's stream is the same whether the
-        # indices are drawn at once or row block by row block)
         total = n + burn
+        # every index at once: the generator's stream is the same whether the indices are
+        # drawn at once or row block by row block, and int32 draws equal int64 ones
+        idx_dtype = np.int32 if w.size < 2 ** 31 else np.int64
+        idx = rng.integers(0, w.size, size=(replicates, total), dtype=idx_dtype)
+        if not self.order:
+            return ReplicateNoise(w, idx, burn, None)
+        # filtered a few replicates at a time
         out = np.empty((replicates, n))
         step = max(1, CHUNK_SAMPLES * 4 // total)
         for r0 in range(0, replicates, step):
-            k = min(step, replicates - r0)
-            draw = w[rng.integers(0, w.size, size=(k, total))]
-            if self.order:
-                draw = _allpole_rows(self.filter_a, draw)
-            out[r0:r0 + k] = draw[:, burn:]
-        return out
+            draw = _allpole_rows(self.filter_a, w[idx[r0:r0 + step]])
+            out[r0:r0 + step] = draw[:, burn:]
+        return ReplicateNoise(w, None, 0, out)
+
+
+@dataclass(frozen=True, eq=False)
+class ReplicateNoise:
+    """Bootstrap noise replicates of :meth:`NoiseModel.replicate_noise`, read by blocks.
+
+    Attributes
+    ----------
+    innovations : numpy.ndarray
+        The centred innovations resampled [µm].
+    indices : numpy.ndarray or None
+        White noise: the resampling indices, ``(replicates, burn + n)``; else None.
+    burn : int
+        Burn-in samples at the start of each row of ``indices``.
+    filtered : numpy.ndarray or None
+        An AR model: the filtered replicates ``(replicates, n)`` [µm]; else None.
+    """
+
+    innovations: np.ndarray
+    indices: np.ndarray | None
+    burn: int
+    filtered: np.ndarray | None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(replicates, n)``."""
+        if self.filtered is not None:
+            return self.filtered.shape
+        return self.indices.shape[0], self.indices.shape[1] - self.burn
+
+    def block(self, start: int, stop: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Samples ``start:stop`` of every replicate.
+
+        Parameters
+        ----------
+        start, stop : int
+            The sample range.
+        out : numpy.ndarray, optional
+            Where to write them, ``(replicates, stop - start)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(replicates, stop - start)`` [µm] (``out`` when given).
+        """
+        if self.filtered is not None:
+            if out is None:
+                return self.filtered[:, start:stop].copy()
+            np.copyto(out, self.filtered[:, start:stop])
+            return out
+        idx = self.indices[:, self.burn + start:self.burn + stop]
+        if out is None:
+            return self.innovations[idx]
+        return np.take(self.innovations, idx, out=out, mode="clip")  # indices are in range
+
+    def rows_block(self, rows: np.ndarray, start: int, stop: int) -> np.ndarray:
+        """Samples ``start:stop`` of the replicates ``rows``.
+
+        Parameters
+        ----------
+        rows : numpy.ndarray of int
+            Replicate indices.
+        start, stop : int
+            The sample range.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(rows.size, stop - start)`` [µm].
+        """
+        if self.filtered is not None:
+            return self.filtered[rows, start:stop]
+        return self.innovations[self.indices[rows, self.burn + start:self.burn + stop]]
+
+    def columns(self, cols: np.ndarray) -> np.ndarray:
+        """The samples at the indices ``cols`` of every replicate.
+
+        Parameters
+        ----------
+        cols : numpy.ndarray of int
+            Sample indices in ``[0, n)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(replicates, cols.size)`` [µm].
+        """
+        cols = np.asarray(cols)
+        if self.filtered is not None:
+            return self.filtered[:, cols]
+        return self.innovations[self.indices[:, self.burn + cols]]
 
 
 def _autocovariance(segments: Sequence[tuple[np.ndarray, np.ndarray]], max_lag: int

@@ -158,3 +158,68 @@ def test_zone_simplex_matches_highs(seed):
     ref = _zone_highs(ux, uy, dev, 10 * span + 10)
     assert zone(ours) == pytest.approx(zone(ref), abs=1e-9)
     assert zone(ours) <= zone((0.0, 0.0)) + 1e-12
+
+
+def _intervals_by_brute_force(ang, rad, res, model, figs, bi, b, seed=0):
+    """The bootstrap of :func:`figure_intervals` spelt out: every replicate materialised
+    and every figure refitted per replicate by ``numpy.linalg.lstsq`` (independent of the
+    blocked passes and of their pruning)."""
+    rng = np.random.default_rng(seed)
+    dirs = list(figs)
+    reps, out = {}, {}
+    def fit(th, r):
+        x = np.column_stack([np.ones_like(th), np.cos(th), np.sin(th)])
+        c = np.linalg.lstsq(x, r, rcond=None)[0]
+        return c, r - x @ c
+    for d in dirs:
+        sim = model.simulate(rng, rad[d].size, b) + (rad[d] - res[d])
+        reps[d] = sim
+        g = np.array([np.ptp(fit(ang[d], row)[1]) for row in sim])
+        shift = g - np.ptp(fit(ang[d], rad[d])[1])
+        out[("G_lsc_um", d)] = np.percentile(figs[d].G_lsc_um + shift, [2.5, 97.5])
+        out[("F_max_um", d)] = np.percentile(sim.max(axis=1), [2.5, 97.5])
+        out[("F_min_um", d)] = np.percentile(sim.min(axis=1), [2.5, 97.5])
+    if bi is not None:
+        th = np.concatenate([ang[d] for d in dirs])
+        c_obs, z_obs = fit(th, np.concatenate([rad[d] for d in dirs]))
+        gb, dd = [], []
+        for k in range(b):
+            c, z = fit(th, np.concatenate([reps[d][k] for d in dirs]))
+            gb.append(np.ptp(z))
+            dd.append(c[0])
+        out["G_b_um"] = np.percentile(bi.G_b_um + np.array(gb) - np.ptp(z_obs), [2.5, 97.5])
+        out["D_um"] = np.percentile(bi.D_um + np.array(dd) - c_obs[0], [2.5, 97.5])
+    return out
+
+
+@pytest.mark.parametrize("ar", [False, True])
+@pytest.mark.parametrize("block", [None, 97])
+def test_figure_intervals_equal_the_brute_force_bootstrap(ar, block, monkeypatch):
+    """The blocked, pruned passes give the intervals of the spelt-out bootstrap (white and
+    AR noise; small blocks, so that the pruning of pass 2 is exercised)."""
+    from dbbkit.dbb import iso230_4 as iso
+    from dbbkit.dbb.noise import allpole_filter, fit_ar
+    if block:
+        monkeypatch.setattr(iso, "BLOCK_ELEMENTS", block * 16)
+    rng = np.random.default_rng(11)
+    ang, rad, res, pts = {}, {}, {}, {}
+    for d, sign, n in (("ccw", 1, 5000), ("cw", -1, 4400)):
+        th = sign * np.arange(n) * 2 * np.pi / n + 0.3
+        w = rng.normal(0, 0.3, n)
+        e = allpole_filter([1.0, -0.8], w) if ar else w
+        r = 2.0 * np.cos(2 * th) + 1.5 * np.sign(np.sin(th)) * (d == "cw") + e  # um
+        x, y = 0.002 + (50 + r * 1e-3) * np.cos(th), -0.001 + (50 + r * 1e-3) * np.sin(th)
+        ang[d] = np.mod(np.arctan2(y, x), 2 * np.pi)
+        rad[d] = (np.hypot(x, y) - 50) * 1e3
+        res[d] = e
+        pts[d] = (x, y)
+    model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
+    assert (model.order > 0) == ar
+    figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
+    bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)
+    got = iso.figure_intervals(ang, rad, res, model, figs, bi, replicates=24)
+    ref = _intervals_by_brute_force(ang, rad, res, model, figs, bi, 24)
+    for key, want in ref.items():
+        val = got[key[0]][key[1]] if isinstance(key, tuple) else got[key]
+        assert val["ci95"] == pytest.approx(list(want), rel=1e-10, abs=1e-12), key
+    assert got["H_um"]["ci95"][0] <= got["H_um"]["ci95"][1]

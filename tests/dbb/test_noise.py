@@ -110,3 +110,23 @@ def test_simulate_draws_the_same_stream_in_row_blocks():
     finally:
         noise.CHUNK_SAMPLES = old
     assert np.max(np.abs(again - got)) <= 1e-12 * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize("phi", [None, 0.9])
+def test_replicate_noise_blocks_are_the_simulated_replicates(phi):
+    """Read by blocks, rows or columns, the replicates equal :meth:`simulate`'s (white noise
+    keeps only the indices, an AR model the filtered noise)."""
+    e = ar1(phi, 1.0, 4000, 6) if phi else np.random.default_rng(6).normal(0, 1.0, 4000)
+    m = fit_ar([(e, np.ones(e.size, bool))])
+    assert (m.order == 0) == (phi is None)
+    n, b = 3001, 5
+    ref = m.simulate(np.random.default_rng(9), n, b)
+    src = m.replicate_noise(np.random.default_rng(9), n, b)
+    assert src.shape == (b, n)
+    assert np.array_equal(src.block(0, n), ref)
+    out = np.empty((b, 700))
+    assert np.array_equal(src.block(1000, 1700, out=out), ref[:, 1000:1700])
+    rows = np.array([0, 3])
+    assert np.array_equal(src.rows_block(rows, 2990, 3001), ref[rows, 2990:])
+    cols = np.array([5, 0, 3000, 17])
+    assert np.array_equal(src.columns(cols), ref[:, cols])
