@@ -145,22 +145,51 @@ def _head(p: Path) -> bytes:
 
 
 #: files of at least this many bytes are hashed in a second thread while they are parsed
-#: and validated (file reads and hashlib release the GIL) when a core is free; smaller
-#: ones at once, where a thread would cost more than it overlaps
+#: and validated (file reads and hashlib release the GIL) when the process may use a
+#: second core; smaller ones at once, where a thread would cost more than it overlaps
 OVERLAP_BYTES = 4 << 20
 #: read block of the hash [bytes]: it stays in the core's cache between the copy out of
-#: the page cache and the hash, and is reused (no fresh pages per block)
-HASH_BLOCK_BYTES = 1 << 18
+#: the page cache and the hash, is reused (no fresh pages per block), and is large enough
+#: that the thread takes the interpreter lock only about 80 times for 80 MB
+HASH_BLOCK_BYTES = 1 << 20
 
 
 def _core_free() -> bool:
-    """True unless the machine's cores are all busy (1-minute load average at least the
-    core count). On a saturated machine a second thread gains nothing and its hand-overs
-    of the interpreter lock cost about 10-20 % (measured at load 10-14 on 2 cores)."""
+    """True when this process may run a second thread on a core of its own: its CPU
+    affinity allows two or more cores and fewer of its own threads than that are running
+    besides the caller (another read or a compiled kernel may be using them).
+
+    The machine's load average is not consulted: under a saturated machine the kernel
+    still shares CPU time per thread, so the hash thread costs nothing but a few hand-overs
+    of the interpreter lock, and a busy moment tells little about the next 50 ms."""
     try:
-        return os.getloadavg()[0] < (os.cpu_count() or 1)
-    except (AttributeError, OSError):  # no load average on this platform
-        return True
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # no affinity on this platform
+        cores = os.cpu_count() or 1
+    if cores < 2:
+        return False
+    return _own_running_threads() < cores - 1
+
+
+def _own_running_threads() -> int:
+    """The threads of this process in the running state, besides the caller (Linux
+    ``/proc/self/task/*/stat``; 0 where that is not readable)."""
+    try:
+        me = str(threading.get_native_id())
+        busy = 0
+        for tid in os.listdir("/proc/self/task"):
+            if tid == me:
+                continue
+            try:
+                with open(f"/proc/self/task/{tid}/stat", "rb") as fh:
+                    stat = fh.read()
+            except OSError:  # the thread ended meanwhile
+                continue
+            if stat[stat.rfind(b")") + 2:][:1] == b"R":
+                busy += 1
+        return busy
+    except (OSError, AttributeError):
+        return 0
 
 
 class _FileHash:
@@ -248,8 +277,8 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     ServoLog
         With ``sha256`` set to the SHA-256 of the file's bytes, hashed from the same
         opening that reads the head for sniffing (a file of :data:`OVERLAP_BYTES` or more
-        in a second thread while it is parsed and validated, unless every core is busy),
-        so no part of the program hashes it again.
+        in a second thread while it is parsed and validated, when the process may use a
+        second core), so no part of the program hashes it again.
 
     Raises
     ------

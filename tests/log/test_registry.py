@@ -253,20 +253,49 @@ def test_a_large_file_is_hashed_in_a_thread_while_it_is_parsed(tmp_path, monkeyp
     assert _hash_threads() == []
 
 
-def test_core_free_reads_the_load_average(monkeypatch):
+def test_core_free_reads_the_affinity_and_the_own_running_threads(monkeypatch):
     import os
 
     from dbbkit.log import registry
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
-    monkeypatch.setattr(os, "getloadavg", lambda: (1.2, 0.0, 0.0))
+    monkeypatch.setattr(os, "getloadavg", lambda: (50.0, 50.0, 50.0))  # not consulted
+    monkeypatch.setattr(registry, "_own_running_threads", lambda: 0)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     assert registry._core_free()
-    monkeypatch.setattr(os, "getloadavg", lambda: (2.0, 0.0, 0.0))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {1})  # pinned to one core
+    assert not registry._core_free()
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    monkeypatch.setattr(registry, "_own_running_threads", lambda: 2)
+    assert registry._core_free()
+    monkeypatch.setattr(registry, "_own_running_threads", lambda: 3)  # all taken by us
     assert not registry._core_free()
 
-    def unavailable():
-        raise OSError("no load average")
-    monkeypatch.setattr(os, "getloadavg", unavailable)
-    assert registry._core_free()
+
+def test_own_running_threads_sees_a_busy_thread():
+    import threading
+    import time
+
+    from dbbkit.log import registry
+    idle = registry._own_running_threads()
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            pass
+    threading.Thread(target=spin, daemon=True).start()
+    try:
+        deadline = time.monotonic() + 5
+        seen = 0
+        while time.monotonic() < deadline and seen <= idle:
+            seen = max(seen, registry._own_running_threads())
+            time.sleep(0.001)  # the spinning thread holds the GIL between checks
+    finally:
+        stop.set()
+    assert seen > idle
+
+
+def _open_fds() -> set:
+    import os
+    return set(os.listdir("/proc/self/fd"))
 
 
 def test_a_failed_parse_stops_the_hash_thread(tmp_path, monkeypatch):
@@ -284,6 +313,12 @@ def test_a_failed_parse_stops_the_hash_thread(tmp_path, monkeypatch):
     with pytest.raises(DbbkitError, match="disagrees"):  # validation fails: same
         read_log(bad)
     assert _hash_threads() == []
+    fds = _open_fds()
+    for _ in range(3):
+        for path in (p, bad):
+            with pytest.raises(DbbkitError):
+                read_log(path)
+    assert _open_fds() == fds  # no file left open by the hash or the reader
 
 
 def metadata_with_period(period_s: float):
