@@ -237,7 +237,16 @@ def _fast_single_space(body: str, ncol: int) -> np.ndarray | None:
         col = table.column(i)
         if col.null_count:
             return None
-        out[:, i] = col.to_numpy()
+        # each chunk's int64 buffer viewed and cast into the column (Arrow's to_numpy
+        # would import pandas, about 0.3 s per process)
+        row = 0
+        for chunk in col.chunks:
+            n = len(chunk)
+            out[row:row + n, i] = np.frombuffer(chunk.buffers()[1], dtype="<i8", count=n,
+                                                offset=chunk.offset * 8)
+            row += n
+        if row != table.num_rows:
+            return None
     return out
 
 

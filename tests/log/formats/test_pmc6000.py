@@ -158,3 +158,27 @@ def test_written_header_matches_design_layout(tmp_path):
     data = lines.index("[DATA]")
     assert lines[data + 1] == "N X.CMD X.FB X.VCMD X.VEL X.IQ Y.CMD Y.FB Y.VCMD Y.VEL Y.IQ"
     assert all(tok.lstrip("-").isdigit() for tok in lines[data + 2].split())
+
+
+def test_reading_a_sample_trace_imports_no_pandas(tmp_path, monkeypatch):
+    """Arrow's to_numpy imports pandas (about 0.3 s); the reader views the int64 buffers."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from dbbkit.log.formats import pmc6000
+    traces = sorted((Path(__file__).resolve().parents[3] / "sample_logs").glob("*.pmc"))
+    assert traces, "the committed PMC6000 sample logs are missing"
+    p = tmp_path / "chunked.pmc"  # several Arrow chunks per column (8 MiB blocks)
+    write_log(circle_log(200_000), p)
+    code = ("import sys; from dbbkit import read_log; "
+            "logs = [read_log(a) for a in sys.argv[1:]]; "
+            "print('pandas' in sys.modules, logs[0].n_samples > 0, logs[1].n_samples)")
+    out = subprocess.run([sys.executable, "-c", code, str(traces[0]), str(p)],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "True", "200000"]
+    back = read_log(p)
+    monkeypatch.setattr(pmc6000, "_fast_single_space", lambda body, ncol: None)
+    want = read_log(p)  # the same trace through pandas' C parser
+    for name in back.columns:
+        assert back[name].tobytes() == want[name].tobytes(), name
