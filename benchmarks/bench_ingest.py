@@ -23,13 +23,15 @@ buffers themselves, sealed read-only), so a read's peak is about the raw arrays 
 
 What each side does. ``read_log`` sniffs the content, parses, validates (finite values,
 time base, sample period) and computes the SHA-256 of the file's bytes (in a second
-thread while it parses, for files of 4 MiB or more); ``pandas.read_parquet`` only decodes
-into a DataFrame. Every read is timed in rotation with pandas (one call of each per
+thread while it parses, for files of 4 MiB or more when the process may use two cores);
+``pandas.read_parquet`` only decodes into a DataFrame. Every read is timed in rotation with pandas (one call of each per
 round, so all see the same load; pandas alone right after is printed for information),
 and the Parquet read is printed twice: the whole
 ``read_log`` and, to compare like with like, parse + validation without the hash; the hash
 alone is printed too (on a loaded machine it bounds the first figure from below: SHA-256
-runs at about 1.3 GB/s per core).
+runs at about 1.4 GB/s per core). The CPU budget line compares the two halves' CPU
+times with pandas' wall time: with the hash and the parse + validation overlapped on two
+cores, ``read_log`` cannot take less than the larger of the two.
 
 Targets on the 2-core machine: MCAP read >= 10 M rows/s, Parquet read >= 0.9x
 ``pandas.read_parquet`` (the baseline, timed in the same run; ``pyarrow.parquet.read_table``
@@ -160,10 +162,12 @@ def paired_ratio(walls: dict, key: str, base: str = "pandas") -> float:
 
 
 def sha256_only(path: Path) -> str:
-    """The SHA-256 of a file as read_log computes it (256 KiB blocks), nothing else."""
+    """The SHA-256 of a file as read_log computes it (same blocks), nothing else."""
     import hashlib
+
+    from dbbkit.log.registry import HASH_BLOCK_BYTES
     digest = hashlib.sha256()
-    block = memoryview(bytearray(1 << 18))
+    block = memoryview(bytearray(HASH_BLOCK_BYTES))
     with open(path, "rb") as fh:
         while n := fh.readinto(block):
             digest.update(block[:n])
@@ -182,6 +186,7 @@ def main(argv=None) -> int:
         return 0
     import pandas as pd
 
+    load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     n = args.samples
     log = make_log(n)
     raw_bytes = sum(a.nbytes for a in log.columns.values())
@@ -225,7 +230,7 @@ def main(argv=None) -> int:
         pandas_s = timed["pandas"][0]
         arrow_s = timed["arrow"][0]
         nohash_s, nohash_cpu = timed["no_hash"]
-        sha_s = timed["sha256"][0]
+        sha_s, sha_cpu = timed["sha256"]
         parquet_mb = pqt.stat().st_size / 1e6
     pandas_rate = n / pandas_s
     print(f"{'format':<11} {'MB':>8} {'write rows/s':>14} {'read rows/s':>14} "
@@ -260,6 +265,14 @@ def main(argv=None) -> int:
           f"apart from the SHA-256")
     print(f"{'SHA-256 of the file':<20} {n / sha_s:14,.0f} rows/s ({pandas_s / sha_s:.2f}x pandas; "
           f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing when a core is free")
+    bound = max(sha_cpu, nohash_cpu)
+    print(f"{'CPU budget':<20} SHA-256 {sha_cpu * 1e3:.1f} ms CPU, parse + validation "
+          f"{nohash_cpu * 1e3:.1f} ms CPU (fastest rounds), pandas {pandas_s * 1e3:.1f} ms wall: "
+          f"perfectly overlapped on two cores read_log takes at least {bound * 1e3:.1f} ms, "
+          f"at best {pandas_s / bound:.2f}x pandas; it took {timed['parquet'][0] * 1e3:.1f} ms")
+    figures["sha256_cpu_ms"] = round(sha_cpu * 1e3, 2)
+    figures["parquet_no_hash_cpu_ms"] = round(nohash_cpu * 1e3, 2)
+    figures["parquet_overlap_bound_ratio_vs_pandas_read_parquet"] = round(pandas_s / bound, 3)
     print(f"{'pyarrow read_table':<20} {n / arrow_s:14,.0f} rows/s ({n / arrow_s / pandas_rate:.2f}x "
           f"pandas; Arrow table only, no numpy arrays, no validation)")
     print("rows/s: wall clock, best of --repeat; rows/CPU-s: per second of this process's "
@@ -267,9 +280,10 @@ def main(argv=None) -> int:
     print(f"peak memory: extra {method} high-water mark of one read in a fresh process; "
           f"every read includes sniffing, validation and the SHA-256")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"load average during the run: {load:.2f} on {os.cpu_count()} cores "
-          f"(other processes share the CPU; figures are wall-clock)")
+    print(f"load average (1 min) at the start {load_start:.2f}, at the end {load:.2f} on "
+          f"{os.cpu_count()} cores (other processes share the CPU; figures are wall-clock)")
     figures["load_average"] = round(load, 2)
+    figures["load_average_start"] = round(load_start, 2)
     figures["pandas_read_parquet_rows_per_s"] = round(pandas_rate)
     figures["pandas_read_parquet_alone_rows_per_s"] = round(n / pandas_alone_s)
     figures["pandas_read_parquet_in_rotation_rows_per_s"] = round(n / timed["pandas"][0])
