@@ -336,6 +336,18 @@ def _fit(data: list[DirectionData], both: bool, cfg: dict,
     return names, coef / scale, per_dir
 
 
+def _fit_key(cfg: dict, exclude: dict[str, np.ndarray], dirs: list[str]) -> tuple:
+    """What decides the result of :func:`_fit` besides the data: the cyclic wavelengths,
+    the reversal transitions (``(0, 0)`` is the ideal step, the same as none), the
+    vibration frequency, the dropped columns and the excluded samples."""
+    trans = tuple(sorted((a, v) for a, v in (cfg.get("trans") or {}).items()
+                         if v != (0.0, 0.0)))
+    vib = cfg.get("vib")
+    return (tuple(sorted(cfg.get("cyclic", {}).items())), trans,
+            None if not vib else float(vib), tuple(sorted(cfg.get("drop", ()))),
+            tuple(exclude[d].tobytes() if d in exclude else None for d in dirs))
+
+
 def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str, np.ndarray]
             ) -> tuple[list[str], dict[str, dict], np.ndarray, np.ndarray]:
     """Names, per-direction columns, stacked design matrix and right-hand side of
@@ -835,25 +847,18 @@ def _background(power: np.ndarray, half: int, at: int | None = None
     return np.maximum(_running_median(power, size) / np.log(2.0), 1e-300)
 
 
-def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
-                      exclude: dict[str, np.ndarray], f_lo_hz: float, model=None
-                      ) -> tuple[float | None, float, int]:
-    """Strongest fixed-frequency peak of the residual against its local noise level.
-
-    Per direction, the Hann-windowed periodogram (4x zero padding) is divided by its
-    running-median background (:func:`_background`); under Gaussian noise of any smooth
-    spectrum the ratio is exponential with mean 1, so the largest of ``M`` independent
-    bins has the look-elsewhere p-value ``min(1, M exp(-ratio))``. Returns
-    ``(frequency_hz, p_value, M)``; the frequency is the padded peak, refined by a
-    parabola through the log-power of the three bins around it.
-    """
-    best = (None, 1.0, 0)
-    m_total = 0
-    cands = []
+def _periodograms(data: list[DirectionData], res: dict[str, np.ndarray],
+                  exclude: dict[str, np.ndarray]) -> list[tuple | None]:
+    """Per direction, what :func:`_detect_vibration` computes from the residual alone:
+    ``(spec, freq, dt, pad, win2)`` (the Hann-windowed periodogram with 4x zero padding,
+    its frequencies [Hz], the median time step [s], the padding factor and the window's
+    sum of squares), or None for a run too short to test."""
+    out: list[tuple | None] = []
     for d in data:
         r = np.where(exclude.get(d.direction, np.zeros(d.radial_um.size, bool)), 0.0,
                      res[d.direction])
         if r.size < 64:
+            out.append(None)
             continue
         t = np.asarray(d.t_s, float)
         steps = np.diff(t)
@@ -868,7 +873,34 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
         nfft = _next_fast_len(4 * n)
         spec = np.abs(np.fft.rfft((r - r.mean()) * win, nfft)) ** 2
         freq = np.fft.rfftfreq(nfft, dt)
-        pad = nfft / n
+        out.append((spec, freq, dt, nfft / n, float(win @ win)))
+    return out
+
+
+def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
+                      exclude: dict[str, np.ndarray], f_lo_hz: float, model=None, *,
+                      pgrams: list[tuple | None] | None = None
+                      ) -> tuple[float | None, float, int]:
+    """Strongest fixed-frequency peak of the residual against its local noise level.
+
+    Per direction, the Hann-windowed periodogram (4x zero padding) is divided by its
+    running-median background (:func:`_background`); under Gaussian noise of any smooth
+    spectrum the ratio is exponential with mean 1, so the largest of ``M`` independent
+    bins has the look-elsewhere p-value ``min(1, M exp(-ratio))``. Returns
+    ``(frequency_hz, p_value, M)``; the frequency is the padded peak, refined by a
+    parabola through the log-power of the three bins around it. ``pgrams``: the
+    :func:`_periodograms` of ``res`` when already computed (a second test of the same
+    residual against another background).
+    """
+    best = (None, 1.0, 0)
+    m_total = 0
+    cands = []
+    if pgrams is None:
+        pgrams = _periodograms(data, res, exclude)
+    for pg in pgrams:
+        if pg is None:
+            continue
+        spec, freq, dt, pad, win2 = pg
         coarse = spec[::int(max(1, round(pad)))]
         fc = freq[::int(max(1, round(pad)))]
         band = (fc >= f_lo_hz) & (fc < 0.45 / dt)
@@ -876,7 +908,7 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
             continue
         if model is not None and model.sigma_um > 0:
             # the AR model's spectrum: E |rfft(x w)|^2 = S(f) sum w^2
-            bg = np.maximum(model.spectrum(fc * dt) * float(win @ win), 1e-300)
+            bg = np.maximum(model.spectrum(fc * dt) * win2, 1e-300)
         else:
             bg = _background(coarse, 25)
         ratio = np.where(band, coarse / bg, 0.0)
@@ -918,10 +950,12 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
     the spectrum's peak wavelength) over the rows not excluded, solved by its normal
     equations; its explained sum of squares is ``coef . X'y``.
 
-    The sum only grows from one axis to the next, so once it exceeds ``stop_above`` the
-    comparison ``sum > stop_above`` is decided: the partial sum is returned (it is then
-    a lower bound, exceeding ``stop_above``) and the second axis's spectra, which would
-    not change that comparison, are not computed.
+    The sum only grows from one axis to the next and each step adds the larger of the two
+    axes' trials, so once the sum so far plus one trial exceeds ``stop_above`` the
+    comparison ``sum > stop_above`` is decided: that partial sum is returned (it is then
+    a lower bound, exceeding ``stop_above``) and the spectra that would not change the
+    comparison (the other axis's, the next step's) are not computed. Below
+    ``stop_above`` the full sum is returned.
     """
     sizes = [d.radial_um.size for d in data]
     cuts = np.cumsum(sizes)[:-1]
@@ -949,13 +983,13 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
             rhs = np.array([ks @ masked, kc @ masked])
             coef, *_ = np.linalg.lstsq(gram, rhs, rcond=None)
             ess = float(coef @ rhs)
+            if total + ess > stop_above:
+                return total + ess  # decided: the full sum is at least this
             if ess > best[0]:
                 best = (ess, (xs, xc, coef))
         if best[1] is None:
             break
         total += best[0]
-        if total > stop_above:
-            break
         xs, xc, coef = best[1]
         part = part - (xs * coef[0] + xc * coef[1])
     return total
@@ -1051,11 +1085,28 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     omega = v_mm_s / radius_mm
     f_rot = omega / (2 * np.pi)
     f_lo = max(1.0, 10 * f_rot)
-    names, coef, cols = _fit(data, both, cfg, exclude)
+    # the refits of one diagnosis repeat the same problem now and then (a transition of
+    # (0, 0) is the ideal step; a spike mask or a vibration decision that changes
+    # nothing): the same inputs give the same fit, so each one is solved once
+    fits: dict[tuple, tuple] = {}
+    residual_of: dict[int, dict[str, np.ndarray]] = {}
+
+    def fit() -> tuple[list[str], np.ndarray, dict[str, dict]]:
+        key = _fit_key(cfg, exclude, dirs)
+        hit = fits.get(key)
+        if hit is None:
+            hit = fits[key] = _fit(data, both, cfg, exclude)
+        return hit
+
+    names, coef, cols = fit()
 
     def residuals() -> dict[str, np.ndarray]:
-        return {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
+        hit = residual_of.get(id(coef))  # the fits are kept in ``fits``: ids stay theirs
+        if hit is None:
+            hit = residual_of[id(coef)] = {
+                d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
                 for d in data}
+        return dict(hit)
 
     # reversal transitions: the residual of the current coefficients on *ideal* steps is
     # explained by a transition; refit and repeat (the ideal-step fit underestimates b)
@@ -1072,7 +1123,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
                                if abs(c0.get(f"back_{axis}", 0.0)) > 3.0 * sigma0
                                else (0.0, 0.0))
                         for axis in ("x", "y")}
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
         if all(v == (0.0, 0.0) for v in cfg["trans"].values()):
             break
     # vibration first (a vibration must not read as reversal spikes or cyclic error):
@@ -1082,7 +1133,8 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     # candidate peak (a strong sinusoid would otherwise be modelled as an AR resonance):
     # candidate from the running-median background, then the test against the AR
     # spectrum of the residual with the candidate's fixed-frequency terms removed
-    f_cand, p_cand, _ = _detect_vibration(data, res, exclude, f_lo)
+    pgrams = _periodograms(data, res, exclude)  # both detections below use the same
+    f_cand, p_cand, _ = _detect_vibration(data, res, exclude, f_lo, pgrams=pgrams)
     clean = res
     if f_cand is not None and p_cand < unc.ALPHA:  # a candidate worth removing
         clean = {}
@@ -1093,7 +1145,8 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             clean[d.direction] = res[d.direction] - x @ b
     nm_pre = noisemod.fit_ar([(clean[d.direction], ~exclude[d.direction]) for d in data],
                              max_order=4, innovations=False)
-    f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre)
+    f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre,
+                                                   pgrams=pgrams)
     periodic_kind = None
     if f_vib is not None and p_vib_detect < alpha_m:
         # which explains the residual better: this frequency, or fixed wavelengths?
@@ -1101,13 +1154,13 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         # only compared with ess_v below: past this bound the comparisons are decided
         ess_c = _cyclic_alternative(data, res, exclude, radius_mm,
                                     stop_above=PERIODIC_DECISION_RATIO * ess_v)
-        cfg["vib"] = f_vib
-        names, coef, cols = _fit(data, both, cfg, exclude)
         if ess_c > PERIODIC_DECISION_RATIO * ess_v:
-            cfg["vib"] = None  # a fixed wavelength explains it better: cyclic error
+            # a fixed wavelength explains it better: cyclic error, and the model stays
+            # without the vibration terms (the fit is the one above)
             p_vib_detect = 1.0
-            names, coef, cols = _fit(data, both, cfg, exclude)
         else:
+            cfg["vib"] = f_vib
+            names, coef, cols = fit()
             periodic_kind = ("vibration" if ess_v > PERIODIC_DECISION_RATIO * ess_c
                              else AMBIGUOUS)
     # reversal spikes: fit, find spikes, refit without them. The test is on the
@@ -1137,7 +1190,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             sp, mask = _spikes(d, smd, w, dps, span, spike_thr, sigma_sm)
             spikes.extend(sp)
             exclude[d.direction] = mask
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
     res = residuals()
     # cyclic error: spectra of the residual against axis position; a peak is detected
     # when it stands out of the spectrum's local level (look-elsewhere over the grid)
@@ -1172,14 +1225,14 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         cyclic[best_axis] = _refine_wavelength(data, both, cfg, exclude, best_axis,
                                                cyc_lambda[best_axis], radius_mm)
         cyc_lambda[best_axis] = cyclic[best_axis]
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
         res = residuals()
     if len(cyclic) == 2:  # re-refine each wavelength with the other axis's terms present
         for axis in ("x", "y"):
             cyclic[axis] = _refine_wavelength(data, both, cfg, exclude, axis, cyclic[axis],
                                               radius_mm)
             cyc_lambda[axis] = cyclic[axis]
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
         res = residuals()
     if cyclic and cfg["vib"] is None:
         # a cyclic error that a fixed frequency explains as well is ambiguous on one feed

@@ -196,8 +196,9 @@ def test_numpy_helpers_match_the_scipy_routines_they_replace():
 
 
 def test_cyclic_alternative_stops_only_once_the_comparison_is_decided():
-    """The early stop returns the partial sum only when it already exceeds the bound:
-    ``ess > bound`` is the same as for the full two-axis sum, for every bound."""
+    """The early stop returns a partial sum only when it already exceeds the bound:
+    ``ess > bound`` is the same as for the full two-axis sum, for every bound, and below
+    the bound the full sum is returned."""
     from dbbkit.dbb import diagnosis as dg
     rng = np.random.default_rng(5)
     n, r_mm = 6000, 50.0
@@ -209,9 +210,16 @@ def test_cyclic_alternative_stops_only_once_the_comparison_is_decided():
     d = dg.DirectionData("ccw", np.arange(n) * 1e-3, ang, ang, radial, u, v, 1000.0)
     excl = {"ccw": np.zeros(n, bool)}
     full = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm)
-    first = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=0.0)
+    # below any trial the first trial (x, the larger cyclic error) decides at once
+    first = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=-1.0)
     assert 0.0 < first < full  # the second axis adds to the sum
-    for bound in (0.0, 0.5 * first, first, 0.5 * (first + full), full, 2 * full):
+    bounds = [-1.0, 0.0, 0.5 * first, first, 0.5 * (first + full), full, 2 * full]
+    bounds += list(np.linspace(0.0, 1.2 * full, 25))
+    for bound in bounds:
         got = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=bound)
         assert (got > bound) == (full > bound)
-        assert got == (first if first > bound else full)
+        assert got <= full
+        if got <= bound or bound >= full:
+            assert got == full
+        if bound < first:
+            assert got == first
