@@ -366,13 +366,17 @@ def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str,
         keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
         n_keep = int(keep.sum())
         k = max(1, int(np.ceil(n_keep / MAX_FIT_ROWS)))
-        x = _stacked(d, names, cols)[keep]
-        y = d.radial_um[keep]
+        x = _stacked(d, names, cols)
+        y = d.radial_um
+        if n_keep < keep.size:  # (all kept: the same values without a copy)
+            x, y = x[keep], y[keep]
         if k > 1:  # block means of consecutive samples: same least-squares problem, fewer rows
             x = np.column_stack([_block_mean(x[:, j], k) for j in range(x.shape[1])])
             y = _block_mean(y, k)
         rows.append(x)
         rhs.append(y)
+    if len(rows) == 1:
+        return names, per_dir, rows[0], rhs[0]
     return names, per_dir, np.vstack(rows), np.concatenate(rhs)
 
 
@@ -532,10 +536,6 @@ class _TransitionSSE:
         self.c_rq = np.concatenate([zero, np.cumsum(self.rq)])
         self.c_qq = np.concatenate([zero, np.cumsum(self.qq)])
 
-    @staticmethod
-    def _suffix(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.cumsum(x[::-1])[::-1], np.zeros(1)])
-
     def grid(self, delays, widths) -> np.ndarray:
         """``sse[i, j]`` at ``delays[i]``, ``widths[j]`` [rad]."""
         delays = np.asarray(delays, float)
@@ -544,14 +544,22 @@ class _TransitionSSE:
         pre_rq, pre_qq = self.c_rq[j], self.c_qq[j]
         out = np.empty((delays.size, widths.size))
         d0 = float(delays.min())
+        span = float(delays.max()) - d0
+        # every width whose exp((delay - d0)/w) is finite at once, one row per width (the
+        # same element-wise arithmetic and running sums as one width at a time)
+        regular = np.nonzero([w > 0 and span / w <= 300.0 for w in widths])[0]
+        if regular.size:
+            w = widths[regular][:, None]
+            e = np.exp(-np.maximum(self.p - d0, 0.0)[None, :] / w)
+            f = np.exp((delays[None, :] - d0) / w)
+            s_rq = pre_rq + f * self._suffix_rows(self.rq * e)[:, j]
+            s_qq = pre_qq + f * f * self._suffix_rows(self.qq * e * e)[:, j]
+            out[:, regular] = (self.rr + 4.0 * s_rq + 4.0 * s_qq).T
         for k, w in enumerate(widths):
             if w <= 0:
                 s_rq, s_qq = pre_rq, pre_qq
-            elif (float(delays.max()) - d0) / w <= 300.0:  # exp((delay - d0)/w) is finite
-                e = np.exp(-np.maximum(self.p - d0, 0.0) / w)
-                f = np.exp((delays - d0) / w)
-                s_rq = pre_rq + f * self._suffix(self.rq * e)[j]
-                s_qq = pre_qq + f * f * self._suffix(self.qq * e * e)[j]
+            elif span / w <= 300.0:
+                continue  # done above
             else:  # tiny width: one delay at a time
                 s_rq, s_qq = np.empty(delays.size), np.empty(delays.size)
                 for i, dl in enumerate(delays):
@@ -559,6 +567,13 @@ class _TransitionSSE:
                     s_rq[i] = pre_rq[i] + float(self.rq[j[i]:] @ e)
                     s_qq[i] = pre_qq[i] + float(self.qq[j[i]:] @ (e * e))
             out[:, k] = self.rr + 4.0 * s_rq + 4.0 * s_qq
+        return out
+
+    @staticmethod
+    def _suffix_rows(x: np.ndarray) -> np.ndarray:
+        """Suffix sums of every row of ``x``, a zero appended (sums over ``p >= delay``)."""
+        out = np.zeros((x.shape[0], x.shape[1] + 1))
+        out[:, :-1] = np.cumsum(x[:, ::-1], axis=1)[:, ::-1]
         return out
 
 
@@ -877,6 +892,46 @@ def _periodograms(data: list[DirectionData], res: dict[str, np.ndarray],
     return out
 
 
+def _background_peak(power: np.ndarray, band: np.ndarray, half: int,
+                     stride: int = 8) -> tuple[int, float]:
+    """``(j, ratio[j])`` of ``ratio = where(band, power / _background(power, half), 0)``,
+    ``j = argmax(ratio)``, with the running median taken only where it can matter.
+
+    The median of a window is at least the rank ``h - s`` element of the window ``s``
+    positions before it (``s`` elements left, ``s`` joined it), so the exact medians at
+    every ``stride``-th position give a lower bound of the background, hence an upper
+    bound of the ratio, at the positions between; the exact ratio is then computed only
+    where that bound reaches the largest exact ratio so far. The result is the same
+    element as the full running median's (the same ranks, the same arithmetic).
+    """
+    n = power.size
+    size = int(min(2 * half + 1, max(1, n)))
+    h = size // 2
+    if h < stride or n < 4 * stride:
+        bg = _background(power, half)
+        ratio = np.where(band, power / bg, 0.0)
+        j = int(np.argmax(ratio))
+        return j, float(ratio[j])
+    xp = np.concatenate([np.full(h, power[0]), power, np.full(size - 1 - h, power[-1])])
+    win = np.lib.stride_tricks.sliding_window_view(xp, size)
+    ln2 = np.log(2.0)
+    anchors = np.arange(0, n, stride)
+    part = np.partition(win[anchors], (h - stride + 1, h), axis=-1)
+    exact = np.where(band[anchors], power[anchors] / np.maximum(part[:, h] / ln2, 1e-300), 0.0)
+    best = float(exact.max())
+    if not best > 0.0:  # nothing in the band above zero: the plain computation
+        bg = _background(power, half)
+        ratio = np.where(band, power / bg, 0.0)
+        j = int(np.argmax(ratio))
+        return j, float(ratio[j])
+    low = np.repeat(np.maximum(part[:, h - stride + 1] / ln2, 1e-300), stride)[:n]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cand = np.nonzero(band & (power / low >= best))[0]
+    ratio = power[cand] / np.maximum(np.partition(win[cand], h, axis=-1)[:, h] / ln2, 1e-300)
+    k = int(np.argmax(ratio))  # the first of equal maxima, as argmax over all positions
+    return int(cand[k]), float(ratio[k])
+
+
 def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
                       exclude: dict[str, np.ndarray], f_lo_hz: float, model=None, *,
                       pgrams: list[tuple | None] | None = None
@@ -909,11 +964,12 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
         if model is not None and model.sigma_um > 0:
             # the AR model's spectrum: E |rfft(x w)|^2 = S(f) sum w^2
             bg = np.maximum(model.spectrum(fc * dt) * win2, 1e-300)
+            ratio = np.where(band, coarse / bg, 0.0)
+            j = int(np.argmax(ratio))
+            ratio_j = float(ratio[j])
         else:
-            bg = _background(coarse, 25)
-        ratio = np.where(band, coarse / bg, 0.0)
+            j, ratio_j = _background_peak(coarse, band, 25)
         m_total += int(band.sum())
-        j = int(np.argmax(ratio))
         # the padded peak next to the coarse one, then a parabola on log power
         lo = max(0, int((j - 1.5) * round(pad)))
         hi = min(spec.size, int((j + 1.5) * round(pad)) + 1)
@@ -924,7 +980,7 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
             den = y0 - 2 * y1 + y2
             if den < 0:
                 f += float(0.5 * (y0 - y2) / den) * float(freq[1] - freq[0])
-        cands.append((float(ratio[j]), f))
+        cands.append((ratio_j, f))
     if not cands:
         return best
     ratio, f = max(cands)

@@ -223,3 +223,31 @@ def test_cyclic_alternative_stops_only_once_the_comparison_is_decided():
             assert got == full
         if bound < first:
             assert got == first
+
+
+def test_background_peak_is_the_full_running_median_ratio():
+    """The pruned peak search gives the same bin and the same ratio as the ratio over the
+    full running-median background (planted peaks, ties, flat and short spectra)."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(3)
+    cases = []
+    for n in (5, 31, 40, 257, 3001):
+        for kind in ("noise", "peak", "ties", "flat", "zeros"):
+            x = rng.exponential(size=n)
+            if kind == "peak":
+                x[rng.integers(n)] *= 40.0
+            elif kind == "ties":
+                x = np.round(x, 1)
+            elif kind == "flat":
+                x = np.ones(n)
+            elif kind == "zeros":
+                x[: n // 2] = 0.0
+            band = np.ones(n, bool)
+            band[: n // 10] = False
+            cases.append((x, band))
+    for x, band in cases:
+        for half in (3, 25):
+            bg = dg._background(x, half)
+            ratio = np.where(band, x / bg, 0.0)
+            j = int(np.argmax(ratio))
+            assert dg._background_peak(x, band, half) == (j, float(ratio[j]))
