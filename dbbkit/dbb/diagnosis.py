@@ -786,24 +786,29 @@ def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
                           ) -> dict[str, str]:
     """Columns the evaluated arc cannot separate from the ones before them (name -> why).
 
-    Modified Gram-Schmidt in the design's column order on the scaled columns: a column
-    whose part orthogonal to the accepted ones is below ``1e-4`` of its norm is not
+    Gram-Schmidt in the design's column order on the unit-scaled columns, taken on their
+    Gram matrix (a Cholesky factor of the accepted columns grown one column at a time): a
+    column whose part orthogonal to the accepted ones is below ``1e-4`` of its norm is not
     observable (a backlash of an axis that does not reverse in the arc is a constant
     offset of that axis, i.e. a centre offset).
     """
     names, _, a, _ = _design(data, both, cfg, {})
+    gram = a.T @ a
     out: dict[str, str] = {}
-    basis: list[np.ndarray] = []
+    acc: list[int] = []  # accepted columns
+    chol = np.zeros((len(names), len(names)))  # lower factor of their unit-scaled Gram
+    norms = np.sqrt(np.maximum(np.diag(gram), 0.0))
     for j, nm in enumerate(names):
-        v = a[:, j].astype(float).copy()
-        norm = float(np.sqrt(v @ v))
-        if norm == 0:
+        if norms[j] == 0:
             out[nm] = "no signature on the evaluated arc"
             continue
-        v /= norm
-        for q in basis:
-            v -= (q @ v) * q
-        rest = float(np.sqrt(v @ v))
+        k = len(acc)
+        g = gram[acc, j] / (norms[acc] * norms[j]) if k else np.zeros(0)
+        z = np.zeros(k)
+        for i in range(k):  # forward substitution: the coordinates on the accepted basis
+            z[i] = (g[i] - chol[i, :i] @ z[:i]) / chol[i, i]
+        rest2 = 1.0 - float(z @ z)
+        rest = float(np.sqrt(rest2)) if rest2 > 0 else 0.0
         if rest < 1e-4:
             if nm.startswith("back_") or nm.startswith("lat_"):
                 axis = nm[-1] if nm.startswith("back_") else {"x": "y", "y": "x"}[nm[-1]]
@@ -811,7 +816,9 @@ def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
             else:
                 out[nm] = "the evaluated arc does not separate it from the other terms"
             continue
-        basis.append(v / rest)
+        chol[k, :k] = z
+        chol[k, k] = rest
+        acc.append(j)
     return out
 
 
@@ -893,7 +900,7 @@ def _periodograms(data: list[DirectionData], res: dict[str, np.ndarray],
 
 
 def _background_peak(power: np.ndarray, band: np.ndarray, half: int,
-                     stride: int = 8) -> tuple[int, float]:
+                     stride: int = 12) -> tuple[int, float]:
     """``(j, ratio[j])`` of ``ratio = where(band, power / _background(power, half), 0)``,
     ``j = argmax(ratio)``, with the running median taken only where it can matter.
 
@@ -916,15 +923,17 @@ def _background_peak(power: np.ndarray, band: np.ndarray, half: int,
     win = np.lib.stride_tricks.sliding_window_view(xp, size)
     ln2 = np.log(2.0)
     anchors = np.arange(0, n, stride)
-    part = np.partition(win[anchors], (h - stride + 1, h), axis=-1)
-    exact = np.where(band[anchors], power[anchors] / np.maximum(part[:, h] / ln2, 1e-300), 0.0)
+    rows = win[anchors]
+    med = np.partition(rows, h, axis=-1)[:, h]  # (one rank per call: numpy's several-rank
+    lower = np.partition(rows, h - stride + 1, axis=-1)[:, h - stride + 1]  # one is slower)
+    exact = np.where(band[anchors], power[anchors] / np.maximum(med / ln2, 1e-300), 0.0)
     best = float(exact.max())
     if not best > 0.0:  # nothing in the band above zero: the plain computation
         bg = _background(power, half)
         ratio = np.where(band, power / bg, 0.0)
         j = int(np.argmax(ratio))
         return j, float(ratio[j])
-    low = np.repeat(np.maximum(part[:, h - stride + 1] / ln2, 1e-300), stride)[:n]
+    low = np.repeat(np.maximum(lower / ln2, 1e-300), stride)[:n]
     with np.errstate(divide="ignore", invalid="ignore"):
         cand = np.nonzero(band & (power / low >= best))[0]
     ratio = power[cand] / np.maximum(np.partition(win[cand], h, axis=-1)[:, h] / ln2, 1e-300)
@@ -989,9 +998,23 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
 
 
 def _ess(design: np.ndarray, y: np.ndarray) -> float:
-    """Explained sum of squares of ``y`` by the columns of ``design``."""
+    """Explained sum of squares of ``y`` by the columns of ``design``.
+
+    It only enters a comparison (:func:`_vibration_alternative`), so it is taken from the
+    normal equations on unit-scaled columns (``y'X (X'X)^-1 X'y``) when they are well
+    conditioned, and from the least-squares fit otherwise.
+    """
     if design.size == 0:
         return 0.0
+    g = design.T @ design
+    r = design.T @ y
+    d = np.sqrt(np.diag(g))
+    if np.all(d > 0):
+        gs = g / np.outer(d, d)
+        w = np.linalg.eigvalsh(gs)
+        if w[0] > 1e-8 * w[-1]:
+            rs = r / d
+            return float(np.linalg.solve(gs, rs) @ rs)
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     fit = design @ coef
     return float(fit @ fit)
@@ -1060,9 +1083,17 @@ def _vibration_alternative(data, part, exclude, f_lo_hz, f_hz: float | None = No
     ess = 0.0
     for d in data:
         keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
-        c1, s1 = np.cos(d.angle_rad), np.sin(d.angle_rad)
-        vc = _vibration_columns(d, f, c1, s1)
-        ess += _ess(np.column_stack([v[keep] for v in vc.values()]), part[d.direction][keep])
+        # the columns the fit takes if the vibration joins the model (cached with them)
+        cache = d.__dict__.setdefault("_column_cache", {})
+        vkey = ("vib", float(f))
+        vc = cache.get(vkey)
+        if vc is None:
+            vc = cache[vkey] = _vibration_columns(d, float(f), np.cos(d.angle_rad),
+                                                  np.sin(d.angle_rad))
+        x, y = np.column_stack(list(vc.values())), part[d.direction]
+        if not keep.all():
+            x, y = x[keep], y[keep]
+        ess += _ess(x, y)
     return ess, f
 
 

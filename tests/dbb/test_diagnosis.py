@@ -251,3 +251,57 @@ def test_background_peak_is_the_full_running_median_ratio():
             ratio = np.where(band, x / bg, 0.0)
             j = int(np.argmax(ratio))
             assert dg._background_peak(x, band, half) == (j, float(ratio[j]))
+
+
+def _unobservable_by_mgs(data, both, cfg):
+    """The unobservable columns by modified Gram-Schmidt on the columns themselves (the
+    direct computation the diagnosis takes from the Gram matrix instead)."""
+    from dbbkit.dbb import diagnosis as dg
+    names, _, a, _ = dg._design(data, both, cfg, {})
+    out, basis = [], []
+    for j, nm in enumerate(names):
+        v = a[:, j].astype(float).copy()
+        norm = float(np.sqrt(v @ v))
+        if norm == 0:
+            out.append(nm)
+            continue
+        v /= norm
+        for q in basis:
+            v -= (q @ v) * q
+        rest = float(np.sqrt(v @ v))
+        if rest < 1e-4:
+            out.append(nm)
+            continue
+        basis.append(v / rest)
+    return out
+
+
+@pytest.mark.parametrize("arc_deg", [(10.0, 170.0), (-80.0, 80.0), (30.0, 100.0),
+                                     (0.0, 360.0), (5.0, 300.0)])
+def test_unobservable_columns_match_gram_schmidt(arc_deg):
+    """An arc without a reversal of an axis cannot separate that axis's backlash (and the
+    other axis's lateral play) from the centre offset; the Gram-matrix test names the same
+    columns as Gram-Schmidt on the columns, with the reason."""
+    from dbbkit.dbb import diagnosis as dg
+    r_mm, n = 50.0, 3000
+    data = []
+    for direction, seed in (("ccw", 1), ("cw", 2)):
+        lo, hi = np.radians(arc_deg)
+        ang = np.linspace(lo, hi, n) if direction == "ccw" else np.linspace(hi, lo, n)
+        rng = np.random.default_rng(seed)
+        data.append(dg.DirectionData(direction, np.arange(n) * 1e-3, np.mod(ang, 2 * np.pi),
+                                     np.mod(ang, 2 * np.pi), rng.normal(0, 0.3, n),
+                                     r_mm * np.cos(ang), r_mm * np.sin(ang), 3000.0))
+    for dd, both in ((data, True), (data[:1], False)):
+        cfg = {"cyclic": {}, "trans": {}, "vib": None, "drop": {}}
+        got = dg._unobservable_columns(dd, both, cfg)
+        assert sorted(got) == sorted(_unobservable_by_mgs(dd, both, cfg))
+        lo, hi = arc_deg
+        x_rev = any(lo < m * 180.0 < hi for m in range(-2, 3))
+        y_rev = any(lo < 90.0 + m * 180.0 < hi for m in range(-2, 3))
+        if both:  # the second direction's centre columns come last: one of them goes
+            assert bool(got) == (not (x_rev and y_rev))
+        else:
+            assert ("back_x" in got) == (not x_rev) and ("back_y" in got) == (not y_rev)
+            if "back_x" in got:
+                assert got["back_x"] == "no x reversal inside the evaluated arc"
