@@ -336,6 +336,18 @@ def _fit(data: list[DirectionData], both: bool, cfg: dict,
     return names, coef / scale, per_dir
 
 
+def _fit_key(cfg: dict, exclude: dict[str, np.ndarray], dirs: list[str]) -> tuple:
+    """What decides the result of :func:`_fit` besides the data: the cyclic wavelengths,
+    the reversal transitions (``(0, 0)`` is the ideal step, the same as none), the
+    vibration frequency, the dropped columns and the excluded samples."""
+    trans = tuple(sorted((a, v) for a, v in (cfg.get("trans") or {}).items()
+                         if v != (0.0, 0.0)))
+    vib = cfg.get("vib")
+    return (tuple(sorted(cfg.get("cyclic", {}).items())), trans,
+            None if not vib else float(vib), tuple(sorted(cfg.get("drop", ()))),
+            tuple(exclude[d].tobytes() if d in exclude else None for d in dirs))
+
+
 def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str, np.ndarray]
             ) -> tuple[list[str], dict[str, dict], np.ndarray, np.ndarray]:
     """Names, per-direction columns, stacked design matrix and right-hand side of
@@ -354,13 +366,17 @@ def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str,
         keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
         n_keep = int(keep.sum())
         k = max(1, int(np.ceil(n_keep / MAX_FIT_ROWS)))
-        x = _stacked(d, names, cols)[keep]
-        y = d.radial_um[keep]
+        x = _stacked(d, names, cols)
+        y = d.radial_um
+        if n_keep < keep.size:  # (all kept: the same values without a copy)
+            x, y = x[keep], y[keep]
         if k > 1:  # block means of consecutive samples: same least-squares problem, fewer rows
             x = np.column_stack([_block_mean(x[:, j], k) for j in range(x.shape[1])])
             y = _block_mean(y, k)
         rows.append(x)
         rhs.append(y)
+    if len(rows) == 1:
+        return names, per_dir, rows[0], rhs[0]
     return names, per_dir, np.vstack(rows), np.concatenate(rhs)
 
 
@@ -520,10 +536,6 @@ class _TransitionSSE:
         self.c_rq = np.concatenate([zero, np.cumsum(self.rq)])
         self.c_qq = np.concatenate([zero, np.cumsum(self.qq)])
 
-    @staticmethod
-    def _suffix(x: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.cumsum(x[::-1])[::-1], np.zeros(1)])
-
     def grid(self, delays, widths) -> np.ndarray:
         """``sse[i, j]`` at ``delays[i]``, ``widths[j]`` [rad]."""
         delays = np.asarray(delays, float)
@@ -532,14 +544,22 @@ class _TransitionSSE:
         pre_rq, pre_qq = self.c_rq[j], self.c_qq[j]
         out = np.empty((delays.size, widths.size))
         d0 = float(delays.min())
+        span = float(delays.max()) - d0
+        # every width whose exp((delay - d0)/w) is finite at once, one row per width (the
+        # same element-wise arithmetic and running sums as one width at a time)
+        regular = np.nonzero([w > 0 and span / w <= 300.0 for w in widths])[0]
+        if regular.size:
+            w = widths[regular][:, None]
+            e = np.exp(-np.maximum(self.p - d0, 0.0)[None, :] / w)
+            f = np.exp((delays[None, :] - d0) / w)
+            s_rq = pre_rq + f * self._suffix_rows(self.rq * e)[:, j]
+            s_qq = pre_qq + f * f * self._suffix_rows(self.qq * e * e)[:, j]
+            out[:, regular] = (self.rr + 4.0 * s_rq + 4.0 * s_qq).T
         for k, w in enumerate(widths):
             if w <= 0:
                 s_rq, s_qq = pre_rq, pre_qq
-            elif (float(delays.max()) - d0) / w <= 300.0:  # exp((delay - d0)/w) is finite
-                e = np.exp(-np.maximum(self.p - d0, 0.0) / w)
-                f = np.exp((delays - d0) / w)
-                s_rq = pre_rq + f * self._suffix(self.rq * e)[j]
-                s_qq = pre_qq + f * f * self._suffix(self.qq * e * e)[j]
+            elif span / w <= 300.0:
+                continue  # done above
             else:  # tiny width: one delay at a time
                 s_rq, s_qq = np.empty(delays.size), np.empty(delays.size)
                 for i, dl in enumerate(delays):
@@ -547,6 +567,13 @@ class _TransitionSSE:
                     s_rq[i] = pre_rq[i] + float(self.rq[j[i]:] @ e)
                     s_qq[i] = pre_qq[i] + float(self.qq[j[i]:] @ (e * e))
             out[:, k] = self.rr + 4.0 * s_rq + 4.0 * s_qq
+        return out
+
+    @staticmethod
+    def _suffix_rows(x: np.ndarray) -> np.ndarray:
+        """Suffix sums of every row of ``x``, a zero appended (sums over ``p >= delay``)."""
+        out = np.zeros((x.shape[0], x.shape[1] + 1))
+        out[:, :-1] = np.cumsum(x[:, ::-1], axis=1)[:, ::-1]
         return out
 
 
@@ -759,24 +786,29 @@ def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
                           ) -> dict[str, str]:
     """Columns the evaluated arc cannot separate from the ones before them (name -> why).
 
-    Modified Gram-Schmidt in the design's column order on the scaled columns: a column
-    whose part orthogonal to the accepted ones is below ``1e-4`` of its norm is not
+    Gram-Schmidt in the design's column order on the unit-scaled columns, taken on their
+    Gram matrix (a Cholesky factor of the accepted columns grown one column at a time): a
+    column whose part orthogonal to the accepted ones is below ``1e-4`` of its norm is not
     observable (a backlash of an axis that does not reverse in the arc is a constant
     offset of that axis, i.e. a centre offset).
     """
     names, _, a, _ = _design(data, both, cfg, {})
+    gram = a.T @ a
     out: dict[str, str] = {}
-    basis: list[np.ndarray] = []
+    acc: list[int] = []  # accepted columns
+    chol = np.zeros((len(names), len(names)))  # lower factor of their unit-scaled Gram
+    norms = np.sqrt(np.maximum(np.diag(gram), 0.0))
     for j, nm in enumerate(names):
-        v = a[:, j].astype(float).copy()
-        norm = float(np.sqrt(v @ v))
-        if norm == 0:
+        if norms[j] == 0:
             out[nm] = "no signature on the evaluated arc"
             continue
-        v /= norm
-        for q in basis:
-            v -= (q @ v) * q
-        rest = float(np.sqrt(v @ v))
+        k = len(acc)
+        g = gram[acc, j] / (norms[acc] * norms[j]) if k else np.zeros(0)
+        z = np.zeros(k)
+        for i in range(k):  # forward substitution: the coordinates on the accepted basis
+            z[i] = (g[i] - chol[i, :i] @ z[:i]) / chol[i, i]
+        rest2 = 1.0 - float(z @ z)
+        rest = float(np.sqrt(rest2)) if rest2 > 0 else 0.0
         if rest < 1e-4:
             if nm.startswith("back_") or nm.startswith("lat_"):
                 axis = nm[-1] if nm.startswith("back_") else {"x": "y", "y": "x"}[nm[-1]]
@@ -784,7 +816,9 @@ def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
             else:
                 out[nm] = "the evaluated arc does not separate it from the other terms"
             continue
-        basis.append(v / rest)
+        chol[k, :k] = z
+        chol[k, k] = rest
+        acc.append(j)
     return out
 
 
@@ -835,25 +869,18 @@ def _background(power: np.ndarray, half: int, at: int | None = None
     return np.maximum(_running_median(power, size) / np.log(2.0), 1e-300)
 
 
-def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
-                      exclude: dict[str, np.ndarray], f_lo_hz: float, model=None
-                      ) -> tuple[float | None, float, int]:
-    """Strongest fixed-frequency peak of the residual against its local noise level.
-
-    Per direction, the Hann-windowed periodogram (4x zero padding) is divided by its
-    running-median background (:func:`_background`); under Gaussian noise of any smooth
-    spectrum the ratio is exponential with mean 1, so the largest of ``M`` independent
-    bins has the look-elsewhere p-value ``min(1, M exp(-ratio))``. Returns
-    ``(frequency_hz, p_value, M)``; the frequency is the padded peak, refined by a
-    parabola through the log-power of the three bins around it.
-    """
-    best = (None, 1.0, 0)
-    m_total = 0
-    cands = []
+def _periodograms(data: list[DirectionData], res: dict[str, np.ndarray],
+                  exclude: dict[str, np.ndarray]) -> list[tuple | None]:
+    """Per direction, what :func:`_detect_vibration` computes from the residual alone:
+    ``(spec, freq, dt, pad, win2)`` (the Hann-windowed periodogram with 4x zero padding,
+    its frequencies [Hz], the median time step [s], the padding factor and the window's
+    sum of squares), or None for a run too short to test."""
+    out: list[tuple | None] = []
     for d in data:
         r = np.where(exclude.get(d.direction, np.zeros(d.radial_um.size, bool)), 0.0,
                      res[d.direction])
         if r.size < 64:
+            out.append(None)
             continue
         t = np.asarray(d.t_s, float)
         steps = np.diff(t)
@@ -868,7 +895,76 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
         nfft = _next_fast_len(4 * n)
         spec = np.abs(np.fft.rfft((r - r.mean()) * win, nfft)) ** 2
         freq = np.fft.rfftfreq(nfft, dt)
-        pad = nfft / n
+        out.append((spec, freq, dt, nfft / n, float(win @ win)))
+    return out
+
+
+def _background_peak(power: np.ndarray, band: np.ndarray, half: int,
+                     stride: int = 12) -> tuple[int, float]:
+    """``(j, ratio[j])`` of ``ratio = where(band, power / _background(power, half), 0)``,
+    ``j = argmax(ratio)``, with the running median taken only where it can matter.
+
+    The median of a window is at least the rank ``h - s`` element of the window ``s``
+    positions before it (``s`` elements left, ``s`` joined it), so the exact medians at
+    every ``stride``-th position give a lower bound of the background, hence an upper
+    bound of the ratio, at the positions between; the exact ratio is then computed only
+    where that bound reaches the largest exact ratio so far. The result is the same
+    element as the full running median's (the same ranks, the same arithmetic).
+    """
+    n = power.size
+    size = int(min(2 * half + 1, max(1, n)))
+    h = size // 2
+    if h < stride or n < 4 * stride:
+        bg = _background(power, half)
+        ratio = np.where(band, power / bg, 0.0)
+        j = int(np.argmax(ratio))
+        return j, float(ratio[j])
+    xp = np.concatenate([np.full(h, power[0]), power, np.full(size - 1 - h, power[-1])])
+    win = np.lib.stride_tricks.sliding_window_view(xp, size)
+    ln2 = np.log(2.0)
+    anchors = np.arange(0, n, stride)
+    rows = win[anchors]
+    med = np.partition(rows, h, axis=-1)[:, h]  # (one rank per call: numpy's several-rank
+    lower = np.partition(rows, h - stride + 1, axis=-1)[:, h - stride + 1]  # one is slower)
+    exact = np.where(band[anchors], power[anchors] / np.maximum(med / ln2, 1e-300), 0.0)
+    best = float(exact.max())
+    if not best > 0.0:  # nothing in the band above zero: the plain computation
+        bg = _background(power, half)
+        ratio = np.where(band, power / bg, 0.0)
+        j = int(np.argmax(ratio))
+        return j, float(ratio[j])
+    low = np.repeat(np.maximum(lower / ln2, 1e-300), stride)[:n]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cand = np.nonzero(band & (power / low >= best))[0]
+    ratio = power[cand] / np.maximum(np.partition(win[cand], h, axis=-1)[:, h] / ln2, 1e-300)
+    k = int(np.argmax(ratio))  # the first of equal maxima, as argmax over all positions
+    return int(cand[k]), float(ratio[k])
+
+
+def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
+                      exclude: dict[str, np.ndarray], f_lo_hz: float, model=None, *,
+                      pgrams: list[tuple | None] | None = None
+                      ) -> tuple[float | None, float, int]:
+    """Strongest fixed-frequency peak of the residual against its local noise level.
+
+    Per direction, the Hann-windowed periodogram (4x zero padding) is divided by its
+    running-median background (:func:`_background`); under Gaussian noise of any smooth
+    spectrum the ratio is exponential with mean 1, so the largest of ``M`` independent
+    bins has the look-elsewhere p-value ``min(1, M exp(-ratio))``. Returns
+    ``(frequency_hz, p_value, M)``; the frequency is the padded peak, refined by a
+    parabola through the log-power of the three bins around it. ``pgrams``: the
+    :func:`_periodograms` of ``res`` when already computed (a second test of the same
+    residual against another background).
+    """
+    best = (None, 1.0, 0)
+    m_total = 0
+    cands = []
+    if pgrams is None:
+        pgrams = _periodograms(data, res, exclude)
+    for pg in pgrams:
+        if pg is None:
+            continue
+        spec, freq, dt, pad, win2 = pg
         coarse = spec[::int(max(1, round(pad)))]
         fc = freq[::int(max(1, round(pad)))]
         band = (fc >= f_lo_hz) & (fc < 0.45 / dt)
@@ -876,12 +972,13 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
             continue
         if model is not None and model.sigma_um > 0:
             # the AR model's spectrum: E |rfft(x w)|^2 = S(f) sum w^2
-            bg = np.maximum(model.spectrum(fc * dt) * float(win @ win), 1e-300)
+            bg = np.maximum(model.spectrum(fc * dt) * win2, 1e-300)
+            ratio = np.where(band, coarse / bg, 0.0)
+            j = int(np.argmax(ratio))
+            ratio_j = float(ratio[j])
         else:
-            bg = _background(coarse, 25)
-        ratio = np.where(band, coarse / bg, 0.0)
+            j, ratio_j = _background_peak(coarse, band, 25)
         m_total += int(band.sum())
-        j = int(np.argmax(ratio))
         # the padded peak next to the coarse one, then a parabola on log power
         lo = max(0, int((j - 1.5) * round(pad)))
         hi = min(spec.size, int((j + 1.5) * round(pad)) + 1)
@@ -892,7 +989,7 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
             den = y0 - 2 * y1 + y2
             if den < 0:
                 f += float(0.5 * (y0 - y2) / den) * float(freq[1] - freq[0])
-        cands.append((float(ratio[j]), f))
+        cands.append((ratio_j, f))
     if not cands:
         return best
     ratio, f = max(cands)
@@ -901,9 +998,23 @@ def _detect_vibration(data: list[DirectionData], res: dict[str, np.ndarray],
 
 
 def _ess(design: np.ndarray, y: np.ndarray) -> float:
-    """Explained sum of squares of ``y`` by the columns of ``design``."""
+    """Explained sum of squares of ``y`` by the columns of ``design``.
+
+    It only enters a comparison (:func:`_vibration_alternative`), so it is taken from the
+    normal equations on unit-scaled columns (``y'X (X'X)^-1 X'y``) when they are well
+    conditioned, and from the least-squares fit otherwise.
+    """
     if design.size == 0:
         return 0.0
+    g = design.T @ design
+    r = design.T @ y
+    d = np.sqrt(np.diag(g))
+    if np.all(d > 0):
+        gs = g / np.outer(d, d)
+        w = np.linalg.eigvalsh(gs)
+        if w[0] > 1e-8 * w[-1]:
+            rs = r / d
+            return float(np.linalg.solve(gs, rs) @ rs)
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     fit = design @ coef
     return float(fit @ fit)
@@ -918,10 +1029,12 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
     the spectrum's peak wavelength) over the rows not excluded, solved by its normal
     equations; its explained sum of squares is ``coef . X'y``.
 
-    The sum only grows from one axis to the next, so once it exceeds ``stop_above`` the
-    comparison ``sum > stop_above`` is decided: the partial sum is returned (it is then
-    a lower bound, exceeding ``stop_above``) and the second axis's spectra, which would
-    not change that comparison, are not computed.
+    The sum only grows from one axis to the next and each step adds the larger of the two
+    axes' trials, so once the sum so far plus one trial exceeds ``stop_above`` the
+    comparison ``sum > stop_above`` is decided: that partial sum is returned (it is then
+    a lower bound, exceeding ``stop_above``) and the spectra that would not change the
+    comparison (the other axis's, the next step's) are not computed. Below
+    ``stop_above`` the full sum is returned.
     """
     sizes = [d.radial_um.size for d in data]
     cuts = np.cumsum(sizes)[:-1]
@@ -949,13 +1062,13 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
             rhs = np.array([ks @ masked, kc @ masked])
             coef, *_ = np.linalg.lstsq(gram, rhs, rcond=None)
             ess = float(coef @ rhs)
+            if total + ess > stop_above:
+                return total + ess  # decided: the full sum is at least this
             if ess > best[0]:
                 best = (ess, (xs, xc, coef))
         if best[1] is None:
             break
         total += best[0]
-        if total > stop_above:
-            break
         xs, xc, coef = best[1]
         part = part - (xs * coef[0] + xc * coef[1])
     return total
@@ -970,9 +1083,17 @@ def _vibration_alternative(data, part, exclude, f_lo_hz, f_hz: float | None = No
     ess = 0.0
     for d in data:
         keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
-        c1, s1 = np.cos(d.angle_rad), np.sin(d.angle_rad)
-        vc = _vibration_columns(d, f, c1, s1)
-        ess += _ess(np.column_stack([v[keep] for v in vc.values()]), part[d.direction][keep])
+        # the columns the fit takes if the vibration joins the model (cached with them)
+        cache = d.__dict__.setdefault("_column_cache", {})
+        vkey = ("vib", float(f))
+        vc = cache.get(vkey)
+        if vc is None:
+            vc = cache[vkey] = _vibration_columns(d, float(f), np.cos(d.angle_rad),
+                                                  np.sin(d.angle_rad))
+        x, y = np.column_stack(list(vc.values())), part[d.direction]
+        if not keep.all():
+            x, y = x[keep], y[keep]
+        ess += _ess(x, y)
     return ess, f
 
 
@@ -1051,11 +1172,28 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     omega = v_mm_s / radius_mm
     f_rot = omega / (2 * np.pi)
     f_lo = max(1.0, 10 * f_rot)
-    names, coef, cols = _fit(data, both, cfg, exclude)
+    # the refits of one diagnosis repeat the same problem now and then (a transition of
+    # (0, 0) is the ideal step; a spike mask or a vibration decision that changes
+    # nothing): the same inputs give the same fit, so each one is solved once
+    fits: dict[tuple, tuple] = {}
+    residual_of: dict[int, dict[str, np.ndarray]] = {}
+
+    def fit() -> tuple[list[str], np.ndarray, dict[str, dict]]:
+        key = _fit_key(cfg, exclude, dirs)
+        hit = fits.get(key)
+        if hit is None:
+            hit = fits[key] = _fit(data, both, cfg, exclude)
+        return hit
+
+    names, coef, cols = fit()
 
     def residuals() -> dict[str, np.ndarray]:
-        return {d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
+        hit = residual_of.get(id(coef))  # the fits are kept in ``fits``: ids stay theirs
+        if hit is None:
+            hit = residual_of[id(coef)] = {
+                d.direction: d.radial_um - _evaluate(names, coef, cols[d.direction])
                 for d in data}
+        return dict(hit)
 
     # reversal transitions: the residual of the current coefficients on *ideal* steps is
     # explained by a transition; refit and repeat (the ideal-step fit underestimates b)
@@ -1072,7 +1210,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
                                if abs(c0.get(f"back_{axis}", 0.0)) > 3.0 * sigma0
                                else (0.0, 0.0))
                         for axis in ("x", "y")}
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
         if all(v == (0.0, 0.0) for v in cfg["trans"].values()):
             break
     # vibration first (a vibration must not read as reversal spikes or cyclic error):
@@ -1082,7 +1220,8 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     # candidate peak (a strong sinusoid would otherwise be modelled as an AR resonance):
     # candidate from the running-median background, then the test against the AR
     # spectrum of the residual with the candidate's fixed-frequency terms removed
-    f_cand, p_cand, _ = _detect_vibration(data, res, exclude, f_lo)
+    pgrams = _periodograms(data, res, exclude)  # both detections below use the same
+    f_cand, p_cand, _ = _detect_vibration(data, res, exclude, f_lo, pgrams=pgrams)
     clean = res
     if f_cand is not None and p_cand < unc.ALPHA:  # a candidate worth removing
         clean = {}
@@ -1093,7 +1232,8 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             clean[d.direction] = res[d.direction] - x @ b
     nm_pre = noisemod.fit_ar([(clean[d.direction], ~exclude[d.direction]) for d in data],
                              max_order=4, innovations=False)
-    f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre)
+    f_vib, p_vib_detect, m_vib = _detect_vibration(data, res, exclude, f_lo, nm_pre,
+                                                   pgrams=pgrams)
     periodic_kind = None
     if f_vib is not None and p_vib_detect < alpha_m:
         # which explains the residual better: this frequency, or fixed wavelengths?
@@ -1101,13 +1241,13 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         # only compared with ess_v below: past this bound the comparisons are decided
         ess_c = _cyclic_alternative(data, res, exclude, radius_mm,
                                     stop_above=PERIODIC_DECISION_RATIO * ess_v)
-        cfg["vib"] = f_vib
-        names, coef, cols = _fit(data, both, cfg, exclude)
         if ess_c > PERIODIC_DECISION_RATIO * ess_v:
-            cfg["vib"] = None  # a fixed wavelength explains it better: cyclic error
+            # a fixed wavelength explains it better: cyclic error, and the model stays
+            # without the vibration terms (the fit is the one above)
             p_vib_detect = 1.0
-            names, coef, cols = _fit(data, both, cfg, exclude)
         else:
+            cfg["vib"] = f_vib
+            names, coef, cols = fit()
             periodic_kind = ("vibration" if ess_v > PERIODIC_DECISION_RATIO * ess_c
                              else AMBIGUOUS)
     # reversal spikes: fit, find spikes, refit without them. The test is on the
@@ -1137,7 +1277,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
             sp, mask = _spikes(d, smd, w, dps, span, spike_thr, sigma_sm)
             spikes.extend(sp)
             exclude[d.direction] = mask
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
     res = residuals()
     # cyclic error: spectra of the residual against axis position; a peak is detected
     # when it stands out of the spectrum's local level (look-elsewhere over the grid)
@@ -1172,14 +1312,14 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         cyclic[best_axis] = _refine_wavelength(data, both, cfg, exclude, best_axis,
                                                cyc_lambda[best_axis], radius_mm)
         cyc_lambda[best_axis] = cyclic[best_axis]
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
         res = residuals()
     if len(cyclic) == 2:  # re-refine each wavelength with the other axis's terms present
         for axis in ("x", "y"):
             cyclic[axis] = _refine_wavelength(data, both, cfg, exclude, axis, cyclic[axis],
                                               radius_mm)
             cyc_lambda[axis] = cyclic[axis]
-        names, coef, cols = _fit(data, both, cfg, exclude)
+        names, coef, cols = fit()
         res = residuals()
     if cyclic and cfg["vib"] is None:
         # a cyclic error that a fixed frequency explains as well is ambiguous on one feed

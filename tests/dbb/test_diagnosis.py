@@ -196,8 +196,9 @@ def test_numpy_helpers_match_the_scipy_routines_they_replace():
 
 
 def test_cyclic_alternative_stops_only_once_the_comparison_is_decided():
-    """The early stop returns the partial sum only when it already exceeds the bound:
-    ``ess > bound`` is the same as for the full two-axis sum, for every bound."""
+    """The early stop returns a partial sum only when it already exceeds the bound:
+    ``ess > bound`` is the same as for the full two-axis sum, for every bound, and below
+    the bound the full sum is returned."""
     from dbbkit.dbb import diagnosis as dg
     rng = np.random.default_rng(5)
     n, r_mm = 6000, 50.0
@@ -209,9 +210,98 @@ def test_cyclic_alternative_stops_only_once_the_comparison_is_decided():
     d = dg.DirectionData("ccw", np.arange(n) * 1e-3, ang, ang, radial, u, v, 1000.0)
     excl = {"ccw": np.zeros(n, bool)}
     full = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm)
-    first = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=0.0)
+    # below any trial the first trial (x, the larger cyclic error) decides at once
+    first = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=-1.0)
     assert 0.0 < first < full  # the second axis adds to the sum
-    for bound in (0.0, 0.5 * first, first, 0.5 * (first + full), full, 2 * full):
+    bounds = [-1.0, 0.0, 0.5 * first, first, 0.5 * (first + full), full, 2 * full]
+    bounds += list(np.linspace(0.0, 1.2 * full, 25))
+    for bound in bounds:
         got = dg._cyclic_alternative([d], {"ccw": radial}, excl, r_mm, stop_above=bound)
         assert (got > bound) == (full > bound)
-        assert got == (first if first > bound else full)
+        assert got <= full
+        if got <= bound or bound >= full:
+            assert got == full
+        if bound < first:
+            assert got == first
+
+
+def test_background_peak_is_the_full_running_median_ratio():
+    """The pruned peak search gives the same bin and the same ratio as the ratio over the
+    full running-median background (planted peaks, ties, flat and short spectra)."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(3)
+    cases = []
+    for n in (5, 31, 40, 257, 3001):
+        for kind in ("noise", "peak", "ties", "flat", "zeros"):
+            x = rng.exponential(size=n)
+            if kind == "peak":
+                x[rng.integers(n)] *= 40.0
+            elif kind == "ties":
+                x = np.round(x, 1)
+            elif kind == "flat":
+                x = np.ones(n)
+            elif kind == "zeros":
+                x[: n // 2] = 0.0
+            band = np.ones(n, bool)
+            band[: n // 10] = False
+            cases.append((x, band))
+    for x, band in cases:
+        for half in (3, 25):
+            bg = dg._background(x, half)
+            ratio = np.where(band, x / bg, 0.0)
+            j = int(np.argmax(ratio))
+            assert dg._background_peak(x, band, half) == (j, float(ratio[j]))
+
+
+def _unobservable_by_mgs(data, both, cfg):
+    """The unobservable columns by modified Gram-Schmidt on the columns themselves (the
+    direct computation the diagnosis takes from the Gram matrix instead)."""
+    from dbbkit.dbb import diagnosis as dg
+    names, _, a, _ = dg._design(data, both, cfg, {})
+    out, basis = [], []
+    for j, nm in enumerate(names):
+        v = a[:, j].astype(float).copy()
+        norm = float(np.sqrt(v @ v))
+        if norm == 0:
+            out.append(nm)
+            continue
+        v /= norm
+        for q in basis:
+            v -= (q @ v) * q
+        rest = float(np.sqrt(v @ v))
+        if rest < 1e-4:
+            out.append(nm)
+            continue
+        basis.append(v / rest)
+    return out
+
+
+@pytest.mark.parametrize("arc_deg", [(10.0, 170.0), (-80.0, 80.0), (30.0, 100.0),
+                                     (0.0, 360.0), (5.0, 300.0)])
+def test_unobservable_columns_match_gram_schmidt(arc_deg):
+    """An arc without a reversal of an axis cannot separate that axis's backlash (and the
+    other axis's lateral play) from the centre offset; the Gram-matrix test names the same
+    columns as Gram-Schmidt on the columns, with the reason."""
+    from dbbkit.dbb import diagnosis as dg
+    r_mm, n = 50.0, 3000
+    data = []
+    for direction, seed in (("ccw", 1), ("cw", 2)):
+        lo, hi = np.radians(arc_deg)
+        ang = np.linspace(lo, hi, n) if direction == "ccw" else np.linspace(hi, lo, n)
+        rng = np.random.default_rng(seed)
+        data.append(dg.DirectionData(direction, np.arange(n) * 1e-3, np.mod(ang, 2 * np.pi),
+                                     np.mod(ang, 2 * np.pi), rng.normal(0, 0.3, n),
+                                     r_mm * np.cos(ang), r_mm * np.sin(ang), 3000.0))
+    for dd, both in ((data, True), (data[:1], False)):
+        cfg = {"cyclic": {}, "trans": {}, "vib": None, "drop": {}}
+        got = dg._unobservable_columns(dd, both, cfg)
+        assert sorted(got) == sorted(_unobservable_by_mgs(dd, both, cfg))
+        lo, hi = arc_deg
+        x_rev = any(lo < m * 180.0 < hi for m in range(-2, 3))
+        y_rev = any(lo < 90.0 + m * 180.0 < hi for m in range(-2, 3))
+        if both:  # the second direction's centre columns come last: one of them goes
+            assert bool(got) == (not (x_rev and y_rev))
+        else:
+            assert ("back_x" in got) == (not x_rev) and ("back_y" in got) == (not y_rev)
+            if "back_x" in got:
+                assert got["back_x"] == "no x reversal inside the evaluated arc"
