@@ -438,7 +438,13 @@ def _jitter_note(log: ServoLog) -> str | None:
     from dbbkit.log.validate import JITTER_WARN, timing
     if log.n_samples < 3:
         return None
-    tb = timing(log.t)
+    dt = np.diff(np.asarray(log.t, dtype=np.float64))
+    lo, hi = float(dt.min()), float(dt.max())
+    if lo > 0 and hi - lo <= JITTER_WARN * lo:
+        # every step within the tolerance of the smallest: the jitter about the median
+        # step (which lies between them) is below it too, so no median is needed
+        return None
+    tb = timing(log.t, dt=dt)
     if tb.jitter_max_s <= JITTER_WARN * tb.period_s:
         return None
     seen = any("jitter" in w for w in log.warnings)
@@ -472,6 +478,17 @@ def _tracking(logs, windows) -> tuple[dict[str, Any], dict[int, dict[str, np.nda
         vals = np.concatenate([per_log[i][a][w] for i, w in windows])
         out[a] = max_rms_um(vals)
     return out, per_log
+
+
+def _tracking_windows(logs, windows) -> dict[str, Any]:
+    """The ``tracking_um`` of :func:`_tracking`, from the windows (slices) only."""
+    axes = [a for a in ("x", "y", "z") if all(a in lg.axes for lg in logs)]
+    out = {}
+    for a in axes:
+        vals = np.concatenate([(logs[i][f"{a}_cmd"][w] - logs[i][f"{a}_fb"][w]) * MM_TO_UM
+                               for i, w in windows])
+        out[a] = max_rms_um(vals)
+    return out
 
 
 def _analyze_path(log: ServoLog, name: str, plane, path, notes, glitch_json
@@ -516,19 +533,38 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
     circles, arcs, directions = sel.circles, sel.arcs, list(sel.directions)
     ref = circles[0]
     feeds = [a.feed_mm_min for _, a in arcs.values()]
-    windows = [(i, a.mask(logs[i].n_samples)) for d, (i, a) in
-               ((d, arcs[d]) for d in directions)]
-    tracking, per_log = _tracking(logs, windows)
-    # contour error (= radial deviation from the nominal circle), per log
+    if per_sample:
+        windows = [(i, a.mask(logs[i].n_samples)) for d, (i, a) in
+                   ((d, arcs[d]) for d in directions)]
+        tracking, per_log = _tracking(logs, windows)
+    else:
+        # only the evaluation windows are read (the same values: element by element)
+        tracking, per_log = _tracking_windows(
+            logs, [(arcs[d][0], slice(arcs[d][1].start, arcs[d][1].stop))
+                   for d in directions]), {}
+    # contour error (= radial deviation from the nominal circle) and polar angle: per
+    # log with per_sample, else over each evaluation window only (the values the
+    # analysis reads, computed element by element as over the whole log)
     ce_log, ang_log, s_log = {}, {}, {}
-    for i, lg in enumerate(logs):
-        c = circles[i]
-        u, v = lg[f"{plane[0]}_fb"], lg[f"{plane[1]}_fb"]
-        ce_log[i] = c.contour_error_mm(u, v) * MM_TO_UM
-        ang_log[i] = np.mod(np.arctan2(v - c.center_y_mm, u - c.center_x_mm), 2 * np.pi)
-        if per_sample:
+    if per_sample:
+        for i, lg in enumerate(logs):
+            c = circles[i]
+            u, v = lg[f"{plane[0]}_fb"], lg[f"{plane[1]}_fb"]
+            ce_log[i] = c.contour_error_mm(u, v) * MM_TO_UM
+            ang_log[i] = np.mod(np.arctan2(v - c.center_y_mm, u - c.center_x_mm), 2 * np.pi)
             s_log[i] = path_length_mm(lg[f"{plane[0]}_cmd"], lg[f"{plane[1]}_cmd"])
-    ce_all = np.concatenate([ce_log[i][w] for i, w in windows])
+    ce_win, ang_win = {}, {}
+    for d in directions:
+        i, a = arcs[d]
+        sl = slice(a.start, a.stop)
+        if per_sample:
+            ce_win[d], ang_win[d] = ce_log[i][sl], ang_log[i][sl]
+            continue
+        c, lg = circles[i], logs[i]
+        u, v = lg[f"{plane[0]}_fb"][sl], lg[f"{plane[1]}_fb"][sl]
+        ce_win[d] = c.contour_error_mm(u, v) * MM_TO_UM
+        ang_win[d] = np.mod(np.arctan2(v - c.center_y_mm, u - c.center_x_mm), 2 * np.pi)
+    ce_all = np.concatenate([ce_win[d] for d in directions])
     contour = {**max_rms_um(ce_all), "path": "circle"}
     clock.lap("metrics")
     # ISO 230-4 per direction
@@ -541,13 +577,17 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
         sl = slice(a.start, a.stop)
         u, v = np.asarray(lg[f"{plane[0]}_fb"][sl]), np.asarray(lg[f"{plane[1]}_fb"][sl])
         pts[d] = (u, v)
+        # F about the nominal circle is the window's contour error when its log's circle
+        # is the reference one (the same arithmetic on the same samples)
         figs[d] = iso.direction_figures(d, u, v, (ref.center_x_mm, ref.center_y_mm),
-                                        ref.radius_mm)
+                                        ref.radius_mm,
+                                        radial_deviation_um=ce_win[d] if circles[i] == ref
+                                        else None)
         uc, vc = lg[f"{plane[0]}_cmd"][sl], lg[f"{plane[1]}_cmd"][sl]
         ddata.append(DirectionData(
-            direction=d, t_s=np.asarray(lg.t[sl]), angle_rad=ang_log[i][sl],
+            direction=d, t_s=np.asarray(lg.t[sl]), angle_rad=ang_win[d],
             cmd_angle_rad=np.arctan2(vc - ref.center_y_mm, uc - ref.center_x_mm),
-            radial_um=ce_log[i][sl], u_cmd_mm=np.asarray(uc), v_cmd_mm=np.asarray(vc),
+            radial_um=ce_win[d], u_cmd_mm=np.asarray(uc), v_cmd_mm=np.asarray(vc),
             feed_mm_min=a.feed_mm_min))
     bi = None
     if len(directions) == 2:

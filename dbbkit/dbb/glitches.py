@@ -129,12 +129,34 @@ def _candidate_steps(step: np.ndarray, k: int) -> np.ndarray:
     n = step.size
     if n < 2 * k + 1:
         return np.zeros(0, dtype=np.int64)
-    from numpy.lib.stride_tricks import sliding_window_view
-    win = sliding_window_view(step, 2 * k + 1)
-    lo, hi = win.min(axis=1), win.max(axis=1)
+    lo, hi = _running(np.minimum, step, 2 * k + 1), _running(np.maximum, step, 2 * k + 1)
     s = step[k:n - k]
     maybe = (s <= REPEAT_REL * hi) | ((s >= 1.8 * lo) & (s <= 2.2 * hi))
     return np.flatnonzero(maybe) + k
+
+
+def _running(op, x: np.ndarray, width: int) -> np.ndarray:
+    """``op`` (``numpy.minimum`` or ``numpy.maximum``) over each window of ``width``
+    consecutive elements, ``x.size - width + 1`` of them: the windows' min or max exactly
+    (as ``sliding_window_view(x, width).min(axis=1)``), by doubling (windows of 1, 2, 4,
+    ... elements combined: about ``2 log2(width)`` passes instead of ``width``)."""
+    acc = None   # op over the windows of the bits of ``width`` taken so far
+    span = 0
+    cur, size = x, 1  # op over windows of ``size`` elements
+    w = width
+    while True:
+        if w & 1:
+            if acc is None:
+                acc, span = cur, size
+            else:
+                m = x.size - span - size + 1
+                acc = op(acc[:m], cur[span:span + m])
+                span += size
+        w >>= 1
+        if not w:
+            return acc
+        cur = op(cur[:-size], cur[size:])
+        size *= 2
 
 
 def _resolution(d: np.ndarray) -> float:
@@ -169,24 +191,26 @@ def find_command_glitches(u_cmd_mm: np.ndarray, v_cmd_mm: np.ndarray) -> Command
     n = step.size
     if not regular.any():
         return CommandGlitches()
-    # direction of travel on each side: the sum of the k steps before / after
+    # direction of travel on each side: the sum of the k steps before / after (only at
+    # the regular steps: every test below needs one)
     cu, cv = np.concatenate([[0.0], np.cumsum(du)]), np.concatenate([[0.0], np.cumsum(dv)])
-    idx = np.arange(n)
+    idx = np.flatnonzero(regular)
     lo, hi = np.clip(idx - k, 0, n), np.clip(idx + k + 1, 0, n)
     bu, bv = cu[idx] - cu[lo], cv[idx] - cv[lo]              # steps lo .. i-1
     au, av = cu[hi] - cu[idx + 1], cv[hi] - cv[idx + 1]      # steps i+1 .. hi-1
     nb, na = np.hypot(bu, bv), np.hypot(au, av)
+    st, rf = step[idx], ref[idx]
     with np.errstate(invalid="ignore", divide="ignore"):
         cos_sides = (bu * au + bv * av) / (nb * na)
         tu, tv = (bu + au), (bv + av)
-        cos_step = (du * tu + dv * tv) / (step * np.hypot(tu, tv))
-    regular &= np.nan_to_num(cos_sides) > PARALLEL_COS
-    rep = regular & (step <= REPEAT_REL * ref)
-    skip = regular & (np.abs(step - 2.0 * ref) <= SKIP_REL * ref) & (
+        cos_step = (du[idx] * tu + dv[idx] * tv) / (st * np.hypot(tu, tv))
+    parallel = np.nan_to_num(cos_sides) > PARALLEL_COS
+    rep = parallel & (st <= REPEAT_REL * rf)
+    skip = parallel & (np.abs(st - 2.0 * rf) <= SKIP_REL * rf) & (
         np.nan_to_num(cos_step) > PARALLEL_COS)
     # step i (0-based) leads into sample i + 1
-    return CommandGlitches(repeated=tuple(int(i) + 1 for i in np.nonzero(rep)[0]),
-                           skipped=tuple(int(i) + 1 for i in np.nonzero(skip)[0]))
+    return CommandGlitches(repeated=tuple(int(i) + 1 for i in idx[rep]),
+                           skipped=tuple(int(i) + 1 for i in idx[skip]))
 
 
 def repair_command(u_cmd_mm: np.ndarray, v_cmd_mm: np.ndarray, glitches: CommandGlitches

@@ -136,13 +136,20 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
     nb = int(min(bins, max(4, n // 2)))
     b = np.clip(((ang + np.pi) / (2 * np.pi) * nb).astype(np.int64), 0, nb - 1)
     starts = np.concatenate([[0], np.flatnonzero(np.diff(b)) + 1])
-    if starts.size > 4 * nb:  # unordered points: fall back to sorting by bin
-        order = np.argsort(b, kind="stable")
-        rr, bb = r[order], b[order]
-        starts = np.concatenate([[0], np.flatnonzero(np.diff(bb)) + 1])
-    else:
-        order = np.arange(n)
-        rr = r
+    if starts.size <= 4 * nb:
+        # the last sample of each run at its run's largest and at its smallest radius
+        # (what the reductions below give), a run at a time
+        ends = np.append(starts[1:], n)
+        ext = []
+        for a, e in zip(starts.tolist(), ends.tolist()):
+            rev = r[a:e][::-1]
+            ext.append(e - 1 - int(np.argmax(rev)))
+            ext.append(e - 1 - int(np.argmin(rev)))
+        return np.unique(np.concatenate([top, np.asarray(ext, dtype=top.dtype)]))
+    # unordered points: sorted by bin
+    order = np.argsort(b, kind="stable")
+    rr, bb = r[order], b[order]
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(bb)) + 1])
     lengths = np.diff(np.concatenate([starts, [rr.size]]))
     seg = np.repeat(np.arange(starts.size), lengths)
     idx = np.arange(rr.size)
@@ -246,7 +253,7 @@ def _zone_highs(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, span: float
 
 def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[float, float],
                  *, bins: int = 36, extremes: int = 24, add: int = 64, tol_um: float = 1e-9,
-                 max_iter: int = 60) -> MinimumZone:
+                 max_iter: int = 60, start_radii_mm: np.ndarray | None = None) -> MinimumZone:
     """Minimum-zone (minimax) centre of points on an arc (method in the module docstring).
 
     Parameters
@@ -265,6 +272,8 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
         Convergence tolerance on the centre step and on its linearisation error [µm].
     max_iter : int
         Iteration budget (the loop allows ``50 * max_iter`` steps in all).
+    start_radii_mm : array_like, optional
+        ``hypot(x - cx, y - cy)`` about the starting centre [mm] when the caller has it.
 
     Returns
     -------
@@ -279,12 +288,17 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
     x = np.asarray(x_mm, float)
     y = np.asarray(y_mm, float)
     cx, cy = map(float, start_center_mm)
-    r = np.hypot(x - cx, y - cy)
+    r = np.hypot(x - cx, y - cy) if start_radii_mm is None else np.asarray(start_radii_mm)
     r0 = float(r.mean())
     cand = _candidates(x, y, cx, cy, r, bins, extremes)
     total_iter = 0
     bound = 0.0
     step_um = np.inf
+    # the radii at the last centre where every point was evaluated (rb about (bx, by)):
+    # a point moves by at most the centre's displacement since, so only the points within
+    # that of the zone's edges are evaluated again at a new centre (the others can be
+    # neither violators nor extremes there)
+    bx, by, rb = cx, cy, r
     for _ in range(50 * max_iter):
         px, py = x[cand] - cx, y[cand] - cy
         ri = np.hypot(px, py)
@@ -300,19 +314,28 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
         bound = step_um ** 2 / (float(ri.min()) * MM_TO_UM)
         total_iter += 1
         # check every point against the zone of the candidates at the new centre
-        r_all = np.hypot(x - cx, y - cy)
-        r_c = r_all[cand]
+        r_c = np.hypot(x[cand] - cx, y[cand] - cy)
         lo, hi = float(r_c.min()), float(r_c.max())
-        viol = np.flatnonzero((r_all - hi > 1e-12) | (lo - r_all > 1e-12))
+        moved = float(np.hypot(cx - bx, cy - by)) * (1 + 1e-12) + 1e-12
+        near = np.flatnonzero((rb > hi - 2 * moved - 1e-12) | (rb < lo + 2 * moved + 1e-12))
+        if near.size > x.size // 4:  # evaluate them all (and start again from here)
+            bx, by = cx, cy
+            rb = np.hypot(x - cx, y - cy)
+            near = np.arange(x.size)
+            r_near = rb
+        else:
+            r_near = np.hypot(x[near] - cx, y[near] - cy)
+        bad = (r_near - hi > 1e-12) | (lo - r_near > 1e-12)
+        viol = near[bad]
         if viol.size == 0:
             # converged when the step is below the tolerance, or when its linearisation
             # error is: the zone found then exceeds the minimum by at most about twice
             # that bound (the next step would be of its size: quadratic convergence)
             if step_um <= tol_um or 2.0 * bound <= tol_um:
-                return MinimumZone(cx, cy, float(r_all.min()), float(r_all.max()), total_iter,
-                                   bound)
+                return MinimumZone(cx, cy, min(lo, float(r_near.min())),
+                                   max(hi, float(r_near.max())), total_iter, bound)
             continue
-        r_v = r_all[viol]
+        r_v = r_near[bad]
         excess = np.maximum(r_v - hi, lo - r_v)
         worst = viol[np.argsort(-excess)[:add]]
         cand = np.union1d(cand, worst)
@@ -320,8 +343,8 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
 
 
 def direction_figures(direction: str, x_fb_mm: np.ndarray, y_fb_mm: np.ndarray,
-                      nominal_center_mm: tuple[float, float], nominal_radius_mm: float
-                      ) -> DirectionFigures:
+                      nominal_center_mm: tuple[float, float], nominal_radius_mm: float,
+                      *, radial_deviation_um: np.ndarray | None = None) -> DirectionFigures:
     """G (least-squares and minimum-zone centre) and F of one direction's evaluation arc.
 
     ISO 230-4:2022, clause 3: the circular deviation G is the zone of the radial distances
@@ -338,6 +361,9 @@ def direction_figures(direction: str, x_fb_mm: np.ndarray, y_fb_mm: np.ndarray,
         Programmed circle centre [mm].
     nominal_radius_mm : float
         Programmed circle radius [mm].
+    radial_deviation_um : numpy.ndarray, optional
+        ``(hypot(x - x0, y - y0) - R) * 1000`` about the nominal circle [µm] (F) when the
+        caller has it (the contour error of a circle); computed otherwise.
 
     Returns
     -------
@@ -353,15 +379,18 @@ def direction_figures(direction: str, x_fb_mm: np.ndarray, y_fb_mm: np.ndarray,
     cx, cy, rl = fit_circle_lsq(x_fb_mm, y_fb_mm)
     r_lsc = np.hypot(x_fb_mm - cx, y_fb_mm - cy)
     g_lsc = float(r_lsc.max() - r_lsc.min()) * MM_TO_UM
-    mz = minimum_zone(x_fb_mm, y_fb_mm, (cx, cy))
+    mz = minimum_zone(x_fb_mm, y_fb_mm, (cx, cy), start_radii_mm=r_lsc)
     g_mz = mz.zone_um
     if g_mz > g_lsc:  # the LSC centre is a feasible zone centre: the minimum is never larger
         if g_mz - g_lsc > 1e-6:
             raise AnalysisError(f"internal: minimum zone {g_mz} um exceeds LSC zone {g_lsc} um")
         g_mz = g_lsc
     assert g_mz <= g_lsc
-    f = (np.hypot(x_fb_mm - nominal_center_mm[0], y_fb_mm - nominal_center_mm[1])
-         - nominal_radius_mm) * MM_TO_UM
+    if radial_deviation_um is None:
+        f = (np.hypot(x_fb_mm - nominal_center_mm[0], y_fb_mm - nominal_center_mm[1])
+             - nominal_radius_mm) * MM_TO_UM
+    else:
+        f = np.asarray(radial_deviation_um)
     return DirectionFigures(direction=direction, G_lsc_um=g_lsc, G_mz_um=g_mz,
                             F_max_um=float(f.max()), F_min_um=float(f.min()),
                             lsc_center_mm=(cx, cy), lsc_radius_mm=rl,

@@ -70,3 +70,17 @@ def test_median_only_at_candidate_steps_changes_nothing(monkeypatch, seed):
     monkeypatch.setattr(glitches, "_candidate_steps",
                         lambda step, k: np.arange(k, max(k, step.size - k)))
     assert find_command_glitches(u, v) == fast
+
+
+def test_running_min_max_is_the_sliding_window_one():
+    """The doubling running min/max equals the window-by-window reduction, every width."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from dbbkit.dbb.glitches import _running
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 9, 10, 57, 1000):
+        x = np.round(rng.normal(size=n), 1)  # ties too
+        for w in range(1, min(n, 19) + 1):
+            for op, red in ((np.minimum, "min"), (np.maximum, "max")):
+                ref = getattr(sliding_window_view(x, w), red)(axis=1)
+                assert np.array_equal(_running(op, x, w), ref), (n, w, red)

@@ -223,3 +223,39 @@ def test_figure_intervals_equal_the_brute_force_bootstrap(ar, block, monkeypatch
         val = got[key[0]][key[1]] if isinstance(key, tuple) else got[key]
         assert val["ci95"] == pytest.approx(list(want), rel=1e-10, abs=1e-12), key
     assert got["H_um"]["ci95"][0] <= got["H_um"]["ci95"][1]
+
+
+def test_direction_figures_take_the_callers_radial_deviation_as_f():
+    """Given the contour error about the nominal circle, F is that (bit for bit what it
+    would compute); G and the centres do not depend on it."""
+    x, y = trace(lambda th: 50 + 0.002 * np.cos(3 * th), n=5000, center=(0.001, -0.002))
+    own = direction_figures("ccw", x, y, (0.0, 0.0), 50.0)
+    f = (np.hypot(x - 0.0, y - 0.0) - 50.0) * 1000.0
+    given = direction_figures("ccw", x, y, (0.0, 0.0), 50.0, radial_deviation_um=f)
+    assert given == own
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_candidates_of_an_ordered_arc_are_the_reduction_ones(seed):
+    """On an arc in angular order the run-by-run extremes equal the vectorised reduction's
+    (the last sample at each run's max and min; ties from a quantised radius included)."""
+    from dbbkit.dbb.iso230_4 import _candidates
+    rng = np.random.default_rng(seed)
+    n = 4000 + 37 * seed
+    th = np.arange(n) * 2 * np.pi / n - 1.0
+    r = 50 + np.round(rng.normal(0, 2e-3, n), 3)  # 1 um steps: many ties
+    x, y = r * np.cos(th), r * np.sin(th)
+    rr = np.hypot(x, y)
+    got = _candidates(x, y, 0.0, 0.0, rr, 36, 24)
+    # the reference: the reductions over runs of equal bin (independent of the loop)
+    b = np.clip(((np.arctan2(y, x) + np.pi) / (2 * np.pi) * 36).astype(np.int64), 0, 35)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(b)) + 1])
+    seg = np.repeat(np.arange(starts.size), np.diff(np.append(starts, n)))
+    idx = np.arange(n)
+    i_hi = np.maximum.reduceat(np.where(rr == np.maximum.reduceat(rr, starts)[seg], idx, -1),
+                               starts)
+    i_lo = np.maximum.reduceat(np.where(rr == np.minimum.reduceat(rr, starts)[seg], idx, -1),
+                               starts)
+    order_r = np.argpartition(rr, (23, n - 24))
+    want = np.unique(np.concatenate([order_r[:24], order_r[n - 24:], i_hi, i_lo]))
+    assert np.array_equal(got, want)
