@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/bench_ingest.py [--samples 1000000] [--repeat 3]
+    python benchmarks/bench_ingest.py --trace 9    # per-thread trace of Parquet reads
 
 Builds a 2-axis log of ``--samples`` samples at 1 kHz with every canonical signal
 (11 float64 columns: circle commands, 1 µm-quantised feedback with servo lag, noisy
@@ -174,15 +175,77 @@ def sha256_only(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _schedstat() -> tuple[float, float, float]:
+    """(wall, on-CPU, run-queue wait) of the calling thread [ms] (Linux schedstat)."""
+    with open("/proc/thread-self/schedstat") as fh:
+        on, wait, _ = fh.read().split()
+    return time.perf_counter() * 1e3, int(on) / 1e6, int(wait) / 1e6
+
+
+def trace(path: Path, rounds: int) -> None:
+    """Per-thread trace of ``rounds`` Parquet reads, each followed by ``pandas.read_parquet``.
+
+    For the hash thread, the parse and the validation: start and end [ms after the call],
+    time on a CPU, time waiting for one in the run queue (other processes) and the rest,
+    asleep (waiting for the interpreter lock or the disk).
+    """
+    import pandas as pd
+
+    from dbbkit.log import registry
+    seg: dict[str, tuple] = {}
+    t0 = [0.0]
+
+    def traced(name, fn):
+        def run(*args, **kwargs):
+            w0, c0, q0 = _schedstat()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                w1, c1, q1 = _schedstat()
+                seg[name] = (w0 - t0[0], w1 - t0[0], c1 - c0, q1 - q0,
+                             (w1 - w0) - (c1 - c0) - (q1 - q0))
+        return run
+    registry._FileHash._run = traced("hash", registry._FileHash._run)
+    registry._parse = traced("parse", registry._parse)
+    registry.validate_log = traced("validate", registry.validate_log)
+    read_log(path), pd.read_parquet(path)
+    print("trace: start-end [ms from the call], on CPU / run-queue wait / asleep [ms]")
+    ratios = []
+    for _ in range(rounds):
+        gc.collect()
+        seg.clear()
+        t0[0] = time.perf_counter() * 1e3
+        read_log(path)
+        wall = time.perf_counter() * 1e3 - t0[0]
+        gc.collect()
+        p0 = time.perf_counter()
+        pd.read_parquet(path)
+        pw = (time.perf_counter() - p0) * 1e3
+        ratios.append(pw / wall)
+        parts = "  ".join(f"{k} {a:5.1f}-{b:5.1f} ({c:4.1f}/{q:4.1f}/{z:4.1f})"
+                          for k, (a, b, c, q, z) in sorted(seg.items(), key=lambda i: i[1][0]))
+        print(f"read_log {wall:6.1f} ms, pandas {pw:6.1f} ms ({pw / wall:.2f}x)  {parts}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"median ratio {np.median(ratios):.2f}x over {rounds} rounds, load average {load:.2f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--trace", type=int, default=0, metavar="ROUNDS",
+                    help="only trace ROUNDS Parquet reads thread by thread (Linux)")
     ap.add_argument("--child-peak", nargs=3, metavar=("PATH", "FORMAT", "TINY"),
                     help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child_peak:
         child_peak(args.child_peak[0], args.child_peak[1], args.child_peak[2])
+        return 0
+    if args.trace:
+        with tempfile.TemporaryDirectory() as tmp:
+            p = Path(tmp) / "trace.parquet"
+            write_log(make_log(args.samples), p)
+            trace(p, args.trace)
         return 0
     import pandas as pd
 

@@ -145,8 +145,8 @@ def _head(p: Path) -> bytes:
 
 
 #: files of at least this many bytes are hashed in a second thread while they are parsed
-#: and validated (file reads and hashlib release the GIL) when the process may use a
-#: second core; smaller ones at once, where a thread would cost more than it overlaps
+#: and validated (file reads and hashlib release the GIL) when a core is idle; smaller
+#: ones at once, where a thread would cost more than it overlaps
 OVERLAP_BYTES = 4 << 20
 #: read block of the hash [bytes]: it stays in the core's cache between the copy out of
 #: the page cache and the hash, is reused (no fresh pages per block), and is large enough
@@ -155,41 +155,34 @@ HASH_BLOCK_BYTES = 1 << 20
 
 
 def _core_free() -> bool:
-    """True when this process may run a second thread on a core of its own: its CPU
-    affinity allows two or more cores and fewer of its own threads than that are running
-    besides the caller (another read or a compiled kernel may be using them).
+    """True when a second thread of this process would find a core of its own now: the
+    CPU affinity allows two or more cores and fewer threads are running on the machine at
+    this instant than it has cores (the caller counts as one).
 
-    The machine's load average is not consulted: under a saturated machine the kernel
-    still shares CPU time per thread, so the hash thread costs nothing but a few hand-overs
-    of the interpreter lock, and a busy moment tells little about the next 50 ms."""
+    The instant count (``/proc/loadavg``, field 4) and not the 1-minute load average: a
+    read lasts about 60 ms and the other jobs of a shared machine (test runs, benchmarks)
+    last seconds, so what runs now predicts the next 60 ms; the average still remembers a
+    minute ago. A busy core gives the thread nothing: the kernel shares CPU time between
+    sessions (autogroup), not threads, so a second thread only adds the hand-overs of the
+    interpreter lock (11 % slower at load 7-8 on 2 cores, measured)."""
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # no affinity on this platform
         cores = os.cpu_count() or 1
     if cores < 2:
         return False
-    return _own_running_threads() < cores - 1
+    running = _running_threads()
+    return running is None or running < (os.cpu_count() or cores)
 
 
-def _own_running_threads() -> int:
-    """The threads of this process in the running state, besides the caller (Linux
-    ``/proc/self/task/*/stat``; 0 where that is not readable)."""
+def _running_threads() -> int | None:
+    """The threads running or runnable on the machine at this instant, the caller
+    included (Linux ``/proc/loadavg``), or None where that is not readable."""
     try:
-        me = str(threading.get_native_id())
-        busy = 0
-        for tid in os.listdir("/proc/self/task"):
-            if tid == me:
-                continue
-            try:
-                with open(f"/proc/self/task/{tid}/stat", "rb") as fh:
-                    stat = fh.read()
-            except OSError:  # the thread ended meanwhile
-                continue
-            if stat[stat.rfind(b")") + 2:][:1] == b"R":
-                busy += 1
-        return busy
-    except (OSError, AttributeError):
-        return 0
+        with open("/proc/loadavg", "rb") as fh:
+            return int(fh.read().split()[3].split(b"/")[0])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 class _FileHash:
@@ -277,8 +270,8 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     ServoLog
         With ``sha256`` set to the SHA-256 of the file's bytes, hashed from the same
         opening that reads the head for sniffing (a file of :data:`OVERLAP_BYTES` or more
-        in a second thread while it is parsed and validated, when the process may use a
-        second core), so no part of the program hashes it again.
+        in a second thread while it is parsed and validated, when a core is idle), so no
+        part of the program hashes it again.
 
     Raises
     ------

@@ -253,44 +253,45 @@ def test_a_large_file_is_hashed_in_a_thread_while_it_is_parsed(tmp_path, monkeyp
     assert _hash_threads() == []
 
 
-def test_core_free_reads_the_affinity_and_the_own_running_threads(monkeypatch):
+def test_core_free_reads_the_affinity_and_the_threads_running_now(monkeypatch):
     import os
 
     from dbbkit.log import registry
     monkeypatch.setattr(os, "getloadavg", lambda: (50.0, 50.0, 50.0))  # not consulted
-    monkeypatch.setattr(registry, "_own_running_threads", lambda: 0)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(registry, "_running_threads", lambda: 1)  # only the caller
+    assert registry._core_free()
+    monkeypatch.setattr(registry, "_running_threads", lambda: 2)  # the other core is busy
+    assert not registry._core_free()
+    monkeypatch.setattr(registry, "_running_threads", lambda: None)  # not readable
     assert registry._core_free()
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {1})  # pinned to one core
     assert not registry._core_free()
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
-    monkeypatch.setattr(registry, "_own_running_threads", lambda: 2)
-    assert registry._core_free()
-    monkeypatch.setattr(registry, "_own_running_threads", lambda: 3)  # all taken by us
-    assert not registry._core_free()
 
 
-def test_own_running_threads_sees_a_busy_thread():
+def test_running_threads_counts_the_caller_and_a_busy_thread():
+    import hashlib
     import threading
     import time
 
     from dbbkit.log import registry
-    idle = registry._own_running_threads()
+    assert registry._running_threads() >= 1
     stop = threading.Event()
+    data = bytes(1 << 22)
 
     def spin():
         while not stop.is_set():
-            pass
+            hashlib.sha256(data)  # busy without the interpreter lock
     threading.Thread(target=spin, daemon=True).start()
     try:
         deadline = time.monotonic() + 5
         seen = 0
-        while time.monotonic() < deadline and seen <= idle:
-            seen = max(seen, registry._own_running_threads())
-            time.sleep(0.001)  # the spinning thread holds the GIL between checks
+        while time.monotonic() < deadline and seen < 2:
+            seen = max(seen, registry._running_threads())
     finally:
         stop.set()
-    assert seen > idle
+    assert seen >= 2
 
 
 def _open_fds() -> set:
