@@ -225,15 +225,24 @@ def json_safe(obj):
     from collections.abc import Mapping
 
     import numpy as np
-    if isinstance(obj, Mapping):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    return obj
+    isfinite = math.isfinite
+
+    def plain(obj):
+        kind = type(obj)  # the plain Python types first (most of an analysis' values)
+        if kind is float:
+            return obj if isfinite(obj) else None
+        if kind is str or obj is None or kind is bool or kind is int:
+            return obj
+        if kind is dict or isinstance(obj, Mapping):
+            return {k if type(k) is str else str(k): plain(v) for k, v in obj.items()}
+        if kind is list or isinstance(obj, (list, tuple)):
+            return [plain(v) for v in obj]
+        if isinstance(obj, (bool, np.bool_)):
+            return bool(obj)
+        if isinstance(obj, (int, np.integer)):
+            return int(obj)
+        if isinstance(obj, (float, np.floating)):
+            v = float(obj)
+            return v if isfinite(v) else None
+        return obj
+    return plain(obj)

@@ -67,6 +67,7 @@ with feedback signals the ``cos 2t`` term is then a servo gain mismatch.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -223,6 +224,44 @@ class Diagnosis:
 
 
 # ---- design matrix ------------------------------------------------------------------------
+def _cached(d: DirectionData, key, make):
+    """``make()`` once per ``d`` and ``key`` (kept on the immutable ``d`` like its
+    design columns; the arrays are never modified)."""
+    cache = d.__dict__.setdefault("_column_cache", {})
+    hit = cache.get(key)
+    if hit is None:
+        hit = cache[key] = make()
+    return hit
+
+
+def _cos_sin(d: DirectionData) -> tuple[np.ndarray, np.ndarray]:
+    """``cos`` and ``sin`` of the feedback angle (every projection of the diagnosis)."""
+    return _cached(d, "cos_sin", lambda: (np.cos(d.angle_rad), np.sin(d.angle_rad)))
+
+
+def _unwrapped(d: DirectionData) -> np.ndarray:
+    """The feedback angle unwrapped [rad]."""
+    return _cached(d, "unwrapped", lambda: unwrap_rad(d.angle_rad))
+
+
+def _time_step(d: DirectionData) -> tuple[float, bool]:
+    """The median time step [s] and whether the time stamps are irregular (a step more
+    than 1e-3 of it away from it)."""
+    def make():
+        steps = np.diff(np.asarray(d.t_s, float))
+        dt = float(np.median(steps))
+        return dt, bool(float(np.max(np.abs(steps - dt))) > 1e-3 * dt)
+    return _cached(d, "time_step", make)
+
+
+@functools.lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    """``numpy.hanning(n)``, read-only (the same few lengths come back)."""
+    w = np.hanning(n)
+    w.setflags(write=False)
+    return w
+
+
 def _signs(d: DirectionData, trans: dict[str, tuple[float, float]] | None = None
            ) -> tuple[np.ndarray, np.ndarray]:
     """Axis velocity signs at the feedback point, with a finite reversal transition.
@@ -300,7 +339,7 @@ def _vibration_columns(d: DirectionData, f_hz: float, c1: np.ndarray, s1: np.nda
 
 def _base_columns(d: DirectionData, both: bool, trans: dict) -> dict[str, np.ndarray]:
     th = d.angle_rad
-    c1, s1 = np.cos(th), np.sin(th)
+    c1, s1 = _cos_sin(d)
     c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
     s = d.sign
     sx, sy = _signs(d, trans)
@@ -436,7 +475,7 @@ def _reversals(d: DirectionData) -> list[tuple[str, int]]:
 
 
 def _find_reversals(d: DirectionData) -> list[tuple[str, int]]:
-    a = unwrap_rad(d.angle_rad)
+    a = _unwrapped(d)
     if d.sign < 0:
         a = -a  # increasing in both directions; crossings of -m are crossings of m
     a = np.maximum.accumulate(a)  # noise must not make the angle step back
@@ -472,7 +511,7 @@ def _step_transition(data: list[DirectionData], res: dict[str, np.ndarray], axis
     zones = []
     for d in data:
         zone = np.zeros(d.angle_rad.size, dtype=bool)
-        ang = np.maximum.accumulate(unwrap_rad(d.angle_rad) * d.sign)
+        ang = np.maximum.accumulate(_unwrapped(d) * d.sign)
         for ax, i in _reversals(d):
             if ax == axis:
                 zone[i:] |= ang[i:] - ang[i] <= np.radians(max_deg)
@@ -582,7 +621,7 @@ def _smoothed(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, int, float
     ``SPIKE_SMOOTH_DEG``); returns ``(sm, w, deg_per_sample, span)``, ``w`` the running
     mean's length and ``span`` the search window after a reversal [samples]."""
     n = res.size
-    ang = unwrap_rad(d.angle_rad)
+    ang = _unwrapped(d)
     deg_per_sample = float(np.degrees(abs(ang[-1] - ang[0])) / max(n - 1, 1))
     deg_per_sample = max(deg_per_sample, 1e-9)
     w = max(1, int(round(SPIKE_SMOOTH_DEG / deg_per_sample)))
@@ -647,8 +686,42 @@ def _cyclic_spectrum(data: list[DirectionData], res: dict[str, np.ndarray], axis
     grid = _cyclic_grid(data, axis, radius_mm)
     if grid is None:
         return np.zeros(0), np.zeros(0)
+    return grid.wavelength_mm, np.abs(grid.dft(_cyclic_weights(data, res, grid))) / grid.denom
+
+
+def _cyclic_weights(data: list[DirectionData], res: dict[str, np.ndarray],
+                    grid: "_CyclicGrid") -> np.ndarray:
+    """The weights of the cyclic spectrum's sums: block means of the residual times the
+    projection (``|dft(weights)| / denom`` is the amplitude spectrum)."""
     y = np.concatenate([_block_mean(res[d.direction], k) for d, k in zip(data, grid.blocks)])
-    return grid.wavelength_mm, np.abs(grid.dft(y * grid.proj)) / grid.denom
+    return y * grid.proj
+
+
+def _spectrum_peak(grid: "_CyclicGrid", w: np.ndarray,
+                   prior: tuple[np.ndarray, np.ndarray] | None) -> int:
+    """Index of the largest amplitude of the cyclic spectrum of weights ``w``.
+
+    ``prior = (w1, |dft(w1)|)``, another spectrum of the same grid, bounds this one:
+    ``| |dft(w)| - |dft(w1)| | <= sum |w - w1|`` at every wavelength (each term has modulus
+    ``|w_n - w1_n|``). So only the wavelengths where the prior plus that bound reaches this
+    spectrum's value at the prior's peak can hold the peak; the sums are taken there only.
+    When the two largest of them are within 1e-9 of each other (where the rounding of
+    another summation order could decide), or without a prior, the whole spectrum is
+    taken.
+    """
+    if prior is not None:
+        w1, abs1 = prior
+        bound = float(np.abs(w - w1).sum())
+        slack = 1e-9 * (bound + float(np.abs(w).sum()))  # the rounding of both sums
+        j1 = int(np.argmax(abs1))
+        m0 = float(np.abs(grid.dft.at(w, np.array([j1])))[0])
+        cand = np.nonzero(abs1 + (bound + slack) >= m0)[0]
+        vals = np.abs(grid.dft.at(w, cand))
+        k = int(np.argmax(vals))
+        rest = np.delete(vals, k)
+        if not rest.size or float(rest.max()) < float(vals[k]) * (1.0 - 1e-9):
+            return int(cand[k])
+    return int(np.argmax(np.abs(grid.dft(w)) / grid.denom))
 
 
 @dataclass(frozen=True, eq=False)
@@ -665,6 +738,14 @@ class _CyclicGrid:
     dft: "_UniformGridDFT"
 
 
+def _path_step_mm(d: DirectionData) -> float:
+    """The median commanded path step [mm] (0 for a single sample)."""
+    def make():
+        path = np.hypot(np.diff(d.u_cmd_mm), np.diff(d.v_cmd_mm))
+        return float(np.median(path)) if path.size else 0.0
+    return _cached(d, "path_step", make)
+
+
 def _cyclic_grid(data: list[DirectionData], axis: str, radius_mm: float
                  ) -> _CyclicGrid | None:
     """The :class:`_CyclicGrid` of ``axis`` (None when the wavelength range is empty),
@@ -678,12 +759,11 @@ def _cyclic_grid(data: list[DirectionData], axis: str, radius_mm: float
     for d in data:
         k = max(1, int(np.ceil(d.radial_um.size / SPECTRUM_ROWS)))
         pos = d.u_cmd_mm if axis == "x" else d.v_cmd_mm
-        proj = np.cos(d.angle_rad) if axis == "x" else np.sin(d.angle_rad)
+        proj = _cos_sin(d)[0 if axis == "x" else 1]
         ks.append(k)
         pos_l.append(_block_mean(pos, k))
         proj_l.append(_block_mean(proj, k))
-        path = np.hypot(np.diff(d.u_cmd_mm), np.diff(d.v_cmd_mm))
-        ds_mm.append(float(np.median(path)) * k if path.size else 0.0)
+        ds_mm.append(_path_step_mm(d) * k)
     pos = np.concatenate(pos_l)
     proj = np.concatenate(proj_l)
     lam_min = max(4 * max(ds_mm), 0.5)
@@ -733,6 +813,17 @@ class _UniformGridDFT:
         """The ``nf`` sums for weights ``w`` (one per point)."""
         return (self.e @ (self.v * w).T).T.ravel()[:self.nf]  # [j, i] -> frequency i b + j
 
+    def at(self, w: np.ndarray, ks: np.ndarray) -> np.ndarray:
+        """The sums at the frequency indices ``ks`` only (the same terms; one matrix-vector
+        product per row block ``i`` of ``k = i b + j`` instead of the whole product)."""
+        ks = np.asarray(ks, dtype=np.intp)
+        i, j = np.divmod(ks, self.e.shape[0])
+        out = np.empty(ks.size, complex)
+        for ii in np.unique(i):
+            sel = i == ii
+            out[sel] = self.e[j[sel]] @ (self.v[ii] * w)
+        return out
+
 
 def _dft_uniform_grid(x: np.ndarray, w: np.ndarray, f0: float, df: float, nf: int
                       ) -> np.ndarray:
@@ -746,15 +837,14 @@ def _vibration_spectrum(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, 
     if res.size < 16:
         return np.zeros(0), np.zeros(0)
     t = np.asarray(d.t_s, float)
-    steps = np.diff(t)
-    dt = float(np.median(steps))
-    if float(np.max(np.abs(steps - dt))) > 1e-3 * dt:
+    dt, irregular = _time_step(d)
+    if irregular:
         # the log's own time stamps are irregular (jitter): the FFT needs a uniform grid,
         # so the residual is interpolated onto one with the median step, never assumed
         # to have been sampled on it
         res = np.interp(t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1), t, res)
     n = res.size
-    win = np.hanning(n)
+    win = _hann(n)
     nfft = _next_fast_len(n)  # zero padding to a fast length
     spec = np.fft.rfft((res - res.mean()) * win, nfft)
     amp = 2 * np.abs(spec) / win.sum()
@@ -765,8 +855,8 @@ def _vibration_spectrum(d: DirectionData, res: np.ndarray) -> tuple[np.ndarray, 
 class _Centred:
     """Removes the least-squares [1, cos t, sin t] part of a signal (the LSC, linearised)."""
 
-    def __init__(self, theta: np.ndarray):
-        self.c, self.s = np.cos(theta), np.sin(theta)
+    def __init__(self, theta: np.ndarray, cos_sin: tuple | None = None):
+        self.c, self.s = cos_sin if cos_sin is not None else (np.cos(theta), np.sin(theta))
         n = float(theta.size)
         sc, ss = float(self.c.sum()), float(self.s.sum())
         self.gram = np.array([[n, sc, ss], [sc, float(self.c @ self.c), float(self.c @ self.s)],
@@ -883,15 +973,14 @@ def _periodograms(data: list[DirectionData], res: dict[str, np.ndarray],
             out.append(None)
             continue
         t = np.asarray(d.t_s, float)
-        steps = np.diff(t)
-        dt = float(np.median(steps))
-        if float(np.max(np.abs(steps - dt))) > 1e-3 * dt:
+        dt, irregular = _time_step(d)
+        if irregular:
             # irregular time stamps (jitter): onto a uniform grid of the median step, as
             # in _vibration_spectrum (the log's own times, never an assumed period)
             r = np.interp(t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1),
                           t, r)
         n = r.size
-        win = np.hanning(n)
+        win = _hann(n)
         nfft = _next_fast_len(4 * n)
         spec = np.abs(np.fft.rfft((r - r.mean()) * win, nfft)) ** 2
         freq = np.fft.rfftfreq(nfft, dt)
@@ -1021,7 +1110,7 @@ def _ess(design: np.ndarray, y: np.ndarray) -> float:
 
 
 def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
-                        stop_above: float = np.inf) -> float:
+                        stop_above: float = np.inf, prior: dict | None = None) -> float:
     """Sum of squares of ``target`` that cyclic errors (best wavelength of each axis,
     fitted one axis after the other) explain.
 
@@ -1034,27 +1123,33 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
     comparison ``sum > stop_above`` is decided: that partial sum is returned (it is then
     a lower bound, exceeding ``stop_above``) and the spectra that would not change the
     comparison (the other axis's, the next step's) are not computed. Below
-    ``stop_above`` the full sum is returned.
+    ``stop_above`` the full sum is returned. ``prior``: per axis, the weights and the
+    ``|dft|`` of a spectrum of the same grid already computed, which narrows the search
+    of each peak (:func:`_spectrum_peak`; the same peak).
     """
     sizes = [d.radial_um.size for d in data]
     cuts = np.cumsum(sizes)[:-1]
-    keep = np.concatenate([~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
-                           for d in data]).astype(float)
-    ang = np.concatenate([d.angle_rad for d in data])
-    pos = {"x": np.concatenate([d.u_cmd_mm for d in data]),
-           "y": np.concatenate([d.v_cmd_mm for d in data])}
-    proj = {"x": np.cos(ang), "y": np.sin(ang)}
-    part = np.concatenate([target[d.direction] for d in data])
+
+    def joined(arrays):  # (one direction: the array itself, never modified)
+        return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+    keep = joined([~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
+                   for d in data]).astype(float)
+    pos = {"x": joined([d.u_cmd_mm for d in data]), "y": joined([d.v_cmd_mm for d in data])}
+    proj = {"x": joined([_cos_sin(d)[0] for d in data]),
+            "y": joined([_cos_sin(d)[1] for d in data])}
+    part = joined([target[d.direction] for d in data])
     total = 0.0
     for _ in range(2):
         masked = part * keep
         masked_d = dict(zip([d.direction for d in data], np.split(masked, cuts)))
         best = (0.0, None)
         for axis in ("x", "y"):
-            lam, amp = _cyclic_spectrum(data, masked_d, axis, radius_mm)
-            if not amp.size:
+            grid = _cyclic_grid(data, axis, radius_mm)
+            if grid is None:
                 continue
-            lam0 = float(lam[int(np.argmax(amp))])
+            j0 = _spectrum_peak(grid, _cyclic_weights(data, masked_d, grid),
+                                (prior or {}).get(axis))
+            lam0 = float(grid.wavelength_mm[j0])
             ph = 2 * np.pi * pos[axis] / lam0
             xs, xc = proj[axis] * np.sin(ph), proj[axis] * np.cos(ph)
             ks, kc = xs * keep, xc * keep
@@ -1088,8 +1183,7 @@ def _vibration_alternative(data, part, exclude, f_lo_hz, f_hz: float | None = No
         vkey = ("vib", float(f))
         vc = cache.get(vkey)
         if vc is None:
-            vc = cache[vkey] = _vibration_columns(d, float(f), np.cos(d.angle_rad),
-                                                  np.sin(d.angle_rad))
+            vc = cache[vkey] = _vibration_columns(d, float(f), *_cos_sin(d))
         x, y = np.column_stack(list(vc.values())), part[d.direction]
         if not keep.all():
             x, y = x[keep], y[keep]
@@ -1226,7 +1320,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     if f_cand is not None and p_cand < unc.ALPHA:  # a candidate worth removing
         clean = {}
         for d in data:
-            vc = _vibration_columns(d, f_cand, np.cos(d.angle_rad), np.sin(d.angle_rad))
+            vc = _vibration_columns(d, f_cand, *_cos_sin(d))
             x = np.column_stack(list(vc.values()))
             b, *_ = np.linalg.lstsq(x, res[d.direction], rcond=None)
             clean[d.direction] = res[d.direction] - x @ b
@@ -1286,13 +1380,21 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     cyc_m: dict[str, int] = {"x": 1, "y": 1}
     cyc_lambda: dict[str, float | None] = {"x": None, "y": None}
     cyc_peak: dict[str, float | None] = {"x": None, "y": None}
+    prior_spec: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # last full spectrum per axis
     for _ in range(2):  # greedy: the most significant axis first, then refit and look again
         res_noexcl = {d: np.where(exclude[d], 0.0, r) for d, r in res.items()}
         best_axis, best_amp = None, 0.0
         for axis in ("x", "y"):
             if axis in cyclic:
                 continue
-            lam, amp = _cyclic_spectrum(data, res_noexcl, axis, radius_mm)
+            grid = _cyclic_grid(data, axis, radius_mm)
+            if grid is None:
+                lam, amp = np.zeros(0), np.zeros(0)
+            else:
+                w = _cyclic_weights(data, res_noexcl, grid)
+                spec_abs = np.abs(grid.dft(w))
+                lam, amp = grid.wavelength_mm, spec_abs / grid.denom
+                prior_spec[axis] = (w, spec_abs)
             cyc_spec[axis] = (lam, amp)
             if not amp.size:
                 continue
@@ -1328,7 +1430,8 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
                                                              cyc_names) for d in data}
         ess_v, _ = _vibration_alternative(data, target, exclude, f_lo)
         ess_c = _cyclic_alternative(data, target, exclude, radius_mm,
-                                    stop_above=PERIODIC_DECISION_RATIO * ess_v)
+                                    stop_above=PERIODIC_DECISION_RATIO * ess_v,
+                                    prior=prior_spec)
         periodic_kind = "cyclic" if ess_c > PERIODIC_DECISION_RATIO * ess_v else AMBIGUOUS
     c = dict(zip(names, coef))
     # ---- noise model and the covariance of the coefficients ----------------------------
@@ -1821,7 +1924,7 @@ def _contributions(data, names, coef, cols, res, exclude, both, cyclic) -> list[
         groups["vibration"] = vib
     # each source once, and only the sources the fit contains (not observable: absent)
     groups = {k: v for k, v in groups.items() if any(m in names for m in v)}
-    qs = {d.direction: _Centred(d.angle_rad) for d in data}
+    qs = {d.direction: _Centred(d.angle_rad, _cos_sin(d)) for d in data}
     g0 = max(qs[d.direction].zone(d.radial_um) for d in data)
     out = []
 

@@ -305,3 +305,41 @@ def test_unobservable_columns_match_gram_schmidt(arc_deg):
             assert ("back_x" in got) == (not x_rev) and ("back_y" in got) == (not y_rev)
             if "back_x" in got:
                 assert got["back_x"] == "no x reversal inside the evaluated arc"
+
+
+def test_spectrum_peak_from_a_prior_spectrum_is_the_full_argmax():
+    """The peak found from a bound by another spectrum of the same grid is the argmax of
+    the whole spectrum: near and far priors, a prior without the peak, flat weights."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(8)
+    n, r_mm = 3000, 50.0
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    u = r_mm * np.cos(ang)
+    d = dg.DirectionData("ccw", np.arange(n) * 1e-3, ang, ang, np.zeros(n), u,
+                         r_mm * np.sin(ang), 1000.0)
+    grid = dg._cyclic_grid([d], "x", r_mm)
+    full_calls = []
+    call = grid.dft.__class__.__call__
+
+    def counted(self, w):
+        full_calls.append(1)
+        return call(self, w)
+    base = 0.4 * np.sin(2 * np.pi * u / 10.0) * np.cos(ang)
+    cases = [(base + rng.normal(0, 0.3, n), base + rng.normal(0, 0.3, n)),
+             (base + rng.normal(0, 0.3, n), rng.normal(0, 0.3, n)),  # prior without peak
+             (rng.normal(0, 0.3, n), rng.normal(0, 0.3, n)),
+             (np.ones(n), np.ones(n))]
+    for res, res1 in cases:
+        w = dg._cyclic_weights([d], {"ccw": res}, grid)
+        w1 = dg._cyclic_weights([d], {"ccw": res1}, grid)
+        want = int(np.argmax(np.abs(grid.dft(w)) / grid.denom))
+        for prior in (None, (w1, np.abs(grid.dft(w1))), (w, np.abs(grid.dft(w)))):
+            full_calls.clear()
+            try:
+                grid.dft.__class__.__call__ = counted
+                got = dg._spectrum_peak(grid, w, prior)
+            finally:
+                grid.dft.__class__.__call__ = call
+            assert got == want
+            if prior is not None and prior[0] is w:
+                assert not full_calls  # its own spectrum: no second full product
