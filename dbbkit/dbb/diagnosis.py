@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -185,16 +186,18 @@ class Diagnosis:
     model_um : dict of str to ndarray
         Per direction, the fitted model of the radial deviation over the evaluation
         window [µm].
-    smooth_model_um : dict of str to ndarray
-        The same without the reversal steps (harmonics only) [µm].
+    smooth_model_um : mapping of str to ndarray
+        The same without the reversal steps (harmonics only) [µm] (for plots: computed
+        when first read).
     residual_um : dict of str to ndarray
         Per direction, radial deviation minus the model [µm].
     spikes : list of Spike
         Every reversal spike found, significant or not.
     cyclic_spectrum : dict of str to (ndarray, ndarray)
         Per axis, trial wavelengths [mm] and the amplitude of a cyclic error at each [µm].
-    vibration_spectrum : dict of str to (ndarray, ndarray)
-        Per direction, frequencies [Hz] and the amplitude spectrum of the residual [µm].
+    vibration_spectrum : mapping of str to (ndarray, ndarray)
+        Per direction, frequencies [Hz] and the amplitude spectrum of the residual [µm]
+        (for plots: computed when first read).
     noise : NoiseModel or None
         The AR noise model of the full-rate residual (:mod:`dbbkit.dbb.noise`).
     exclude : dict of str to ndarray
@@ -1584,11 +1587,11 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     data = [full[d] for d in dirs]
     noise_full = nmodel if all(k == 1 for k in kfac.values()) else noisemod.fit_ar(
         [(res[d], ~exclude[d]) for d in dirs])
-    vib_spec = {d.direction: _vibration_spectrum(d, res[d.direction]) for d in data}
-    # models for the plots
+    # for the plots only: computed when first read (an analysis' numbers never read them)
+    vib_spec = _LazyPerDirection(dirs, functools.partial(_vibration_spectrum_of, full, res))
     smooth_names = {n for n in names if not n.startswith(("back_", "lat_"))}
-    smooth = {d.direction: _evaluate(names, coef, cols[d.direction], smooth_names)
-              for d in data}
+    smooth = _LazyPerDirection(dirs, functools.partial(_smooth_model_of, names, coef, cols,
+                                                       smooth_names))
     contributions = _contributions(data, names, coef, cols, res, exclude, both, cyclic)
     sigma = _robust_sigma(np.concatenate([res[d] for d in dirs]))
     # ---- values, nulls for what cannot be observed, and the uncertainty block ----------
@@ -1733,6 +1736,43 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
                      noise=noise_full, exclude=exclude)
 
 
+class _LazyPerDirection(Mapping):
+    """A read-only mapping direction -> value whose values are computed when first read
+    (``make(direction)``); it pickles, compares and copies as the plain dict it stands for."""
+
+    def __init__(self, keys, make):
+        self._keys = list(keys)
+        self._make = make
+        self._done: dict = {}
+
+    def __getitem__(self, key):
+        if key not in self._done:
+            if key not in self._keys:
+                raise KeyError(key)
+            self._done[key] = self._make(key)
+        return self._done[key]
+
+    def __iter__(self):
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __reduce__(self):
+        return dict, (dict(self.items()),)
+
+    def __repr__(self) -> str:
+        return repr(dict(self.items()))
+
+
+def _vibration_spectrum_of(full: dict, res: dict, direction: str):
+    return _vibration_spectrum(full[direction], res[direction])
+
+
+def _smooth_model_of(names, coef, cols, smooth_names, direction: str) -> np.ndarray:
+    return _evaluate(names, coef, cols[direction], smooth_names)
+
+
 def _coefficient_covariance(data, names, cols, exclude, nmodel) -> np.ndarray:
     """Covariance of the least-squares coefficients under the AR noise model.
 
@@ -1741,10 +1781,8 @@ def _coefficient_covariance(data, names, cols, exclude, nmodel) -> np.ndarray:
     """
     blocks = []
     for d in data:
-        cl = cols[d.direction]
-        n = d.radial_um.size
-        x = np.column_stack([cl[nm] if nm in cl else np.zeros(n) for nm in names])
-        x[exclude[d.direction]] = 0.0
+        x = _stacked(d, names, cols[d.direction]).copy()  # (the fit's matrix, zeros where
+        x[exclude[d.direction]] = 0.0                     # a direction has no column)
         blocks.append(x)
     stacked = np.vstack(blocks)
     scale = np.sqrt(np.mean(stacked * stacked, axis=0))
@@ -1819,10 +1857,14 @@ def _refine_wavelength(data: list[DirectionData], both: bool, cfg: dict,
     proj = np.concatenate([(np.cos(sd.angle_rad) if axis == "x" else np.sin(sd.angle_rad))
                            [~excl[sd.direction]] for sd in small])
 
+    two_pi_pos = 2 * np.pi * pos  # (the same products as in the phase below)
+    c = np.empty((pos.size, 2))
+
     def sse(f: float) -> float:
-        ph = 2 * np.pi * pos / (1.0 / f)
-        c = np.column_stack([proj * np.sin(ph), proj * np.cos(ph)])
-        c -= q0 @ (q0.T @ c)
+        ph = two_pi_pos / (1.0 / f)
+        np.multiply(proj, np.sin(ph), out=c[:, 0])
+        np.multiply(proj, np.cos(ph), out=c[:, 1])
+        c[...] -= q0 @ (q0.T @ c)
         coef, *_ = np.linalg.lstsq(c, r0, rcond=None)
         e = r0 - c @ coef
         return float(e @ e)
