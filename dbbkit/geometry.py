@@ -629,16 +629,28 @@ def nominal_circle(log: ServoLog, plane: tuple[str, ...], *, required: bool = Fa
     AnalysisError
         ``required`` and the commands are not a circle.
     """
+    circle, notes, _ = _nominal_circle(log, plane, required=required, name=name)
+    return circle, notes
+
+
+def _nominal_circle(log: ServoLog, plane: tuple[str, ...], *, required: bool = False,
+                    name: str | None = None
+                    ) -> tuple[CirclePath | None, tuple[str, ...], np.ndarray | None]:
+    """:func:`nominal_circle`, and the commands' distances from the circle's centre
+    (``hypot(u - cx, v - cy)`` [mm]) when it is the metadata circle (else None)."""
     name = name if name is not None else (log.source_path or "log 1")
     u = np.asarray(log[f"{plane[0]}_cmd"])
     v = np.asarray(log[f"{plane[1]}_cmd"])
     md = log.metadata
     if md.radius_mm is not None and md.center_x_mm is not None and md.center_y_mm is not None:
         cx, cy, r = md.center_x_mm, md.center_y_mm, md.radius_mm
-        on = np.abs(np.hypot(u - cx, v - cy) - r) <= on_circle_tolerance_mm(r)
-        if on.mean() >= ON_CIRCLE_FRACTION and \
-                angular_coverage_deg(u, v, cx, cy, on) >= MIN_CIRCLE_COVERAGE_DEG:
-            return CirclePath(float(cx), float(cy), float(r)), ()
+        dist = np.hypot(u - cx, v - cy)
+        on = np.abs(dist - r) <= on_circle_tolerance_mm(r)
+        if on.mean() >= ON_CIRCLE_FRACTION and _covers(u, v, cx, cy, on):
+            circle = CirclePath(float(cx), float(cy), float(r))
+            # the same differences as u - circle.center_x_mm (an integer centre included)
+            same = float(cx) == cx and float(cy) == cy
+            return circle, (), dist if same else None
     try:
         fx, fy, fr, frac = robust_circle_fit(u, v)
     except AnalysisError:
@@ -646,7 +658,7 @@ def nominal_circle(log: ServoLog, plane: tuple[str, ...], *, required: bool = Fa
         frac = 0.0
     if frac >= ON_CIRCLE_FRACTION and np.isfinite(fr):
         on = np.abs(np.hypot(u - fx, v - fy) - fr) <= on_circle_tolerance_mm(fr)
-        if angular_coverage_deg(u, v, fx, fy, on) >= MIN_CIRCLE_COVERAGE_DEG:
+        if _covers(u, v, fx, fy, on):
             tol = on_circle_tolerance_mm(fr)
             mcx = md.center_x_mm if md.center_x_mm is not None else fx
             mcy = md.center_y_mm if md.center_y_mm is not None else fy
@@ -658,14 +670,25 @@ def nominal_circle(log: ServoLog, plane: tuple[str, ...], *, required: bool = Fa
                          f"circle R {fr:.6f} mm, centre {fx:.6f}, {fy:.6f} mm is used",)
             elif md.radius_mm is not None:  # consistent: the programmed radius is nominal
                 fr = float(md.radius_mm)
-            return CirclePath(fx, fy, fr), notes
+            return CirclePath(fx, fy, fr), notes, None
     if required:
         raise AnalysisError(
             f"not a circle: only {100 * frac:.0f} % of the command samples lie within "
             f"{on_circle_tolerance_mm(fr if np.isfinite(fr) else 0) * 1e3:.1f} um of the "
             f"best-fit circle; circle metrics need a circular command path (for other paths "
             f"analyse without path_kind='circle' / set metadata test)", path=log.source_path)
-    return None, ()
+    return None, (), None
+
+
+def _covers(u: np.ndarray, v: np.ndarray, cx: float, cy: float, on: np.ndarray,
+            stride: int = 16) -> bool:
+    """``angular_coverage_deg(u, v, cx, cy, on) >= MIN_CIRCLE_COVERAGE_DEG``, first on
+    every ``stride``-th point: a subset occupies no bin the whole set leaves empty, so
+    its coverage is never larger, and when it suffices the whole set's does too."""
+    if u.size > 8 * stride and angular_coverage_deg(
+            u[::stride], v[::stride], cx, cy, on[::stride]) >= MIN_CIRCLE_COVERAGE_DEG:
+        return True
+    return angular_coverage_deg(u, v, cx, cy, on) >= MIN_CIRCLE_COVERAGE_DEG
 
 
 def non_circle_path(log: ServoLog, plane: tuple[str, ...], path_kind: str | None = None

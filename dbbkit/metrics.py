@@ -96,11 +96,16 @@ def rms(values: np.ndarray, window: np.ndarray | None = None) -> float:
         The window does not match the signal or holds no samples.
     """
     v = _windowed(values, window)
-    m = float(np.max(np.abs(v)))
+    return _rms_scaled(v, float(np.max(np.abs(v))))
+
+
+def _rms_scaled(v: np.ndarray, m: float) -> float:
+    """RMS of ``v`` whose max magnitude is ``m``."""
     if m == 0.0 or not np.isfinite(m):
         return m
     u = v / m  # scaled: no overflow or underflow of the squares, and rms <= max exactly
-    return m * float(np.sqrt(np.mean(u * u)))
+    np.multiply(u, u, out=u)
+    return m * float(np.sqrt(np.mean(u)))
 
 
 def peak_to_valley(values: np.ndarray, window: np.ndarray | None = None) -> float:
@@ -178,4 +183,6 @@ def max_rms_um(values_um: np.ndarray, window: np.ndarray | None = None) -> dict[
     dict
         ``{"max": max_abs_um, "rms": rms_um}`` [µm].
     """
-    return {"max": max_abs_um(values_um, window), "rms": rms_um(values_um, window)}
+    v = _windowed(values_um, window)
+    m = float(np.max(np.abs(v)))  # once for both (rms scales by it)
+    return {"max": m, "rms": _rms_scaled(v, m)}

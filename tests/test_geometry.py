@@ -306,3 +306,18 @@ def test_path_length_of_a_known_polyline():
     a = np.linspace(0, 2 * np.pi, 100001)
     assert path_length_mm(10 * np.cos(a), 10 * np.sin(a))[-1] == pytest.approx(
         20 * np.pi, rel=1e-8)
+
+
+@pytest.mark.parametrize("sweep_deg", [30.0, 89.0, 91.0, 180.0, 359.0])
+def test_coverage_decision_on_a_subset_is_the_full_ones(sweep_deg):
+    """The strided first look never changes the >= MIN_CIRCLE_COVERAGE_DEG decision (a
+    subset covers no more), whether the arc is short, just below, just above or full;
+    scattered on-points included."""
+    from dbbkit.geometry import _covers, angular_coverage_deg
+    rng = np.random.default_rng(int(sweep_deg))
+    n = 20000
+    th = np.radians(sweep_deg) * np.arange(n) / n
+    u, v = 50 * np.cos(th), 50 * np.sin(th)
+    for on in (np.ones(n, bool), rng.random(n) < 0.3, rng.random(n) < 0.001):
+        want = angular_coverage_deg(u, v, 0.0, 0.0, on) >= MIN_CIRCLE_COVERAGE_DEG
+        assert _covers(u, v, 0.0, 0.0, on) == want

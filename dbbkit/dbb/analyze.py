@@ -65,7 +65,7 @@ from dbbkit.dbb import iso230_4 as iso
 from dbbkit.dbb.diagnosis import Diagnosis, DirectionData, diagnose
 from dbbkit.dbb.result import CircleAnalysis, PathAnalysis
 from dbbkit.errors import AnalysisError
-from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, nominal_circle,
+from dbbkit.geometry import (CirclePath, LinePath, PolylinePath, _nominal_circle,
                              non_circle_path, on_circle_tolerance_mm, path_length_mm, plane_axes,
                              requested_path_kind)
 from dbbkit.log.model import ServoLog
@@ -349,6 +349,7 @@ def _select(logs: list[ServoLog], names: Sequence[str], plane: tuple[str, ...],
     """
     kinds = [requested_path_kind(lg.metadata.test, path_kind) for lg in logs]
     circles: list[CirclePath | None] = []
+    radii: dict[int, np.ndarray] = {}  # commands' distances from the circle's centre
     for i, lg in enumerate(logs):
         if len(plane) < 2:
             if kinds[i] == "circle":
@@ -357,9 +358,11 @@ def _select(logs: list[ServoLog], names: Sequence[str], plane: tuple[str, ...],
             circles.append(None)
             continue
         if kinds[i] in ("circle", None):
-            circle, found = nominal_circle(lg, plane, required=kinds[i] == "circle",
-                                           name=_name(lg, i))
+            circle, found, dist = _nominal_circle(lg, plane, required=kinds[i] == "circle",
+                                                  name=_name(lg, i))
             notes.extend(found)
+            if dist is not None:
+                radii[i] = dist
             circles.append(circle)
         else:
             circles.append(None)
@@ -370,7 +373,7 @@ def _select(logs: list[ServoLog], names: Sequence[str], plane: tuple[str, ...],
                             f"one circle test, and {bad} is not a circle; analyse it on its own")
     if all(is_circle):
         try:
-            arcs = _circle_arcs(logs, names, plane, circles, notes, allow_partial_arc)
+            arcs = _circle_arcs(logs, names, plane, circles, notes, allow_partial_arc, radii)
         except AnalysisError as exc:
             # a path that was only *detected* as circular (no test metadata) and is not a
             # full circular test is measured as a path instead
@@ -387,7 +390,7 @@ def _select(logs: list[ServoLog], names: Sequence[str], plane: tuple[str, ...],
     return _Selection(path, (None,) * len(logs), {}, ())
 
 
-def _circle_arcs(logs, names, plane, circles, notes, allow_partial
+def _circle_arcs(logs, names, plane, circles, notes, allow_partial, radii=None
                  ) -> dict[str, tuple[int, arcmod.EvaluationArc]]:
     """The evaluation arc of each direction of a circular test: direction -> (log, arc).
 
@@ -409,7 +412,7 @@ def _circle_arcs(logs, names, plane, circles, notes, allow_partial
             lg.t, np.asarray(lg[f"{plane[0]}_cmd"]), np.asarray(lg[f"{plane[1]}_cmd"]),
             (circles[i].center_x_mm, circles[i].center_y_mm), circles[i].radius_mm,
             feed_mm_min=lg.metadata.feed_mm_min, allow_partial=allow_partial,
-            source=names[i])
+            source=names[i], command_radius_mm=(radii or {}).get(i))
         for a in found:
             if a.direction in arcs:
                 j = arcs[a.direction][0]

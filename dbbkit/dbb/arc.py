@@ -185,7 +185,8 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
                          center_mm: tuple[float, float], radius_mm: float, *,
                          feed_mm_min: float | None = None, allow_partial: bool = False,
                          feed_tolerance: float = FEED_TOLERANCE,
-                         source: str | None = None) -> list[EvaluationArc]:
+                         source: str | None = None,
+                         command_radius_mm: np.ndarray | None = None) -> list[EvaluationArc]:
     """The evaluation arc of each direction present in a circle log (method in the module doc).
 
     Parameters
@@ -207,6 +208,9 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
         Relative band about the nominal feed that counts as constant feed (default 1 %).
     source : str, optional
         Name of the log (file name) that error messages start with.
+    command_radius_mm : numpy.ndarray, optional
+        ``hypot(u_cmd - cx, v_cmd - cy)`` [mm] when the caller has it (it is not
+        computed again).
 
     Returns
     -------
@@ -224,7 +228,8 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
     cx, cy = center_mm
     du, dv = u_cmd_mm - cx, v_cmd_mm - cy
     theta = unwrap_rad(np.arctan2(dv, du))
-    on = np.abs(np.hypot(du, dv) - radius_mm) <= on_circle_tolerance_mm(radius_mm)
+    dist = np.hypot(du, dv) if command_radius_mm is None else command_radius_mm
+    on = np.abs(dist - radius_mm) <= on_circle_tolerance_mm(radius_mm)
     step_mm = np.abs(np.diff(theta)) * radius_mm
     moving = step_mm[step_mm > 0]
     if moving.size == 0:
