@@ -129,16 +129,51 @@ def unwrap_rad(angle_rad: np.ndarray) -> np.ndarray:
         return p.copy()
     dd = np.diff(p)
     jumps = np.flatnonzero(np.abs(dd) >= np.pi)
-    up = p.copy()
     if jumps.size == 0:
-        return up
+        return p.copy()
     d = dd[jumps]
     ddmod = np.mod(d + np.pi, TWO_PI) - np.pi
     ddmod[(ddmod == -np.pi) & (d > 0)] = np.pi
-    correct = np.zeros(dd.size)
-    correct[jumps] = ddmod - d
-    up[1:] = p[1:] + np.cumsum(correct)
+    up = np.empty_like(p)
+    up[0] = p[0]
+    if jumps.size > 64:
+        correct = np.zeros(dd.size)
+        correct[jumps] = ddmod - d
+        up[1:] = p[1:] + np.cumsum(correct)
+        return up
+    # few jumps: the running sum is constant between them, so each run of samples gets
+    # its partial sum added (the sums numpy's cumsum forms, in its order)
+    sums = np.cumsum(ddmod - d)
+    edges = np.concatenate([[1], jumps + 1, [p.size]]).tolist()
+    offsets = [0.0] + sums.tolist()
+    for a, b, c in zip(edges[:-1], edges[1:], offsets):
+        np.add(p[a:b], c, out=up[a:b])
     return up
+
+
+def _median(x: np.ndarray) -> float:
+    """``numpy.median(x)`` exactly, for long arrays by selecting only among the values
+    near the middle: a strided sample brackets the middle order statistics, one count
+    checks the bracket holds them, and only the values inside it are partitioned (the
+    same order statistics; their mean taken as numpy takes it). Falls back to
+    ``numpy.median`` when the bracket misses or ``x`` is not all finite."""
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 1 << 14 or not np.isfinite(x.sum()):  # (a finite sum has no NaN)
+        return float(np.median(x))
+    k0, k1 = (n - 1) // 2, n // 2  # the middle order statistics (equal for odd n)
+    sub = np.sort(x[::n // 2048])
+    m = sub.size
+    lo_v = sub[max(0, m // 2 - 64)]
+    hi_v = sub[min(m - 1, m // 2 + 64)]
+    below = int(np.count_nonzero(x < lo_v))
+    inside = x[(x >= lo_v) & (x <= hi_v)]
+    if not (below <= k0 and k1 < below + inside.size):
+        return float(np.median(x))
+    part = np.partition(inside, [k0 - below, k1 - below])
+    if k0 == k1:
+        return float(part[k0 - below])
+    return float(np.mean(part[k0 - below:k1 - below + 1]))
 
 
 def plateau_speed(speed: np.ndarray, tolerance: float = FEED_TOLERANCE) -> float:
@@ -234,7 +269,7 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
     moving = step_mm[step_mm > 0]
     if moving.size == 0:
         raise AnalysisError(f"{where}the commanded position never moves; not a circular test")
-    m = int(np.clip(np.ceil(SMOOTH_ARC_MM / (2 * np.median(moving))), 1, max(1, n // 100)))
+    m = int(np.clip(np.ceil(SMOOTH_ARC_MM / (2 * _median(moving))), 1, max(1, n // 100)))
     omega = np.zeros(n)
     if n > 2 * m:
         omega[m:n - m] = (theta[2 * m:] - theta[:n - 2 * m]) / (t_s[2 * m:] - t_s[:n - 2 * m])
@@ -278,7 +313,7 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
             # one revolution = the samples less than 360 deg (minus half a step) from the
             # first; centred in the run so the overshoot arcs are dropped equally
             seg = np.abs(theta[a:b] - theta[a])
-            half_step = 0.5 * float(np.median(np.abs(np.diff(theta[a:b]))))
+            half_step = 0.5 * _median(np.abs(np.diff(theta[a:b])))
             k = int(np.searchsorted(seg, TWO_PI - half_step))
             off = (b - a - k) // 2
             seg = np.abs(theta[a + off:b] - theta[a + off])

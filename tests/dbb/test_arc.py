@@ -198,3 +198,21 @@ def test_jittered_time_stamps_against_truth(tmp_path):
     assert any("sample-time jitter up to" in n and "own time stamps" in n for n in r2["notes"])
     ev2 = r2["iso230_4"]["evaluation"]["ccw"]
     assert (ev2["start"], ev2["stop"]) == (ev["start"], ev["stop"])
+
+
+@pytest.mark.parametrize("kind", ["normal", "ties", "constant", "sorted", "half", "nan"])
+@pytest.mark.parametrize("n", [16384, 20001, 300000])
+def test_median_is_numpy_median_exactly(kind, n):
+    """The bracketed selection gives numpy's median bit for bit (even and odd sizes, ties,
+    a constant, a sorted input, half the values equal; NaN propagates)."""
+    from dbbkit.dbb.arc import _median
+    rng = np.random.default_rng(n)
+    x = {"normal": lambda: rng.normal(size=n),
+         "ties": lambda: np.round(rng.normal(size=n), 2),
+         "constant": lambda: np.full(n, 0.3),
+         "sorted": lambda: np.sort(rng.random(n)),
+         "half": lambda: np.concatenate([np.full(n // 2, 1.0), rng.random(n - n // 2)]),
+         "nan": lambda: np.where(np.arange(n) == 7, np.nan, rng.random(n))}[kind]()
+    want = float(np.median(x))
+    got = _median(x)
+    assert got == want or (np.isnan(got) and np.isnan(want))
