@@ -99,12 +99,13 @@ class EvaluationArc:
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """``[(start, stop), ...]`` of the True runs of ``mask``."""
+    mask = np.asarray(mask, bool)
     if mask.size == 0:
         return []
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts = np.nonzero(d == 1)[0]
-    stops = np.nonzero(d == -1)[0]
-    return list(zip(starts.tolist(), stops.tolist()))
+    # the runs of equal values start where the mask changes; keep the True ones
+    edges = np.concatenate([[0], np.flatnonzero(mask[1:] != mask[:-1]) + 1, [mask.size]])
+    true = mask[edges[:-1]]
+    return list(zip(edges[:-1][true].tolist(), edges[1:][true].tolist()))
 
 
 def unwrap_rad(angle_rad: np.ndarray) -> np.ndarray:
@@ -293,9 +294,10 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
                          f"evaluated at the commanded feed {measured:.6g} mm/min")
     const = on & (np.abs(speed - nominal) <= feed_tolerance * nominal)
     arcs: list[EvaluationArc] = []
+    turn = np.sign(omega)
     for direction, sign in (("ccw", 1.0), ("cw", -1.0)):
         runs = []
-        for a, b in _runs(const & (np.sign(omega) == sign)):
+        for a, b in _runs(const & (turn == sign)):
             # trim the smoothing width where the run meets a ramp (not at the log's ends)
             a, b = (a + m if a > 0 else a), (b - m if b < n else b)
             if b - a >= 2:

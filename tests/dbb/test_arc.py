@@ -216,3 +216,19 @@ def test_median_is_numpy_median_exactly(kind, n):
     want = float(np.median(x))
     got = _median(x)
     assert got == want or (np.isnan(got) and np.isnan(want))
+
+
+def test_runs_are_the_true_runs():
+    """Start and stop of every True run, against a direct scan (empty, all, none, edges)."""
+    from dbbkit.dbb.arc import _runs
+    rng = np.random.default_rng(3)
+    for n in list(range(0, 6)) + [50] * 200:
+        mask = rng.random(n) < rng.random()
+        want, start = [], None
+        for i, m in enumerate(list(mask) + [False]):
+            if m and start is None:
+                start = i
+            elif not m and start is not None:
+                want.append((start, i))
+                start = None
+        assert _runs(mask) == want
