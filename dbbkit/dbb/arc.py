@@ -99,12 +99,13 @@ class EvaluationArc:
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """``[(start, stop), ...]`` of the True runs of ``mask``."""
+    mask = np.asarray(mask, bool)
     if mask.size == 0:
         return []
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts = np.nonzero(d == 1)[0]
-    stops = np.nonzero(d == -1)[0]
-    return list(zip(starts.tolist(), stops.tolist()))
+    # the runs of equal values start where the mask changes; keep the True ones
+    edges = np.concatenate([[0], np.flatnonzero(mask[1:] != mask[:-1]) + 1, [mask.size]])
+    true = mask[edges[:-1]]
+    return list(zip(edges[:-1][true].tolist(), edges[1:][true].tolist()))
 
 
 def unwrap_rad(angle_rad: np.ndarray) -> np.ndarray:
@@ -129,16 +130,51 @@ def unwrap_rad(angle_rad: np.ndarray) -> np.ndarray:
         return p.copy()
     dd = np.diff(p)
     jumps = np.flatnonzero(np.abs(dd) >= np.pi)
-    up = p.copy()
     if jumps.size == 0:
-        return up
+        return p.copy()
     d = dd[jumps]
     ddmod = np.mod(d + np.pi, TWO_PI) - np.pi
     ddmod[(ddmod == -np.pi) & (d > 0)] = np.pi
-    correct = np.zeros(dd.size)
-    correct[jumps] = ddmod - d
-    up[1:] = p[1:] + np.cumsum(correct)
+    up = np.empty_like(p)
+    up[0] = p[0]
+    if jumps.size > 64:
+        correct = np.zeros(dd.size)
+        correct[jumps] = ddmod - d
+        up[1:] = p[1:] + np.cumsum(correct)
+        return up
+    # few jumps: the running sum is constant between them, so each run of samples gets
+    # its partial sum added (the sums numpy's cumsum forms, in its order)
+    sums = np.cumsum(ddmod - d)
+    edges = np.concatenate([[1], jumps + 1, [p.size]]).tolist()
+    offsets = [0.0] + sums.tolist()
+    for a, b, c in zip(edges[:-1], edges[1:], offsets):
+        np.add(p[a:b], c, out=up[a:b])
     return up
+
+
+def _median(x: np.ndarray) -> float:
+    """``numpy.median(x)`` exactly, for long arrays by selecting only among the values
+    near the middle: a strided sample brackets the middle order statistics, one count
+    checks the bracket holds them, and only the values inside it are partitioned (the
+    same order statistics; their mean taken as numpy takes it). Falls back to
+    ``numpy.median`` when the bracket misses or ``x`` is not all finite."""
+    x = np.asarray(x, float)
+    n = x.size
+    if n < 1 << 14 or not np.isfinite(x.sum()):  # (a finite sum has no NaN)
+        return float(np.median(x))
+    k0, k1 = (n - 1) // 2, n // 2  # the middle order statistics (equal for odd n)
+    sub = np.sort(x[::n // 2048])
+    m = sub.size
+    lo_v = sub[max(0, m // 2 - 64)]
+    hi_v = sub[min(m - 1, m // 2 + 64)]
+    below = int(np.count_nonzero(x < lo_v))
+    inside = x[(x >= lo_v) & (x <= hi_v)]
+    if not (below <= k0 and k1 < below + inside.size):
+        return float(np.median(x))
+    part = np.partition(inside, [k0 - below, k1 - below])
+    if k0 == k1:
+        return float(part[k0 - below])
+    return float(np.mean(part[k0 - below:k1 - below + 1]))
 
 
 def plateau_speed(speed: np.ndarray, tolerance: float = FEED_TOLERANCE) -> float:
@@ -185,7 +221,8 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
                          center_mm: tuple[float, float], radius_mm: float, *,
                          feed_mm_min: float | None = None, allow_partial: bool = False,
                          feed_tolerance: float = FEED_TOLERANCE,
-                         source: str | None = None) -> list[EvaluationArc]:
+                         source: str | None = None,
+                         command_radius_mm: np.ndarray | None = None) -> list[EvaluationArc]:
     """The evaluation arc of each direction present in a circle log (method in the module doc).
 
     Parameters
@@ -207,6 +244,9 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
         Relative band about the nominal feed that counts as constant feed (default 1 %).
     source : str, optional
         Name of the log (file name) that error messages start with.
+    command_radius_mm : numpy.ndarray, optional
+        ``hypot(u_cmd - cx, v_cmd - cy)`` [mm] when the caller has it (it is not
+        computed again).
 
     Returns
     -------
@@ -224,12 +264,13 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
     cx, cy = center_mm
     du, dv = u_cmd_mm - cx, v_cmd_mm - cy
     theta = unwrap_rad(np.arctan2(dv, du))
-    on = np.abs(np.hypot(du, dv) - radius_mm) <= on_circle_tolerance_mm(radius_mm)
+    dist = np.hypot(du, dv) if command_radius_mm is None else command_radius_mm
+    on = np.abs(dist - radius_mm) <= on_circle_tolerance_mm(radius_mm)
     step_mm = np.abs(np.diff(theta)) * radius_mm
     moving = step_mm[step_mm > 0]
     if moving.size == 0:
         raise AnalysisError(f"{where}the commanded position never moves; not a circular test")
-    m = int(np.clip(np.ceil(SMOOTH_ARC_MM / (2 * np.median(moving))), 1, max(1, n // 100)))
+    m = int(np.clip(np.ceil(SMOOTH_ARC_MM / (2 * _median(moving))), 1, max(1, n // 100)))
     omega = np.zeros(n)
     if n > 2 * m:
         omega[m:n - m] = (theta[2 * m:] - theta[:n - 2 * m]) / (t_s[2 * m:] - t_s[:n - 2 * m])
@@ -253,9 +294,10 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
                          f"evaluated at the commanded feed {measured:.6g} mm/min")
     const = on & (np.abs(speed - nominal) <= feed_tolerance * nominal)
     arcs: list[EvaluationArc] = []
+    turn = np.sign(omega)
     for direction, sign in (("ccw", 1.0), ("cw", -1.0)):
         runs = []
-        for a, b in _runs(const & (np.sign(omega) == sign)):
+        for a, b in _runs(const & (turn == sign)):
             # trim the smoothing width where the run meets a ramp (not at the log's ends)
             a, b = (a + m if a > 0 else a), (b - m if b < n else b)
             if b - a >= 2:
@@ -273,7 +315,7 @@ def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.nda
             # one revolution = the samples less than 360 deg (minus half a step) from the
             # first; centred in the run so the overshoot arcs are dropped equally
             seg = np.abs(theta[a:b] - theta[a])
-            half_step = 0.5 * float(np.median(np.abs(np.diff(theta[a:b]))))
+            half_step = 0.5 * _median(np.abs(np.diff(theta[a:b])))
             k = int(np.searchsorted(seg, TWO_PI - half_step))
             off = (b - a - k) // 2
             seg = np.abs(theta[a + off:b] - theta[a + off])
