@@ -107,6 +107,18 @@ def _at(x, a, n):
     return 0.0 if x is None else x[a, n]
 
 
+def _sh(x, a, n):
+    """``x[a, n]`` if ``x`` is a per-sample input every lockstep lane shares (2-D), else
+    0.0 (typed at compile time under numba)."""
+    return x[a, n] if x is not None and x.ndim == 2 else 0.0
+
+
+def _ln(x, shared, io, i):
+    """A lane's per-sample input: ``shared`` (from :func:`_sh`) if ``x`` is shared (2-D),
+    else ``io[i]`` (typed at compile time under numba)."""
+    return shared if x is not None and x.ndim == 2 else io[i]
+
+
 if _numba is not None:
     from numba.extending import overload as _overload
 
@@ -130,6 +142,18 @@ if _numba is not None:
         if _is_none(x):
             return lambda x, d: None
         return lambda x, d: x[d]
+
+    @_overload(_sh)
+    def _sh_typed(x, a, n):
+        if isinstance(x, _numba.types.Array) and x.ndim == 2:
+            return lambda x, a, n: x[a, n]
+        return lambda x, a, n: 0.0
+
+    @_overload(_ln)
+    def _ln_typed(x, shared, io, i):
+        if isinstance(x, _numba.types.Array) and x.ndim == 2:
+            return lambda x, shared, io, i: shared
+        return lambda x, shared, io, i: io[i]
 
 
 
@@ -998,14 +1022,590 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     return 0
 
 
+#: lanes of the lockstep kernel (:func:`_lock2`): runs advanced together, one vector
+#: register's worth of doubles per two (AVX2) or one (AVX-512) instructions
+LANES = 16
+#: samples per block of the lockstep kernel's feedback (copied to the runs' rows)
+_BLOCK = 256
+
+
+@jit
+def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
+           f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
+           pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
+           io, fb, rows, vcmd_max, cur_max, start, stop):
+    """:func:`_loop2` for ``W = len(dims[13])`` runs at once, in lockstep (two axes).
+
+    Runs ``start .. stop-1`` of a group of runs (:func:`_stack_group`: every run has the
+    same ``dims`` and the same blocks switched off), ``W`` of them (the "lanes")
+    advanced together one sample at a time: every per-run quantity of :func:`_loop2` (the
+    state, the rings, the coefficients) is an array with the lane innermost, and each
+    sample is one loop over the lanes, which LLVM's loop vectoriser turns into vector
+    instructions across the runs (four doubles each). The arithmetic of each lane is
+    :func:`_loop2`'s, term by term and in its order (the same expressions with the same
+    parentheses, no reassociation, no contraction), so every run gives the bits of its
+    own :func:`_loop2` call. Only the order of independent statements differs: every
+    value of the previous samples is read before any of this sample's stores (the
+    velocity model and the drive path come before the controller when V has a dead
+    time, as they do not depend on this sample's velocity command).
+
+    Per-run inputs (gains, filters, friction, ...) are stacked on a leading run axis
+    (:func:`_stack_group`). A per-sample input (``rz``, ``ff``, ``tk``, the noises) is
+    None (off), a shared (A, N) array read once per sample (every run has the same), or
+    per run: then it sits in ``io`` (chunks of ``W`` runs, samples, columns, lanes; the
+    column offsets are ``dims[14:20]``) and the argument is ``io`` itself. ``ref`` and
+    the path geometry are shared. The feedback of a block of :data:`_BLOCK` samples is
+    kept lanes-innermost and then copied to ``fb[rows[d]]`` (D_all, 2, N); ``vcmd_max``
+    and ``cur_max`` (D_all, 2) get rows ``rows[d]`` as in :func:`_batch`. Runs past
+    ``stop`` in a chunk (its padding) repeat the last run and are discarded.
+
+    Rings are flat as in :func:`_loop2` (slot ``j`` of axis ``a`` at ``2 j + a``, times
+    ``W`` lanes), all in one array and indexed from ``m = n mod RING`` only (the velocity
+    model's and the drive path's outputs for sample ``n + 1`` are stored at slot ``m``),
+    and every index is unsigned (no negative-index wrap-around), so that the vectoriser
+    sees constant distances between the accesses.
+    """
+    W = len(dims[13])
+    L1N = len(dims[1])
+    L1D = len(dims[2])
+    L2N = len(dims[3])
+    L2D = len(dims[4])
+    LVN = len(dims[5])
+    LVD = len(dims[6])
+    LGN = len(dims[7])
+    LGD = len(dims[8])
+    K1N = max(len(dims[9]), 1)
+    K2N = max(len(dims[10]), 1)
+    KVN = max(len(dims[11]), 1)
+    KGN = max(len(dims[12]), 2)
+    P2N = (max(L2N - K2N, 0) + 1) // 2
+    P2D = (max(L2D - 2, 0) + 1) // 2
+    P1N = (max(L1N - K1N, 0) + 1) // 2
+    P1D = (max(L1D - 2, 0) + 1) // 2
+    PVN = (max(LVN - KVN, 0) + 1) // 2
+    PVD = (max(LVD - 2, 0) + 1) // 2
+    O2N = 0
+    O2D = O2N + 4 * P2N
+    O1N = O2D + 4 * P2D
+    O1D = O1N + 4 * P1N
+    OVN = O1D + 4 * P1D
+    OVD = OVN + 4 * PVN
+    NCF = OVD + 4 * PVD + 4
+    # per-lane constants and state after cf (offsets in units of W)
+    OCG = NCF                     # cg (LGN + LGD, 2) flat
+    OS = OCG + 2 * (LGN + LGD)    # scalars, two per name (axis 0, 1)
+    S_F1N0 = OS
+    S_F1D1 = OS + 2
+    S_F2D1 = OS + 4
+    S_VD1 = OS + 6
+    S_GN2 = OS + 8
+    S_GD1 = OS + 10
+    S_H0 = OS + 12
+    S_HCP = OS + 14
+    S_HCN = OS + 16
+    S_IPOS = OS + 18
+    S_INEG = OS + 20
+    S_IH0 = OS + 22
+    S_KP = OS + 24
+    S_HALF = OS + 26
+    S_Q = OS + 28
+    S_C = OS + 30                 # ccc gain (one)
+    S_XM = OS + 32                # state from here
+    S_XT = OS + 34
+    S_VEL = OS + 36
+    S_TAU = OS + 38
+    S_VT = OS + 40
+    S_MW = OS + 42
+    S_MC = OS + 44
+    S_NW = OS + 46
+    S_NC = OS + 48
+    NK = OS + 50
+    # ring offsets (units of W): rw, rvw, rvt, rtau, rvm, ry1, ry2, 4 RING each
+    r4 = 4 * RING + 3             # + 3: the rings do not start 4 KiB apart (aliasing)
+    RW = 0
+    RVW = r4
+    RVT = 2 * r4
+    RTAU = 3 * r4
+    RVM = 4 * r4
+    RY1 = 5 * r4
+    RY2 = 6 * r4
+    n_s = ref.shape[1]
+    # columns of io per sample (two axes each): those of rz, ff, tk, nfb, nvel, ncur
+    # that differ between the runs
+    C_RZ = len(dims[14])
+    C_FF = len(dims[15])
+    C_TK = len(dims[16])
+    C_NFB = len(dims[17])
+    C_NVEL = len(dims[18])
+    C_NCUR = len(dims[19])
+    NC = len(dims[20])
+    for s0 in range(start, stop, W):
+        s1 = min(s0 + W, stop)
+        K = np.zeros(NK * W)
+        R = np.zeros(7 * r4 * W)
+        fbb = np.empty(2 * _BLOCK * W)         # the feedback of a block of samples
+        for l in range(W):
+            d = min(s0 + l, s1 - 1)
+            for a in range(2):
+                if f1n is not None:
+                    for i in range(2 * P2N):
+                        k = K2N + 2 * P2N - 1 - i
+                        if k < L2N:
+                            K[(O2N + 2 * i + a) * W + l] = f2n[d, k, a]
+                    for i in range(2 * P2D):
+                        k = 2 + 2 * P2D - 1 - i
+                        if k < L2D:
+                            K[(O2D + 2 * i + a) * W + l] = -f2d[d, k, a]
+                    for i in range(2 * P1N):
+                        k = K1N + 2 * P1N - 1 - i
+                        if k < L1N:
+                            K[(O1N + 2 * i + a) * W + l] = f1n[d, k, a]
+                    for i in range(2 * P1D):
+                        k = 2 + 2 * P1D - 1 - i
+                        if k < L1D:
+                            K[(O1D + 2 * i + a) * W + l] = -f1d[d, k, a]
+                for i in range(2 * PVN):
+                    k = KVN + 2 * PVN - 1 - i
+                    if k < LVN:
+                        K[(OVN + 2 * i + a) * W + l] = vn[d, k, a]
+                for i in range(2 * PVD):
+                    k = 2 + 2 * PVD - 1 - i
+                    if k < LVD:
+                        K[(OVD + 2 * i + a) * W + l] = -vd[d, k, a]
+                for k in range(LGN):
+                    K[(OCG + 2 * k + a) * W + l] = gn[d, k, a]
+                for k in range(LGD):
+                    K[(OCG + 2 * (LGN + k) + a) * W + l] = gd[d, k, a]
+                if f1n is not None:
+                    K[(S_F1N0 + a) * W + l] = f1n[d, 0, a] if len(dims[9]) == 0 else 0.0
+                    K[(S_F1D1 + a) * W + l] = f1d[d, 1, a] if L1D > 1 else 0.0
+                    K[(S_F2D1 + a) * W + l] = f2d[d, 1, a] if L2D > 1 else 0.0
+                K[(S_VD1 + a) * W + l] = vd[d, 1, a] if LVD > 1 else 0.0
+                K[(S_GN2 + a) * W + l] = gn[d, 2, a] if LGN > 2 else 0.0
+                K[(S_GD1 + a) * W + l] = gd[d, 1, a] if LGD > 1 else 0.0
+                h0 = gn[d, 1, a]
+                K[(S_H0 + a) * W + l] = h0
+                K[(S_HCP + a) * W + l] = h0 * fric[d, a, 0]
+                K[(S_HCN + a) * W + l] = h0 * fric[d, a, 2]
+                K[(S_IPOS + a) * W + l] = 1.0 / (1.0 + h0 * fric[d, a, 1])
+                K[(S_INEG + a) * W + l] = 1.0 / (1.0 + h0 * fric[d, a, 3])
+                K[(S_IH0 + a) * W + l] = 1.0 / h0
+                if kp is not None:
+                    K[(S_KP + a) * W + l] = kp[d, a]
+                if backlash is not None:
+                    K[(S_HALF + a) * W + l] = 0.5 * backlash[d, a]
+                if quantum is not None:
+                    K[(S_Q + a) * W + l] = quantum[d, a]
+                K[(S_XM + a) * W + l] = x0[d, a]
+                K[(S_XT + a) * W + l] = x0[d, a]
+            K[S_C * W + l] = ccc_gain[d]
+        for n0 in range(0, n_s, _BLOCK):
+            nb = min(_BLOCK, n_s - n0)
+            for n in range(n0, n0 + nb):
+                m = n & _MASK
+                mr = m + RING
+                if sin_t is not None:
+                    st_n = sin_t[n]
+                    ct_n = cos_t[n]
+                    kap_n = kappa[n]
+                    r_0 = ref[0, n]
+                    r_1 = ref[1, n]
+                else:
+                    st_n = 0.0
+                    ct_n = 0.0
+                    kap_n = 0.0
+                    r_0 = 0.0
+                    r_1 = 0.0
+                bs = np.uint64(((s0 // W) * n_s + n) * NC * W)    # sample n of this chunk
+                # the per-sample inputs every run shares (2-D: read here, once per sample)
+                rz_0s = _sh(rz, 0, n)
+                rz_1s = _sh(rz, 1, n)
+                ff_0s = _sh(ff, 0, n)
+                ff_1s = _sh(ff, 1, n)
+                tk_0s = _sh(tk, 0, n)
+                tk_1s = _sh(tk, 1, n)
+                nfb_0s = _sh(nfb, 0, n)
+                nfb_1s = _sh(nfb, 1, n)
+                nvel_0s = _sh(nvel, 0, n)
+                nvel_1s = _sh(nvel, 1, n)
+                ncur_0s = _sh(ncur, 0, n)
+                ncur_1s = _sh(ncur, 1, n)
+                for l in range(np.uint64(W)):
+                    # every read of the previous samples' state first, every store last (a load
+                    # that follows a store of the same sample waits for it)
+                    vel_0 = K[np.uint64((S_VEL) * W) + l]
+                    vel_1 = K[np.uint64((S_VEL + 1) * W) + l]
+                    vm_0 = vel_0
+                    vm_1 = vel_1
+                    if nvel is not None:
+                        vm_0 = vm_0 + _ln(nvel, nvel_0s, io, bs + np.uint64((C_NVEL) * W) + l)
+                        vm_1 = vm_1 + _ln(nvel, nvel_1s, io, bs + np.uint64((C_NVEL + 1) * W) + l)
+                    if f1n is not None:
+                        # F2 and F1 (the k = 0 term of F1, vm[n], is added on its own): older terms
+                        b = 2 * (mr - (K2N + 2 * P2N - 1))
+                        a0 = 0.0
+                        a1 = 0.0
+                        a2 = 0.0
+                        a3 = 0.0
+                        for j in range(0, 4 * P2N, 4):
+                            a0 += K[np.uint64((O2N + j) * W) + l] * R[np.uint64((RW + b + j) * W) + l]
+                            a1 += K[np.uint64((O2N + j + 1) * W) + l] * R[np.uint64((RW + b + j + 1) * W) + l]
+                            a2 += K[np.uint64((O2N + j + 2) * W) + l] * R[np.uint64((RW + b + j + 2) * W) + l]
+                            a3 += K[np.uint64((O2N + j + 3) * W) + l] * R[np.uint64((RW + b + j + 3) * W) + l]
+                        b = 2 * (mr - (2 * P2D + 1))
+                        c0 = 0.0
+                        c1 = 0.0
+                        c2 = 0.0
+                        c3 = 0.0
+                        for j in range(0, 4 * P2D, 4):
+                            c0 += K[np.uint64((O2D + j) * W) + l] * R[np.uint64((RY2 + b + j) * W) + l]
+                            c1 += K[np.uint64((O2D + j + 1) * W) + l] * R[np.uint64((RY2 + b + j + 1) * W) + l]
+                            c2 += K[np.uint64((O2D + j + 2) * W) + l] * R[np.uint64((RY2 + b + j + 2) * W) + l]
+                            c3 += K[np.uint64((O2D + j + 3) * W) + l] * R[np.uint64((RY2 + b + j + 3) * W) + l]
+                        y2_0 = (a0 + a2) + (c0 + c2) - K[np.uint64((S_F2D1) * W) + l] * R[np.uint64((RY2 + 2 * mr - 2) * W) + l]
+                        y2_1 = (a1 + a3) + (c1 + c3) - K[np.uint64((S_F2D1 + 1) * W) + l] * R[np.uint64((RY2 + 2 * mr - 1) * W) + l]
+                        b = 2 * (mr - (K1N + 2 * P1N - 1))
+                        a0 = 0.0
+                        a1 = 0.0
+                        a2 = 0.0
+                        a3 = 0.0
+                        for j in range(0, 4 * P1N, 4):
+                            a0 += K[np.uint64((O1N + j) * W) + l] * R[np.uint64((RVM + b + j) * W) + l]
+                            a1 += K[np.uint64((O1N + j + 1) * W) + l] * R[np.uint64((RVM + b + j + 1) * W) + l]
+                            a2 += K[np.uint64((O1N + j + 2) * W) + l] * R[np.uint64((RVM + b + j + 2) * W) + l]
+                            a3 += K[np.uint64((O1N + j + 3) * W) + l] * R[np.uint64((RVM + b + j + 3) * W) + l]
+                        b = 2 * (mr - (2 * P1D + 1))
+                        c0 = 0.0
+                        c1 = 0.0
+                        c2 = 0.0
+                        c3 = 0.0
+                        for j in range(0, 4 * P1D, 4):
+                            c0 += K[np.uint64((O1D + j) * W) + l] * R[np.uint64((RY1 + b + j) * W) + l]
+                            c1 += K[np.uint64((O1D + j + 1) * W) + l] * R[np.uint64((RY1 + b + j + 1) * W) + l]
+                            c2 += K[np.uint64((O1D + j + 2) * W) + l] * R[np.uint64((RY1 + b + j + 2) * W) + l]
+                            c3 += K[np.uint64((O1D + j + 3) * W) + l] * R[np.uint64((RY1 + b + j + 3) * W) + l]
+                        y1_0 = (((a0 + a2) + (c0 + c2) - K[np.uint64((S_F1D1) * W) + l] * R[np.uint64((RY1 + 2 * mr - 2) * W) + l])
+                                + K[np.uint64((S_F1N0) * W) + l] * vm_0)
+                        y1_1 = (((a1 + a3) + (c1 + c3) - K[np.uint64((S_F1D1 + 1) * W) + l] * R[np.uint64((RY1 + 2 * mr - 1) * W) + l])
+                                + K[np.uint64((S_F1N0 + 1) * W) + l] * vm_1)
+                    else:
+                        y1_0 = 0.0
+                        y1_1 = 0.0
+                        y2_0 = 0.0
+                        y2_1 = 0.0
+                    if KVN > 1:
+                        # V and G_d do not depend on this sample's w (V's dead time): before it
+                        # V: sample n + 1 - k of rw is slot mr + 1 - k; of rvw (outputs for n + 1
+                        # stored at slot m) slot mr - k
+                        b = 2 * (mr + 1 - (KVN + 2 * PVN - 1))
+                        a0 = 0.0
+                        a1 = 0.0
+                        a2 = 0.0
+                        a3 = 0.0
+                        for j in range(0, 4 * PVN, 4):
+                            a0 += K[np.uint64((OVN + j) * W) + l] * R[np.uint64((RW + b + j) * W) + l]
+                            a1 += K[np.uint64((OVN + j + 1) * W) + l] * R[np.uint64((RW + b + j + 1) * W) + l]
+                            a2 += K[np.uint64((OVN + j + 2) * W) + l] * R[np.uint64((RW + b + j + 2) * W) + l]
+                            a3 += K[np.uint64((OVN + j + 3) * W) + l] * R[np.uint64((RW + b + j + 3) * W) + l]
+                        b = 2 * (mr - (2 * PVD + 1))
+                        c0 = 0.0
+                        c1 = 0.0
+                        c2 = 0.0
+                        c3 = 0.0
+                        for j in range(0, 4 * PVD, 4):
+                            c0 += K[np.uint64((OVD + j) * W) + l] * R[np.uint64((RVW + b + j) * W) + l]
+                            c1 += K[np.uint64((OVD + j + 1) * W) + l] * R[np.uint64((RVW + b + j + 1) * W) + l]
+                            c2 += K[np.uint64((OVD + j + 2) * W) + l] * R[np.uint64((RVW + b + j + 2) * W) + l]
+                            c3 += K[np.uint64((OVD + j + 3) * W) + l] * R[np.uint64((RVW + b + j + 3) * W) + l]
+                        yv_0 = (a0 + a2) + (c0 + c2) - K[np.uint64((S_VD1) * W) + l] * R[np.uint64((RVW + 2 * mr - 2) * W) + l]
+                        yv_1 = (a1 + a3) + (c1 + c3) - K[np.uint64((S_VD1 + 1) * W) + l] * R[np.uint64((RVW + 2 * mr - 1) * W) + l]
+                        # G_d and Karnopp friction (rtau: sample n + 1 - k at slot mr + 1 - k; rvt, values
+                        # for n + 1 at slot m: sample n + 1 - k at slot mr - k)
+                        if tk is None:
+                            known_0 = 0.0
+                            known_1 = 0.0
+                        else:
+                            known_0 = _ln(tk, tk_0s, io, bs + np.uint64((C_TK) * W) + l)
+                            known_1 = _ln(tk, tk_1s, io, bs + np.uint64((C_TK + 1) * W) + l)
+                        yt_0 = K[np.uint64((S_H0) * W) + l] * known_0 + yv_0
+                        yt_1 = K[np.uint64((S_H0 + 1) * W) + l] * known_1 + yv_1
+                        for k in range(LGN - 1, max(KGN, 3) - 1, -1):
+                            yt_0 += K[np.uint64((OCG + 2 * k) * W) + l] * R[np.uint64((RTAU + 2 * (mr + 1 - k)) * W) + l]
+                            yt_1 += K[np.uint64((OCG + 2 * k + 1) * W) + l] * R[np.uint64((RTAU + 2 * (mr + 1 - k) + 1) * W) + l]
+                        for k in range(LGD - 1, 1, -1):
+                            yt_0 -= K[np.uint64((OCG + 2 * (LGN + k)) * W) + l] * R[np.uint64((RVT + 2 * (mr - k)) * W) + l]
+                            yt_1 -= K[np.uint64((OCG + 2 * (LGN + k) + 1) * W) + l] * R[np.uint64((RVT + 2 * (mr - k) + 1) * W) + l]
+                        if KGN == 2 and LGN > 2:
+                            yt_0 += K[np.uint64((S_GN2) * W) + l] * K[np.uint64((S_TAU) * W) + l]
+                            yt_1 += K[np.uint64((S_GN2 + 1) * W) + l] * K[np.uint64((S_TAU + 1) * W) + l]
+                        if LGD > 1:
+                            yt_0 -= K[np.uint64((S_GD1) * W) + l] * K[np.uint64((S_VT) * W) + l]
+                            yt_1 -= K[np.uint64((S_GD1 + 1) * W) + l] * K[np.uint64((S_VT + 1) * W) + l]
+                        vp_0 = (yt_0 - K[np.uint64((S_HCP) * W) + l]) * K[np.uint64((S_IPOS) * W) + l]
+                        vp_1 = (yt_1 - K[np.uint64((S_HCP + 1) * W) + l]) * K[np.uint64((S_IPOS + 1) * W) + l]
+                        vq_0 = (yt_0 - K[np.uint64((S_HCN) * W) + l]) * K[np.uint64((S_INEG) * W) + l]
+                        vq_1 = (yt_1 - K[np.uint64((S_HCN + 1) * W) + l]) * K[np.uint64((S_INEG + 1) * W) + l]
+                        vnext_0 = max(vp_0, 0.0) + min(vq_0, 0.0)
+                        vnext_1 = max(vp_1, 0.0) + min(vq_1, 0.0)
+                        ih0_0 = K[np.uint64((S_IH0) * W) + l]
+                        ih0_1 = K[np.uint64((S_IH0 + 1) * W) + l]
+                        tf_0 = (yt_0 - vnext_0) * ih0_0
+                        tf_1 = (yt_1 - vnext_1) * ih0_1
+                        tau_0 = known_0 - tf_0
+                        tau_1 = known_1 - tf_1
+                        vt_0 = vnext_0 - yv_0
+                        vt_1 = vnext_1 - yv_1
+                        c_0 = (vnext_0 - vel_0) * ih0_0 - tau_0
+                        c_1 = (vnext_1 - vel_1) * ih0_1 - tau_1
+                        if ncur is not None:
+                            c_0 = c_0 + _ln(ncur, ncur_0s, io, bs + np.uint64((C_NCUR) * W) + l)
+                            c_1 = c_1 + _ln(ncur, ncur_1s, io, bs + np.uint64((C_NCUR + 1) * W) + l)
+                    # ---- the sample: position, feedback, controller ----------------------------
+                    xm_0 = K[np.uint64((S_XM) * W) + l] + vel_0 * pos_gain
+                    xm_1 = K[np.uint64((S_XM + 1) * W) + l] + vel_1 * pos_gain
+                    if backlash is None:
+                        meas_0 = xm_0
+                        meas_1 = xm_1
+                    else:
+                        half_0 = K[np.uint64((S_HALF) * W) + l]
+                        half_1 = K[np.uint64((S_HALF + 1) * W) + l]
+                        xt_0 = K[np.uint64((S_XT) * W) + l]
+                        xt_1 = K[np.uint64((S_XT + 1) * W) + l]
+                        d_0 = xm_0 - xt_0
+                        d_1 = xm_1 - xt_1
+                        xt_0 = (xm_0 - half_0) if d_0 > half_0 else (
+                            (xm_0 + half_0) if d_0 < -half_0 else xt_0)
+                        xt_1 = (xm_1 - half_1) if d_1 > half_1 else (
+                            (xm_1 + half_1) if d_1 < -half_1 else xt_1)
+                        meas_0 = xt_0 if fb_table else xm_0
+                        meas_1 = xt_1 if fb_table else xm_1
+                    if nfb is not None:
+                        meas_0 = meas_0 + _ln(nfb, nfb_0s, io, bs + np.uint64((C_NFB) * W) + l)
+                        meas_1 = meas_1 + _ln(nfb, nfb_1s, io, bs + np.uint64((C_NFB + 1) * W) + l)
+                    if quantum is not None:
+                        q_0 = K[np.uint64((S_Q) * W) + l]
+                        q_1 = K[np.uint64((S_Q + 1) * W) + l]
+                        mq_0 = np.floor(meas_0 / q_0 + 0.5) * q_0
+                        mq_1 = np.floor(meas_1 / q_1 + 0.5) * q_1
+                        meas_0 = mq_0 if q_0 > 0.0 else meas_0
+                        meas_1 = mq_1 if q_1 > 0.0 else meas_1
+                    if ff is None:
+                        ff_0 = 0.0
+                        ff_1 = 0.0
+                    else:
+                        ff_0 = _ln(ff, ff_0s, io, bs + np.uint64((C_FF) * W) + l)
+                        ff_1 = _ln(ff, ff_1s, io, bs + np.uint64((C_FF + 1) * W) + l)
+                    if kp is None:
+                        u_0 = ff_0
+                        u_1 = ff_1
+                    else:
+                        u_0 = _ln(rz, rz_0s, io, bs + np.uint64((C_RZ) * W) + l) - meas_0
+                        u_1 = _ln(rz, rz_1s, io, bs + np.uint64((C_RZ + 1) * W) + l) - meas_1
+                        if sin_t is not None:
+                            cg_ = K[np.uint64((S_C) * W) + l]
+                            ex = r_0 - meas_0
+                            ey = r_1 - meas_1
+                            cx = st_n - 0.5 * kap_n * ex
+                            cy = ct_n + 0.5 * kap_n * ey
+                            eps = -ex * cx + ey * cy
+                            u_0 += -cg_ * cx * eps
+                            u_1 += cg_ * cy * eps
+                        u_0 = K[np.uint64((S_KP) * W) + l] * u_0 + ff_0
+                        u_1 = K[np.uint64((S_KP + 1) * W) + l] * u_1 + ff_1
+                    if f1n is None:
+                        w_0 = u_0
+                        w_1 = u_1
+                    else:
+                        w_0 = u_0 - (y1_0 - y2_0)
+                        w_1 = u_1 - (y1_1 - y2_1)
+                    if KVN <= 1:
+                        # V's first delay sees this sample's w (no dead time): after it
+                        R[np.uint64((RW + 2 * mr) * W) + l] = w_0
+                        R[np.uint64((RW + 2 * mr + 1) * W) + l] = w_1
+                        # V: sample n + 1 - k of rw is slot mr + 1 - k; of rvw (outputs for n + 1
+                        # stored at slot m) slot mr - k
+                        b = 2 * (mr + 1 - (KVN + 2 * PVN - 1))
+                        a0 = 0.0
+                        a1 = 0.0
+                        a2 = 0.0
+                        a3 = 0.0
+                        for j in range(0, 4 * PVN, 4):
+                            a0 += K[np.uint64((OVN + j) * W) + l] * R[np.uint64((RW + b + j) * W) + l]
+                            a1 += K[np.uint64((OVN + j + 1) * W) + l] * R[np.uint64((RW + b + j + 1) * W) + l]
+                            a2 += K[np.uint64((OVN + j + 2) * W) + l] * R[np.uint64((RW + b + j + 2) * W) + l]
+                            a3 += K[np.uint64((OVN + j + 3) * W) + l] * R[np.uint64((RW + b + j + 3) * W) + l]
+                        b = 2 * (mr - (2 * PVD + 1))
+                        c0 = 0.0
+                        c1 = 0.0
+                        c2 = 0.0
+                        c3 = 0.0
+                        for j in range(0, 4 * PVD, 4):
+                            c0 += K[np.uint64((OVD + j) * W) + l] * R[np.uint64((RVW + b + j) * W) + l]
+                            c1 += K[np.uint64((OVD + j + 1) * W) + l] * R[np.uint64((RVW + b + j + 1) * W) + l]
+                            c2 += K[np.uint64((OVD + j + 2) * W) + l] * R[np.uint64((RVW + b + j + 2) * W) + l]
+                            c3 += K[np.uint64((OVD + j + 3) * W) + l] * R[np.uint64((RVW + b + j + 3) * W) + l]
+                        yv_0 = (a0 + a2) + (c0 + c2) - K[np.uint64((S_VD1) * W) + l] * R[np.uint64((RVW + 2 * mr - 2) * W) + l]
+                        yv_1 = (a1 + a3) + (c1 + c3) - K[np.uint64((S_VD1 + 1) * W) + l] * R[np.uint64((RVW + 2 * mr - 1) * W) + l]
+                        # G_d and Karnopp friction (rtau: sample n + 1 - k at slot mr + 1 - k; rvt, values
+                        # for n + 1 at slot m: sample n + 1 - k at slot mr - k)
+                        if tk is None:
+                            known_0 = 0.0
+                            known_1 = 0.0
+                        else:
+                            known_0 = _ln(tk, tk_0s, io, bs + np.uint64((C_TK) * W) + l)
+                            known_1 = _ln(tk, tk_1s, io, bs + np.uint64((C_TK + 1) * W) + l)
+                        yt_0 = K[np.uint64((S_H0) * W) + l] * known_0 + yv_0
+                        yt_1 = K[np.uint64((S_H0 + 1) * W) + l] * known_1 + yv_1
+                        for k in range(LGN - 1, max(KGN, 3) - 1, -1):
+                            yt_0 += K[np.uint64((OCG + 2 * k) * W) + l] * R[np.uint64((RTAU + 2 * (mr + 1 - k)) * W) + l]
+                            yt_1 += K[np.uint64((OCG + 2 * k + 1) * W) + l] * R[np.uint64((RTAU + 2 * (mr + 1 - k) + 1) * W) + l]
+                        for k in range(LGD - 1, 1, -1):
+                            yt_0 -= K[np.uint64((OCG + 2 * (LGN + k)) * W) + l] * R[np.uint64((RVT + 2 * (mr - k)) * W) + l]
+                            yt_1 -= K[np.uint64((OCG + 2 * (LGN + k) + 1) * W) + l] * R[np.uint64((RVT + 2 * (mr - k) + 1) * W) + l]
+                        if KGN == 2 and LGN > 2:
+                            yt_0 += K[np.uint64((S_GN2) * W) + l] * K[np.uint64((S_TAU) * W) + l]
+                            yt_1 += K[np.uint64((S_GN2 + 1) * W) + l] * K[np.uint64((S_TAU + 1) * W) + l]
+                        if LGD > 1:
+                            yt_0 -= K[np.uint64((S_GD1) * W) + l] * K[np.uint64((S_VT) * W) + l]
+                            yt_1 -= K[np.uint64((S_GD1 + 1) * W) + l] * K[np.uint64((S_VT + 1) * W) + l]
+                        vp_0 = (yt_0 - K[np.uint64((S_HCP) * W) + l]) * K[np.uint64((S_IPOS) * W) + l]
+                        vp_1 = (yt_1 - K[np.uint64((S_HCP + 1) * W) + l]) * K[np.uint64((S_IPOS + 1) * W) + l]
+                        vq_0 = (yt_0 - K[np.uint64((S_HCN) * W) + l]) * K[np.uint64((S_INEG) * W) + l]
+                        vq_1 = (yt_1 - K[np.uint64((S_HCN + 1) * W) + l]) * K[np.uint64((S_INEG + 1) * W) + l]
+                        vnext_0 = max(vp_0, 0.0) + min(vq_0, 0.0)
+                        vnext_1 = max(vp_1, 0.0) + min(vq_1, 0.0)
+                        ih0_0 = K[np.uint64((S_IH0) * W) + l]
+                        ih0_1 = K[np.uint64((S_IH0 + 1) * W) + l]
+                        tf_0 = (yt_0 - vnext_0) * ih0_0
+                        tf_1 = (yt_1 - vnext_1) * ih0_1
+                        tau_0 = known_0 - tf_0
+                        tau_1 = known_1 - tf_1
+                        vt_0 = vnext_0 - yv_0
+                        vt_1 = vnext_1 - yv_1
+                        c_0 = (vnext_0 - vel_0) * ih0_0 - tau_0
+                        c_1 = (vnext_1 - vel_1) * ih0_1 - tau_1
+                        if ncur is not None:
+                            c_0 = c_0 + _ln(ncur, ncur_0s, io, bs + np.uint64((C_NCUR) * W) + l)
+                            c_1 = c_1 + _ln(ncur, ncur_1s, io, bs + np.uint64((C_NCUR + 1) * W) + l)
+                    # ---- every store of the sample ------------------------------------------------
+                    K[np.uint64((S_XM) * W) + l] = xm_0
+                    K[np.uint64((S_XM + 1) * W) + l] = xm_1
+                    if backlash is not None:
+                        K[np.uint64((S_XT) * W) + l] = xt_0
+                        K[np.uint64((S_XT + 1) * W) + l] = xt_1
+                    fbb[np.uint64((2 * (n - n0)) * W) + l] = meas_0
+                    fbb[np.uint64((2 * (n - n0) + 1) * W) + l] = meas_1
+                    R[np.uint64((RVM + 2 * m) * W) + l] = vm_0
+                    R[np.uint64((RVM + 2 * m + 1) * W) + l] = vm_1
+                    R[np.uint64((RVM + 2 * mr) * W) + l] = vm_0
+                    R[np.uint64((RVM + 2 * mr + 1) * W) + l] = vm_1
+                    if f1n is not None:
+                        R[np.uint64((RY1 + 2 * m) * W) + l] = y1_0
+                        R[np.uint64((RY1 + 2 * m + 1) * W) + l] = y1_1
+                        R[np.uint64((RY1 + 2 * mr) * W) + l] = y1_0
+                        R[np.uint64((RY1 + 2 * mr + 1) * W) + l] = y1_1
+                        R[np.uint64((RY2 + 2 * m) * W) + l] = y2_0
+                        R[np.uint64((RY2 + 2 * m + 1) * W) + l] = y2_1
+                        R[np.uint64((RY2 + 2 * mr) * W) + l] = y2_0
+                        R[np.uint64((RY2 + 2 * mr + 1) * W) + l] = y2_1
+                    R[np.uint64((RW + 2 * m) * W) + l] = w_0
+                    R[np.uint64((RW + 2 * m + 1) * W) + l] = w_1
+                    R[np.uint64((RW + 2 * mr) * W) + l] = w_0
+                    R[np.uint64((RW + 2 * mr + 1) * W) + l] = w_1
+                    R[np.uint64((RVW + 2 * m) * W) + l] = yv_0
+                    R[np.uint64((RVW + 2 * m + 1) * W) + l] = yv_1
+                    R[np.uint64((RVW + 2 * mr) * W) + l] = yv_0
+                    R[np.uint64((RVW + 2 * mr + 1) * W) + l] = yv_1
+                    K[np.uint64((S_TAU) * W) + l] = tau_0
+                    K[np.uint64((S_TAU + 1) * W) + l] = tau_1
+                    R[np.uint64((RTAU + 2 * m) * W) + l] = tau_0
+                    R[np.uint64((RTAU + 2 * m + 1) * W) + l] = tau_1
+                    R[np.uint64((RTAU + 2 * mr) * W) + l] = tau_0
+                    R[np.uint64((RTAU + 2 * mr + 1) * W) + l] = tau_1
+                    K[np.uint64((S_VT) * W) + l] = vt_0
+                    K[np.uint64((S_VT + 1) * W) + l] = vt_1
+                    R[np.uint64((RVT + 2 * m) * W) + l] = vt_0
+                    R[np.uint64((RVT + 2 * m + 1) * W) + l] = vt_1
+                    R[np.uint64((RVT + 2 * mr) * W) + l] = vt_0
+                    R[np.uint64((RVT + 2 * mr + 1) * W) + l] = vt_1
+                    K[np.uint64((S_VEL) * W) + l] = vnext_0
+                    K[np.uint64((S_VEL + 1) * W) + l] = vnext_1
+                    aw_0 = abs(w_0)
+                    aw_1 = abs(w_1)
+                    ac_0 = abs(c_0)
+                    ac_1 = abs(c_1)
+                    K[np.uint64((S_MW) * W) + l] = max(K[np.uint64((S_MW) * W) + l], aw_0)
+                    K[np.uint64((S_MW + 1) * W) + l] = max(K[np.uint64((S_MW + 1) * W) + l], aw_1)
+                    K[np.uint64((S_MC) * W) + l] = max(K[np.uint64((S_MC) * W) + l], ac_0)
+                    K[np.uint64((S_MC + 1) * W) + l] = max(K[np.uint64((S_MC + 1) * W) + l], ac_1)
+                    K[np.uint64((S_NW) * W) + l] += aw_0 != aw_0
+                    K[np.uint64((S_NW + 1) * W) + l] += aw_1 != aw_1
+                    K[np.uint64((S_NC) * W) + l] += ac_0 != ac_0
+                    K[np.uint64((S_NC + 1) * W) + l] += ac_1 != ac_1
+            # the block's feedback to its runs' rows
+            for l in range(s1 - s0):
+                d = rows[s0 + l]
+                for a in range(2):
+                    for t in range(nb):
+                        fb[d, a, n0 + t] = fbb[(2 * t + a) * W + l]
+        for l in range(s1 - s0):
+            d = rows[s0 + l]
+            for a in range(2):
+                nw = K[(S_NW + a) * W + l]
+                nc = K[(S_NC + a) * W + l]
+                vcmd_max[d, a] = np.nan if nw > 0 else K[(S_MW + a) * W + l]
+                cur_max[d, a] = np.nan if nc > 0 else K[(S_MC + a) * W + l]
+    return 0
+
+
 #: positions of the per-run inputs in :func:`specialise`'s tuple (after ``dims``)
 _SHARED = {"ref": 1, "sin_t": 6, "cos_t": 7, "kappa": 8, "pos_gain": 19, "fb_table": 21}
 _OPTIONAL_ZERO = (4, 18, 20, 22, 24, 25, 26)      # ff, tk, backlash, quantum, noises
 _FILTERS = (9, 10, 11, 12, 13, 14, 15, 16)         # f1n f1d f2n f2d vn vd gn gd
 
 
+#: LLVM loop-vectoriser limits raised while the lockstep kernel compiles (name, value,
+#: LLVM's default, restored after): its lane loop reads and writes a few arrays at many
+#: offsets, and the runtime overlap checks that this needs exceed the default limits,
+#: which would leave the loop scalar. They only decide whether a loop is vectorised
+#: (the vectoriser never reorders floating-point arithmetic without fast-math flags).
+_VECTORISER_LIMITS = (("vectorize-scev-check-threshold", 100000, 16),
+                      ("runtime-memory-check-threshold", 100000, 8),
+                      ("pragma-vectorize-memory-check-threshold", 100000, 128),
+                      ("vectorize-memory-check-threshold", 100000, 128),
+                      ("memory-check-merge-threshold", 100000, 100))
+
+
+class _vectoriser_limits:
+    """Context: :data:`_VECTORISER_LIMITS` raised (numba compiles lazily, at the first call
+    of a specialisation, and caches the result on disk)."""
+
+    def __enter__(self):
+        if _numba is not None:
+            import llvmlite.binding as ll
+            for name, high, _ in _VECTORISER_LIMITS:
+                ll.set_option("", f"-{name}={high}")
+        return self
+
+    def __exit__(self, *exc):
+        if _numba is not None:
+            import llvmlite.binding as ll
+            for name, _, default in _VECTORISER_LIMITS:
+                ll.set_option("", f"-{name}={default}")
+        return False
+
+
+#: the inputs that switch a block off when None (a lockstep group shares the pattern)
+_OPTIONAL = (3, 4, 6, 9, 10, 11, 12, 18, 20, 22, 24, 25, 26)
+
+
 def closed_loop_batch(runs, *, threads=None):
     """Run several closed loops of one reference in one call, in parallel across cores.
+
+    Two-axis runs go through the lockstep kernel (:func:`_lock2`): runs with the same
+    specialisation (filter orders and dead times, blocks switched on) are advanced
+    :data:`LANES` at a time, vectorised across the runs; any other run (one or three
+    axes, friction outside the branch-free Karnopp form) through :func:`_batch`.
 
     Parameters
     ----------
@@ -1016,8 +1616,8 @@ def closed_loop_batch(runs, *, threads=None):
         ``pos_gain`` and ``fb_table``. Plants and designs (gains, filters of any order,
         friction, backlash, quantum, noise) may differ per run.
     threads : int, optional
-        Runs at once (default one per core, at most one per run); each thread runs a
-        contiguous slice of the runs in the compiled, GIL-free loop.
+        Threads at once (default one per core, at most one per chunk of runs); each runs
+        a contiguous slice of the chunks in the compiled, GIL-free loop.
 
     Returns
     -------
@@ -1028,10 +1628,11 @@ def closed_loop_batch(runs, *, threads=None):
 
     Notes
     -----
-    Filters are zero-padded to the longest of the batch at their highest delays, which
-    are summed first from 0.0: every run gives the numbers of its own :func:`closed_loop`
-    (a block present in only some runs runs with zero inputs in the others, which differs
-    at most in the sign of an exact zero).
+    Every two-axis run gives the bits of its own :func:`closed_loop` call (the lockstep
+    lanes do its arithmetic in its order). The other runs are padded to the longest
+    filters among them at their highest delays, which are summed first from 0.0, and
+    give their :func:`closed_loop` numbers to rounding (a block present in only some runs
+    runs with zero inputs in the others).
     """
     specs = [specialise(*r) for r in runs]
     if not specs:
@@ -1048,6 +1649,89 @@ def closed_loop_batch(runs, *, threads=None):
             if (sp[i] is None) != (first[i] is None):
                 raise ValueError("closed_loop_batch: every run must use the same "
                                  "configuration")
+    n_ax, n_s = first[1].shape
+    n_runs = len(specs)
+    n_thr = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
+    groups: dict = {}
+    rest = []
+    for d, sp in enumerate(specs):
+        if JIT_ENABLED and _two_axis(sp):
+            key = (sp[0], tuple(sp[i] is None for i in _OPTIONAL))
+            groups.setdefault(key, []).append(d)
+        else:
+            rest.append(d)
+    if not groups:
+        return _padded_batch(specs, n_thr)
+    fb = np.empty((n_runs, n_ax, n_s))
+    vmax = np.empty((n_runs, n_ax))
+    cmax = np.empty((n_runs, n_ax))
+    parts = []
+    for idx in groups.values():
+        parts.append((idx, _stack_group([specs[d] for d in idx]),
+                      np.asarray(idx, dtype=np.int64)))
+    jobs = []
+    n_chunks = sum(-(-len(idx) // LANES) for idx, _, _ in parts)
+    per = max(1, -(-n_chunks // n_thr))                   # chunks per job
+    for idx, args, rows in parts:
+        for c0 in range(0, len(idx), per * LANES):
+            jobs.append((args, (fb, rows, vmax, cmax), c0, min(c0 + per * LANES, len(idx))))
+    with _vectoriser_limits():
+        if len(jobs) == 1 or n_thr == 1:
+            for args, outs, a, b in jobs:
+                _lock2(*args, *outs, a, b)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+            with ThreadPoolExecutor(max_workers=min(n_thr, len(jobs))) as pool:
+                for j in [pool.submit(_lock2, *args, *outs, a, b)
+                          for args, outs, a, b in jobs]:
+                    j.result()
+    if rest:
+        fb[rest], vmax[rest], cmax[rest] = _padded_batch([specs[d] for d in rest], n_thr)
+    return fb, vmax, cmax
+
+
+def _stack_group(specs):
+    """The arguments of :func:`_lock2` for runs of one specialisation (equal ``dims`` and
+    blocks): per-run inputs stacked on a leading run axis; the per-sample ones (``rz``
+    and those of ``ff``, ``tk`` and the noises that are not None) in one array ``io``
+    (chunks of :data:`LANES` runs, samples, columns, lanes), the feedback columns
+    first, the runs padded with the last one to a multiple of :data:`LANES`."""
+    first = specs[0]
+    cols = list(zip(*specs))
+    n_runs = len(specs)
+    n_ch = -(-n_runs // LANES)
+    n_ax, n_s = first[1].shape
+    out = list(first)
+    for i in (3, 9, 10, 11, 12, 13, 14, 15, 16, 17, 20, 22, 23):
+        if first[i] is not None:
+            out[i] = np.ascontiguousarray(np.stack(cols[i]))
+    out[5] = np.array(cols[5], dtype=float)
+    col = {}
+    for i in (2, 4, 18, 24, 25, 26):                  # rz, ff, tk, nfb, nvel, ncur
+        x = first[i]
+        if x is None:
+            continue
+        if all(y is x or np.array_equal(y, x) for y in cols[i]):
+            out[i] = np.ascontiguousarray(x)          # shared: read once per sample
+        else:
+            col[i] = 2 * len(col)
+    n_col = max(2 * len(col), 1)
+    io = np.empty((n_ch, n_s if col else 1, n_col, LANES))
+    for i, c in col.items():
+        for d in range(n_ch * LANES):
+            x = cols[i][min(d, n_runs - 1)]
+            io[d // LANES, :, c:c + 2, d % LANES] = x.T
+    out[0] = first[0] + (_tag(LANES),) + tuple(_tag(col.get(i, 0)) for i in (
+        2, 4, 18, 24, 25, 26)) + (_tag(n_col),)
+    io = io.reshape(-1)
+    for i in col:                                     # per lane: a flag for the kernel
+        out[i] = io
+    return out + [io]
+
+
+def _padded_batch(specs, n_thr):
+    """:func:`closed_loop_batch` through :func:`_batch` (filters padded to the longest)."""
+    first = specs[0]
     n_ax, n_s = first[1].shape
     cols = list(zip(*specs))
     out = list(first)
@@ -1080,7 +1764,6 @@ def closed_loop_batch(runs, *, threads=None):
     fb = np.empty((n_runs, n_ax, n_s))
     vmax = np.empty((n_runs, n_ax))
     cmax = np.empty((n_runs, n_ax))
-    n_thr = (os.cpu_count() or 1) if threads is None else max(1, int(threads))
     n_thr = min(n_thr, n_runs) if JIT_ENABLED else 1
     edges = np.linspace(0, n_runs, n_thr + 1).round().astype(int)
     use2 = all(_two_axis(sp) for sp in specs)

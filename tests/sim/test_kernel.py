@@ -356,3 +356,96 @@ def test_friction_outside_the_branch_free_model_runs_the_generic_loop(monkeypatc
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
     fb, _, _ = kernel.closed_loop_batch([args, base])
     np.testing.assert_allclose(fb[0], old[0], rtol=0, atol=1e-12 * np.abs(old[0]).max())
+
+
+# ---- the lockstep kernel: many runs advanced together, bit-identical per run ------------------
+def _full_two_axis_run(monkeypatch):
+    (base,) = [r for r in _captured_runs(monkeypatch, _circle_runs("P+ZPETC+DDOB+CCC+NC"))
+               if r[0].shape[0] == 2][:1]
+    return base
+
+
+def _single(args):
+    n_ax, n = args[0].shape
+    out = [np.zeros((n_ax, n)) for _ in range(5)]
+    kernel.closed_loop(*args, *out)
+    return out
+
+
+def _assert_bits(runs, **kw):
+    """closed_loop_batch gives every run the bits of its own closed_loop call."""
+    fb, vmax, cmax = kernel.closed_loop_batch(runs, **kw)
+    for d, args in enumerate(runs):
+        out = _single(args)
+        np.testing.assert_array_equal(fb[d], out[0])
+        np.testing.assert_array_equal(vmax[d], np.abs(out[1]).max(axis=1))
+        np.testing.assert_array_equal(cmax[d], np.abs(out[3]).max(axis=1))
+    return fb
+
+
+def _spread(base, n_runs, rng, *, per_run_inputs):
+    """``n_runs`` runs of one reference: gains, friction (stick and slide), plant gain and
+    start per run; with ``per_run_inputs`` also the ZPETC command and the known torque."""
+    runs = []
+    for d in range(n_runs):
+        a = list(base)
+        a[2] = base[2] * (1.0 + 0.02 * rng.standard_normal(2))           # kp
+        a[6] = base[6] * (1.0 + 0.1 * rng.standard_normal())             # ccc gain
+        a[20] = base[20] * rng.uniform(0.2, 3.0, size=base[20].shape)    # friction
+        a[18] = base[18] * (1.0 + 0.01 * rng.standard_normal(base[18].shape))   # gn
+        if per_run_inputs:
+            a[1] = base[1] + 1e-4 * rng.standard_normal(base[1].shape)   # ZPETC command
+            a[21] = base[21] * rng.uniform(0.5, 1.5)                     # known torque
+        runs.append(tuple(a))
+    return runs
+
+
+@pytest.mark.parametrize("n_runs", [1, 5, 16, 21])
+def test_lockstep_runs_are_bit_identical_to_single_calls(monkeypatch, n_runs):
+    """Runs differing in gains, friction, plant gain, ZPETC command and known torque: every
+    run's feedback and maxima are exactly those of its own closed_loop call, for run
+    counts below, at and above the lane count (padding lanes discarded)."""
+    base = _full_two_axis_run(monkeypatch)
+    runs = _spread(base, n_runs, np.random.default_rng(n_runs), per_run_inputs=n_runs != 5)
+    assert kernel._two_axis(kernel.specialise(*runs[0]))
+    fb = _assert_bits(runs, threads=1)
+    if n_runs > 1:
+        assert not np.array_equal(fb[0], fb[1])
+
+
+@pytest.mark.parametrize("variant", [0, 2, 5])
+def test_lockstep_on_other_orders_and_dead_times(monkeypatch, variant):
+    """Other filter orders and numerator dead times (V without a dead time included, which
+    the lockstep loop orders after the controller): bit-identical per run."""
+    base = _vary(_full_two_axis_run(monkeypatch), np.random.default_rng(variant),
+                 **VARIANTS[variant])
+    _assert_bits(_spread(base, 18, np.random.default_rng(7), per_run_inputs=True),
+                 threads=1)
+
+
+def test_lockstep_noise_backlash_linear_scale_and_mixed_batches(monkeypatch):
+    """Noise, backlash and table-side feedback; one batch mixing two specialisations and
+    a run outside the branch-free friction form (the padded loop) keeps every run's
+    numbers and the order of the runs, on two threads."""
+    noisy = [r for r in _captured_runs(monkeypatch, KERNEL_CASES[
+        "full, noise + backlash + linear scale"]) if r[0].shape[0] == 2][0]
+    rng = np.random.default_rng(3)
+    runs = _spread(noisy, 17, rng, per_run_inputs=True)
+    for d in range(0, 17, 3):                       # per-run noise on some runs
+        a = list(runs[d])
+        a[28] = noisy[28] * 1.5
+        runs[d] = tuple(a)
+    _assert_bits(runs, threads=2)
+    other = list(runs[4])
+    other[24] = np.zeros(2)                          # no backlash: another specialisation
+    odd = list(runs[5])
+    odd[20] = np.array(runs[5][20], float)
+    odd[20][0, 2] = 2.0 * odd[20][0, 0] + 0.1        # c_neg > c_pos: the generic loop
+    mixed = runs[:3] + [tuple(other)] + runs[3:6] + [tuple(other)]
+    fb, vmax, cmax = kernel.closed_loop_batch(mixed + [tuple(odd)], threads=2)
+    for d, args in enumerate(mixed):
+        out = _single(args)
+        np.testing.assert_array_equal(fb[d], out[0])
+        np.testing.assert_array_equal(vmax[d], np.abs(out[1]).max(axis=1))
+    out = _single(tuple(odd))
+    np.testing.assert_allclose(fb[-1], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
