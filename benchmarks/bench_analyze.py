@@ -17,8 +17,9 @@
    quantum; what a replay or a fleet batch analyses), one job, one BLAS thread, against
    the baseline of a bare Parquet read of the same logs (target: >= 50 per s). The 16
    recorded ``*_P-VFF.pmc`` logs of ``sample_logs/`` (~17k samples) are timed as well,
-   against a bare Parquet read of the same logs. The in-process stages of section 1 print
-   the analysis as a ratio to their own read stage.
+   against a bare Parquet read of the same logs. The short logs' CPU time is also split
+   by stage (``analyze_details``: path, metrics, ISO 230-4, diagnosis, result). The
+   in-process stages of section 1 print the analysis as a ratio to their own read stage.
 
 Prints tables, the load average, and ends with one JSON line
 ``{"benchmark": "analyze", "figures": {...}}``.
@@ -156,6 +157,35 @@ def _cpu_best(fn, repeat: int = 3) -> float:
     return best
 
 
+def _cpu_stages(log, sink: dict[str, float]) -> None:
+    """Add the CPU seconds of each stage of one analysis to ``sink`` (the stages of
+    ``analyze_details(timings=...)``, its clock switched to CPU time)."""
+    import dbbkit.dbb.analyze as an
+    clock = getattr(an, "_Clock", None)
+    if clock is None:  # (the stage clock moved: wall seconds then)
+        an.analyze_details([log], timings=sink)
+        return
+    try:
+        an._Clock = _CpuClock
+        an.analyze_details([log], timings=sink)
+    finally:
+        an._Clock = clock
+
+
+class _CpuClock:
+    """``dbbkit.dbb.analyze._Clock`` on process CPU time."""
+
+    def __init__(self, sink):
+        self.sink = sink
+        self.t = time.process_time()
+
+    def lap(self, stage: str) -> None:
+        if self.sink is not None:
+            now = time.process_time()
+            self.sink[stage] = self.sink.get(stage, 0.0) + now - self.t
+            self.t = now
+
+
 def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
     """Analyses per CPU second of short logs, one job, one BLAS thread, best of three passes
     after a warm-up; baseline: a bare Parquet read of the same logs."""
@@ -180,6 +210,15 @@ def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
         [pq.read_table(f) for f in files]
         base = _cpu_best(lambda: [pq.read_table(f) for f in files])
         full = _cpu_best(lambda: [analyze(read_log(f)) for f in files])
+        # where an analysis spends it: CPU seconds per stage (analyze_details' stages,
+        # each stage's wall lap replaced by the CPU time of the same span), the least of
+        # three passes per stage
+        split: dict[str, float] = {}
+        for _ in range(3):
+            one: dict[str, float] = {}
+            for lg in logs:
+                _cpu_stages(lg, one)
+            split = {k: min(v, split.get(k, np.inf)) for k, v in one.items()}
     samples = sum(lg.n_samples for lg in logs) / n
     rate = n / best
     print(f"\nshort logs: {n} synthetic circle logs of {samples:.0f} samples (R 50, F 4000, "
@@ -189,11 +228,14 @@ def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
     print(f"  read + analysis     {full / n * 1e3:7.2f} ms per log  {n / full:7.1f} per s")
     print(f"  baseline: bare read {base / n * 1e3:7.2f} ms per log; analysis = "
           f"{best / base:.0f}x the bare read")
+    print("  split (analyze_details, CPU ms per log, least of 3 passes per stage): " +
+          ", ".join(f"{k} {v / n * 1e3:.2f}" for k, v in split.items()))
     out.update({"short_log_samples": round(samples), "short_log_analyses_per_s": round(rate, 2),
                 "short_log_cpu_seconds_per_analysis": round(best / n, 5),
                 "short_log_read_and_analyses_per_s": round(n / full, 2),
                 "short_log_bare_read_cpu_seconds": round(base / n, 6),
                 "short_log_analysis_ratio_vs_bare_read": round(best / base, 1)})
+    out.update({f"short_log_{k}_cpu_seconds": round(v / n, 6) for k, v in split.items()})
     paths = sorted(glob.glob(os.path.join(sample_dir, "*_P-VFF.pmc")))
     if not paths:
         print(f"recorded short logs skipped: no *_P-VFF.pmc in {sample_dir}")
