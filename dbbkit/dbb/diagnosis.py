@@ -252,7 +252,7 @@ def _time_step(d: DirectionData) -> tuple[float, bool]:
     than 1e-3 of it away from it)."""
     def make():
         steps = np.diff(np.asarray(d.t_s, float))
-        dt = float(np.median(steps))
+        dt = float(_median(steps))
         return dt, bool(float(np.max(np.abs(steps - dt))) > 1e-3 * dt)
     return _cached(d, "time_step", make)
 
@@ -449,9 +449,23 @@ def _evaluate(names, coef, cols, subset=None) -> np.ndarray:
     return out
 
 
+def _median(x: np.ndarray):
+    """``numpy.median`` of a finite 1-D array, the same value: the middle element of one
+    partition, or the mean of the two middle ones (the lower one is the largest of the
+    partition's lower part), without numpy's partition at several ranks (which is slower)."""
+    n = x.size
+    if n == 0:
+        return np.median(x)
+    k = n // 2
+    p = np.partition(x, k)
+    if n % 2:
+        return p[k]
+    return np.mean(np.array([p[:k].max(), p[k]]))
+
+
 def _robust_sigma(x: np.ndarray) -> float:
-    med = np.median(x)
-    return float(1.4826 * np.median(np.abs(x - med)))
+    med = _median(x)
+    return float(1.4826 * _median(np.abs(x - med)))
 
 
 def _running_mean(x: np.ndarray, w: int) -> np.ndarray:
@@ -745,7 +759,7 @@ def _path_step_mm(d: DirectionData) -> float:
     """The median commanded path step [mm] (0 for a single sample)."""
     def make():
         path = np.hypot(np.diff(d.u_cmd_mm), np.diff(d.v_cmd_mm))
-        return float(np.median(path)) if path.size else 0.0
+        return float(_median(path)) if path.size else 0.0
     return _cached(d, "path_step", make)
 
 
@@ -1544,7 +1558,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
         amp = float(np.sqrt(2.0 * sq / max(n_tot, 1)))
         g = grads * (1.0 / max(n_tot, 1)) / max(amp, 1e-12)  # d amp / d b
         sd_amp = float(np.sqrt(var(g)))
-        dt = float(np.median(np.diff(data[0].t_s)))
+        dt = float(_median(np.diff(data[0].t_s)))
         s_loc = float(nmodel.spectrum(np.array([cfg["vib"] * dt]))[0])
         # Cramer-Rao (var omega = 12 / (SNR N^3), SNR = A^2 / (2 S)) per run, combined over
         # the runs, in quadrature with the peak interpolation's resolution (a tenth of

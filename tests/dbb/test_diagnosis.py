@@ -343,3 +343,17 @@ def test_spectrum_peak_from_a_prior_spectrum_is_the_full_argmax():
             assert got == want
             if prior is not None and prior[0] is w:
                 assert not full_calls  # its own spectrum: no second full product
+
+
+def test_median_is_numpys_median():
+    """The one-partition median equals numpy's (odd and even sizes, ties, one element)."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 3, 4, 7, 10, 101, 1000, 5991):
+        for k in range(6):
+            x = rng.normal(size=n)
+            if k % 2:
+                x = np.round(x, 1)  # ties
+            if k == 4:
+                x = np.abs(x)
+            assert dg._median(x) == np.median(x)
