@@ -165,6 +165,47 @@ def _median_near(dt: np.ndarray, period: float, tolerance: float) -> bool:
     return below <= (m - 1) // 2 and above <= m - 1 - m // 2
 
 
+def _regular_steps(t: np.ndarray, period: float) -> Timing | None:
+    """:class:`Timing` of ``t`` against the metadata ``period`` [s] in one pass over
+    cache-sized blocks of steps, or None when a check needs the whole step array (a step
+    that is not positive, a jump, a median not certainly near the period).
+
+    The same numbers as ``_steps(numpy.diff(t), float(period), nan)`` and
+    ``_median_near`` bit for bit: each block's steps are the same subtractions, minimum
+    and maximum do not depend on the order, and the jitter's sum of squares runs over the
+    same :data:`_BLOCK`-step blocks in the same order."""
+    m = t.size - 1
+    ref = float(period)
+    jump = JUMP_FACTOR * ref
+    inner = 0.999 * PERIOD_TOLERANCE * period  # as _median_near
+    lo, hi = period - inner, period + inner
+    steps = np.empty(min(_BLOCK, m))
+    dev = np.empty_like(steps)
+    low = high = float("nan")
+    below = above = 0
+    sumsq = 0.0
+    for i in range(0, m, _BLOCK):
+        k = min(_BLOCK, m - i)
+        d = steps[:k]
+        np.subtract(t[i + 1:i + 1 + k], t[i:i + k], out=d)
+        dmin, dmax = float(d.min()), float(d.max())
+        if not dmin > 0 or dmax > jump:
+            return None
+        low = dmin if i == 0 else min(low, dmin)
+        high = dmax if i == 0 else max(high, dmax)
+        below += int(np.count_nonzero(d < lo))
+        above += int(np.count_nonzero(d > hi))
+        e = dev[:k]
+        np.subtract(d, ref, out=e)
+        sumsq += float(np.einsum("i,i->", e, e))
+    if not (below <= (m - 1) // 2 and above <= m - 1 - m // 2):
+        return None
+    return Timing(period_s=ref, median_step_s=float("nan"),
+                  jitter_max_s=max(high - ref, ref - low),
+                  jitter_rms_s=float(np.sqrt(sumsq / m)), jumps=0, dropped_samples=0,
+                  first_jump_sample=None)
+
+
 def validate_log(log: ServoLog, *, allow_time_jumps: bool = False) -> ServoLog:
     """Check ``log`` against the policy above; return it with warnings attached.
 
@@ -217,24 +258,28 @@ def validate_log(log: ServoLog, *, allow_time_jumps: bool = False) -> ServoLog:
             raise LogValidationError(f"non-finite value ({arr[i]}) at sample {i + 1}; dbbkit "
                                      f"does not fill gaps", path=path, field=name)
     t = cols["t"]
-    dt = np.diff(t)
-    if not dt.min() > 0:
-        i = int(np.argmax(dt <= 0))
-        what = "duplicate" if dt[i] == 0 else "decreasing"
-        raise LogValidationError(f"{what} timestamp at sample {i + 2} (t = {t[i + 1]!r} after "
-                                 f"{t[i]!r}); time must strictly increase", path=path, field="t")
     warnings = list(log.warnings)
     period = log.metadata.sample_period_s
-    if period is None:
-        tb = timing(t, dt=dt)
-    else:
-        tb = _steps(dt, float(period), float("nan"))
-        if not _median_near(dt, period, PERIOD_TOLERANCE):
-            median = float(np.median(dt, overwrite_input=True))  # dt is not used after this
-            if abs(period - median) > PERIOD_TOLERANCE * period:
-                raise LogValidationError(f"metadata sample_period_s = {period} s disagrees "
-                                         f"with the time column (median step {median:.9g} s)",
-                                         path=path, field="sample_period_s")
+    tb = None if period is None else _regular_steps(t, period)
+    if tb is None:  # no period, or a step to name: the whole-array checks
+        dt = np.diff(t)
+        if not dt.min() > 0:
+            i = int(np.argmax(dt <= 0))
+            what = "duplicate" if dt[i] == 0 else "decreasing"
+            raise LogValidationError(f"{what} timestamp at sample {i + 2} (t = {t[i + 1]!r} "
+                                     f"after {t[i]!r}); time must strictly increase",
+                                     path=path, field="t")
+        if period is None:
+            tb = timing(t, dt=dt)
+        else:
+            tb = _steps(dt, float(period), float("nan"))
+            if not _median_near(dt, period, PERIOD_TOLERANCE):
+                median = float(np.median(dt, overwrite_input=True))  # dt is not used after
+                if abs(period - median) > PERIOD_TOLERANCE * period:
+                    raise LogValidationError(f"metadata sample_period_s = {period} s disagrees "
+                                             f"with the time column (median step "
+                                             f"{median:.9g} s)", path=path,
+                                             field="sample_period_s")
     if tb.jumps:
         i = tb.first_jump_sample - 2
         msg = (f"time base jumps {tb.jumps} time(s) (first at sample {i + 2}: "

@@ -179,3 +179,28 @@ def test_counting_never_passes_a_median_outside_the_band(dt, period):
     dt = dt * period
     if _median_near(dt, period, PERIOD_TOLERANCE):
         assert abs(period - np.median(dt)) <= PERIOD_TOLERANCE * period
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(2, 200_000), jitter=st.sampled_from([0.0, 1e-9, 1e-6, 4e-6, 2e-5]),
+       period=st.sampled_from([1e-3, 1e-3 * (1 + 5e-3), 2.5e-4]), seed=st.integers(0, 99))
+def test_the_blocked_time_checks_equal_the_whole_array_ones(n, jitter, period, seed):
+    """One pass over cache-sized blocks gives the whole-array Timing bit for bit, or
+    leaves the log to the whole-array checks."""
+    import math
+
+    from dbbkit.log.validate import _median_near, _regular_steps, _steps
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3 + rng.normal(0, jitter, n)
+    got = _regular_steps(t, period)
+    dt = np.diff(t)
+    if got is None:
+        assert not (dt.min() > 0 and not (dt > 1.5 * period).any()
+                    and _median_near(dt, period, 0.01))
+        return
+    want = _steps(dt, float(period), float("nan"))
+    assert dt.min() > 0 and _median_near(dt, period, 0.01)
+    for name in ("period_s", "jitter_max_s", "jitter_rms_s", "jumps", "dropped_samples",
+                 "first_jump_sample"):
+        assert getattr(got, name) == getattr(want, name), name
+    assert math.isnan(got.median_step_s)
