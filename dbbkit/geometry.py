@@ -285,8 +285,9 @@ def fit_circle_lsq(x_mm, y_mm, *, max_iter: int = 50, tol_mm: float = 1e-11
         # columns on any arc of more than a few degrees)
         n = float(ri.size)
         sx, sy = float(ux.sum()), float(uy.sum())
-        gram = np.array([[float(ux @ ux), float(ux @ uy), sx],
-                         [float(ux @ uy), float(uy @ uy), sy],
+        sxy = float(ux @ uy)
+        gram = np.array([[float(ux @ ux), sxy, sx],
+                         [sxy, float(uy @ uy), sy],
                          [sx, sy, n]])
         rhs = np.array([float(ux @ ri), float(uy @ ri), float(ri.sum())])
         try:
