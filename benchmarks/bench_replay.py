@@ -19,7 +19,9 @@ median of ``--rounds`` runs, each followed by a run of the first generic kernel
 (the 1-minute load average is printed with it).
 Batched and objective-only figures (second section): the batched entry
 :func:`dbbkit.sim.kernel.closed_loop_batch` on copies of the same run (ratio to one
-``closed_loop`` call), and :func:`dbbkit.sim.objective.replay_objectives` on a 6 s R50
+``closed_loop`` call); the lockstep kernel on 16 runs with their own gains, friction and
+commands (``batch_lockstep_steps_per_s_per_core``, with its ratios to one ``closed_loop``
+call and to the first generic kernel in the same rounds); and :func:`dbbkit.sim.objective.replay_objectives` on a 6 s R50
 circle sample log (``objective_replays_per_s``, per core; ratio to a ServoLog + analyze per
 design measured in the same run).
 
@@ -290,6 +292,86 @@ def batch_section(kargs, n_runs=8):
             "batch_wall_ratio_vs_single_call": all_cores / single}
 
 
+def lockstep_section(kargs, v1, n_runs=16, rounds=7, asm=False):
+    """The lockstep kernel (:func:`dbbkit.sim.kernel._lock2`, through
+    :func:`~dbbkit.sim.kernel.closed_loop_batch` on one thread): ``n_runs`` runs of the
+    full-controller run (10^5 samples) with their own position gains, CCC gain, friction
+    and ZPETC command (so every lane reads its own per-sample command), two-axis steps per
+    second of CPU; each round also runs one ``closed_loop`` call and the first generic
+    kernel on the same inputs, and the ratios are medians of the per-round ratios. With
+    ``asm``, compiles an uncached copy of the kernel and counts its packed and scalar
+    double-precision instructions (the vectorisation across runs)."""
+    n = kargs[0].shape[1]
+    rng = np.random.default_rng(5)
+    runs = []
+    for _ in range(n_runs):
+        a = list(kargs[:32])
+        a[2] = kargs[2] * (1.0 + 0.05 * rng.standard_normal(2))
+        a[6] = kargs[6] * (1.0 + 0.1 * rng.standard_normal())
+        a[20] = kargs[20] * rng.uniform(0.8, 1.2, size=kargs[20].shape)
+        a[1] = kargs[1] + 1e-5 * rng.standard_normal(kargs[1].shape)
+        runs.append(tuple(a))
+    kernel.closed_loop_batch(runs[:1], threads=1)            # compile (or load) first
+    lock, single, first = [], [], []
+    for _ in range(rounds):
+        t0 = time.process_time()
+        kernel.closed_loop_batch(runs, threads=1)
+        lock.append(time.process_time() - t0)
+        out = _fresh(kargs)
+        t0 = time.process_time()
+        kernel.closed_loop(*out)
+        single.append(time.process_time() - t0)
+        if v1 is not None:
+            out = _fresh(kargs)
+            t0 = time.process_time()
+            v1(*out)
+            first.append(time.process_time() - t0)
+    lock, single = np.array(lock), np.array(single)
+    rate = n_runs * n / float(np.median(lock))
+    r_single = float(np.median(n_runs * single / lock))
+    r_first = float(np.median(n_runs * np.array(first) / lock)) if first else float("nan")
+    print(f"lockstep batch kernel: {n_runs} runs x {n} samples, one thread, "
+          f"{kernel.LANES} lanes (medians of {rounds} rounds, load average "
+          f"{os.getloadavg()[0]:.1f})")
+    print(f"  {rate:.4g} steps/s per core ({1e9 / rate:.1f} ns per step); "
+          f"{r_single:.2f}x one closed_loop call, {r_first:.2f}x the first generic kernel "
+          f"(same rounds); target >= 5e7: {'met' if rate >= 5e7 else 'NOT met'}")
+    fig = {"batch_lockstep_runs": n_runs, "batch_lockstep_lanes": kernel.LANES,
+           "batch_lockstep_steps_per_s_per_core": rate,
+           "batch_lockstep_ratio_vs_single_call": r_single,
+           "batch_lockstep_ratio_vs_first_kernel": r_first}
+    if asm:
+        fig.update(_lockstep_asm(runs))
+    return fig
+
+
+def _lockstep_asm(runs):
+    """Packed (vector) and scalar double-precision instructions of an uncached copy of the
+    lockstep kernel compiled for ``runs`` (LLVM's output for this CPU)."""
+    import re
+
+    import numba
+
+    spec = [kernel.specialise(*r) for r in runs]
+    args = kernel._stack_group(spec)
+    fb = np.empty((len(runs),) + runs[0][0].shape)
+    rows = np.arange(len(runs))
+    mx = np.empty((len(runs), 2))
+    fn = numba.njit(nogil=True, error_model="numpy")(kernel._lock2.py_func)
+    t0 = time.process_time()
+    with kernel._vectoriser_limits():
+        fn(*args, fb, rows, mx, mx.copy(), 0, len(runs))
+    t_compile = time.process_time() - t0
+    text = fn.inspect_asm(fn.signatures[0])
+    packed = len(re.findall(r"\tv\w+pd\s[^\n]*%[yz]mm", text))
+    scalar = len(re.findall(r"\tv?\w+sd\s", text))
+    wide = "zmm" if "zmm" in text else "ymm"
+    print(f"  compiled code: {packed} packed {wide} double instructions, {scalar} scalar; "
+          f"compile {t_compile:.1f} s CPU")
+    return {"batch_lockstep_packed_ops": packed, "batch_lockstep_scalar_ops": scalar,
+            "batch_lockstep_compile_seconds": t_compile}
+
+
 def objective_section(sample_dir="sample_logs", n_designs=64):
     """Objective-only replays of a 6 s R50 circle (the sample ``circle_R50_F3000_CCW_P-VFF``,
     6.3 s at 1 kHz) with the full controller, on the built-in profile with its design and
@@ -365,6 +447,8 @@ def main(argv=None):
     p.add_argument("--sample-dir", default="sample_logs")
     p.add_argument("--py-samples", type=int, default=3000)
     p.add_argument("--control-samples", type=int, default=1000)
+    p.add_argument("--asm", action="store_true",
+                   help="also compile an uncached lockstep kernel and count its vector ops")
     p.add_argument("--rounds", type=int, default=7,
                    help="kernel runs (medians are quoted), alternating with the first kernel")
     args = p.parse_args(argv)
@@ -459,7 +543,9 @@ def main(argv=None):
     print(f"  targets: >= 5e7 steps/s: {'met' if 1 / kernel_s_per_step >= 5e7 else 'NOT met'}; "
           f">= 2500x python-control: "
           f"{'met' if ctl_s_per_step / kernel_s_per_step >= 2500 else 'NOT met'}")
-    figures.update(batch_section(_capture_args(plant, design, traj, min(n, 100_000))))
+    k100 = _capture_args(plant, design, traj, min(n, 100_000))
+    figures.update(batch_section(k100))
+    figures.update(lockstep_section(k100, v1, rounds=args.rounds, asm=args.asm))
     figures.update(objective_section(args.sample_dir))
     if not args.no_replay:
         figures.update(replay_section(args.sample_dir))

@@ -113,6 +113,17 @@ def _sh(x, a, n):
     return x[a, n] if x is not None and x.ndim == 2 else 0.0
 
 
+def _lanes_in(x, k, o, s0, s1, n, w):
+    """Copy sample ``n`` of a per-run input ``x`` (D, 2, N) of runs ``s0 ..`` into the
+    lanes ``k[o:o + w]`` (axis 0) and ``k[o + w:o + 2 w]`` (axis 1); nothing for a shared
+    (2-D) or absent input (typed at compile time under numba)."""
+    if x is not None and x.ndim == 3:
+        for lane in range(w):
+            d = min(s0 + lane, s1 - 1)
+            k[o + lane] = x[d, 0, n]
+            k[o + w + lane] = x[d, 1, n]
+
+
 def _ln(x, shared, io, i):
     """A lane's per-sample input: ``shared`` (from :func:`_sh`) if ``x`` is shared (2-D),
     else ``io[i]`` (typed at compile time under numba)."""
@@ -154,6 +165,17 @@ if _numba is not None:
         if isinstance(x, _numba.types.Array) and x.ndim == 2:
             return lambda x, shared, io, i: shared
         return lambda x, shared, io, i: io[i]
+
+    @_overload(_lanes_in)
+    def _lanes_in_typed(x, k, o, s0, s1, n, w):
+        if isinstance(x, _numba.types.Array) and x.ndim == 3:
+            def copy(x, k, o, s0, s1, n, w):
+                for lane in range(w):
+                    d = min(s0 + lane, s1 - 1)
+                    k[o + lane] = x[d, 0, n]
+                    k[o + w + lane] = x[d, 1, n]
+            return copy
+        return lambda x, k, o, s0, s1, n, w: None
 
 
 
@@ -1025,15 +1047,13 @@ def _batch(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
 #: lanes of the lockstep kernel (:func:`_lock2`): runs advanced together, one vector
 #: register's worth of doubles per two (AVX2) or one (AVX-512) instructions
 LANES = 16
-#: samples per block of the lockstep kernel's feedback (copied to the runs' rows)
-_BLOCK = 256
 
 
 @jit
 def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
            f1n, f1d, f2n, f2d, vn, vd, gn, gd, fric, tk,
            pos_gain, backlash, fb_table, quantum, x0, nfb, nvel, ncur,
-           io, fb, rows, vcmd_max, cur_max, start, stop):
+           fb, rows, vcmd_max, cur_max, start, stop):
     """:func:`_loop2` for ``W = len(dims[13])`` runs at once, in lockstep (two axes).
 
     Runs ``start .. stop-1`` of a group of runs (:func:`_stack_group`: every run has the
@@ -1052,10 +1072,11 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     Per-run inputs (gains, filters, friction, ...) are stacked on a leading run axis
     (:func:`_stack_group`). A per-sample input (``rz``, ``ff``, ``tk``, the noises) is
     None (off), a shared (A, N) array read once per sample (every run has the same), or
-    per run: then it sits in ``io`` (chunks of ``W`` runs, samples, columns, lanes; the
-    column offsets are ``dims[14:20]``) and the argument is ``io`` itself. ``ref`` and
-    the path geometry are shared. The feedback of a block of :data:`_BLOCK` samples is
-    kept lanes-innermost and then copied to ``fb[rows[d]]`` (D_all, 2, N); ``vcmd_max``
+    per run (D, 2, N): then each sample's values of the chunk's runs are copied into
+    ``K`` before the lane loop (column offsets ``dims[14:21]``), so that the loop reads no
+    other array; so is ``ref`` (used by the CCC only). The path geometry is shared. The feedback of the last
+    ``RING`` samples is a ring too (slot ``m``), copied to ``fb[rows[d]]`` (D_all, 2, N)
+    every ``RING`` samples; ``vcmd_max``
     and ``cur_max`` (D_all, 2) get rows ``rows[d]`` as in :func:`_batch`. Runs past
     ``stop`` in a chunk (its padding) repeat the last run and are discarded.
 
@@ -1119,7 +1140,7 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     S_MC = OS + 44
     S_NW = OS + 46
     S_NC = OS + 48
-    NK = OS + 50
+    S_IN = OS + 50                # this sample's per-run inputs (_lanes_in)
     # ring offsets (units of W): rw, rvw, rvt, rtau, rvm, ry1, ry2, 4 RING each
     r4 = 4 * RING + 3             # + 3: the rings do not start 4 KiB apart (aliasing)
     RW = 0
@@ -1129,21 +1150,22 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     RVM = 4 * r4
     RY1 = 5 * r4
     RY2 = 6 * r4
-    n_s = ref.shape[1]
-    # columns of io per sample (two axes each): those of rz, ff, tk, nfb, nvel, ncur
-    # that differ between the runs
+    RFB = 7 * r4                  # the feedback of the last RING samples (slot m)
+    n_s = fb.shape[2]
+    # columns of the per-run inputs in K (two axes each): those of rz, ff, tk, nfb, nvel,
+    # ncur, ref that differ between the runs
     C_RZ = len(dims[14])
     C_FF = len(dims[15])
     C_TK = len(dims[16])
     C_NFB = len(dims[17])
     C_NVEL = len(dims[18])
     C_NCUR = len(dims[19])
-    NC = len(dims[20])
+    C_REF = len(dims[20])
+    NC = len(dims[21])
     for s0 in range(start, stop, W):
         s1 = min(s0 + W, stop)
-        K = np.zeros(NK * W)
-        R = np.zeros(7 * r4 * W)
-        fbb = np.empty(2 * _BLOCK * W)         # the feedback of a block of samples
+        K = np.zeros((S_IN + NC) * W)
+        R = np.zeros((7 * r4 + 2 * RING) * W)  # + the feedback of RING samples (RFB)
         for l in range(W):
             d = min(s0 + l, s1 - 1)
             for a in range(2):
@@ -1199,8 +1221,8 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                 K[(S_XM + a) * W + l] = x0[d, a]
                 K[(S_XT + a) * W + l] = x0[d, a]
             K[S_C * W + l] = ccc_gain[d]
-        for n0 in range(0, n_s, _BLOCK):
-            nb = min(_BLOCK, n_s - n0)
+        for n0 in range(0, n_s, RING):
+            nb = min(RING, n_s - n0)
             for n in range(n0, n0 + nb):
                 m = n & _MASK
                 mr = m + RING
@@ -1208,15 +1230,22 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                     st_n = sin_t[n]
                     ct_n = cos_t[n]
                     kap_n = kappa[n]
-                    r_0 = ref[0, n]
-                    r_1 = ref[1, n]
+                    r_0 = _sh(ref, 0, n)
+                    r_1 = _sh(ref, 1, n)
                 else:
                     st_n = 0.0
                     ct_n = 0.0
                     kap_n = 0.0
                     r_0 = 0.0
                     r_1 = 0.0
-                bs = np.uint64(((s0 // W) * n_s + n) * NC * W)    # sample n of this chunk
+                # this sample's per-run inputs into K (the lane loop reads no other array)
+                _lanes_in(rz, K, (S_IN + C_RZ) * W, s0, s1, n, W)
+                _lanes_in(ff, K, (S_IN + C_FF) * W, s0, s1, n, W)
+                _lanes_in(tk, K, (S_IN + C_TK) * W, s0, s1, n, W)
+                _lanes_in(nfb, K, (S_IN + C_NFB) * W, s0, s1, n, W)
+                _lanes_in(nvel, K, (S_IN + C_NVEL) * W, s0, s1, n, W)
+                _lanes_in(ncur, K, (S_IN + C_NCUR) * W, s0, s1, n, W)
+                _lanes_in(ref, K, (S_IN + C_REF) * W, s0, s1, n, W)
                 # the per-sample inputs every run shares (2-D: read here, once per sample)
                 rz_0s = _sh(rz, 0, n)
                 rz_1s = _sh(rz, 1, n)
@@ -1238,8 +1267,8 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                     vm_0 = vel_0
                     vm_1 = vel_1
                     if nvel is not None:
-                        vm_0 = vm_0 + _ln(nvel, nvel_0s, io, bs + np.uint64((C_NVEL) * W) + l)
-                        vm_1 = vm_1 + _ln(nvel, nvel_1s, io, bs + np.uint64((C_NVEL + 1) * W) + l)
+                        vm_0 = vm_0 + _ln(nvel, nvel_0s, K, np.uint64((S_IN + C_NVEL) * W) + l)
+                        vm_1 = vm_1 + _ln(nvel, nvel_1s, K, np.uint64((S_IN + C_NVEL + 1) * W) + l)
                     if f1n is not None:
                         # F2 and F1 (the k = 0 term of F1, vm[n], is added on its own): older terms
                         b = 2 * (mr - (K2N + 2 * P2N - 1))
@@ -1325,8 +1354,8 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                             known_0 = 0.0
                             known_1 = 0.0
                         else:
-                            known_0 = _ln(tk, tk_0s, io, bs + np.uint64((C_TK) * W) + l)
-                            known_1 = _ln(tk, tk_1s, io, bs + np.uint64((C_TK + 1) * W) + l)
+                            known_0 = _ln(tk, tk_0s, K, np.uint64((S_IN + C_TK) * W) + l)
+                            known_1 = _ln(tk, tk_1s, K, np.uint64((S_IN + C_TK + 1) * W) + l)
                         yt_0 = K[np.uint64((S_H0) * W) + l] * known_0 + yv_0
                         yt_1 = K[np.uint64((S_H0 + 1) * W) + l] * known_1 + yv_1
                         for k in range(LGN - 1, max(KGN, 3) - 1, -1):
@@ -1358,8 +1387,8 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                         c_0 = (vnext_0 - vel_0) * ih0_0 - tau_0
                         c_1 = (vnext_1 - vel_1) * ih0_1 - tau_1
                         if ncur is not None:
-                            c_0 = c_0 + _ln(ncur, ncur_0s, io, bs + np.uint64((C_NCUR) * W) + l)
-                            c_1 = c_1 + _ln(ncur, ncur_1s, io, bs + np.uint64((C_NCUR + 1) * W) + l)
+                            c_0 = c_0 + _ln(ncur, ncur_0s, K, np.uint64((S_IN + C_NCUR) * W) + l)
+                            c_1 = c_1 + _ln(ncur, ncur_1s, K, np.uint64((S_IN + C_NCUR + 1) * W) + l)
                     # ---- the sample: position, feedback, controller ----------------------------
                     xm_0 = K[np.uint64((S_XM) * W) + l] + vel_0 * pos_gain
                     xm_1 = K[np.uint64((S_XM + 1) * W) + l] + vel_1 * pos_gain
@@ -1380,8 +1409,8 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                         meas_0 = xt_0 if fb_table else xm_0
                         meas_1 = xt_1 if fb_table else xm_1
                     if nfb is not None:
-                        meas_0 = meas_0 + _ln(nfb, nfb_0s, io, bs + np.uint64((C_NFB) * W) + l)
-                        meas_1 = meas_1 + _ln(nfb, nfb_1s, io, bs + np.uint64((C_NFB + 1) * W) + l)
+                        meas_0 = meas_0 + _ln(nfb, nfb_0s, K, np.uint64((S_IN + C_NFB) * W) + l)
+                        meas_1 = meas_1 + _ln(nfb, nfb_1s, K, np.uint64((S_IN + C_NFB + 1) * W) + l)
                     if quantum is not None:
                         q_0 = K[np.uint64((S_Q) * W) + l]
                         q_1 = K[np.uint64((S_Q + 1) * W) + l]
@@ -1393,18 +1422,18 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                         ff_0 = 0.0
                         ff_1 = 0.0
                     else:
-                        ff_0 = _ln(ff, ff_0s, io, bs + np.uint64((C_FF) * W) + l)
-                        ff_1 = _ln(ff, ff_1s, io, bs + np.uint64((C_FF + 1) * W) + l)
+                        ff_0 = _ln(ff, ff_0s, K, np.uint64((S_IN + C_FF) * W) + l)
+                        ff_1 = _ln(ff, ff_1s, K, np.uint64((S_IN + C_FF + 1) * W) + l)
                     if kp is None:
                         u_0 = ff_0
                         u_1 = ff_1
                     else:
-                        u_0 = _ln(rz, rz_0s, io, bs + np.uint64((C_RZ) * W) + l) - meas_0
-                        u_1 = _ln(rz, rz_1s, io, bs + np.uint64((C_RZ + 1) * W) + l) - meas_1
+                        u_0 = _ln(rz, rz_0s, K, np.uint64((S_IN + C_RZ) * W) + l) - meas_0
+                        u_1 = _ln(rz, rz_1s, K, np.uint64((S_IN + C_RZ + 1) * W) + l) - meas_1
                         if sin_t is not None:
                             cg_ = K[np.uint64((S_C) * W) + l]
-                            ex = r_0 - meas_0
-                            ey = r_1 - meas_1
+                            ex = _ln(ref, r_0, K, np.uint64((S_IN + C_REF) * W) + l) - meas_0
+                            ey = _ln(ref, r_1, K, np.uint64((S_IN + C_REF + 1) * W) + l) - meas_1
                             cx = st_n - 0.5 * kap_n * ex
                             cy = ct_n + 0.5 * kap_n * ey
                             eps = -ex * cx + ey * cy
@@ -1452,8 +1481,8 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                             known_0 = 0.0
                             known_1 = 0.0
                         else:
-                            known_0 = _ln(tk, tk_0s, io, bs + np.uint64((C_TK) * W) + l)
-                            known_1 = _ln(tk, tk_1s, io, bs + np.uint64((C_TK + 1) * W) + l)
+                            known_0 = _ln(tk, tk_0s, K, np.uint64((S_IN + C_TK) * W) + l)
+                            known_1 = _ln(tk, tk_1s, K, np.uint64((S_IN + C_TK + 1) * W) + l)
                         yt_0 = K[np.uint64((S_H0) * W) + l] * known_0 + yv_0
                         yt_1 = K[np.uint64((S_H0 + 1) * W) + l] * known_1 + yv_1
                         for k in range(LGN - 1, max(KGN, 3) - 1, -1):
@@ -1485,16 +1514,16 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                         c_0 = (vnext_0 - vel_0) * ih0_0 - tau_0
                         c_1 = (vnext_1 - vel_1) * ih0_1 - tau_1
                         if ncur is not None:
-                            c_0 = c_0 + _ln(ncur, ncur_0s, io, bs + np.uint64((C_NCUR) * W) + l)
-                            c_1 = c_1 + _ln(ncur, ncur_1s, io, bs + np.uint64((C_NCUR + 1) * W) + l)
+                            c_0 = c_0 + _ln(ncur, ncur_0s, K, np.uint64((S_IN + C_NCUR) * W) + l)
+                            c_1 = c_1 + _ln(ncur, ncur_1s, K, np.uint64((S_IN + C_NCUR + 1) * W) + l)
                     # ---- every store of the sample ------------------------------------------------
                     K[np.uint64((S_XM) * W) + l] = xm_0
                     K[np.uint64((S_XM + 1) * W) + l] = xm_1
                     if backlash is not None:
                         K[np.uint64((S_XT) * W) + l] = xt_0
                         K[np.uint64((S_XT + 1) * W) + l] = xt_1
-                    fbb[np.uint64((2 * (n - n0)) * W) + l] = meas_0
-                    fbb[np.uint64((2 * (n - n0) + 1) * W) + l] = meas_1
+                    R[np.uint64((RFB + 2 * m) * W) + l] = meas_0
+                    R[np.uint64((RFB + 2 * m + 1) * W) + l] = meas_1
                     R[np.uint64((RVM + 2 * m) * W) + l] = vm_0
                     R[np.uint64((RVM + 2 * m + 1) * W) + l] = vm_1
                     R[np.uint64((RVM + 2 * mr) * W) + l] = vm_0
@@ -1547,7 +1576,7 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
                 d = rows[s0 + l]
                 for a in range(2):
                     for t in range(nb):
-                        fb[d, a, n0 + t] = fbb[(2 * t + a) * W + l]
+                        fb[d, a, n0 + t] = R[(RFB + 2 * t + a) * W + l]
         for l in range(s1 - s0):
             d = rows[s0 + l]
             for a in range(2):
@@ -1559,7 +1588,7 @@ def _lock2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
 
 
 #: positions of the per-run inputs in :func:`specialise`'s tuple (after ``dims``)
-_SHARED = {"ref": 1, "sin_t": 6, "cos_t": 7, "kappa": 8, "pos_gain": 19, "fb_table": 21}
+_SHARED = {"sin_t": 6, "cos_t": 7, "kappa": 8, "pos_gain": 19, "fb_table": 21}
 _OPTIONAL_ZERO = (4, 18, 20, 22, 24, 25, 26)      # ff, tk, backlash, quantum, noises
 _FILTERS = (9, 10, 11, 12, 13, 14, 15, 16)         # f1n f1d f2n f2d vn vd gn gd
 
@@ -1600,7 +1629,7 @@ _OPTIONAL = (3, 4, 6, 9, 10, 11, 12, 18, 20, 22, 24, 25, 26)
 
 
 def closed_loop_batch(runs, *, threads=None):
-    """Run several closed loops of one reference in one call, in parallel across cores.
+    """Run several closed loops of one length in one call, in parallel across cores.
 
     Two-axis runs go through the lockstep kernel (:func:`_lock2`): runs with the same
     specialisation (filter orders and dead times, blocks switched on) are advanced
@@ -1611,10 +1640,12 @@ def closed_loop_batch(runs, *, threads=None):
     ----------
     runs : sequence of tuples
         Each the 32 inputs of :func:`closed_loop` (without its outputs), e.g. what
-        :func:`dbbkit.sim.simulate.kernel_inputs` returns; every run must share the
-        reference, the path geometry, the configuration (open/closed loop, DDOB, CCC),
-        ``pos_gain`` and ``fb_table``. Plants and designs (gains, filters of any order,
-        friction, backlash, quantum, noise) may differ per run.
+        :func:`dbbkit.sim.simulate.kernel_inputs` returns; every run must have the same
+        axes and samples, and share the path geometry, the configuration (open/closed
+        loop, DDOB, CCC), ``pos_gain`` and ``fb_table``. Plants and designs (gains,
+        filters of any order, friction, backlash, quantum, noise) and, for two-axis
+        runs, the reference and commands may differ per run (the other runs are batched
+        per reference).
     threads : int, optional
         Threads at once (default one per core, at most one per chunk of runs); each runs
         a contiguous slice of the chunks in the compiled, GIL-free loop.
@@ -1645,6 +1676,9 @@ def closed_loop_batch(runs, *, threads=None):
                                                  np.array_equal(x, y))
             if not same:
                 raise ValueError(f"closed_loop_batch: every run must share {name}")
+        if sp[1].shape != first[1].shape:
+            raise ValueError("closed_loop_batch: every run must have the same axes and "
+                             "samples")
         for i in (3, 9):   # kp (closed loop) and f1n (DDOB) present in all or none
             if (sp[i] is None) != (first[i] is None):
                 raise ValueError("closed_loop_batch: every run must use the same "
@@ -1660,7 +1694,11 @@ def closed_loop_batch(runs, *, threads=None):
             groups.setdefault(key, []).append(d)
         else:
             rest.append(d)
-    if not groups:
+    by_ref: dict = {}                 # the padded loop: one batch per reference
+    for d in rest:
+        key = next((k for k in by_ref if np.array_equal(specs[k][1], specs[d][1])), d)
+        by_ref.setdefault(key, []).append(d)
+    if not groups and len(by_ref) == 1:
         return _padded_batch(specs, n_thr)
     fb = np.empty((n_runs, n_ax, n_s))
     vmax = np.empty((n_runs, n_ax))
@@ -1676,7 +1714,7 @@ def closed_loop_batch(runs, *, threads=None):
         for c0 in range(0, len(idx), per * LANES):
             jobs.append((args, (fb, rows, vmax, cmax), c0, min(c0 + per * LANES, len(idx))))
     with _vectoriser_limits():
-        if len(jobs) == 1 or n_thr == 1:
+        if len(jobs) <= 1 or n_thr == 1:
             for args, outs, a, b in jobs:
                 _lock2(*args, *outs, a, b)
         else:
@@ -1685,48 +1723,36 @@ def closed_loop_batch(runs, *, threads=None):
                 for j in [pool.submit(_lock2, *args, *outs, a, b)
                           for args, outs, a, b in jobs]:
                     j.result()
-    if rest:
+    for rest in by_ref.values():
         fb[rest], vmax[rest], cmax[rest] = _padded_batch([specs[d] for d in rest], n_thr)
     return fb, vmax, cmax
 
 
 def _stack_group(specs):
     """The arguments of :func:`_lock2` for runs of one specialisation (equal ``dims`` and
-    blocks): per-run inputs stacked on a leading run axis; the per-sample ones (``rz``
-    and those of ``ff``, ``tk`` and the noises that are not None) in one array ``io``
-    (chunks of :data:`LANES` runs, samples, columns, lanes), the feedback columns
-    first, the runs padded with the last one to a multiple of :data:`LANES`."""
+    blocks): per-run inputs stacked on a leading run axis; a per-sample input the same in
+    every run as one (A, N) array, else stacked (D, A, N) with its columns in ``dims``."""
     first = specs[0]
     cols = list(zip(*specs))
-    n_runs = len(specs)
-    n_ch = -(-n_runs // LANES)
-    n_ax, n_s = first[1].shape
     out = list(first)
     for i in (3, 9, 10, 11, 12, 13, 14, 15, 16, 17, 20, 22, 23):
         if first[i] is not None:
             out[i] = np.ascontiguousarray(np.stack(cols[i]))
     out[5] = np.array(cols[5], dtype=float)
     col = {}
-    for i in (2, 4, 18, 24, 25, 26):                  # rz, ff, tk, nfb, nvel, ncur
+    for i in (2, 4, 18, 24, 25, 26, 1):       # rz, ff, tk, nfb, nvel, ncur, ref
         x = first[i]
         if x is None:
             continue
-        if all(y is x or np.array_equal(y, x) for y in cols[i]):
+        if (i == 1 and (first[6] is None or first[3] is None)) or all(
+                y is x or np.array_equal(y, x) for y in cols[i]):
             out[i] = np.ascontiguousarray(x)          # shared: read once per sample
         else:
             col[i] = 2 * len(col)
-    n_col = max(2 * len(col), 1)
-    io = np.empty((n_ch, n_s if col else 1, n_col, LANES))
-    for i, c in col.items():
-        for d in range(n_ch * LANES):
-            x = cols[i][min(d, n_runs - 1)]
-            io[d // LANES, :, c:c + 2, d % LANES] = x.T
+            out[i] = np.ascontiguousarray(np.stack(cols[i]))     # (D, 2, N): per run
     out[0] = first[0] + (_tag(LANES),) + tuple(_tag(col.get(i, 0)) for i in (
-        2, 4, 18, 24, 25, 26)) + (_tag(n_col),)
-    io = io.reshape(-1)
-    for i in col:                                     # per lane: a flag for the kernel
-        out[i] = io
-    return out + [io]
+        2, 4, 18, 24, 25, 26, 1)) + (_tag(2 * len(col)),)
+    return out
 
 
 def _padded_batch(specs, n_thr):

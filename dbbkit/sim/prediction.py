@@ -163,11 +163,21 @@ def objective_metrics(case: ReplayCase, des: ControllerDesign, *, controller: st
     ref = {a: case.reference[a] + off.get(a, 0.0) for a in case.axes}
     sim = run_closed_loop(pl, des, controller, ref, metadata=None, seed=seed,
                           geometry=case.geometry)
+    return _metrics_of(case, off, {a: np.asarray(sim[f"{a}_fb"]) for a in case.axes},
+                       {a: float(np.max(np.abs(sim[f"{a}_vcmd"]))) for a in case.axes},
+                       {a: float(np.max(np.abs(sim[f"{a}_cur"]))) for a in case.axes})
+
+
+def _metrics_of(case: ReplayCase, off: Mapping[str, float], fb_mm: Mapping[str, np.ndarray],
+                vcmd_max: Mapping[str, float], cur_max: Mapping[str, float]
+                ) -> dict[str, float]:
+    """:func:`objective_metrics` of one replay from its feedback (in the shifted frame) and
+    its actuator maxima."""
     w = case.window
     out: dict[str, float] = {}
     fb = {}
     for a in case.axes:
-        fb[a] = np.asarray(sim[f"{a}_fb"]) - off.get(a, 0.0)
+        fb[a] = fb_mm[a] - off.get(a, 0.0)
         e = (case.reference[a] - fb[a])[w] * MM_TO_UM
         out[f"tracking_{a}_max_um"] = float(np.max(np.abs(e)))
         out[f"tracking_{a}_rms_um"] = float(np.sqrt(np.mean(e * e)))
@@ -175,9 +185,32 @@ def objective_metrics(case: ReplayCase, des: ControllerDesign, *, controller: st
     out["contour_max_um"] = float(np.max(np.abs(ce)))
     out["contour_rms_um"] = float(np.sqrt(np.mean(ce * ce)))
     for a in case.axes:
-        out[f"vcmd_{a}_max_rpm"] = float(np.max(np.abs(sim[f"{a}_vcmd"])))
-        out[f"cur_{a}_max"] = float(np.max(np.abs(sim[f"{a}_cur"])))
+        out[f"vcmd_{a}_max_rpm"] = float(vcmd_max[a])
+        out[f"cur_{a}_max"] = float(cur_max[a])
     return out
+
+
+def _objective_metrics_batch(case: ReplayCase, des: ControllerDesign, controller: str,
+                             jobs: Sequence[tuple[PlantModel, Mapping[str, float], int]]
+                             ) -> list[dict[str, float]]:
+    """:func:`objective_metrics` of ``(plant, offset_mm, seed)`` jobs, all replayed in one
+    call of the batched kernel (:func:`dbbkit.sim.kernel.closed_loop_batch`, whose runs
+    give the numbers of their own single runs)."""
+    from dbbkit.sim.kernel import closed_loop_batch
+    from dbbkit.sim.simulate import kernel_inputs
+
+    runs = []
+    for pl, off, seed in jobs:       # no memo: the references (and so NC's torque) differ
+        ref = {a: case.reference[a] + off.get(a, 0.0) for a in case.axes}
+        inp = kernel_inputs(pl, des, controller, ref, metadata=None, seed=seed,
+                            geometry=case.geometry)
+        runs.append(inp.args)
+    axes = [a for a in ("x", "y", "z") if a in case.axes]
+    fb, vmax, cmax = closed_loop_batch(runs)
+    return [_metrics_of(case, off, {a: fb[k, i] for i, a in enumerate(axes)},
+                        {a: vmax[k, i] for i, a in enumerate(axes)},
+                        {a: cmax[k, i] for i, a in enumerate(axes)})
+            for k, (_, off, _) in enumerate(jobs)]
 
 
 # ---- draws of the identified plant -------------------------------------------------------
@@ -281,16 +314,17 @@ def predict_intervals(case: ReplayCase, des: ControllerDesign, profile: MachineP
     ci95 : dict of str to list of float
         Metric -> ``[lo, hi]``.
     """
-    nominal = objective_metrics(case, des, controller=controller)
     draws = list(plants) if plants is not None else draw_plants(profile, case.plant, n_draws,
                                                                 seed=seed)
     rng = np.random.default_rng([int(seed), 11])
     q = case.quantum_mm
-    vals: dict[str, list[float]] = {m: [] for m in nominal}
+    jobs = [(case.plant, {a: 0.0 for a in case.axes}, 0)]        # the nominal prediction
     for k, pl in enumerate(draws):
         off = {a: float(rng.uniform(-0.5, 0.5)) * q for a in case.axes} if q > 0 else None
-        m = objective_metrics(case, des, controller=controller, plant=pl, offset_mm=off,
-                              seed=seed + 1 + k)
+        jobs.append((pl, {a: 0.0 for a in case.axes} if off is None else off, seed + 1 + k))
+    nominal, *per_draw = _objective_metrics_batch(case, des, controller, jobs)
+    vals: dict[str, list[float]] = {m: [] for m in nominal}
+    for m in per_draw:
         for key, v in m.items():
             vals[key].append(v)
     ci: dict[str, list[float]] = {}

@@ -449,3 +449,31 @@ def test_lockstep_noise_backlash_linear_scale_and_mixed_batches(monkeypatch):
         np.testing.assert_array_equal(vmax[d], np.abs(out[1]).max(axis=1))
     out = _single(tuple(odd))
     np.testing.assert_allclose(fb[-1], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
+
+
+def test_lockstep_runs_with_their_own_references(monkeypatch):
+    """Runs of one length with their own references (a quantiser phase per run, as the
+    prediction intervals draw them): bit-identical per run; runs the padded loop takes are
+    batched per reference."""
+    base = _full_two_axis_run(monkeypatch)
+    rng = np.random.default_rng(11)
+    runs = []
+    for a in _spread(base, 6, rng, per_run_inputs=False):
+        a = list(a)
+        off = rng.uniform(-5e-4, 5e-4, size=(2, 1))
+        a[0] = base[0] + off
+        a[1] = base[1] + off
+        a[27] = base[27] + off[:, 0]
+        runs.append(tuple(a))
+    _assert_bits(runs, threads=1)
+    odd = []
+    for r in runs[1:3]:                              # the generic loop, two references
+        r = list(r)
+        r[20] = np.array(r[20], float)
+        r[20][0, 2] = 2.0 * r[20][0, 0] + 0.1
+        odd.append(tuple(r))
+    fb, _, _ = kernel.closed_loop_batch([runs[0]] + odd + [runs[3]])
+    for d, args in enumerate([runs[0]] + odd + [runs[3]]):
+        out = _single(args)
+        np.testing.assert_allclose(fb[d], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
+    np.testing.assert_array_equal(fb[0], _single(runs[0])[0])

@@ -191,3 +191,27 @@ def test_batched_objective_equals_the_per_run_objective(profile, logs):
             assert set(ma) == set(mb)
             for k in ma:
                 assert ma[k] == pytest.approx(mb[k], abs=1e-9), k
+
+
+def test_batched_intervals_equal_the_draws_replayed_one_by_one(profile, logs):
+    """predict_intervals replays the nominal plant and every draw (its own plant, quantiser
+    phase and noise seed) in one batched kernel call: the numbers are exactly those of
+    objective_metrics run draw by draw."""
+    from dbbkit.sim.prediction import draw_plants, objective_metrics, predict_intervals
+    case = tu.make_case(logs[0], profile)
+    des = design(profile)
+    draws = draw_plants(profile, case.plant, 5, seed=3)
+    nominal, ci = predict_intervals(case, des, profile, plants=draws, seed=3)
+    assert nominal == objective_metrics(case, des)
+    rng = np.random.default_rng([3, 11])
+    q = case.quantum_mm
+    assert q > 0
+    vals = {m: [] for m in nominal}
+    for k, pl in enumerate(draws):
+        off = {a: float(rng.uniform(-0.5, 0.5)) * q for a in case.axes}
+        for m, v in objective_metrics(case, des, plant=pl, offset_mm=off,
+                                      seed=3 + 1 + k).items():
+            vals[m].append(v)
+    for m, v in vals.items():
+        lo, hi = np.percentile(np.asarray(v), [2.5, 97.5])
+        assert ci[m] == [float(max(min(lo, nominal[m]), 0.0)), float(max(hi, nominal[m]))]
