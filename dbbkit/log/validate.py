@@ -14,13 +14,12 @@ Policy
 """
 from __future__ import annotations
 
-import weakref
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from dbbkit.errors import LogValidationError
-from dbbkit.log.model import AXES, ServoLog, is_sealed
+from dbbkit.log.model import AXES, ServoLog
 
 JUMP_FACTOR = 1.5
 JITTER_WARN = 0.01
@@ -125,34 +124,6 @@ def _steps(dt: np.ndarray, ref: float, median: float) -> Timing:
                   first_jump_sample=int(jumps[0]) + 2 if jumps.size else None)
 
 
-#: sealed arrays a reader found to hold only finite values while it decoded them, by id
-#: (weak: an entry ends with its array); sealed memory never changes, so it cannot go stale
-_FINITE: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
-
-
-def mark_finite(arr: np.ndarray) -> np.ndarray:
-    """Record that the sealed array ``arr`` holds only finite values, so that
-    :func:`validate_log` does not read it again for NaN or inf.
-
-    A reader calls it when it checked the values while they were in the core's cache
-    (the Parquet reader sums each page as it copies it). An array that is not sealed
-    (:func:`dbbkit.log.model.is_sealed`) is not recorded: its values could still change.
-
-    Parameters
-    ----------
-    arr : numpy.ndarray
-        A sealed signal whose every value the caller found finite.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``arr``.
-    """
-    if is_sealed(arr):
-        _FINITE[id(arr)] = arr
-    return arr
-
-
 def _median_near(dt: np.ndarray, period: float, tolerance: float) -> bool:
     """True when the median of ``dt`` is certainly within ``tolerance`` (relative) of
     ``period``, decided by counting (no sort): both middle order statistics lie inside the
@@ -247,8 +218,6 @@ def validate_log(log: ServoLog, *, allow_time_jumps: bool = False) -> ServoLog:
     if n < 2:
         raise LogValidationError(f"log has {n} sample(s); at least 2 are needed", path=path)
     for name, arr in cols.items():
-        if _FINITE.get(id(arr)) is arr:  # checked by its reader (see mark_finite)
-            continue
         with np.errstate(all="ignore"):
             if np.isfinite(arr.sum()):  # a finite sum has no NaN/inf terms (fast path)
                 continue

@@ -10,17 +10,14 @@ the ``dbbkit`` key is read if its columns carry canonical names.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from dbbkit.errors import LogParseError
 from dbbkit.log.formats._arrow import sealed_column
-from dbbkit.log.formats._pqplain import plain_layout, read_plain_doubles
 from dbbkit.log.logformat import LogFormat
-from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog, seal_array
-from dbbkit.log.validate import mark_finite
+from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog
 
 MAGIC = b"PAR1"
 KEY = b"dbbkit"
@@ -55,10 +52,7 @@ def read(path: Path) -> ServoLog:
     -------
     ServoLog
         Its signals are the Arrow buffers the columns were decoded into (sealed read-only
-        views, no copy). A float64 column in the plain layout dbbkit writes is decoded
-        straight from its pages (:mod:`dbbkit.log.formats._pqplain`, all row groups into
-        one buffer); any other column by Arrow (float64 in one row group without a copy,
-        others converted).
+        views, no copy) when a column is float64 in one row group; others are converted.
 
     Raises
     ------
@@ -124,50 +118,21 @@ def _read_columns(pf, schema, path: Path) -> dict[str, np.ndarray]:
         if not pa.types.is_floating(typ) and not pa.types.is_integer(typ):
             raise LogParseError(f"column must be numeric, got {typ}", path=path, field=name)
     columns: dict[str, np.ndarray] = {}
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        fd = None  # Arrow opened it: let Arrow read it and word any error
-    try:
-        layout = plain_layout(fd, os.fstat(fd).st_size) if fd is not None else None
-        buffer = None
-        for name in names:
-            # one column at a time in this thread: the memory of a read peaks near the
-            # decoded arrays plus one page (one column's pages through Arrow), and read_log
-            # hashes the file meanwhile in another
-            values = None
-            if layout is not None and name in layout and pa.types.is_float64(
-                    schema.field(name).type):
-                chunks, rows, max_def = layout[name]
-                if rows == pf.metadata.num_rows:
-                    values, buffer, finite = read_plain_doubles(fd, chunks, rows, max_def,
-                                                                buffer)
-            if values is None:
-                columns[name] = _arrow_column(pf, name, path)
-            else:
-                columns[name] = seal_array(values, name)
-                if finite:
-                    mark_finite(columns[name])
-                del values
-    finally:
-        if fd is not None:
-            os.close(fd)
+    for name in names:
+        # one column at a time in this thread: the memory of a read peaks near the decoded
+        # arrays plus one column's pages, and read_log hashes the file meanwhile in another
+        try:
+            col = pf.read(columns=[name], use_threads=False).column(0)
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path,
+                                field=name) from None
+        if col.null_count:
+            raise LogParseError(f"column has {col.null_count} null value(s); dbbkit does not "
+                                f"fill gaps", path=path, field=name)
+        # the signal is the Arrow buffer itself (sealed read-only view, no copy)
+        columns[name] = sealed_column(col, name)
+        del col
     return columns
-
-
-def _arrow_column(pf, name: str, path: Path) -> np.ndarray:
-    """Column ``name`` of the open ``ParquetFile`` ``pf`` decoded by Arrow, sealed."""
-    import pyarrow as pa
-    try:
-        col = pf.read(columns=[name], use_threads=False).column(0)
-    except (pa.ArrowException, OSError, ValueError) as exc:
-        raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path,
-                            field=name) from None
-    if col.null_count:
-        raise LogParseError(f"column has {col.null_count} null value(s); dbbkit does not "
-                            f"fill gaps", path=path, field=name)
-    # the signal is the Arrow buffer itself (sealed read-only view, no copy)
-    return sealed_column(col, name)
 
 
 def write(log: ServoLog, path: Path, *, compression: str = "lz4") -> None:
