@@ -1593,6 +1593,10 @@ _OPTIONAL_ZERO = (4, 18, 20, 22, 24, 25, 26)      # ff, tk, backlash, quantum, n
 _FILTERS = (9, 10, 11, 12, 13, 14, 15, 16)         # f1n f1d f2n f2d vn vd gn gd
 
 
+#: runs in a chunk below which the lockstep kernel is not used (the chunk's runs run one
+#: by one in :func:`_loop2`): a chunk costs about as much as this many single runs
+_LOCK_FILL = 12
+
 #: LLVM loop-vectoriser limits raised while the lockstep kernel compiles (name, value,
 #: LLVM's default, restored after): its lane loop reads and writes a few arrays at many
 #: offsets, and the runtime overlap checks that this needs exceed the default limits,
@@ -1633,8 +1637,9 @@ def closed_loop_batch(runs, *, threads=None):
 
     Two-axis runs go through the lockstep kernel (:func:`_lock2`): runs with the same
     specialisation (filter orders and dead times, blocks switched on) are advanced
-    :data:`LANES` at a time, vectorised across the runs; any other run (one or three
-    axes, friction outside the branch-free Karnopp form) through :func:`_batch`.
+    :data:`LANES` at a time, vectorised across the runs (a last chunk of fewer than
+    :data:`_LOCK_FILL` runs runs them one by one); any other run (one or three axes,
+    friction outside the branch-free Karnopp form) through :func:`_batch`.
 
     Parameters
     ----------
@@ -1694,11 +1699,25 @@ def closed_loop_batch(runs, *, threads=None):
             groups.setdefault(key, []).append(d)
         else:
             rest.append(d)
-    by_ref: dict = {}                 # the padded loop: one batch per reference
-    for d in rest:
-        key = next((k for k in by_ref if np.array_equal(specs[k][1], specs[d][1])), d)
-        by_ref.setdefault(key, []).append(d)
-    if not groups and len(by_ref) == 1:
+    # a chunk of fewer than _LOCK_FILL runs costs more than its runs one by one: the last
+    # such chunk of a group runs _loop2 per run (the group's runs have equal filters)
+    loose = [rest] if rest else []
+    for key in list(groups):
+        idx = groups[key]
+        cut = len(idx) if len(idx) % LANES >= _LOCK_FILL else len(idx) - len(idx) % LANES
+        if cut < len(idx):
+            loose.append(idx[cut:])
+        if cut:
+            groups[key] = idx[:cut]
+        else:
+            del groups[key]
+    by_ref: dict = {}                 # the padded loop: one batch per reference and list
+    for j, part in enumerate(loose):
+        for d in part:
+            key = next((k for k in by_ref if k[0] == j and
+                        np.array_equal(specs[k[1]][1], specs[d][1])), (j, d))
+            by_ref.setdefault(key, []).append(d)
+    if not groups and len(by_ref) == 1:          # one batch of every run, in order
         return _padded_batch(specs, n_thr)
     fb = np.empty((n_runs, n_ax, n_s))
     vmax = np.empty((n_runs, n_ax))

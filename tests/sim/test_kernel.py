@@ -400,11 +400,12 @@ def _spread(base, n_runs, rng, *, per_run_inputs):
     return runs
 
 
-@pytest.mark.parametrize("n_runs", [1, 5, 16, 21])
+@pytest.mark.parametrize("n_runs", [1, 5, 13, 16, 21, 30])
 def test_lockstep_runs_are_bit_identical_to_single_calls(monkeypatch, n_runs):
     """Runs differing in gains, friction, plant gain, ZPETC command and known torque: every
     run's feedback and maxima are exactly those of its own closed_loop call, for run
-    counts below, at and above the lane count (padding lanes discarded)."""
+    counts below, at and above the lane count (padding lanes discarded; a last chunk of
+    fewer than _LOCK_FILL runs runs one by one)."""
     base = _full_two_axis_run(monkeypatch)
     runs = _spread(base, n_runs, np.random.default_rng(n_runs), per_run_inputs=n_runs != 5)
     assert kernel._two_axis(kernel.specialise(*runs[0]))
@@ -458,7 +459,7 @@ def test_lockstep_runs_with_their_own_references(monkeypatch):
     base = _full_two_axis_run(monkeypatch)
     rng = np.random.default_rng(11)
     runs = []
-    for a in _spread(base, 6, rng, per_run_inputs=False):
+    for a in _spread(base, 13, rng, per_run_inputs=False):
         a = list(a)
         off = rng.uniform(-5e-4, 5e-4, size=(2, 1))
         a[0] = base[0] + off
