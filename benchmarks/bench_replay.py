@@ -311,11 +311,11 @@ def lockstep_section(kargs, v1, n_runs=16, rounds=7, asm=False):
         a[20] = kargs[20] * rng.uniform(0.8, 1.2, size=kargs[20].shape)
         a[1] = kargs[1] + 1e-5 * rng.standard_normal(kargs[1].shape)
         runs.append(tuple(a))
-    kernel.closed_loop_batch(runs[:1], threads=1)            # compile (or load) first
+    kernel.closed_loop_batch(runs, threads=1, lockstep=True)  # compile (or load) first
     lock, single, first = [], [], []
     for _ in range(rounds):
         t0 = time.process_time()
-        kernel.closed_loop_batch(runs, threads=1)
+        kernel.closed_loop_batch(runs, threads=1, lockstep=True)
         lock.append(time.process_time() - t0)
         out = _fresh(kargs)
         t0 = time.process_time()

@@ -1632,14 +1632,18 @@ class _vectoriser_limits:
 _OPTIONAL = (3, 4, 6, 9, 10, 11, 12, 18, 20, 22, 24, 25, 26)
 
 
-def closed_loop_batch(runs, *, threads=None):
+def closed_loop_batch(runs, *, threads=None, lockstep=False):
     """Run several closed loops of one length in one call, in parallel across cores.
 
-    Two-axis runs go through the lockstep kernel (:func:`_lock2`): runs with the same
+    By default every run goes through :func:`_batch` (two-axis runs through
+    :func:`_loop2`), slices of the runs in GIL-free threads. With ``lockstep=True``,
+    two-axis runs go through the lockstep kernel (:func:`_lock2`): runs with the same
     specialisation (filter orders and dead times, blocks switched on) are advanced
     :data:`LANES` at a time, vectorised across the runs (a last chunk of fewer than
-    :data:`_LOCK_FILL` runs runs them one by one); any other run (one or three axes,
-    friction outside the branch-free Karnopp form) through :func:`_batch`.
+    :data:`_LOCK_FILL` runs runs them one by one). It is not the default: end to end it
+    measured 0.8-0.9x the speed of the runs one by one when each run has its own
+    commands (the stacking of per-run inputs costs what the vectorised loop saves), and
+    each new specialisation costs about 10 s of compilation on first use.
 
     Parameters
     ----------
@@ -1654,6 +1658,8 @@ def closed_loop_batch(runs, *, threads=None):
     threads : int, optional
         Threads at once (default one per core, at most one per chunk of runs); each runs
         a contiguous slice of the chunks in the compiled, GIL-free loop.
+    lockstep : bool
+        Advance two-axis runs of one specialisation together in :func:`_lock2`.
 
     Returns
     -------
@@ -1694,7 +1700,7 @@ def closed_loop_batch(runs, *, threads=None):
     groups: dict = {}
     rest = []
     for d, sp in enumerate(specs):
-        if JIT_ENABLED and _two_axis(sp):
+        if JIT_ENABLED and lockstep and _two_axis(sp):
             key = (sp[0], tuple(sp[i] is None for i in _OPTIONAL))
             groups.setdefault(key, []).append(d)
         else:

@@ -374,7 +374,7 @@ def _single(args):
 
 def _assert_bits(runs, **kw):
     """closed_loop_batch gives every run the bits of its own closed_loop call."""
-    fb, vmax, cmax = kernel.closed_loop_batch(runs, **kw)
+    fb, vmax, cmax = kernel.closed_loop_batch(runs, lockstep=True, **kw)
     for d, args in enumerate(runs):
         out = _single(args)
         np.testing.assert_array_equal(fb[d], out[0])
@@ -443,7 +443,7 @@ def test_lockstep_noise_backlash_linear_scale_and_mixed_batches(monkeypatch):
     odd[20] = np.array(runs[5][20], float)
     odd[20][0, 2] = 2.0 * odd[20][0, 0] + 0.1        # c_neg > c_pos: the generic loop
     mixed = runs[:3] + [tuple(other)] + runs[3:6] + [tuple(other)]
-    fb, vmax, cmax = kernel.closed_loop_batch(mixed + [tuple(odd)], threads=2)
+    fb, vmax, cmax = kernel.closed_loop_batch(mixed + [tuple(odd)], threads=2, lockstep=True)
     for d, args in enumerate(mixed):
         out = _single(args)
         np.testing.assert_array_equal(fb[d], out[0])
@@ -473,7 +473,7 @@ def test_lockstep_runs_with_their_own_references(monkeypatch):
         r[20] = np.array(r[20], float)
         r[20][0, 2] = 2.0 * r[20][0, 0] + 0.1
         odd.append(tuple(r))
-    fb, _, _ = kernel.closed_loop_batch([runs[0]] + odd + [runs[3]])
+    fb, _, _ = kernel.closed_loop_batch([runs[0]] + odd + [runs[3]], lockstep=True)
     for d, args in enumerate([runs[0]] + odd + [runs[3]]):
         out = _single(args)
         np.testing.assert_allclose(fb[d], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
