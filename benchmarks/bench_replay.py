@@ -18,12 +18,15 @@ median of ``--rounds`` runs, each followed by a run of the first generic kernel
 ``ratio_vs_first_kernel`` is the median of the per-round ratios, so both see the same load
 (the 1-minute load average is printed with it).
 Batched and objective-only figures (second section): the batched entry
-:func:`dbbkit.sim.kernel.closed_loop_batch` on copies of the same run (ratio to one
-``closed_loop`` call); the lockstep kernel on 16 runs with their own gains, friction and
-commands (``batch_lockstep_steps_per_s_per_core``, with its ratios to one ``closed_loop``
-call and to the first generic kernel in the same rounds); and :func:`dbbkit.sim.objective.replay_objectives` on a 6 s R50
-circle sample log (``objective_replays_per_s``, per core; ratio to a ServoLog + analyze per
-design measured in the same run).
+:func:`dbbkit.sim.kernel.closed_loop_batch` on copies of the same run, one thread and one
+per core (ratios to one ``closed_loop`` call, and the threads' wall-time speed-up); the
+same entry on 16 runs with their own gains, friction and commands
+(``batch_own_inputs_steps_per_s_per_core``, also under the ``batch_lockstep_*`` keys of
+the lockstep kernel it replaced, with its ratios to one ``closed_loop`` call and to the
+first generic kernel in the same rounds); and
+:func:`dbbkit.sim.objective.replay_objectives` on a 6 s R50 circle sample log
+(``objective_replays_per_s``, per core; ratio to a ServoLog + analyze per design measured
+in the same run).
 
 Targets on one core of this machine: >= 50 M steps/s, >= 2500x python-control per step,
 >= 200 objective-only replays of the 6 s circle per second.
@@ -251,11 +254,12 @@ def _replay_section(sample_dir):
 
 
 # ---- batched and objective-only replays -------------------------------------------------------
-def batch_section(kargs, n_runs=8):
+def batch_section(kargs, n_runs=8, rounds=5):
     """The kernel's batched entry on ``n_runs`` copies of the full-controller run of 10^5
-    samples (gains
-    perturbed by a few per cent per run), one thread and one per core; steps per second
-    of CPU (per core) and of wall time (all cores), as ratios to one ``closed_loop``."""
+    samples (gains perturbed by a few per cent per run), one thread and one per core,
+    alternating for ``rounds`` rounds (medians); steps per second of CPU (per core) and
+    of wall time (all cores), as ratios to one ``closed_loop`` call, and the wall-time
+    speed-up of the threads over one thread (the median of the per-round ratios)."""
     import os
 
     n = kargs[0].shape[1]
@@ -264,43 +268,53 @@ def batch_section(kargs, n_runs=8):
         a = list(kargs[:32])
         a[2] = kargs[2] * (1.0 + 0.01 * d)
         runs.append(tuple(a))
-    kernel.closed_loop_batch(runs[:1], threads=1)                 # compiled already
+    cores = os.cpu_count() or 1
+    kernel.closed_loop_batch(runs[:2], threads=cores)             # compiled already
     best_single = np.inf
     for _ in range(2):
         out = _fresh(kargs)
         t0 = time.process_time()
         kernel.closed_loop(*out)
         best_single = min(best_single, time.process_time() - t0)
-    t0 = time.process_time()
-    kernel.closed_loop_batch(runs, threads=1)
-    cpu1 = time.process_time() - t0
-    cores = os.cpu_count() or 1
-    w0, t0 = time.perf_counter(), time.process_time()
-    kernel.closed_loop_batch(runs, threads=cores)
-    wall_n, cpu_n = time.perf_counter() - w0, time.process_time() - t0
+    cpu1, wall1, wall_n, cpu_n = [], [], [], []
+    for _ in range(rounds):
+        w0, t0 = time.perf_counter(), time.process_time()
+        kernel.closed_loop_batch(runs, threads=1)
+        cpu1.append(time.process_time() - t0)
+        wall1.append(time.perf_counter() - w0)
+        w0, t0 = time.perf_counter(), time.process_time()
+        kernel.closed_loop_batch(runs, threads=cores)
+        wall_n.append(time.perf_counter() - w0)
+        cpu_n.append(time.process_time() - t0)
     single = n / best_single
-    per_core = n_runs * n / cpu1
-    all_cores = n_runs * n / wall_n
-    print(f"batched kernel: {n_runs} runs x {n} samples")
+    per_core = n_runs * n / float(np.median(cpu1))
+    all_cores = n_runs * n / float(np.median(wall_n))
+    speedup = float(np.median(np.array(wall1) / np.array(wall_n)))
+    print(f"batched kernel: {n_runs} runs x {n} samples (medians of {rounds} rounds, "
+          f"load average {os.getloadavg()[0]:.1f})")
     print(f"  one thread: {per_core:.4g} steps/s per core ({per_core / single:.2f}x one "
           f"closed_loop call, {single:.4g} steps/s)")
     print(f"  {cores} threads: {all_cores:.4g} steps/s wall ({all_cores / single:.2f}x one "
-          f"call; CPU {cpu_n:.2f} s)")
+          f"call; {speedup:.2f}x one thread's wall time; CPU {np.median(cpu_n):.3f} s in "
+          f"{np.median(wall_n):.3f} s wall)")
     return {"batch_runs": n_runs, "batch_steps_per_s_per_core": per_core,
             "batch_steps_per_s_wall": all_cores, "batch_threads": cores,
             "batch_ratio_vs_single_call": per_core / single,
-            "batch_wall_ratio_vs_single_call": all_cores / single}
+            "batch_wall_ratio_vs_single_call": all_cores / single,
+            "batch_threads_speedup": speedup}
 
 
-def lockstep_section(kargs, v1, n_runs=16, rounds=7, asm=False):
-    """The lockstep kernel (:func:`dbbkit.sim.kernel._lock2`, through
-    :func:`~dbbkit.sim.kernel.closed_loop_batch` on one thread): ``n_runs`` runs of the
-    full-controller run (10^5 samples) with their own position gains, CCC gain, friction
-    and ZPETC command (so every lane reads its own per-sample command), two-axis steps per
-    second of CPU; each round also runs one ``closed_loop`` call and the first generic
-    kernel on the same inputs, and the ratios are medians of the per-round ratios. With
-    ``asm``, compiles an uncached copy of the kernel and counts its packed and scalar
-    double-precision instructions (the vectorisation across runs)."""
+def own_inputs_section(kargs, v1, n_runs=16, rounds=7, asm=False):
+    """The batched entry (:func:`~dbbkit.sim.kernel.closed_loop_batch`, one thread) on
+    ``n_runs`` runs of the full-controller run (10^5 samples) with their own position
+    gains, CCC gain, friction and ZPETC command (each run reads its own per-sample
+    command), two-axis steps per second of CPU; each round also runs one ``closed_loop``
+    call and the first generic kernel on the same inputs, and the ratios are medians of
+    the per-round ratios. (The ``batch_lockstep_*`` keys are this figure: the lockstep
+    kernel they once measured is gone, the runs go one by one, ``batch_lockstep_lanes``
+    is 1.) With ``asm``, compiles uncached copies of the two-axis loop (the single call's
+    and the batch's specialisations) and counts their packed and scalar double-precision
+    instructions."""
     n = kargs[0].shape[1]
     rng = np.random.default_rng(5)
     runs = []
@@ -311,12 +325,12 @@ def lockstep_section(kargs, v1, n_runs=16, rounds=7, asm=False):
         a[20] = kargs[20] * rng.uniform(0.8, 1.2, size=kargs[20].shape)
         a[1] = kargs[1] + 1e-5 * rng.standard_normal(kargs[1].shape)
         runs.append(tuple(a))
-    kernel.closed_loop_batch(runs, threads=1, lockstep=True)  # compile (or load) first
-    lock, single, first = [], [], []
+    kernel.closed_loop_batch(runs[:1], threads=1)             # compiled already
+    batch, single, first = [], [], []
     for _ in range(rounds):
         t0 = time.process_time()
-        kernel.closed_loop_batch(runs, threads=1, lockstep=True)
-        lock.append(time.process_time() - t0)
+        kernel.closed_loop_batch(runs, threads=1)
+        batch.append(time.process_time() - t0)
         out = _fresh(kargs)
         t0 = time.process_time()
         kernel.closed_loop(*out)
@@ -326,50 +340,55 @@ def lockstep_section(kargs, v1, n_runs=16, rounds=7, asm=False):
             t0 = time.process_time()
             v1(*out)
             first.append(time.process_time() - t0)
-    lock, single = np.array(lock), np.array(single)
-    rate = n_runs * n / float(np.median(lock))
-    r_single = float(np.median(n_runs * single / lock))
-    r_first = float(np.median(n_runs * np.array(first) / lock)) if first else float("nan")
-    print(f"lockstep batch kernel: {n_runs} runs x {n} samples, one thread, "
-          f"{kernel.LANES} lanes (medians of {rounds} rounds, load average "
-          f"{os.getloadavg()[0]:.1f})")
+    batch, single = np.array(batch), np.array(single)
+    rate = n_runs * n / float(np.median(batch))
+    r_single = float(np.median(n_runs * single / batch))
+    r_first = float(np.median(n_runs * np.array(first) / batch)) if first else float("nan")
+    print(f"batch of runs with their own commands: {n_runs} runs x {n} samples, one "
+          f"thread (medians of {rounds} rounds, load average {os.getloadavg()[0]:.1f})")
     print(f"  {rate:.4g} steps/s per core ({1e9 / rate:.1f} ns per step); "
           f"{r_single:.2f}x one closed_loop call, {r_first:.2f}x the first generic kernel "
           f"(same rounds); target >= 5e7: {'met' if rate >= 5e7 else 'NOT met'}")
-    fig = {"batch_lockstep_runs": n_runs, "batch_lockstep_lanes": kernel.LANES,
+    fig = {"batch_own_inputs_runs": n_runs,
+           "batch_own_inputs_steps_per_s_per_core": rate,
+           "batch_own_inputs_ratio_vs_single_call": r_single,
+           "batch_own_inputs_ratio_vs_first_kernel": r_first,
+           "batch_lockstep_runs": n_runs, "batch_lockstep_lanes": 1,
            "batch_lockstep_steps_per_s_per_core": rate,
            "batch_lockstep_ratio_vs_single_call": r_single,
            "batch_lockstep_ratio_vs_first_kernel": r_first}
     if asm:
-        fig.update(_lockstep_asm(runs))
+        fig.update(_kernel_asm(kargs))
     return fig
 
 
-def _lockstep_asm(runs):
-    """Packed (vector) and scalar double-precision instructions of an uncached copy of the
-    lockstep kernel compiled for ``runs`` (LLVM's output for this CPU)."""
+def _kernel_asm(kargs):
+    """Packed (vector) and scalar double-precision instructions of uncached copies of the
+    two-axis loop compiled for ``kargs`` (LLVM's output for this CPU): the single call's
+    specialisation (every output) and the batch's (feedback and maxima only), with the
+    CPU seconds each took to compile."""
     import re
 
     import numba
 
-    spec = [kernel.specialise(*r) for r in runs]
-    args = kernel._stack_group(spec)
-    fb = np.empty((len(runs),) + runs[0][0].shape)
-    rows = np.arange(len(runs))
-    mx = np.empty((len(runs), 2))
-    fn = numba.njit(nogil=True, error_model="numpy")(kernel._lock2.py_func)
-    t0 = time.process_time()
-    with kernel._vectoriser_limits():
-        fn(*args, fb, rows, mx, mx.copy(), 0, len(runs))
-    t_compile = time.process_time() - t0
-    text = fn.inspect_asm(fn.signatures[0])
-    packed = len(re.findall(r"\tv\w+pd\s[^\n]*%[yz]mm", text))
-    scalar = len(re.findall(r"\tv?\w+sd\s", text))
-    wide = "zmm" if "zmm" in text else "ymm"
-    print(f"  compiled code: {packed} packed {wide} double instructions, {scalar} scalar; "
-          f"compile {t_compile:.1f} s CPU")
-    return {"batch_lockstep_packed_ops": packed, "batch_lockstep_scalar_ops": scalar,
-            "batch_lockstep_compile_seconds": t_compile}
+    spec = kernel.specialise(*kargs[:32])
+    n_ax, n = kargs[0].shape
+    fig = {}
+    for name, outs in (("kernel", [np.empty((n_ax, n)) for _ in range(5)] + [None]),
+                       ("batch_lockstep", [np.empty((n_ax, n))] + [None] * 4 +
+                        [np.empty((2, 2))])):
+        fn = numba.njit(nogil=True, error_model="numpy")(kernel._loop2.py_func)
+        t0 = time.process_time()
+        fn(*spec, *outs)
+        t_compile = time.process_time() - t0
+        text = fn.inspect_asm(fn.signatures[0])
+        packed = len(re.findall(r"\tv\w+pd\s[^\n]*%[xyz]mm", text))
+        scalar = len(re.findall(r"\tv?\w+sd\s", text))
+        print(f"  {name} loop: {packed} packed double instructions, {scalar} scalar; "
+              f"compile {t_compile:.1f} s CPU")
+        fig.update({f"{name}_packed_ops": packed, f"{name}_scalar_ops": scalar,
+                    f"{name}_compile_seconds": t_compile})
+    return fig
 
 
 def objective_section(sample_dir="sample_logs", n_designs=64):
@@ -448,7 +467,8 @@ def main(argv=None):
     p.add_argument("--py-samples", type=int, default=3000)
     p.add_argument("--control-samples", type=int, default=1000)
     p.add_argument("--asm", action="store_true",
-                   help="also compile an uncached lockstep kernel and count its vector ops")
+                   help="also compile uncached copies of the two-axis loop and count "
+                        "their vector ops")
     p.add_argument("--rounds", type=int, default=7,
                    help="kernel runs (medians are quoted), alternating with the first kernel")
     args = p.parse_args(argv)
@@ -545,7 +565,7 @@ def main(argv=None):
           f"{'met' if ctl_s_per_step / kernel_s_per_step >= 2500 else 'NOT met'}")
     k100 = _capture_args(plant, design, traj, min(n, 100_000))
     figures.update(batch_section(k100))
-    figures.update(lockstep_section(k100, v1, rounds=args.rounds, asm=args.asm))
+    figures.update(own_inputs_section(k100, v1, rounds=args.rounds, asm=args.asm))
     figures.update(objective_section(args.sample_dir))
     if not args.no_replay:
         figures.update(replay_section(args.sample_dir))

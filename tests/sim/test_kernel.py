@@ -358,7 +358,7 @@ def test_friction_outside_the_branch_free_model_runs_the_generic_loop(monkeypatc
     np.testing.assert_allclose(fb[0], old[0], rtol=0, atol=1e-12 * np.abs(old[0]).max())
 
 
-# ---- the lockstep kernel: many runs advanced together, bit-identical per run ------------------
+# ---- the batched entry: many runs in one call, bit-identical per run ------------------------
 def _full_two_axis_run(monkeypatch):
     (base,) = [r for r in _captured_runs(monkeypatch, _circle_runs("P+ZPETC+DDOB+CCC+NC"))
                if r[0].shape[0] == 2][:1]
@@ -374,7 +374,7 @@ def _single(args):
 
 def _assert_bits(runs, **kw):
     """closed_loop_batch gives every run the bits of its own closed_loop call."""
-    fb, vmax, cmax = kernel.closed_loop_batch(runs, lockstep=True, **kw)
+    fb, vmax, cmax = kernel.closed_loop_batch(runs, **kw)
     for d, args in enumerate(runs):
         out = _single(args)
         np.testing.assert_array_equal(fb[d], out[0])
@@ -400,34 +400,40 @@ def _spread(base, n_runs, rng, *, per_run_inputs):
     return runs
 
 
-@pytest.mark.parametrize("n_runs", [1, 5, 13, 16, 21, 30])
-def test_lockstep_runs_are_bit_identical_to_single_calls(monkeypatch, n_runs):
+@pytest.mark.parametrize("n_runs,threads", [(1, 1), (5, 1), (13, 2), (30, None)])
+def test_batch_runs_are_bit_identical_to_single_calls(monkeypatch, n_runs, threads):
     """Runs differing in gains, friction, plant gain, ZPETC command and known torque: every
-    run's feedback and maxima are exactly those of its own closed_loop call, for run
-    counts below, at and above the lane count (padding lanes discarded; a last chunk of
-    fewer than _LOCK_FILL runs runs one by one)."""
+    run's feedback and maxima are exactly those of its own closed_loop call, on one
+    thread and on several (runs handed out to whichever thread is free)."""
     base = _full_two_axis_run(monkeypatch)
     runs = _spread(base, n_runs, np.random.default_rng(n_runs), per_run_inputs=n_runs != 5)
     assert kernel._two_axis(kernel.specialise(*runs[0]))
-    fb = _assert_bits(runs, threads=1)
+    fb = _assert_bits(runs, threads=threads)
     if n_runs > 1:
         assert not np.array_equal(fb[0], fb[1])
 
 
 @pytest.mark.parametrize("variant", [0, 2, 5])
-def test_lockstep_on_other_orders_and_dead_times(monkeypatch, variant):
-    """Other filter orders and numerator dead times (V without a dead time included, which
-    the lockstep loop orders after the controller): bit-identical per run."""
+def test_batch_on_other_orders_and_dead_times(monkeypatch, variant):
+    """Other filter orders and numerator dead times (V without a dead time included):
+    bit-identical per run; so is a batch mixing two orders (padded to the longer at its
+    oldest delays)."""
     base = _vary(_full_two_axis_run(monkeypatch), np.random.default_rng(variant),
                  **VARIANTS[variant])
-    _assert_bits(_spread(base, 18, np.random.default_rng(7), per_run_inputs=True),
-                 threads=1)
+    runs = _spread(base, 6, np.random.default_rng(7), per_run_inputs=True)
+    _assert_bits(runs, threads=2)
+    longer = list(runs[1])
+    longer[17] = np.pad(runs[1][17], ((0, 0), (0, 2)))     # vd: two more delays
+    longer[17][:, -1] = 1e-4
+    mixed = [runs[0], tuple(longer), runs[2]]
+    _assert_bits(mixed, threads=2)
 
 
-def test_lockstep_noise_backlash_linear_scale_and_mixed_batches(monkeypatch):
-    """Noise, backlash and table-side feedback; one batch mixing two specialisations and
-    a run outside the branch-free friction form (the padded loop) keeps every run's
-    numbers and the order of the runs, on two threads."""
+def test_batch_noise_backlash_linear_scale_and_mixed_batches(monkeypatch):
+    """Noise, backlash and table-side feedback; a batch mixing two specialisations (with
+    and without backlash) keeps every run's bits and the order of the runs, on two
+    threads; with a run outside the branch-free friction form too, every run takes the
+    generic loop and keeps its numbers to rounding."""
     noisy = [r for r in _captured_runs(monkeypatch, KERNEL_CASES[
         "full, noise + backlash + linear scale"]) if r[0].shape[0] == 2][0]
     rng = np.random.default_rng(3)
@@ -443,16 +449,15 @@ def test_lockstep_noise_backlash_linear_scale_and_mixed_batches(monkeypatch):
     odd[20] = np.array(runs[5][20], float)
     odd[20][0, 2] = 2.0 * odd[20][0, 0] + 0.1        # c_neg > c_pos: the generic loop
     mixed = runs[:3] + [tuple(other)] + runs[3:6] + [tuple(other)]
-    fb, vmax, cmax = kernel.closed_loop_batch(mixed + [tuple(odd)], threads=2, lockstep=True)
-    for d, args in enumerate(mixed):
+    _assert_bits(mixed, threads=2)
+    fb, vmax, cmax = kernel.closed_loop_batch(mixed + [tuple(odd)], threads=2)
+    for d, args in enumerate(mixed + [tuple(odd)]):
         out = _single(args)
-        np.testing.assert_array_equal(fb[d], out[0])
-        np.testing.assert_array_equal(vmax[d], np.abs(out[1]).max(axis=1))
-    out = _single(tuple(odd))
-    np.testing.assert_allclose(fb[-1], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
+        np.testing.assert_allclose(fb[d], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
+        np.testing.assert_allclose(vmax[d], np.abs(out[1]).max(axis=1), rtol=1e-12)
 
 
-def test_lockstep_runs_with_their_own_references(monkeypatch):
+def test_batch_runs_with_their_own_references(monkeypatch):
     """Runs of one length with their own references (a quantiser phase per run, as the
     prediction intervals draw them): bit-identical per run; runs the padded loop takes are
     batched per reference."""
@@ -473,7 +478,7 @@ def test_lockstep_runs_with_their_own_references(monkeypatch):
         r[20] = np.array(r[20], float)
         r[20][0, 2] = 2.0 * r[20][0, 0] + 0.1
         odd.append(tuple(r))
-    fb, _, _ = kernel.closed_loop_batch([runs[0]] + odd + [runs[3]], lockstep=True)
+    fb, _, _ = kernel.closed_loop_batch([runs[0]] + odd + [runs[3]])
     for d, args in enumerate([runs[0]] + odd + [runs[3]]):
         out = _single(args)
         np.testing.assert_allclose(fb[d], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
