@@ -368,9 +368,83 @@ def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
+#: the normal equations of a fit are solved when the extreme eigenvalues of its unit-scaled
+#: Gram matrix are at most this far apart (otherwise the SVD least squares of the design)
+GRAM_CONDITION_MAX = 1e8
+
+
 def _fit(data: list[DirectionData], both: bool, cfg: dict,
          exclude: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray, dict[str, dict]]:
-    """Least squares over all directions; returns names, coefficients, per-dir columns."""
+    """Least squares over all directions; returns names, coefficients, per-dir columns.
+
+    Solved by the normal equations on unit-scaled columns with one step of iterative
+    refinement (:func:`_gram_solve`): the Gram matrix ``X'X`` and ``X'y`` of each
+    direction's design are kept with it, and the rows excluded from a fit (reversal
+    spikes, a few per cent) are subtracted from them, so a refit costs two products
+    with the design instead of a copy and an SVD. An ill-conditioned design (or block
+    means of more than ``MAX_FIT_ROWS`` rows) goes to the SVD least squares of
+    :func:`_fit_lstsq`.
+    """
+    names, per_dir = _design_columns(data, both, cfg)
+    parts = []
+    for d in data:
+        keep_n = d.radial_um.size - int(np.count_nonzero(exclude[d.direction])
+                                        if d.direction in exclude else 0)
+        if keep_n > MAX_FIT_ROWS:
+            return _fit_lstsq(data, both, cfg, exclude)
+        x, gram, xty = _stacked_gram(d, names, per_dir[d.direction])
+        ex = exclude.get(d.direction)
+        if ex is not None and ex.any():
+            xe, ye = x[ex], d.radial_um[ex]
+            gram, xty = gram - xe.T @ xe, xty - xe.T @ ye
+        else:
+            ex = None
+        parts.append((x, d.radial_um, ex, gram, xty))
+    gram = parts[0][3] if len(parts) == 1 else sum(p[3] for p in parts)
+    xty = parts[0][4] if len(parts) == 1 else sum(p[4] for p in parts)
+
+    def xt_residual(coef):  # X'(y - X coef) over the rows kept
+        out = None
+        for x, y, ex, _, _ in parts:
+            r = y - x @ coef
+            if ex is not None:
+                r[ex] = 0.0
+            g = r @ x
+            out = g if out is None else out + g
+        return out
+    coef = _gram_solve(gram, xty, xt_residual)
+    if coef is None:
+        return _fit_lstsq(data, both, cfg, exclude)
+    return names, coef, per_dir
+
+
+def _gram_solve(gram: np.ndarray, xty: np.ndarray, xt_residual) -> np.ndarray | None:
+    """Least-squares coefficients from the normal equations ``X'X b = X'y``.
+
+    The columns are scaled to a unit diagonal of ``X'X``; when the extreme eigenvalues
+    of that matrix are within ``GRAM_CONDITION_MAX`` of each other, ``b`` is solved
+    and improved by one step of iterative refinement, ``b += (X'X)^-1 X'(y - X b)``
+    (``xt_residual(b)`` computes ``X'(y - X b)`` from the design itself, so the
+    refined solution is the least-squares one to about the condition number of ``X``
+    times the rounding unit, as an orthogonal factorisation gives). Returns None for
+    a zero column or a worse conditioned matrix (the caller then takes the SVD).
+    """
+    diag = np.diag(gram)
+    if not np.all(diag > 0):
+        return None
+    s = np.sqrt(diag)
+    gs = gram / np.outer(s, s)
+    w = np.linalg.eigvalsh(gs)
+    if not w[0] > w[-1] / GRAM_CONDITION_MAX:
+        return None
+    coef = np.linalg.solve(gs, xty / s) / s
+    coef = coef + np.linalg.solve(gs, xt_residual(coef) / s) / s
+    return coef
+
+
+def _fit_lstsq(data: list[DirectionData], both: bool, cfg: dict,
+               exclude: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray, dict[str, dict]]:
+    """:func:`_fit` by the SVD least squares of the stacked design (unit-scaled columns)."""
     names, per_dir, a, b = _design(data, both, cfg, exclude)
     scale = np.sqrt(np.mean(a * a, axis=0))
     scale[scale == 0] = 1.0
@@ -394,14 +468,7 @@ def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str,
             ) -> tuple[list[str], dict[str, dict], np.ndarray, np.ndarray]:
     """Names, per-direction columns, stacked design matrix and right-hand side of
     :func:`_fit` (excluded rows dropped)."""
-    names: list[str] = []
-    per_dir = {}
-    for d in data:
-        cols = _columns(d, both, cfg)
-        per_dir[d.direction] = cols
-        for k in cols:
-            if k not in names:
-                names.append(k)
+    names, per_dir = _design_columns(data, both, cfg)
     rows, rhs = [], []
     for d in data:
         cols = per_dir[d.direction]
@@ -420,6 +487,34 @@ def _design(data: list[DirectionData], both: bool, cfg: dict, exclude: dict[str,
     if len(rows) == 1:
         return names, per_dir, rows[0], rhs[0]
     return names, per_dir, np.vstack(rows), np.concatenate(rhs)
+
+
+def _design_columns(data: list[DirectionData], both: bool, cfg: dict
+                    ) -> tuple[list[str], dict[str, dict]]:
+    """The design's column names (first appearance over the directions) and each
+    direction's columns."""
+    names: list[str] = []
+    per_dir = {}
+    for d in data:
+        cols = _columns(d, both, cfg)
+        per_dir[d.direction] = cols
+        for k in cols:
+            if k not in names:
+                names.append(k)
+    return names, per_dir
+
+
+def _stacked_gram(d: DirectionData, names: list[str], cols: dict[str, np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_stacked` with its Gram matrix ``X'X`` and ``X'y`` (``y`` the radial
+    deviation), kept with the matrix."""
+    x = _stacked(d, names, cols)
+    cache = d.__dict__.setdefault("_column_cache", {})
+    key = ("gram", id(x))
+    hit = cache.get(key)
+    if hit is None or hit[0] is not x:
+        hit = cache[key] = (x, x.T @ x, d.radial_um @ x)
+    return hit
 
 
 def _stacked(d: DirectionData, names: list[str], cols: dict[str, np.ndarray]) -> np.ndarray:
@@ -1787,26 +1882,114 @@ def _smooth_model_of(names, coef, cols, smooth_names, direction: str) -> np.ndar
     return _evaluate(names, coef, cols[direction], smooth_names)
 
 
-def _coefficient_covariance(data, names, cols, exclude, nmodel) -> np.ndarray:
+def _coefficient_covariance(data, names, cols, exclude, nmodel) -> tuple[np.ndarray, ...]:
     """Covariance of the least-squares coefficients under the AR noise model.
 
     ``(X'X)^-1 X' Sigma X (X'X)^-1`` (:mod:`dbbkit.dbb.noise`), rows excluded from the
-    fit carrying no weight; on scaled columns, then unscaled.
+    fit carrying no weight; on scaled columns (the rms of each column over all rows,
+    the excluded ones as zeros), then unscaled. ``X'X`` comes from the fit's Gram
+    matrices; the noise model filters only the rows of :func:`_covariance_basis`.
     """
-    blocks = []
+    gram = None
     for d in data:
-        x = _stacked(d, names, cols[d.direction]).copy()  # (the fit's matrix, zeros where
-        x[exclude[d.direction]] = 0.0                     # a direction has no column)
-        blocks.append(x)
-    stacked = np.vstack(blocks)
-    scale = np.sqrt(np.mean(stacked * stacked, axis=0))
+        x, g, _ = _stacked_gram(d, names, cols[d.direction])
+        ex = exclude[d.direction]
+        if ex.any():
+            xe = x[ex]
+            g = g - xe.T @ xe
+        gram = g if gram is None else gram + g
+    n_rows = sum(d.radial_um.size for d in data)
+    scale = np.sqrt(np.maximum(np.diag(gram), 0.0) / n_rows)
     scale[scale == 0] = 1.0
-    blocks = [b / scale for b in blocks]
-    xtx = sum(b.T @ b for b in blocks)
-    inv = np.linalg.pinv(xtx)
+    inv = np.linalg.pinv(gram / np.outer(scale, scale))
     unscale = np.outer(scale, scale)
-    meat_r, meat_a = nmodel.coefficient_covariances(blocks, [d.angle_rad for d in data])
+    basis = [_covariance_basis(d, names, cols[d.direction], ~exclude[d.direction], scale)
+             for d in data]
+    meat_r, meat_a = nmodel.coefficient_covariances(basis=basis)
     return inv @ meat_r @ inv / unscale, inv @ meat_a @ inv / unscale
+
+
+#: the harmonic columns of the design (module docstring table) as functions of the angle
+#: (``c2 = cos 2t``, ``s2 = sin 2t``; ``servo`` is ``s2`` times the direction's sign)
+_HARMONIC = {"r0": "1", "ox": "c", "oy": "s", "scale": "c2", "square": "s2", "sin2": "s2",
+             "servo": "s2"}
+#: a harmonic times 1, cos t, sin t as a combination of the rows 1, c, s, c2, s2,
+#: c2 cos t, c2 sin t (``c cos t = (1 + c2) / 2``, ``s2 cos t = s + c2 sin t`` ...)
+_HARMONIC_PRODUCTS = {
+    "1": ({"1": 1.0}, {"c": 1.0}, {"s": 1.0}),
+    "c": ({"c": 1.0}, {"1": 0.5, "c2": 0.5}, {"s2": 0.5}),
+    "s": ({"s": 1.0}, {"s2": 0.5}, {"1": 0.5, "c2": -0.5}),
+    "c2": ({"c2": 1.0}, {"c2c": 1.0}, {"c2s": 1.0}),
+    "s2": ({"s2": 1.0}, {"s": 1.0, "c2s": 1.0}, {"c": 1.0, "c2c": -1.0}),
+}
+#: (column, projection) pairs equal to another column's projection: ``lat_y cos t =
+#: back_x sin t`` (both ``-sx cos t sin t / 2``), ``lat_x sin t = back_y cos t``
+_SAME_PRODUCT = {("lat_y", 1): ("back_x", 2), ("lat_x", 2): ("back_y", 1)}
+
+
+def _covariance_basis(d: DirectionData, names: list[str], cols: dict[str, np.ndarray],
+                      keep: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of :meth:`~dbbkit.dbb.noise.NoiseModel.coefficient_covariances`'s
+    ``basis`` for one direction: ``[X, X cos t, X sin t]' = mix B`` with ``X`` the
+    design of ``d`` on columns scaled by ``1 / scale`` and the excluded rows zero.
+
+    The products of the harmonic columns (``1, cos t, sin t, cos 2t, sin 2t``) with
+    ``cos t`` and ``sin t`` are harmonics up to the third: their 15 rows are
+    combinations of 7 (``_HARMONIC_PRODUCTS``); a column that is zero in this direction
+    (the other direction's radius and centre) needs none; the others take their own
+    three rows (``_SAME_PRODUCT`` shares one). ``B`` is time reversed (the backward
+    filter runs along its rows).
+    """
+    k = len(names)
+    c1, s1 = _cos_sin(d)
+    keep_f = keep.astype(float)[::-1]
+    c_r, s_r = c1[::-1], s1[::-1]
+    rows: list[np.ndarray] = []
+    index: dict = {}
+
+    def row(key, make):
+        if key not in index:
+            r = make()
+            index[key] = len(rows)
+            rows.append(r)
+        return index[key]
+
+    harmonic = {"1": lambda: keep_f, "c": lambda: c_r * keep_f, "s": lambda: s_r * keep_f,
+                "c2": lambda: (c_r * c_r - s_r * s_r) * keep_f,
+                "s2": lambda: 2.0 * s_r * c_r * keep_f}
+    harmonic["c2c"] = lambda: rows[row(("h", "c2"), harmonic["c2"])] * c_r
+    harmonic["c2s"] = lambda: rows[row(("h", "c2"), harmonic["c2"])] * s_r
+    proj = (None, c_r, s_r)
+    entries: list[tuple[int, int, float]] = []  # (design row, basis row, weight)
+    for j, nm in enumerate(names):
+        col = cols.get(nm)
+        if col is None:
+            continue  # zero in this direction
+        base = nm.rsplit("_", 1)[0] if nm.endswith(("_ccw", "_cw")) else nm
+        fn = _HARMONIC.get(base)
+        if fn is not None:
+            sign = d.sign if base == "servo" else 1.0
+            for m in range(3):
+                for f, wgt in _HARMONIC_PRODUCTS[fn][m].items():
+                    entries.append((m * k + j, row(("h", f), harmonic[f]),
+                                    sign * wgt / scale[j]))
+            continue
+        for m in range(3):
+            other = _SAME_PRODUCT.get((nm, m))
+            if other is not None and other[0] in cols:
+                key = ("col", other[0], other[1])
+                src, pm = cols[other[0]], other[1]
+            else:
+                key, src, pm = ("col", nm, m), col, m
+            entries.append((m * k + j, row(key, lambda src=src, pm=pm: (
+                src[::-1] * keep_f if pm == 0 else src[::-1] * proj[pm] * keep_f)), 1.0 / scale[j]))
+    b = np.empty((len(rows), d.radial_um.size))
+    for i, r in enumerate(rows):
+        b[i] = r
+    mix = np.zeros((3 * k, len(rows)))
+    for i, r, w in entries:
+        mix[i, r] += w
+    return b, mix
 
 
 def _notes(both: bool, fb: str, feedback: str | None) -> list[str]:

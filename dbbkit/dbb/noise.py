@@ -163,8 +163,9 @@ class NoiseModel:
             out = g if out is None else out + g
         return self.innovation_sigma_um ** 2 * out
 
-    def coefficient_covariances(self, blocks: Sequence[np.ndarray],
-                                angles_rad: Sequence[np.ndarray]
+    def coefficient_covariances(self, blocks: Sequence[np.ndarray] | None = None,
+                                angles_rad: Sequence[np.ndarray] | None = None, *,
+                                basis: Sequence[tuple[np.ndarray, np.ndarray]] | None = None
                                 ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`coefficient_covariance` for the noise in the radius and in the axes at
         once (one filter pass over the columns, their projections and the design).
@@ -175,6 +176,13 @@ class NoiseModel:
             One design ``(n_d, p)`` per direction, excluded rows set to zero.
         angles_rad : sequence of array
             The polar angle of each row [rad].
+        basis : sequence of (rows, mix) pairs, optional
+            Instead of ``blocks`` and ``angles_rad``: per direction, rows ``B`` ``(m,
+            n_d)`` **in reversed time order** and a matrix ``mix`` ``(3 p, m)`` with
+            ``[X, X cos t, X sin t]' = mix B`` (time reversed): the design's columns and
+            their projections as combinations of fewer rows (the products of harmonics
+            are harmonics). The filter is linear, so only ``B`` is filtered:
+            ``Z = mix L^-T B``, the same matrices up to rounding.
 
         Returns
         -------
@@ -182,6 +190,17 @@ class NoiseModel:
             ``X' Sigma X`` with the noise in the radius, and in the axes.
         """
         radial = axial = None
+        if basis is not None:
+            for rows, mix in basis:
+                k = mix.shape[0] // 3
+                z = _allpole_rows(self.filter_a, rows) if self.order else rows
+                g = mix @ (z @ z.T) @ mix.T
+                g_r = g[:k, :k]
+                g_a = g[k:2 * k, k:2 * k] + g[2 * k:, 2 * k:]
+                radial = g_r if radial is None else radial + g_r
+                axial = g_a if axial is None else axial + g_a
+            w = self.innovation_sigma_um ** 2
+            return w * radial, w * axial
         for x, a in zip(blocks, angles_rad):
             k = x.shape[1]
             rows = np.vstack([x.T, x.T * np.cos(a), x.T * np.sin(a)])

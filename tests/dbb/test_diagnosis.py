@@ -357,3 +357,130 @@ def test_median_is_numpys_median():
             if k == 4:
                 x = np.abs(x)
             assert dg._median(x) == np.median(x)
+
+
+def _two_directions(n=2500, arc=(0.0, 360.0), r_mm=50.0, seed=3):
+    from dbbkit.dbb import diagnosis as dg
+    data = []
+    for direction, sd in (("ccw", seed), ("cw", seed + 1)):
+        lo, hi = np.radians(arc)
+        ang = np.linspace(lo, hi, n) if direction == "ccw" else np.linspace(hi, lo, n)
+        rng = np.random.default_rng(sd)
+        data.append(dg.DirectionData(direction, np.arange(n) * 1e-3, np.mod(ang, 2 * np.pi),
+                                     np.mod(ang, 2 * np.pi),
+                                     np.cumsum(rng.normal(0, 0.05, n)) + rng.normal(0, 0.3, n),
+                                     r_mm * np.cos(ang), r_mm * np.sin(ang), 3000.0))
+    return data
+
+
+@pytest.mark.parametrize("cond_log10", [0, 3, 6, 7])
+def test_normal_equations_with_refinement_equal_the_svd_least_squares(cond_log10):
+    """The fit's normal equations (unit-scaled Gram, one refinement step) give the SVD
+    least-squares solution to 1e-12 on well and ill-conditioned designs (two columns
+    made nearly collinear, condition of the scaled Gram ~6 .. 4e7; column scales
+    1e-3 .. 1e3): each coefficient times its column's rms, and the fitted values,
+    relative to the data."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(int(cond_log10 * 10))
+    n, p = 3000, 9
+    x = rng.normal(size=(n, p)) * np.logspace(-3, 3, p)  # column scales 1e-3 .. 1e3
+    x[:, 1] = x[:, 0] * (1e3 / 1e-3) ** (1 / 8) + 10 ** (-cond_log10 / 2) * x[:, 1]
+    y = x @ rng.normal(size=p) + rng.normal(0, 0.1, n)
+    keep = rng.random(n) > 0.05
+    xk, yk = x[keep], y[keep]
+    s = np.sqrt(np.mean(xk * xk, axis=0))
+    want = np.linalg.lstsq(xk / s, yk, rcond=None)[0] / s
+
+    def xt_residual(b):
+        return (yk - xk @ b) @ xk
+    gram = xk.T @ xk
+    got = dg._gram_solve(gram, yk @ xk, xt_residual)
+    d = np.sqrt(np.diag(gram))
+    ev = np.linalg.eigvalsh(gram / np.outer(d, d))
+    assert 10 ** cond_log10 / 10 < ev[-1] / ev[0] < dg.GRAM_CONDITION_MAX
+    scale_y = np.max(np.abs(yk))
+    assert np.max(np.abs((got - want) * s)) < 1e-12 * scale_y
+    assert np.max(np.abs(xk @ got - xk @ want)) < 1e-12 * scale_y
+
+
+def test_normal_equations_fall_back_to_the_svd():
+    """A design whose scaled Gram is worse conditioned than GRAM_CONDITION_MAX, or with
+    a zero column, is not solved by the normal equations; the fit then returns the SVD
+    least squares bit for bit (a singular design included)."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(2)
+    n = 2000
+    x = rng.normal(size=(n, 4))
+    x[:, 3] = x[:, 2] + 1e-6 * rng.normal(size=n)  # condition ~1e12
+    y = rng.normal(size=n)
+    assert dg._gram_solve(x.T @ x, y @ x, lambda b: (y - x @ b) @ x) is None
+    x0 = x.copy()
+    x0[:, 3] = 0.0
+    assert dg._gram_solve(x0.T @ x0, y @ x0, lambda b: (y - x0 @ b) @ x0) is None
+    # an arc without a y reversal: backlash y is a constant offset of y, i.e. the centre
+    # offset; kept in the design, the fit takes the SVD path and equals it exactly
+    data = _two_directions(arc=(10.0, 80.0))[:1]
+    cfg = {"cyclic": {}, "trans": {}, "vib": None, "drop": {}}
+    exclude = {"ccw": np.zeros(data[0].radial_um.size, bool)}
+    calls = []
+    orig = dg._fit_lstsq
+    try:
+        dg._fit_lstsq = lambda *a: calls.append(1) or orig(*a)
+        names, coef, _ = dg._fit(data, False, cfg, exclude)
+    finally:
+        dg._fit_lstsq = orig
+    assert calls
+    names2, coef2, _ = orig(data, False, cfg, exclude)
+    assert names == names2 and np.array_equal(coef, coef2)
+
+
+@pytest.mark.parametrize("case", ["one", "both", "both_vib_cyc_trans"])
+def test_fit_and_covariance_equal_the_direct_computation(case):
+    """The fit from cached Gram matrices minus the excluded rows equals the SVD least
+    squares of the kept rows, and the coefficient covariance from the reduced basis of
+    harmonic rows equals the sandwich computed on the full design (its columns, and
+    their cos t and sin t projections, filtered one by one), both to 1e-12."""
+    from dbbkit.dbb import diagnosis as dg
+    from dbbkit.dbb import noise as noisemod
+    data = _two_directions()
+    if case == "one":
+        data = data[:1]
+    both = len(data) == 2
+    cfg = {"cyclic": {}, "trans": {}, "vib": None, "drop": {}}
+    if case == "both_vib_cyc_trans":
+        cfg = {"cyclic": {"x": 9.7, "y": 12.3}, "trans": {"x": (0.02, 0.03)}, "vib": 37.0,
+               "drop": {}}
+    rng = np.random.default_rng(5)
+    exclude = {}
+    for d in data:
+        ex = np.zeros(d.radial_um.size, bool)
+        for i in rng.integers(0, d.radial_um.size - 60, 4):
+            ex[i:i + 50] = True
+        exclude[d.direction] = ex
+    names, coef, cols = dg._fit(data, both, cfg, exclude)
+    names2, coef2, _ = dg._fit_lstsq(data, both, cfg, exclude)
+    assert names == names2
+    assert np.max(np.abs(coef - coef2)) <= 1e-12 * np.max(np.abs(coef2))
+    res = [(d.radial_um - dg._evaluate(names, coef, cols[d.direction]), ~exclude[d.direction])
+           for d in data]
+    nmodel = noisemod.fit_ar(res)
+    assert nmodel.order > 0
+    got = dg._coefficient_covariance(data, names, cols, exclude, nmodel)
+    # the direct sandwich: the design's rows, excluded ones zero, scaled; every product
+    blocks = []
+    for d in data:
+        x = dg._stacked(d, names, cols[d.direction]).copy()
+        x[exclude[d.direction]] = 0.0
+        blocks.append(x)
+    scale = np.sqrt(np.mean(np.vstack(blocks) ** 2, axis=0))
+    scale[scale == 0] = 1.0
+    blocks = [b / scale for b in blocks]
+    inv = np.linalg.pinv(sum(b.T @ b for b in blocks))
+    meats = nmodel.coefficient_covariances(blocks, [d.angle_rad for d in data])
+    for g, meat in zip(got, meats):
+        want = inv @ meat @ inv / np.outer(scale, scale)
+        assert np.max(np.abs(g - want)) <= 1e-12 * np.max(np.abs(want))
+    # the basis is smaller than the 3 p rows it stands for
+    b, mix = dg._covariance_basis(data[0], names, cols[data[0].direction],
+                                  ~exclude[data[0].direction], scale)
+    assert b.shape[0] < mix.shape[0] and mix.shape == (3 * len(names), b.shape[0])
