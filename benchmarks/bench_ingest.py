@@ -24,7 +24,8 @@ buffers themselves, sealed read-only), so a read's peak is about the raw arrays 
 
 What each side does. ``read_log`` sniffs the content, parses, validates (finite values,
 time base, sample period) and computes the SHA-256 of the file's bytes (in a second
-thread while it parses, for files of 4 MiB or more when the process may use two cores);
+thread while it parses, for files of 4 MiB or more when the process may use two cores;
+for Parquet and MCAP from the bytes the reader read, while they are in the CPU's cache);
 ``pandas.read_parquet`` only decodes into a DataFrame. Every read is timed in rotation with pandas (one call of each per
 round, so all see the same load; pandas alone right after is printed for information),
 and the Parquet read is printed twice: the whole
@@ -206,6 +207,7 @@ def trace(path: Path, rounds: int) -> None:
                              (w1 - w0) - (c1 - c0) - (q1 - q0))
         return run
     registry._FileHash._run = traced("hash", registry._FileHash._run)
+    registry._FileHash._run_shared = traced("hash", registry._FileHash._run_shared)
     registry._parse = traced("parse", registry._parse)
     registry.validate_log = traced("validate", registry.validate_log)
     read_log(path), pd.read_parquet(path)

@@ -37,6 +37,12 @@ class LogFormat:
         One line for ``dbbkit info --formats`` and the docs' format table.
     needs_map : bool
         Read only through a column map (``--map``); never chosen by sniffing.
+    offers_bytes : bool
+        ``read`` takes the keyword ``sink`` (given by :func:`dbbkit.log.registry.read_log`)
+        and calls ``sink.offer(offset, data)`` with bytes it read from the file, at their
+        file offset [bytes] (any order, overlaps allowed; ``data`` is not modified
+        afterwards), so that the file's SHA-256 is computed from them instead of a
+        second read of the file.
     """
 
     name: str
@@ -46,3 +52,4 @@ class LogFormat:
     write: Callable[..., None] | None
     description: str
     needs_map: bool = False
+    offers_bytes: bool = False

@@ -15,6 +15,7 @@ import hashlib
 import importlib
 import os
 import threading
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -152,6 +153,16 @@ OVERLAP_BYTES = 4 << 20
 #: the page cache and the hash, is reused (no fresh pages per block), and is large enough
 #: that the thread takes the interpreter lock only about 80 times for 80 MB
 HASH_BLOCK_BYTES = 1 << 20
+#: offered bytes the hash may hold at most, waiting in the thread's queue or ahead of the
+#: hash (a footer read before the data): a few chunks or pages, still in the CPU's
+#: cache, and at most 1/32 of the file (:data:`MIN_HELD_BYTES` at least), so that they add
+#: little to the memory of a read. Beyond it the oldest are dropped and the hash reads
+#: those bytes itself later.
+MAX_HELD_BYTES = 4 << 20
+MIN_HELD_BYTES = 1 << 18
+#: a gap of at most this many bytes before offered bytes (records the reader skipped,
+#: such as MCAP message indexes between chunks) is read at once by the hash
+GAP_READ_BYTES = 1 << 16
 
 
 def _core_free() -> bool:
@@ -188,8 +199,13 @@ def _running_threads() -> int | None:
 class _FileHash:
     """The head of a file for sniffing and the SHA-256 of all its bytes, from one opening.
 
-    The bytes after the head are hashed at once for a small file, else in a thread that
-    runs while the caller parses; :meth:`hexdigest` waits for it, :meth:`cancel` stops it.
+    :meth:`start` chooses how the bytes after the head are hashed: all at once (a small
+    file, or no idle core), or in a thread that runs while the caller parses; for a
+    reader that offers the bytes it reads (:attr:`LogFormat.offers_bytes`), the hash
+    takes those bytes from :meth:`offer` while they are still in the CPU's cache and reads
+    itself only what the reader did not read (the file is then read once, not twice).
+    The hash always runs over the file's bytes in file order. :meth:`hexdigest` waits for
+    it, :meth:`cancel` stops it.
     """
 
     def __init__(self, p: Path) -> None:
@@ -198,34 +214,166 @@ class _FileHash:
         self._error: OSError | None = None
         self._stop = False
         self._thread: threading.Thread | None = None
-        fh = _open(p)
+        self._shared = False
+        self._fh = _open(p)
         try:
-            self.head = fh.read(SNIFF_BYTES)
-            self._sha.update(self.head)
-            big = (len(self.head) == SNIFF_BYTES
-                   and os.fstat(fh.fileno()).st_size >= OVERLAP_BYTES and _core_free())
+            self.head = self._fh.read(SNIFF_BYTES)
+            self._size = os.fstat(self._fh.fileno()).st_size
         except OSError as exc:
-            fh.close()
+            self._fh.close()
             raise DbbkitError(f"cannot read: {exc.strerror}", path=p) from None
+        self._sha.update(self.head)
+        self._pos = len(self.head)  # bytes hashed so far, from the start of the file
+        self._parked: dict[int, memoryview] = {}  # offered bytes ahead of the hash
+        self._parked_bytes = 0
+        self._queue: deque = deque()  # (offset, bytes) offered, not yet hashed
+        self._queued_bytes = 0
+        self._ready = threading.Condition()
+        self._lock = threading.Lock()
+        self._done = False
+        self._held = min(MAX_HELD_BYTES, max(MIN_HELD_BYTES, self._size // 32))
+
+    def start(self, offers: bool = False) -> None:
+        """Start hashing the bytes after the head.
+
+        Parameters
+        ----------
+        offers : bool
+            The reader will pass the bytes it reads to :meth:`offer`.
+        """
+        self._shared = offers
+        big = (len(self.head) == SNIFF_BYTES and self._size >= OVERLAP_BYTES
+               and _core_free())
         if big:
-            self._thread = threading.Thread(target=self._run, args=(fh,), daemon=True,
-                                            name="dbbkit-sha256")
+            self._thread = threading.Thread(target=self._run_shared if offers else self._run,
+                                            daemon=True, name="dbbkit-sha256")
             self._thread.start()
-        else:
-            self._run(fh)
+        elif not offers:
+            self._run()
             self._raise()
 
-    def _run(self, fh: Any) -> None:
+    def _run(self) -> None:
+        """Hash the rest of the file, reading it here."""
         try:
-            with fh:
-                block = memoryview(bytearray(HASH_BLOCK_BYTES))
-                while not self._stop:
-                    n = fh.readinto(block)
-                    if not n:
-                        break
-                    self._sha.update(block[:n])
+            with self._fh:
+                self._hash_until(None)
         except OSError as exc:
             self._error = exc
+
+    def _run_shared(self) -> None:
+        """(Thread) hash the offered bytes in order, reading the gaps, then the rest."""
+        try:
+            with self._fh:
+                while True:
+                    with self._ready:
+                        while not self._queue and not self._done:
+                            self._ready.wait()
+                        if self._stop or not self._queue:
+                            break
+                        offset, data = self._queue.popleft()
+                        self._queued_bytes -= len(data)
+                    self._consume(offset, data)
+                if not self._stop:
+                    self._hash_rest()
+        except OSError as exc:
+            self._error = exc
+
+    def offer(self, offset: int, data: Any) -> None:
+        """Bytes the reader read from the file, for the hash (in any order, may overlap).
+
+        Parameters
+        ----------
+        offset : int
+            Their position in the file [bytes].
+        data : bytes-like
+            The bytes; not modified, and not kept once hashed (bytes ahead of the hash
+            are copied or dropped).
+        """
+        if not self._shared or self._stop:
+            return
+        if self._thread is None:
+            with self._lock:  # readers may offer from several threads
+                try:
+                    self._consume(offset, memoryview(data))
+                except OSError as exc:
+                    self._error = self._error or exc
+            return
+        with self._ready:
+            self._queue.append((offset, data))
+            self._queued_bytes += len(data)
+            # the hash fell behind (a busy core): let it read the oldest bytes itself
+            # later rather than keep them all in memory
+            while self._queue and self._queued_bytes + self._parked_bytes > self._held:
+                self._queued_bytes -= len(self._queue.popleft()[1])
+            self._ready.notify()
+
+    def _consume(self, offset: int, data: Any) -> None:
+        """Hash the part of ``data`` (at file ``offset``) that continues the hash.
+
+        After a small gap (records the reader skipped, such as MCAP message indexes) the
+        hash reads the gap itself. Bytes further ahead (a footer read before the data, a
+        chunk another thread read first) wait while the held-bytes budget allows; else
+        the hash reads up to them itself."""
+        data = memoryview(data).cast("B")
+        end = offset + len(data)
+        if end <= self._pos:
+            return
+        if offset - self._pos > GAP_READ_BYTES:
+            if self._parked_bytes + len(data) <= self._held:
+                self._parked[offset] = data
+                self._parked_bytes += len(data)
+                return
+            while self._parked and min(self._parked) < offset:  # the parked ones first
+                if not self._hash_until(min(self._parked)):
+                    return
+                self._unpark()
+        if offset > self._pos and not self._hash_until(offset):
+            return  # the file ended before offset
+        if end <= self._pos:
+            return
+        self._sha.update(data[self._pos - offset:])
+        self._pos = end
+        self._unpark()
+
+    def _unpark(self) -> None:
+        """Hash the parked bytes that now continue the hash."""
+        while self._parked:
+            offset = min(self._parked)
+            if offset > self._pos:
+                return
+            data = self._parked.pop(offset)
+            self._parked_bytes -= len(data)
+            if offset + len(data) > self._pos:
+                self._sha.update(data[self._pos - offset:])
+                self._pos = offset + len(data)
+
+    def _hash_until(self, stop: int | None) -> bool:
+        """Read and hash the file from the hash's position to ``stop`` (None: the end);
+        False when the file ended first."""
+        # a gap gets a block of its size, dropped after it (no memory held meanwhile)
+        need = HASH_BLOCK_BYTES if stop is None else min(HASH_BLOCK_BYTES, stop - self._pos)
+        block = memoryview(bytearray(need))
+        self._fh.seek(self._pos)
+        while stop is None or self._pos < stop:
+            if self._stop:
+                return False
+            want = block if stop is None else block[:min(len(block), stop - self._pos)]
+            n = self._fh.readinto(want)
+            if not n:
+                return False
+            self._sha.update(block[:n])
+            self._pos += n
+        return True
+
+    def _hash_rest(self) -> None:
+        """Hash what no offer covered: the parked bytes and the gaps, to the end."""
+        self._unpark()
+        while self._parked:
+            if not self._hash_until(min(self._parked)):
+                self._parked.clear()  # the file is shorter than the reader saw it
+                break
+            self._unpark()
+        self._hash_until(None)
 
     def _raise(self) -> None:
         if self._error is not None:
@@ -234,8 +382,17 @@ class _FileHash:
     def hexdigest(self) -> str:
         """The hex SHA-256 of the file's bytes (waits for the hashing thread)."""
         if self._thread is not None:
+            with self._ready:
+                self._done = True
+                self._ready.notify()
             self._thread.join()
             self._thread = None
+        elif self._shared and self._error is None:
+            try:
+                with self._fh:
+                    self._hash_rest()
+            except OSError as exc:
+                self._error = exc
         self._raise()
         return self._sha.hexdigest()
 
@@ -243,8 +400,12 @@ class _FileHash:
         """Stop hashing (the read failed) and wait for the thread to end."""
         self._stop = True
         if self._thread is not None:
+            with self._ready:
+                self._done = True
+                self._ready.notify()
             self._thread.join()
             self._thread = None
+        self._fh.close()
 
 
 def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
@@ -300,6 +461,9 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     try:
         if map is None and format is None:
             fmt = _sniff(digest.head, p)
+        if fmt.offers_bytes:
+            options["sink"] = digest
+        digest.start(offers=fmt.offers_bytes)
         log = _parse(fmt, p, options)
         if validate:
             log = validate_log(log, allow_time_jumps=allow_time_jumps)

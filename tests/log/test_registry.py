@@ -348,6 +348,9 @@ def test_a_read_error_while_hashing_is_one_dbbkit_error(tmp_path, monkeypatch, o
         def fileno(self):
             return self.fh.fileno()
 
+        def seek(self, pos, whence=0):
+            return self.fh.seek(pos, whence)
+
         def readinto(self, buf):
             raise OSError(errno.EIO, "Input/output error")
 
@@ -365,3 +368,89 @@ def test_a_read_error_while_hashing_is_one_dbbkit_error(tmp_path, monkeypatch, o
         read_log(p)
     assert info.value.path == str(p)
     assert _hash_threads() == []
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(size=st.integers(0, 300_000), threaded=st.booleans(), held=st.sampled_from([1, 4096, 1 << 20]),
+       offers=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 120_000)), max_size=25))
+def test_offered_bytes_in_any_order_give_the_files_sha256(tmp_path, monkeypatch, size, threaded,
+                                                          held, offers):
+    """Whatever a reader offers (any order, overlaps, gaps, the footer first, nothing),
+    the hash is the SHA-256 of the file's bytes."""
+    import hashlib
+
+    from dbbkit.log import registry
+    data = np.random.default_rng(size).bytes(size)
+    p = tmp_path / "f.bin"
+    p.write_bytes(data)
+    monkeypatch.setattr(registry, "_core_free", lambda: threaded)
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    monkeypatch.setattr(registry, "MIN_HELD_BYTES", held)
+    monkeypatch.setattr(registry, "GAP_READ_BYTES", min(held, 1 << 16))
+    digest = registry._FileHash(p)
+    digest.start(offers=True)
+    for frac, n in offers:
+        start = int(frac * size)
+        digest.offer(start, data[start:start + n])
+    assert digest.hexdigest() == hashlib.sha256(data).hexdigest()
+    assert _hash_threads() == []
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+@pytest.mark.parametrize("name", ["parquet", "mcap"])
+def test_the_hash_takes_the_bytes_the_reader_read(tmp_path, monkeypatch, name, threaded):
+    """Parquet and MCAP pass the bytes they read to the hash: it reads the file itself
+    only where the reader did not (MCAP's preview chunks and summary, gaps), so a read
+    reads the file about once."""
+    import hashlib
+
+    from dbbkit.log import registry
+    p = tmp_path / f"big{formats()[name].suffixes[0]}"
+    write_log(circle_log(200_000), p, format=name, **({"preview_hz": 0} if name == "mcap" else {}))
+    read_itself = [0]
+    real = registry._FileHash._hash_until
+
+    def counted(self, stop):
+        pos = self._pos
+        try:
+            return real(self, stop)
+        finally:
+            read_itself[0] += self._pos - pos
+    monkeypatch.setattr(registry._FileHash, "_hash_until", counted)
+    monkeypatch.setattr(registry, "_core_free", lambda: threaded)
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    # the thread cannot fall behind by more than the budget in this test: a large budget
+    monkeypatch.setattr(registry, "MIN_HELD_BYTES", p.stat().st_size)
+    monkeypatch.setattr(registry, "MAX_HELD_BYTES", p.stat().st_size)
+    log = read_log(p)
+    assert log.sha256 == hashlib.sha256(p.read_bytes()).hexdigest()
+    assert read_itself[0] < 0.05 * p.stat().st_size
+    assert_same_log(circle_log(200_000), log)
+
+
+@pytest.mark.parametrize("cut", [0.1, 0.5, 0.999])
+@pytest.mark.parametrize("flip", [False, True])
+def test_a_damaged_parquet_gives_the_same_error_with_and_without_a_sink(tmp_path, cut, flip):
+    """The reader that offers its bytes words every error as the plain reader does."""
+    from dbbkit.log.formats import parquet
+
+    class Sink:
+        def offer(self, offset, data):
+            memoryview(data)
+    p = tmp_path / "x.parquet"
+    write_log(circle_log(5000), p)
+    raw = bytearray(p.read_bytes())
+    i = int(cut * len(raw))
+    if flip:
+        raw[i:i + 8] = b"\xff\x00" * 4
+    else:
+        raw = raw[:i]
+    p.write_bytes(bytes(raw))
+    errors = []
+    for sink in (None, Sink()):
+        try:
+            parquet.read(p, sink=sink)
+            errors.append(None)
+        except DbbkitError as exc:
+            errors.append(str(exc))
+    assert errors[0] == errors[1]

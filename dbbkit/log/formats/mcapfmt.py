@@ -365,13 +365,14 @@ def _decompress(kind: str, payload: memoryview, size: int) -> bytes | memoryview
     raise LogParseError(f"unsupported MCAP chunk compression '{kind}'")
 
 
-def _iter_blocks(fh: Any, reader: Any, summary: Any, channel_id: int):
+def _iter_blocks(fh: Any, reader: Any, summary: Any, channel_id: int, sink: Any = None):
     """(first_index, count, fields) of every bulk message, straight from the chunks.
 
     Reads each chunk record at the offset its index gives, decompresses it once and
     slices the message payloads without copying (the mcap package's generic reader
     copies every record through a stream); falls back to that reader for files
-    without chunk indexes.
+    without chunk indexes. Each chunk's bytes as read go to ``sink.offer`` (the file's
+    hash) when a sink is given, from the thread that read them.
     """
     indexes = [ci for ci in summary.chunk_indexes
                if not ci.message_index_offsets or channel_id in ci.message_index_offsets]
@@ -404,6 +405,8 @@ def _iter_blocks(fh: Any, reader: Any, summary: Any, channel_id: int):
             raise LogParseError("truncated MCAP chunk")
         if usize > MAX_CHUNK_BYTES:
             raise LogParseError(f"MCAP chunk claims {usize} uncompressed bytes (corrupt)")
+        if sink is not None:
+            sink.offer(ci.chunk_start_offset, raw)
         return memoryview(_decompress(kind, mv[pos:pos + dlen], usize))
 
     ordered = sorted(indexes, key=lambda c: c.chunk_start_offset)
@@ -453,13 +456,16 @@ def _prefetch(fn, items: list, window: int = 3):
             yield result
 
 
-def read(path: Path) -> ServoLog:
+def read(path: Path, *, sink: Any = None) -> ServoLog:
     """Read a dbbkit MCAP file (bulk channel and metadata record).
 
     Parameters
     ----------
     path : Path
         The file.
+    sink : object, optional
+        Receives the bytes of every bulk chunk as read, ``sink.offer(offset, data)``
+        (the registry's SHA-256 of the file, :attr:`LogFormat.offers_bytes`).
 
     Returns
     -------
@@ -521,7 +527,7 @@ def read(path: Path) -> ServoLog:
         columns = {name: np.empty(n, dtype=np.float64) for name in names}
         filled = 0
         try:
-            for first, count, fields in _iter_blocks(fh, reader, summary, channel.id):
+            for first, count, fields in _iter_blocks(fh, reader, summary, channel.id, sink):
                 if first < 0 or count < 0 or first + count > n:
                     raise LogParseError(f"MCAP block at sample {first} lies outside the {n} "
                                         f"samples announced", path=path)
@@ -557,5 +563,6 @@ def read(path: Path) -> ServoLog:
 
 #: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
 FORMAT = LogFormat("mcap", (".mcap",), sniff, read, write,
-                   "MCAP: protobuf sample blocks + per-sample preview (Foxglove), lz4/zstd chunks")
+                   "MCAP: protobuf sample blocks + per-sample preview (Foxglove), lz4/zstd chunks",
+                   offers_bytes=True)
 
