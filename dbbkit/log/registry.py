@@ -431,8 +431,10 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     ServoLog
         With ``sha256`` set to the SHA-256 of the file's bytes, hashed from the same
         opening that reads the head for sniffing (a file of :data:`OVERLAP_BYTES` or more
-        in a second thread while it is parsed and validated, when a core is idle), so no
-        part of the program hashes it again.
+        in a second thread while it is parsed and validated, when a core is idle; for a
+        format that offers the bytes it reads, :attr:`LogFormat.offers_bytes`, from
+        those bytes, so the file is read once), so no part of the program hashes it
+        again.
 
     Raises
     ------
