@@ -130,7 +130,7 @@ def _loop(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
 
     ``dims`` is a tuple of tuples whose lengths are the number of axes and the filter
     lengths ``f1n, f1d, f2n, f2d, vn, vd, gn, gd`` (:func:`_tag`), then the first
-    delays with a non-zero coefficient of ``f1n, f2n, vn, gn`` (:func:`_delay`, used by
+    delays with a non-zero coefficient of ``f1n, f2n, vn, gn`` (:func:`_trim`, used by
     :func:`_loop2`): numba compiles (and caches on disk) one version per combination,
     with every filter loop of constant trip count (unrolled). Optional inputs are
     ``None`` to switch a block off; numba removes the dead branches at compile time, so
@@ -724,20 +724,18 @@ def _loop2(dims, ref, rz, kp, ff, ccc_gain, sin_t, cos_t, kappa,
     return 0
 
 
-def _trim(coef, keep):
+def _trim(coef, keep, first=None):
     """``coef`` (A, L) without its trailing columns that are zero on every axis (at least
-    ``keep`` columns stay): those terms add exact zeros."""
+    ``keep`` columns stay): those terms add exact zeros; with ``first``, also the first
+    delay ``k >= first`` at which it is non-zero on some axis (its trimmed length if
+    none): the kernel skips the leading zero terms (a dead time), which removes them from
+    the loop-carried dependency chains."""
     coef = np.asarray(coef, dtype=float)
-    nz = np.flatnonzero(np.any(coef != 0.0, axis=0))
-    return coef[:, :max(keep, nz[-1] + 1 if nz.size else 0)]
-
-
-def _delay(num, first):
-    """The first delay ``k >= first`` at which numerator ``num`` (A, L) is non-zero on some
-    axis (``L`` if none): the kernel skips the leading zero terms (a dead time), which
-    removes them from the loop-carried dependency chains."""
-    nz = np.flatnonzero(np.any(num[:, first:] != 0.0, axis=0))
-    return first + (int(nz[0]) if nz.size else num.shape[1] - first)
+    nz = np.flatnonzero(coef.any(axis=0)).tolist()
+    coef = coef[:, :max(keep, nz[-1] + 1 if nz else 0)]
+    if first is None:
+        return coef
+    return coef, next((k for k in nz if k >= first), coef.shape[1])
 
 
 def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, use_ccc,
@@ -792,12 +790,13 @@ def specialise(ref, rz, kp, ff, ffmask, closed, ccc_gain, sin_t, cos_t, kappa, u
     noise = [None if nmask == 0 and not np.any(x) else per_sample(x, nmask, False)
              for x in (noise_fb, noise_vel, noise_cur)]
     c = np.ascontiguousarray
-    f1n, f1d, f2n, f2d, vn, vd, gn, gd = (_trim(x, keep) for x, keep in (
-        (f1n, 1), (f1d, 1), (f2n, 1), (f2d, 1), (vn, 1), (vd, 1), (gn, 2), (gd, 1)))
+    (f1n, k1n), (f2n, k2n), (vn, kvn), (gn, kgn) = (_trim(x, keep, first) for x, keep, first
+                                                    in ((f1n, 1, 0), (f2n, 1, 1),
+                                                        (vn, 1, 1), (gn, 2, 2)))
+    f1d, f2d, vd, gd = (_trim(x, 1) for x in (f1d, f2d, vd, gd))
     dims = (_tag(n_ax), _tag(f1n.shape[1]), _tag(f1d.shape[1]), _tag(f2n.shape[1]),
             _tag(f2d.shape[1]), _tag(vn.shape[1]), _tag(vd.shape[1]), _tag(gn.shape[1]),
-            _tag(gd.shape[1]), _tag(_delay(f1n, 0)), _tag(_delay(f2n, 1)),
-            _tag(_delay(vn, 1)), _tag(_delay(gn, 2)))
+            _tag(gd.shape[1]), _tag(k1n), _tag(k2n), _tag(kvn), _tag(kgn))
     return (dims, ref, c(rz, dtype=float), c(kp, dtype=float) if closed else None, ffa,
             float(ccc_gain), c(sin_t, dtype=float) if ccc else None,
             c(cos_t, dtype=float) if ccc else None, c(kappa, dtype=float) if ccc else None,
