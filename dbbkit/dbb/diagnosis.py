@@ -586,11 +586,16 @@ def _reversals(d: DirectionData) -> list[tuple[str, int]]:
     return list(cache["reversals"])
 
 
+def _travel_angle(d: DirectionData) -> np.ndarray:
+    """The unwrapped feedback angle times the direction's sign (increasing in both
+    directions; crossings of -m are crossings of m), its running maximum (noise must not
+    make the angle step back) [rad]; cached on ``d``."""
+    return _cached(d, "travel_angle",
+                   lambda: np.maximum.accumulate(_unwrapped(d) * d.sign))
+
+
 def _find_reversals(d: DirectionData) -> list[tuple[str, int]]:
-    a = _unwrapped(d)
-    if d.sign < 0:
-        a = -a  # increasing in both directions; crossings of -m are crossings of m
-    a = np.maximum.accumulate(a)  # noise must not make the angle step back
+    a = _travel_angle(d)
     lo, hi = float(a[0]), float(a[-1])
     # a reversal up to SPIKE_SEARCH_DEG before the window still leaves its spike (and
     # transition) at the start of the window: it is listed at the first sample
@@ -623,7 +628,7 @@ def _step_transition(data: list[DirectionData], res: dict[str, np.ndarray], axis
     zones = []
     for d in data:
         zone = np.zeros(d.angle_rad.size, dtype=bool)
-        ang = np.maximum.accumulate(_unwrapped(d) * d.sign)
+        ang = _travel_angle(d)
         for ax, i in _reversals(d):
             if ax == axis:
                 zone[i:] |= ang[i:] - ang[i] <= np.radians(max_deg)
@@ -920,10 +925,14 @@ class _UniformGridDFT:
         for i in range(1, nb):
             np.multiply(v[i - 1], step_b, out=v[i])
         self.nf, self.e, self.v = nf, e, v
+        self._vw = None  # the weighted second matrix (one buffer for every call)
 
     def __call__(self, w: np.ndarray) -> np.ndarray:
         """The ``nf`` sums for weights ``w`` (one per point)."""
-        return (self.e @ (self.v * w).T).T.ravel()[:self.nf]  # [j, i] -> frequency i b + j
+        if self._vw is None:
+            self._vw = np.empty_like(self.v)
+        vw = np.multiply(self.v, w, out=self._vw)
+        return (self.e @ vw.T).T.ravel()[:self.nf]  # [j, i] -> frequency i b + j
 
     def at(self, w: np.ndarray, ks: np.ndarray) -> np.ndarray:
         """The sums at the frequency indices ``ks`` only (the same terms; one matrix-vector
@@ -994,8 +1003,12 @@ def _unobservable_columns(data: list[DirectionData], both: bool, cfg: dict
     observable (a backlash of an axis that does not reverse in the arc is a constant
     offset of that axis, i.e. a centre offset).
     """
-    names, _, a, _ = _design(data, both, cfg, {})
-    gram = a.T @ a
+    if len(data) == 1:  # the design's Gram matrix, kept for the fits (the same product)
+        names, per_dir = _design_columns(data, both, cfg)
+        _, gram, _ = _stacked_gram(data[0], names, per_dir[data[0].direction])
+    else:
+        names, _, a, _ = _design(data, both, cfg, {})
+        gram = a.T @ a
     out: dict[str, str] = {}
     acc: list[int] = []  # accepted columns
     chol = np.zeros((len(names), len(names)))  # lower factor of their unit-scaled Gram
@@ -1281,6 +1294,17 @@ def _cyclic_alternative(data, target: dict[str, np.ndarray], exclude, radius_mm,
     return total
 
 
+def _vibration_matrix(d: DirectionData, f_hz: float) -> np.ndarray:
+    """The six vibration columns of ``d`` at ``f_hz`` side by side (the columns the fit
+    takes if the vibration joins the model, cached with them)."""
+    cache = d.__dict__.setdefault("_column_cache", {})
+    vkey = ("vib", float(f_hz))
+    vc = cache.get(vkey)
+    if vc is None:
+        vc = cache[vkey] = _vibration_columns(d, float(f_hz), *_cos_sin(d))
+    return _cached(d, ("vib_matrix", float(f_hz)), lambda: np.column_stack(list(vc.values())))
+
+
 def _vibration_alternative(data, part, exclude, f_lo_hz, f_hz: float | None = None
                            ) -> tuple[float, float | None]:
     """Best fixed-frequency (vibration) explanation (ESS, frequency) of ``part``."""
@@ -1290,13 +1314,7 @@ def _vibration_alternative(data, part, exclude, f_lo_hz, f_hz: float | None = No
     ess = 0.0
     for d in data:
         keep = ~exclude.get(d.direction, np.zeros(d.radial_um.size, bool))
-        # the columns the fit takes if the vibration joins the model (cached with them)
-        cache = d.__dict__.setdefault("_column_cache", {})
-        vkey = ("vib", float(f))
-        vc = cache.get(vkey)
-        if vc is None:
-            vc = cache[vkey] = _vibration_columns(d, float(f), *_cos_sin(d))
-        x, y = np.column_stack(list(vc.values())), part[d.direction]
+        x, y = _vibration_matrix(d, f), part[d.direction]
         if not keep.all():
             x, y = x[keep], y[keep]
         ess += _ess(x, y)
@@ -1432,8 +1450,7 @@ def diagnose(data: list[DirectionData], *, radius_mm: float, feedback: str | Non
     if f_cand is not None and p_cand < unc.ALPHA:  # a candidate worth removing
         clean = {}
         for d in data:
-            vc = _vibration_columns(d, f_cand, *_cos_sin(d))
-            x = np.column_stack(list(vc.values()))
+            x = _vibration_matrix(d, f_cand)
             b, *_ = np.linalg.lstsq(x, res[d.direction], rcond=None)
             clean[d.direction] = res[d.direction] - x @ b
     nm_pre = noisemod.fit_ar([(clean[d.direction], ~exclude[d.direction]) for d in data],
@@ -1941,25 +1958,17 @@ def _covariance_basis(d: DirectionData, names: list[str], cols: dict[str, np.nda
     filter runs along its rows).
     """
     k = len(names)
-    c1, s1 = _cos_sin(d)
-    keep_f = keep.astype(float)[::-1]
-    c_r, s_r = c1[::-1], s1[::-1]
-    rows: list[np.ndarray] = []
+    specs: list[tuple] = []  # what each row of B is
     index: dict = {}
 
-    def row(key, make):
-        if key not in index:
-            r = make()
-            index[key] = len(rows)
-            rows.append(r)
-        return index[key]
+    def row(spec) -> int:
+        if spec not in index:
+            if spec in (("h", "c2c"), ("h", "c2s")):
+                row(("h", "c2"))  # (made from that row)
+            index[spec] = len(specs)
+            specs.append(spec)
+        return index[spec]
 
-    harmonic = {"1": lambda: keep_f, "c": lambda: c_r * keep_f, "s": lambda: s_r * keep_f,
-                "c2": lambda: (c_r * c_r - s_r * s_r) * keep_f,
-                "s2": lambda: 2.0 * s_r * c_r * keep_f}
-    harmonic["c2c"] = lambda: rows[row(("h", "c2"), harmonic["c2"])] * c_r
-    harmonic["c2s"] = lambda: rows[row(("h", "c2"), harmonic["c2"])] * s_r
-    proj = (None, c_r, s_r)
     entries: list[tuple[int, int, float]] = []  # (design row, basis row, weight)
     for j, nm in enumerate(names):
         col = cols.get(nm)
@@ -1971,22 +1980,50 @@ def _covariance_basis(d: DirectionData, names: list[str], cols: dict[str, np.nda
             sign = d.sign if base == "servo" else 1.0
             for m in range(3):
                 for f, wgt in _HARMONIC_PRODUCTS[fn][m].items():
-                    entries.append((m * k + j, row(("h", f), harmonic[f]),
-                                    sign * wgt / scale[j]))
+                    entries.append((m * k + j, row(("h", f)), sign * wgt / scale[j]))
             continue
         for m in range(3):
             other = _SAME_PRODUCT.get((nm, m))
             if other is not None and other[0] in cols:
-                key = ("col", other[0], other[1])
-                src, pm = cols[other[0]], other[1]
+                spec = ("col", other[0], other[1])
             else:
-                key, src, pm = ("col", nm, m), col, m
-            entries.append((m * k + j, row(key, lambda src=src, pm=pm: (
-                src[::-1] * keep_f if pm == 0 else src[::-1] * proj[pm] * keep_f)), 1.0 / scale[j]))
-    b = np.empty((len(rows), d.radial_um.size))
-    for i, r in enumerate(rows):
-        b[i] = r
-    mix = np.zeros((3 * k, len(rows)))
+                spec = ("col", nm, m)
+            entries.append((m * k + j, row(spec), 1.0 / scale[j]))
+    # the rows, time reversed, written in place (a multiplication by a kept 1.0 is exact
+    # and left out when nothing is excluded)
+    c1, s1 = _cos_sin(d)
+    c_r, s_r = c1[::-1], s1[::-1]
+    keep_f = None if keep.all() else keep[::-1].astype(float)
+    proj = (None, c_r, s_r)
+    b = np.empty((len(specs), d.radial_um.size))
+    for i, spec in enumerate(specs):
+        out = b[i]
+        if spec[0] == "h":
+            f = spec[1]
+            if f == "1":
+                out[...] = 1.0 if keep_f is None else keep_f
+                continue
+            if f in ("c2c", "c2s"):
+                np.multiply(b[index[("h", "c2")]], c_r if f == "c2c" else s_r, out=out)
+                continue
+            if f == "c":
+                out[...] = c_r
+            elif f == "s":
+                out[...] = s_r
+            elif f == "c2":
+                np.multiply(c_r, c_r, out=out)
+                out -= s_r * s_r
+            else:  # s2 = 2 sin t cos t
+                np.multiply(2.0 * s_r, c_r, out=out)
+        else:
+            src, pm = cols[spec[1]][::-1], spec[2]
+            if pm == 0:
+                out[...] = src
+            else:
+                np.multiply(src, proj[pm], out=out)
+        if keep_f is not None:
+            out *= keep_f
+    mix = np.zeros((3 * k, len(specs)))
     for i, r, w in entries:
         mix[i, r] += w
     return b, mix
@@ -2032,7 +2069,7 @@ def _refine_wavelength(data: list[DirectionData], both: bool, cfg: dict,
     bounded 1-D search on the sum of squares of the **whole** model refitted with the
     cyclic terms at that wavelength (on block means, <= 4096 rows per direction).
     """
-    small = [_decimated(d, SPECTRUM_ROWS) for d in data]
+    small = [_spectrum_rows(d) for d in data]
     excl = {}
     for d, sd in zip(data, small):
         k = max(1, int(np.ceil(d.radial_um.size / SPECTRUM_ROWS)))
@@ -2069,6 +2106,21 @@ def _refine_wavelength(data: list[DirectionData], both: bool, cfg: dict,
     df = 1 / (8 * radius_mm)
     f0 = 1 / lam0
     return float(1 / _fminbound(sse, f0 - df, f0 + df, xatol=df * 1e-4))
+
+
+def _spectrum_rows(d: DirectionData) -> DirectionData:
+    """:func:`_decimated` to ``SPECTRUM_ROWS`` rows for the wavelength refinement, kept
+    on ``d`` (its design columns are then kept with it); its ``cmd_angle_rad`` is the
+    feedback angle's (the refinement never reads the command angle)."""
+    def make():
+        k = max(1, int(np.ceil(d.radial_um.size / SPECTRUM_ROWS)))
+        if k == 1:
+            return d
+        ang = np.mod(_block_mean(_unwrapped(d), k), 2 * np.pi)
+        return DirectionData(d.direction, _block_mean(d.t_s, k), ang, ang,
+                             _block_mean(d.radial_um, k), _block_mean(d.u_cmd_mm, k),
+                             _block_mean(d.v_cmd_mm, k), d.feed_mm_min)
+    return _cached(d, "spectrum_rows", make)
 
 
 def _fminbound(func, lo: float, hi: float, *, xatol: float, maxfun: int = 500) -> float:
