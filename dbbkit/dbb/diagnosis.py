@@ -698,6 +698,9 @@ class _TransitionSSE:
         widths = np.asarray(widths, float)
         j = np.searchsorted(self.p, delays, side="left")  # points with p < delay
         pre_rq, pre_qq = self.c_rq[j], self.c_qq[j]
+        if delays.size == 1:  # one delay: the sums over p >= delay as products
+            return self._one_delay(float(delays[0]), int(j[0]), float(pre_rq[0]),
+                                   float(pre_qq[0]), widths)[None, :]
         out = np.empty((delays.size, widths.size))
         d0 = float(delays.min())
         span = float(delays.max()) - d0
@@ -723,6 +726,20 @@ class _TransitionSSE:
                     s_rq[i] = pre_rq[i] + float(self.rq[j[i]:] @ e)
                     s_qq[i] = pre_qq[i] + float(self.qq[j[i]:] @ (e * e))
             out[:, k] = self.rr + 4.0 * s_rq + 4.0 * s_qq
+        return out
+
+    def _one_delay(self, delay: float, j: int, pre_rq: float, pre_qq: float,
+                   widths: np.ndarray) -> np.ndarray:
+        """:meth:`grid` at one delay: ``sum_{p >= delay} rq g`` and ``qq g^2`` for every
+        width as two matrix-vector products (the same sums in another order)."""
+        out = np.full(widths.size, self.rr + 4.0 * pre_rq + 4.0 * pre_qq)
+        pos = np.nonzero(widths > 0)[0]
+        if pos.size and j < self.p.size:
+            e = np.exp(-(self.p[j:] - delay)[None, :] / widths[pos][:, None])
+            s_rq = pre_rq + e @ self.rq[j:]
+            e *= e
+            s_qq = pre_qq + e @ self.qq[j:]
+            out[pos] = self.rr + 4.0 * s_rq + 4.0 * s_qq
         return out
 
     @staticmethod

@@ -484,3 +484,33 @@ def test_fit_and_covariance_equal_the_direct_computation(case):
     b, mix = dg._covariance_basis(data[0], names, cols[data[0].direction],
                                   ~exclude[data[0].direction], scale)
     assert b.shape[0] < mix.shape[0] and mix.shape == (3 * len(names), b.shape[0])
+
+
+def test_transition_sse_grid_is_the_direct_sum_of_squares():
+    """The transition search's sums of squares (prefix and suffix sums on the sorted
+    points, and the one-delay products of the refinement) equal the direct
+    ``sum (r - q (h - 1))^2`` with ``h = -1`` before the delay and ``1 - 2 exp(-(p -
+    delay) / width)`` after (width 0: an ideal step at the delay)."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(6)
+    pre = []
+    for n in (300, 451):
+        pre.append((rng.normal(0, 0.4, n), rng.normal(0, 1.5, n),
+                    rng.uniform(0.0, np.radians(20.0), n)))
+    sse = dg._TransitionSSE(pre)
+    r = np.concatenate([t[0] for t in pre])
+    q = np.concatenate([t[1] for t in pre])
+    p = np.concatenate([t[2] for t in pre])
+
+    def direct(delay, width):
+        if width > 0:
+            h = np.where(p < delay, -1.0, 1.0 - 2.0 * np.exp(-np.maximum(p - delay, 0) / width))
+        else:
+            h = np.where(p < delay, -1.0, 1.0)
+        return float(np.sum((r - q * (h - 1.0)) ** 2))
+    delays = np.radians([0.0, 0.3, 2.0, 7.5, 25.0])
+    widths = np.radians([0.0, 1e-5, 0.1, 1.0, 4.0])
+    for dl in delays:
+        for got in (sse.grid([dl], widths)[0], sse.grid(delays, widths)[list(delays).index(dl)]):
+            want = [direct(dl, w) for w in widths]
+            assert np.allclose(got, want, rtol=1e-11, atol=0.0)
