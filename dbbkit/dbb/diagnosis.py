@@ -301,7 +301,8 @@ def _columns(d: DirectionData, both: bool, cfg: dict) -> dict[str, np.ndarray]:
     and reused by the many refits of :func:`diagnose` (the arrays are never modified).
     """
     cyclic = cfg.get("cyclic", {})
-    trans = cfg.get("trans") or {}
+    # a transition (0, 0) is the ideal step (:func:`_signs`): the same columns as none
+    trans = {a: v for a, v in (cfg.get("trans") or {}).items() if v != (0.0, 0.0)}
     key = (both, tuple(sorted(trans.items())))
     cache = d.__dict__.setdefault("_column_cache", {})
     base = cache.get(key)
