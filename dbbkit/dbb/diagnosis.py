@@ -362,8 +362,17 @@ def _base_columns(d: DirectionData, both: bool, trans: dict) -> dict[str, np.nda
 
 
 def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
+    """Means of consecutive blocks of ``k`` samples (the last block may be shorter)."""
     n = (a.size // k) * k
-    out = a[:n].reshape(-1, k).mean(axis=1)
+    if 1 < k < 8:
+        # numpy sums fewer than 8 elements in order: the same values as the reshaped
+        # mean, from strided slices without the reduction's per-row overhead
+        out = a[0:n:k] + a[1:n:k]
+        for i in range(2, k):
+            out += a[i:n:k]
+        out /= k
+    else:
+        out = a[:n].reshape(-1, k).mean(axis=1)
     if n < a.size:
         out = np.concatenate([out, [a[n:].mean()]])
     return out

@@ -514,3 +514,18 @@ def test_transition_sse_grid_is_the_direct_sum_of_squares():
         for got in (sse.grid([dl], widths)[0], sse.grid(delays, widths)[list(delays).index(dl)]):
             want = [direct(dl, w) for w in widths]
             assert np.allclose(got, want, rtol=1e-11, atol=0.0)
+
+
+def test_block_mean_is_the_reshaped_mean():
+    """Block means from strided slices (blocks of 2..7) equal numpy's reshaped mean bit
+    for bit, a shorter last block included."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 7, 8, 100, 4712, 4713, 5991):
+        x = rng.normal(0, 3.0, n) * 10.0 ** rng.integers(-3, 4, n)
+        for k in range(1, 12):
+            m = (n // k) * k
+            want = x[:m].reshape(-1, k).mean(axis=1)
+            if m < n:
+                want = np.concatenate([want, [x[m:].mean()]])
+            assert np.array_equal(dg._block_mean(x, k), want)
