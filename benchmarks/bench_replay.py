@@ -257,9 +257,9 @@ def _replay_section(sample_dir):
 def batch_section(kargs, n_runs=8, rounds=5):
     """The kernel's batched entry on ``n_runs`` copies of the full-controller run of 10^5
     samples (gains perturbed by a few per cent per run), one thread and one per core,
-    alternating for ``rounds`` rounds (medians); steps per second of CPU (per core) and
-    of wall time (all cores), as ratios to one ``closed_loop`` call, and the wall-time
-    speed-up of the threads over one thread (the median of the per-round ratios)."""
+    alternating with one ``closed_loop`` call for ``rounds`` rounds: steps per second of
+    CPU (per core) and of wall time (all cores), medians, their ratios to the call and the
+    wall-time speed-up of the threads over one thread (medians of the per-round ratios)."""
     import os
 
     n = kargs[0].shape[1]
@@ -270,14 +270,12 @@ def batch_section(kargs, n_runs=8, rounds=5):
         runs.append(tuple(a))
     cores = os.cpu_count() or 1
     kernel.closed_loop_batch(runs[:2], threads=cores)             # compiled already
-    best_single = np.inf
-    for _ in range(2):
+    one, cpu1, wall1, wall_n, cpu_n = [], [], [], [], []
+    for _ in range(rounds):
         out = _fresh(kargs)
         t0 = time.process_time()
         kernel.closed_loop(*out)
-        best_single = min(best_single, time.process_time() - t0)
-    cpu1, wall1, wall_n, cpu_n = [], [], [], []
-    for _ in range(rounds):
+        one.append(time.process_time() - t0)
         w0, t0 = time.perf_counter(), time.process_time()
         kernel.closed_loop_batch(runs, threads=1)
         cpu1.append(time.process_time() - t0)
@@ -286,21 +284,24 @@ def batch_section(kargs, n_runs=8, rounds=5):
         kernel.closed_loop_batch(runs, threads=cores)
         wall_n.append(time.perf_counter() - w0)
         cpu_n.append(time.process_time() - t0)
-    single = n / best_single
+    one, cpu1, wall_n = np.array(one), np.array(cpu1), np.array(wall_n)
+    single = n / float(np.median(one))
     per_core = n_runs * n / float(np.median(cpu1))
     all_cores = n_runs * n / float(np.median(wall_n))
-    speedup = float(np.median(np.array(wall1) / np.array(wall_n)))
+    speedup = float(np.median(np.array(wall1) / wall_n))
+    r_core = float(np.median(n_runs * one / cpu1))      # per-round ratios to one call
+    r_wall = float(np.median(n_runs * one / wall_n))
     print(f"batched kernel: {n_runs} runs x {n} samples (medians of {rounds} rounds, "
           f"load average {os.getloadavg()[0]:.1f})")
-    print(f"  one thread: {per_core:.4g} steps/s per core ({per_core / single:.2f}x one "
+    print(f"  one thread: {per_core:.4g} steps/s per core ({r_core:.2f}x one "
           f"closed_loop call, {single:.4g} steps/s)")
-    print(f"  {cores} threads: {all_cores:.4g} steps/s wall ({all_cores / single:.2f}x one "
+    print(f"  {cores} threads: {all_cores:.4g} steps/s wall ({r_wall:.2f}x one "
           f"call; {speedup:.2f}x one thread's wall time; CPU {np.median(cpu_n):.3f} s in "
           f"{np.median(wall_n):.3f} s wall)")
     return {"batch_runs": n_runs, "batch_steps_per_s_per_core": per_core,
             "batch_steps_per_s_wall": all_cores, "batch_threads": cores,
-            "batch_ratio_vs_single_call": per_core / single,
-            "batch_wall_ratio_vs_single_call": all_cores / single,
+            "batch_ratio_vs_single_call": r_core,
+            "batch_wall_ratio_vs_single_call": r_wall,
             "batch_threads_speedup": speedup}
 
 
