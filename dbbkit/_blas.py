@@ -13,6 +13,8 @@ import sys
 from typing import Any
 
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: the thread variables :func:`single_threaded_blas_for_process` set itself (not the user)
+_SET_HERE: dict[str, str] = {}
 
 
 def single_threaded_blas() -> Any:
@@ -34,9 +36,13 @@ def single_threaded_blas_for_process() -> Any:
     numpy is loaded, its BLAS is limited with :mod:`threadpoolctl`, and a BLAS loaded
     later (scipy's) still reads the variables, so scipy is not imported for it. A thread
     count the user set is kept (then :func:`single_threaded_blas`, as before)."""
-    user_set = any(var in os.environ for var in _THREAD_VARS)
+    # the variables this function set on an earlier call are not the user's (a second
+    # call in the same process, e.g. ``cli.main`` called twice, would else import scipy)
+    user_set = any(os.environ.get(var) != _SET_HERE.get(var) for var in _THREAD_VARS
+                   if var in os.environ)
     for var in _THREAD_VARS:
-        os.environ.setdefault(var, "1")
+        if var not in os.environ:
+            os.environ[var] = _SET_HERE[var] = "1"
     if "numpy" in sys.modules:
         if user_set:
             return single_threaded_blas()

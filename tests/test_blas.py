@@ -28,3 +28,37 @@ def test_numpy_loaded_first_one_thread_everywhere_and_no_scipy_import():
     assert out[0] == "False"  # the limit itself imported no scipy
     threads, apis = out[1].rsplit(maxsplit=1)
     assert threads == "[1]" and int(apis) >= 2  # numpy's BLAS and scipy's: one thread each
+
+
+SECOND_CALL = """
+import sys
+import numpy
+from dbbkit._blas import single_threaded_blas_for_process
+with single_threaded_blas_for_process():
+    pass
+with single_threaded_blas_for_process():  # the variables are its own: still no scipy
+    pass
+print(any(m.startswith("scipy") for m in sys.modules))
+"""
+
+
+def test_a_second_call_in_the_same_process_imports_no_scipy_either():
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    out = subprocess.run([sys.executable, "-c", SECOND_CALL], env=env, capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out == ["False"]
+
+
+def test_a_thread_count_the_user_set_is_kept():
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["OMP_NUM_THREADS"] = "2"
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    script = ("import os\nfrom dbbkit._blas import single_threaded_blas_for_process\n"
+              "with single_threaded_blas_for_process():\n    pass\n"
+              "print(os.environ['OMP_NUM_THREADS'], os.environ['OPENBLAS_NUM_THREADS'])")
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out == ["2", "1"]
