@@ -15,6 +15,31 @@ from typing import Any
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 #: the thread variables :func:`single_threaded_blas_for_process` set itself (not the user)
 _SET_HERE: dict[str, str] = {}
+#: how many of this module's contexts that limit BLAS to one thread are open
+_PINNED = [0]
+
+
+@contextlib.contextmanager
+def _counted(ctx: Any, pinned: bool) -> Any:
+    """``ctx``, counted in :data:`_PINNED` while open when it limits BLAS to one thread."""
+    with ctx:
+        _PINNED[0] += pinned
+        try:
+            yield
+        finally:
+            _PINNED[0] -= pinned
+
+
+def one_blas_thread() -> bool:
+    """Whether BLAS runs one thread now because a context of this module limits it.
+
+    Returns
+    -------
+    bool
+        True inside :func:`single_threaded_blas` (with threadpoolctl) or
+        :func:`single_threaded_blas_for_process` when it limited BLAS to one thread.
+    """
+    return _PINNED[0] > 0
 
 
 def single_threaded_blas() -> Any:
@@ -26,7 +51,7 @@ def single_threaded_blas() -> Any:
         return contextlib.nullcontext()
     import scipy.linalg  # noqa: F401  (scipy loads its own BLAS on import: load it first)
     import scipy.optimize  # noqa: F401
-    return threadpool_limits(limits=1)
+    return _counted(threadpool_limits(limits=1), True)
 
 
 def single_threaded_blas_for_process() -> Any:
@@ -50,5 +75,7 @@ def single_threaded_blas_for_process() -> Any:
             from threadpoolctl import threadpool_limits
         except ImportError:
             return contextlib.nullcontext()
-        return threadpool_limits(limits=1)
-    return contextlib.nullcontext()
+        return _counted(threadpool_limits(limits=1), True)
+    # numpy not loaded: every BLAS loads with the variables' thread count
+    return _counted(contextlib.nullcontext(),
+                    all(os.environ[var] == "1" for var in _THREAD_VARS))

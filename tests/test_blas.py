@@ -62,3 +62,14 @@ def test_a_thread_count_the_user_set_is_kept():
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                          text=True, check=True).stdout.split()
     assert out == ["2", "1"]
+
+
+def test_one_blas_thread_is_known_inside_the_contexts_only():
+    from dbbkit import _blas
+    assert not _blas.one_blas_thread()
+    with _blas.single_threaded_blas():
+        assert _blas.one_blas_thread()
+        with _blas.single_threaded_blas():
+            assert _blas.one_blas_thread()
+        assert _blas.one_blas_thread()
+    assert not _blas.one_blas_thread()

@@ -59,6 +59,7 @@ import numpy as np
 
 from dbbkit._io import json_safe, sha256_file
 from dbbkit import __version__
+from dbbkit.dbb import _threads
 from dbbkit.dbb import arc as arcmod
 from dbbkit.dbb import glitches
 from dbbkit.dbb import iso230_4 as iso
@@ -570,36 +571,46 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
     ce_all = np.concatenate([ce_win[d] for d in directions])
     contour = {**max_rms_um(ce_all), "path": "circle"}
     clock.lap("metrics")
-    # ISO 230-4 per direction
-    figs: dict[str, iso.DirectionFigures] = {}
+    # the diagnosis' data per direction; the diagnosis then runs in a thread of its own
+    # while this one takes the ISO 230-4 figures, when a core is idle (dbb._threads: the
+    # same work and the same bits as one after the other)
     pts: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     ddata: list[DirectionData] = []
     for d in directions:
         i, a = arcs[d]
         lg = logs[i]
         sl = slice(a.start, a.stop)
-        u, v = np.asarray(lg[f"{plane[0]}_fb"][sl]), np.asarray(lg[f"{plane[1]}_fb"][sl])
-        pts[d] = (u, v)
-        # F about the nominal circle is the window's contour error when its log's circle
-        # is the reference one (the same arithmetic on the same samples)
-        figs[d] = iso.direction_figures(d, u, v, (ref.center_x_mm, ref.center_y_mm),
-                                        ref.radius_mm,
-                                        radial_deviation_um=ce_win[d] if circles[i] == ref
-                                        else None)
+        pts[d] = (np.asarray(lg[f"{plane[0]}_fb"][sl]), np.asarray(lg[f"{plane[1]}_fb"][sl]))
         uc, vc = lg[f"{plane[0]}_cmd"][sl], lg[f"{plane[1]}_cmd"][sl]
         ddata.append(DirectionData(
             direction=d, t_s=np.asarray(lg.t[sl]), angle_rad=ang_win[d],
             cmd_angle_rad=np.arctan2(vc - ref.center_y_mm, uc - ref.center_x_mm),
             radial_um=ce_win[d], u_cmd_mm=np.asarray(uc), v_cmd_mm=np.asarray(vc),
             feed_mm_min=a.feed_mm_min))
-    bi = None
-    if len(directions) == 2:
-        bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], ref.radius_mm)
     md0 = logs[arcs[directions[0]][0]].metadata
     feedback = md0.feedback
+    parallel = _threads.spare_core(sum(arcs[d][1].n_samples for d in directions))
+    diag_job = _threads.Job(diagnose, ddata, radius_mm=ref.radius_mm, feedback=feedback,
+                            lead_mm=md0.lead_mm, axes=plane, parallel=parallel)
+    try:
+        # ISO 230-4 per direction
+        figs: dict[str, iso.DirectionFigures] = {}
+        for d in directions:
+            i = arcs[d][0]
+            # F about the nominal circle is the window's contour error when its log's
+            # circle is the reference one (the same arithmetic on the same samples)
+            figs[d] = iso.direction_figures(d, *pts[d], (ref.center_x_mm, ref.center_y_mm),
+                                            ref.radius_mm,
+                                            radial_deviation_um=ce_win[d]
+                                            if circles[i] == ref else None)
+        bi = None
+        if len(directions) == 2:
+            bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], ref.radius_mm)
+    except BaseException:
+        diag_job.wait()
+        raise
     clock.lap("iso230_4")
-    diag = diagnose(ddata, radius_mm=ref.radius_mm, feedback=feedback, lead_mm=md0.lead_mm,
-                    axes=plane)
+    diag = diag_job.result()
     clock.lap("diagnosis")
     # 95 % intervals of the ISO figures: AR-sieve bootstrap on the diagnosis residual
     by_dir = {dd.direction: dd for dd in ddata}

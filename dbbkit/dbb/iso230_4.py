@@ -46,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dbbkit.dbb import _threads
 from dbbkit.errors import AnalysisError
 from dbbkit.geometry import fit_circle_lsq
 
@@ -557,23 +558,45 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     grams: dict[str, np.ndarray] = {}
     projs: dict[str, np.ndarray] = {}
     blk_ext: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    # the resampling draws (one generator, in the directions' order) in a thread of its
+    # own while this one builds the designs, when a core is idle (dbb._threads)
+    parallel = _threads.spare_core(n_tot)
+    draws = _threads.Job(lambda: [noise_model.replicate_noise(rng, radial_um[d].size, b)
+                                  for d in dirs], parallel=parallel)
+    try:
+        for d in dirs:
+            r = np.asarray(radial_um[d], float)
+            sig[d] = r - np.asarray(noise_um[d], float)
+            obs[d] = r
+            x = _design(angle_rad[d])
+            xs[d], grams[d] = x, x @ x.T
+    except BaseException:
+        draws.wait()
+        raise
+    noise = dict(zip(dirs, draws.result()))
     # pass 1 per direction, a block of samples of every replicate at a time: each
     # block's extremes (F, and the bounds that spare pass 2 most blocks) and the
-    # replicate's products with the design (the LSC coefficients)
+    # replicate's products with the design (the LSC coefficients); a long arc in two
+    # halves of blocks (their products summed at the end), which two threads take
+    # when a core is idle: the same values either way
+    parts = [(d, j0, j1) for d in dirs for j0, j1 in _pass1_spans(noise[d].shape)]
+    other = _threads.Job(lambda: [_pass1(noise[d], sig[d], xs[d], j0, j1)
+                                  for d, j0, j1 in parts[1::2]], parallel=parallel)
+    try:
+        mine = [_pass1(noise[d], sig[d], xs[d], j0, j1) for d, j0, j1 in parts[0::2]]
+    except BaseException:
+        other.wait()
+        raise
+    done = other.result()
+    results = [mine[k // 2] if k % 2 == 0 else done[k // 2] for k in range(len(parts))]
     for d in dirs:
-        r = np.asarray(radial_um[d], float)
-        sig[d] = r - np.asarray(noise_um[d], float)
-        obs[d] = r
-        noise[d] = noise_model.replicate_noise(rng, r.size, b)
-        x = _design(angle_rad[d])
-        xs[d], grams[d] = x, x @ x.T
-        proj = np.zeros((b, 3))
-        hi, lo = [], []
-        for j0, j1, blk in _replicate_blocks(noise[d], sig[d]):
-            proj += blk @ x[:, j0:j1].T
-            hi.append(blk.max(axis=1))
-            lo.append(blk.min(axis=1))
-        projs[d], blk_ext[d] = proj, (np.column_stack(lo), np.column_stack(hi))
+        mine_d = [res for (dd, _, _), res in zip(parts, results) if dd == d]
+        proj = mine_d[0][0]
+        for res in mine_d[1:]:
+            proj = proj + res[0]
+        projs[d] = proj
+        blk_ext[d] = (np.column_stack([lo for res in mine_d for lo in res[2]]),
+                      np.column_stack([hi for res in mine_d for hi in res[1]]))
     joint = bidirectional is not None and len(dirs) == 2
     if joint:
         gram_j = grams[dirs[0]] + grams[dirs[1]]
@@ -652,13 +675,46 @@ def _block_width(replicates: int) -> int:
     return max(1, BLOCK_ELEMENTS // replicates)
 
 
-def _replicate_blocks(noise, signal: np.ndarray):
-    """``(start, stop, signal + noise)`` of every replicate over consecutive sample blocks
-    of :func:`_block_width` (one buffer, reused: it stays in the processor's cache)."""
-    b, n = noise.shape
+#: a replicate set of at least this many blocks is passed in two halves (:func:`_pass1_spans`)
+SPLIT_BLOCKS = 16
+
+
+def _pass1_spans(shape: tuple[int, int]) -> list[tuple[int, int]]:
+    """The sample ranges pass 1 of :func:`figure_intervals` takes one by one: all samples,
+    or two halves of whole blocks when there are :data:`SPLIT_BLOCKS` blocks or more
+    (decided by the size alone, never by the machine: the same sums on every run)."""
+    b, n = shape
     width = _block_width(b)
-    buf = np.empty((b, min(width, n)))
-    for j0 in range(0, n, width):
+    blocks = -(-n // width)
+    if blocks < SPLIT_BLOCKS:
+        return [(0, n)]
+    mid = (blocks // 2) * width
+    return [(0, mid), (mid, n)]
+
+
+def _pass1(noise, signal: np.ndarray, x: np.ndarray, start: int, stop: int
+           ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """Pass 1 of :func:`figure_intervals` over samples ``start:stop``: the replicates'
+    products with the design ``(b, 3)`` and each block's maxima and minima."""
+    b = noise.shape[0]
+    proj = np.zeros((b, 3))
+    hi, lo = [], []
+    for j0, j1, blk in _replicate_blocks(noise, signal, start, stop):
+        proj += blk @ x[:, j0:j1].T
+        hi.append(blk.max(axis=1))
+        lo.append(blk.min(axis=1))
+    return proj, hi, lo
+
+
+def _replicate_blocks(noise, signal: np.ndarray, start: int = 0, stop: int | None = None):
+    """``(start, stop, signal + noise)`` of every replicate over consecutive sample blocks
+    of :func:`_block_width` from ``start`` to ``stop`` (one buffer, reused: it stays in
+    the processor's cache)."""
+    b, n = noise.shape
+    n = n if stop is None else stop
+    width = _block_width(b)
+    buf = np.empty((b, max(0, min(width, n - start))))
+    for j0 in range(start, n, width):
         j1 = min(n, j0 + width)
         blk = noise.block(j0, j1, out=buf if j1 - j0 == buf.shape[1] else None)
         blk += signal[j0:j1]

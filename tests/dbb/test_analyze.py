@@ -290,3 +290,21 @@ def test_nominal_circle_from_commands_when_metadata_is_missing_or_wrong():
     r = analyze(wrong).to_json()
     assert r["circle"]["radius_mm"] == pytest.approx(50.0, abs=1e-9)
     assert any("does not match" in n for n in r["notes"])
+
+
+def test_the_analysis_in_two_threads_equals_the_serial_one(monkeypatch):
+    """The diagnosis beside the ISO 230-4 figures and the bootstrap in two threads: the
+    same JSON and the same per-sample arrays, bit for bit (a pair long enough to split
+    the bootstrap's pass in two)."""
+    from dbbkit.dbb import _threads
+    logs = circle_pair(50.0, 3000.0, E, sample_period_s=2e-4)
+    assert logs[0].n_samples > 30_000
+    out = {}
+    for force in (False, True):
+        monkeypatch.setattr(_threads, "FORCE", force)
+        out[force] = analyze_details(logs)
+    a, b = out[False], out[True]
+    assert json.dumps(a.result.to_json()) == json.dumps(b.result.to_json())
+    for ra, rb in zip(a.runs, b.runs):
+        for name in ("radial_deviation_lsc_um", "model_um", "contour_error_um"):
+            np.testing.assert_array_equal(getattr(ra, name), getattr(rb, name))

@@ -259,3 +259,32 @@ def test_candidates_of_an_ordered_arc_are_the_reduction_ones(seed):
     order_r = np.argpartition(rr, (23, n - 24))
     want = np.unique(np.concatenate([order_r[:24], order_r[n - 24:], i_hi, i_lo]))
     assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("ar", [False, True])
+def test_figure_intervals_in_two_threads_equal_the_serial_ones(ar, monkeypatch):
+    """The draws beside the designs and pass 1 in two halves on two threads: the same
+    bits as one thread (small blocks, so that the arcs are split)."""
+    from dbbkit.dbb import _threads
+    from dbbkit.dbb import iso230_4 as iso
+    from dbbkit.dbb.noise import allpole_filter, fit_ar
+    monkeypatch.setattr(iso, "BLOCK_ELEMENTS", 97 * 16)
+    rng = np.random.default_rng(5)
+    ang, rad, res, pts = {}, {}, {}, {}
+    for d, sign, n in (("ccw", 1, 6000), ("cw", -1, 5100)):
+        th = sign * np.arange(n) * 2 * np.pi / n + 0.1
+        w = rng.normal(0, 0.3, n)
+        e = allpole_filter([1.0, -0.7], w) if ar else w
+        r = 1.5 * np.cos(2 * th) + e
+        x, y = (50 + r * 1e-3) * np.cos(th), (50 + r * 1e-3) * np.sin(th)
+        ang[d], rad[d], res[d], pts[d] = (np.mod(np.arctan2(y, x), 2 * np.pi),
+                                          (np.hypot(x, y) - 50) * 1e3, e, (x, y))
+    model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
+    figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
+    bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)
+    assert len(iso._pass1_spans((24, 6000))) == 2
+    out = {}
+    for force in (False, True):
+        monkeypatch.setattr(_threads, "FORCE", force)
+        out[force] = iso.figure_intervals(ang, rad, res, model, figs, bi, replicates=24)
+    assert out[True] == out[False]
