@@ -606,6 +606,10 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
         bi = None
         if len(directions) == 2:
             bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], ref.radius_mm)
+        # what the intervals need of the observed data alone, while the diagnosis runs
+        geometry = None
+        if parallel:
+            geometry = iso.interval_geometry(ang_win, ce_win, figs, bi)
     except BaseException:
         diag_job.wait()
         raise
@@ -620,7 +624,7 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
             {d: by_dir[d].angle_rad for d in directions},
             {d: by_dir[d].radial_um for d in directions},
             {d: np.where(diag.exclude[d], 0.0, diag.residual_um[d]) for d in directions},
-            diag.noise, figs, bi)
+            diag.noise, figs, bi, geometry=geometry)
     clock.lap("iso230_4")
     partial = any(a.partial for _, a in arcs.values())
     if partial:

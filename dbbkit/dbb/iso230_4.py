@@ -42,7 +42,7 @@ bound, and the found centre attains it).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -497,10 +497,99 @@ BOOT_REPLICATES = 32
 BOOT_BUDGET = 2_000_000
 
 
+@dataclass(frozen=True, eq=False)
+class IntervalGeometry:
+    """What :func:`figure_intervals` needs of the observed data alone (not of the noise).
+
+    Attributes
+    ----------
+    observed_um : dict of str to numpy.ndarray
+        Direction -> the radial deviation [µm] (float).
+    design : dict of str to numpy.ndarray
+        Direction -> the rows ``[1, cos t, sin t]`` (3 x n) of the linearised LSC.
+    gram : dict of str to numpy.ndarray
+        Direction -> ``design @ design.T`` (3 x 3).
+    g_obs_um : dict of str to float
+        Direction -> the zone of the observed deviation about its linearised LSC [µm].
+    coef_obs : numpy.ndarray or None
+        Both directions: the joint linearised LSC coefficients of the observed data [µm];
+        else None.
+    gb_obs_um : float or None
+        Both directions: the zone about the joint fit [µm].
+    h_grid : dict of str to tuple
+        Both directions: direction -> ``(at0, at1, weight)``, the samples a 0.5 deg angle
+        grid interpolates between and the weight of the second one.
+    h_obs_um : float or None
+        Both directions: H of the observed traces about the joint fit on that grid [µm].
+    """
+
+    observed_um: dict[str, np.ndarray]
+    design: dict[str, np.ndarray]
+    gram: dict[str, np.ndarray]
+    g_obs_um: dict[str, float]
+    coef_obs: np.ndarray | None = None
+    gb_obs_um: float | None = None
+    h_grid: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+    h_obs_um: float | None = None
+
+
+def interval_geometry(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.ndarray],
+                      figures: dict[str, DirectionFigures],
+                      bidirectional: BidirectionalFigures | None) -> IntervalGeometry:
+    """The part of :func:`figure_intervals` that depends on the observed data only (the
+    designs of the linearised LSC, the observed zones and H's angle grid), which a caller
+    may take before the noise model is known.
+
+    Parameters
+    ----------
+    angle_rad, radial_um, figures, bidirectional
+        As :func:`figure_intervals`.
+
+    Returns
+    -------
+    IntervalGeometry
+        Designs, Gram matrices and the observed figures' linearised counterparts.
+    """
+    dirs = list(figures)
+    obs: dict[str, np.ndarray] = {}
+    xs: dict[str, np.ndarray] = {}
+    grams: dict[str, np.ndarray] = {}
+    g_obs: dict[str, float] = {}
+    for d in dirs:
+        obs[d] = np.asarray(radial_um[d], float)
+        x = _design(angle_rad[d])
+        xs[d], grams[d] = x, x @ x.T
+        res_obs = obs[d] - np.linalg.solve(grams[d], x @ obs[d]) @ x
+        g_obs[d] = float(res_obs.max() - res_obs.min())
+    if bidirectional is None or len(dirs) != 2:
+        return IntervalGeometry(obs, xs, grams, g_obs)
+    gram_j = grams[dirs[0]] + grams[dirs[1]]
+    coef_obs = np.linalg.solve(gram_j, sum(xs[d] @ obs[d] for d in dirs))
+    res_obs_j = [obs[d] - coef_obs @ xs[d] for d in dirs]
+    gb_obs = float(max(v.max() for v in res_obs_j) - min(v.min() for v in res_obs_j))
+    grid = (np.arange(720) + 0.5) * (2 * np.pi / 720)
+    h_grid = {}
+    centred_obs = []
+    for d, c_obs in zip(dirs, res_obs_j):
+        a = np.mod(angle_rad[d], 2 * np.pi)
+        order = np.argsort(a)
+        a_s = a[order]
+        ext = np.concatenate([a_s[-1:] - 2 * np.pi, a_s, a_s[:1] + 2 * np.pi])
+        j = np.clip(np.searchsorted(ext, grid) - 1, 0, ext.size - 2)
+        w = (grid - ext[j]) / np.maximum(ext[j + 1] - ext[j], 1e-12)
+        idx = np.concatenate([order[-1:], order, order[:1]])
+        at0, at1 = idx[j], idx[j + 1]
+        h_grid[d] = (at0, at1, w)
+        centred_obs.append(c_obs[at0] * (1 - w) + c_obs[at1] * w)
+    h_obs = float(np.abs(centred_obs[0] - centred_obs[1]).max())
+    return IntervalGeometry(obs, xs, grams, g_obs, coef_obs, gb_obs, h_grid, h_obs)
+
+
 def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.ndarray],
                      noise_um: dict[str, np.ndarray], noise_model, figures:
                      dict[str, DirectionFigures], bidirectional: BidirectionalFigures | None,
-                     *, seed: int = 0, replicates: int | None = None) -> dict:
+                     *, seed: int = 0, replicates: int | None = None,
+                     geometry: IntervalGeometry | None = None) -> dict:
     """95 % intervals of the ISO 230-4 figures by an AR-sieve residual bootstrap.
 
     The radial deviation of each direction is split into signal ``s = r - e`` and noise
@@ -538,6 +627,9 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     replicates : int, optional
         Bootstrap replicates; by default at most ``BOOT_REPLICATES`` (at least 16) within
         ``BOOT_BUDGET`` samples in all.
+    geometry : IntervalGeometry, optional
+        :func:`interval_geometry` of the same angles, deviations and figures, when the
+        caller took it already (it does not depend on the noise); computed otherwise.
 
     Returns
     -------
@@ -551,29 +643,25 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     b = replicates or int(max(16, min(BOOT_REPLICATES, BOOT_BUDGET // max(n_tot, 1))))
     rng = np.random.default_rng(seed)
     out: dict = {k: {} for k in ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um")}
-    obs: dict[str, np.ndarray] = {}
     sig: dict[str, np.ndarray] = {}
-    noise: dict = {}
-    xs: dict[str, np.ndarray] = {}
-    grams: dict[str, np.ndarray] = {}
     projs: dict[str, np.ndarray] = {}
     blk_ext: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     # the resampling draws (one generator, in the directions' order) in a thread of its
-    # own while this one builds the designs, when a core is idle (dbb._threads)
+    # own while this one takes the observed geometry, when a core is idle (dbb._threads)
     parallel = _threads.spare_core(n_tot)
     draws = _threads.Job(lambda: [noise_model.replicate_noise(rng, radial_um[d].size, b)
                                   for d in dirs], parallel=parallel)
     try:
+        if geometry is None:
+            geometry = interval_geometry(angle_rad, radial_um, figures, bidirectional)
+        geo = geometry
         for d in dirs:
-            r = np.asarray(radial_um[d], float)
-            sig[d] = r - np.asarray(noise_um[d], float)
-            obs[d] = r
-            x = _design(angle_rad[d])
-            xs[d], grams[d] = x, x @ x.T
+            sig[d] = geo.observed_um[d] - np.asarray(noise_um[d], float)
     except BaseException:
         draws.wait()
         raise
     noise = dict(zip(dirs, draws.result()))
+    obs, xs, grams = geo.observed_um, geo.design, geo.gram
     # pass 1 per direction, a block of samples of every replicate at a time: each
     # block's extremes (F, and the bounds that spare pass 2 most blocks) and the
     # replicate's products with the design (the LSC coefficients); a long arc in two
@@ -597,11 +685,11 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         projs[d] = proj
         blk_ext[d] = (np.column_stack([lo for res in mine_d for lo in res[2]]),
                       np.column_stack([hi for res in mine_d for hi in res[1]]))
-    joint = bidirectional is not None and len(dirs) == 2
+    joint = geo.coef_obs is not None
     if joint:
         gram_j = grams[dirs[0]] + grams[dirs[1]]
         coef_rep = np.linalg.solve(gram_j, (projs[dirs[0]] + projs[dirs[1]]).T)  # (3, b)
-        coef_obs = np.linalg.solve(gram_j, sum(xs[d] @ obs[d] for d in dirs))
+        coef_obs = geo.coef_obs
     # pass 2: the zones after removing the fitted [1, cos, sin] part (own, and joint),
     # exactly, over the blocks that can hold an extreme
     jlo = np.full(b, np.inf)
@@ -615,10 +703,8 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         if joint:
             np.minimum(jlo, zones[1][0], out=jlo)
             np.maximum(jhi, zones[1][1], out=jhi)
-        res_obs = obs[d] - np.linalg.solve(grams[d], x @ obs[d]) @ x
-        g_obs = float(res_obs.max() - res_obs.min())
         fig = figures[d]
-        shift = (zhi - zlo) - g_obs
+        shift = (zhi - zlo) - geo.g_obs_um[d]
         out["G_lsc_um"][d] = _pct(fig.G_lsc_um + shift)
         out["G_mz_um"][d] = _pct(fig.G_mz_um + shift)
         out["F_max_um"][d] = _pct(blk_ext[d][1].max(axis=1))
@@ -627,31 +713,19 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     if joint:
         # the joint fit over both arcs without joining the replicates: its products are
         # the sum of the arcs', the zone the extremes over both
-        res_obs = [obs[d] - coef_obs @ xs[d] for d in dirs]
-        gb_obs = float(max(v.max() for v in res_obs) - min(v.min() for v in res_obs))
-        out["G_b_um"] = _pct(bidirectional.G_b_um + (jhi - jlo) - gb_obs)
+        out["G_b_um"] = _pct(bidirectional.G_b_um + (jhi - jlo) - geo.gb_obs_um)
         # D: the constant of the joint [1, cos, sin] fit (the LSC radius, linearised)
         out["D_um"] = _pct(bidirectional.D_um + coef_rep[0] - coef_obs[0])
-        # H: both traces about the joint centre on a common grid (linear interpolation)
-        grid = (np.arange(720) + 0.5) * (2 * np.pi / 720)
-        centred_rep, centred_obs = [], []
-        for d, c_obs in zip(dirs, res_obs):
-            a = np.mod(angle_rad[d], 2 * np.pi)
-            order = np.argsort(a)
-            a_s = a[order]
-            ext = np.concatenate([a_s[-1:] - 2 * np.pi, a_s, a_s[:1] + 2 * np.pi])
-            j = np.clip(np.searchsorted(ext, grid) - 1, 0, ext.size - 2)
-            w = (grid - ext[j]) / np.maximum(ext[j + 1] - ext[j], 1e-12)
-            idx = np.concatenate([order[-1:], order, order[:1]])
-            # the centred replicates at the samples the grid interpolates between only
-            at0, at1 = idx[j], idx[j + 1]
+        # H: both traces about the joint centre on a common grid (linear interpolation),
+        # the centred replicates at the samples the grid interpolates between only
+        centred_rep = []
+        for d in dirs:
+            at0, at1, w = geo.h_grid[d]
             c0 = noise[d].columns(at0) + sig[d][at0] - coef_rep.T @ xs[d][:, at0]
             c1 = noise[d].columns(at1) + sig[d][at1] - coef_rep.T @ xs[d][:, at1]
             centred_rep.append(c0 * (1 - w) + c1 * w)
-            centred_obs.append(c_obs[at0] * (1 - w) + c_obs[at1] * w)
         h_rep = np.abs(centred_rep[0] - centred_rep[1]).max(axis=1)
-        h_obs = float(np.abs(centred_obs[0] - centred_obs[1]).max())
-        out["H_um"] = _pct(bidirectional.H_um + h_rep - h_obs)
+        out["H_um"] = _pct(bidirectional.H_um + h_rep - geo.h_obs_um)
     out["method"] = (f"AR-sieve residual bootstrap, {b} replicates, 2.5-97.5 % range of "
                      f"repeated tests under the fitted noise")
     return out
