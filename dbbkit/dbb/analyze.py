@@ -282,24 +282,45 @@ def _details(logs, paths, path_kind, allow_partial_arc, timings, *, per_sample: 
         raise AnalysisError("the logs are in different planes; analyse them separately")
     plane = planes[0]
     notes: list[str] = []
-    for i, lg in enumerate(logs):
-        notes.extend(f"{names[i]}: {w}" for w in lg.warnings)
-        jitter = _jitter_note(lg)
-        if jitter:
-            notes.append(f"{names[i]}: {jitter}")
+    # the path and windows of the logs as read, in a thread of its own while this one
+    # looks for recorder glitches, when a core is idle (dbb._threads); used when there
+    # is none (the logs are then those), else taken again from the repaired logs
+    ahead = None
+    if len(plane) >= 2 and _threads.spare_core(sum(lg.n_samples for lg in logs)):
+        ahead_notes: list[str] = []
+        ahead = _threads.Job(_select, list(logs), names, plane, path_kind, allow_partial_arc,
+                             ahead_notes, parallel=True)
     glitch_json = []
-    if len(plane) >= 2:
+    try:
         for i, lg in enumerate(logs):
-            fixed, g = glitches.repair_log(lg, plane)
-            if g:
-                logs[i] = fixed
-                glitch_json.append({"log": i, "path": names[i], "count": g.count,
-                                    "repeated": list(g.repeated), "skipped": list(g.skipped)})
-                notes.append(f"{names[i]}: {g.count} recorder glitch{'es' if g.count > 1 else ''} "
-                             f"in the command ({g.describe()}); the command was re-timed at "
-                             f"them before the analysis (repeated samples dropped, skipped "
-                             f"ones interpolated on the path)")
-    sel = _select(logs, names, plane, path_kind, allow_partial_arc, notes)
+            notes.extend(f"{names[i]}: {w}" for w in lg.warnings)
+            jitter = _jitter_note(lg)
+            if jitter:
+                notes.append(f"{names[i]}: {jitter}")
+        if len(plane) >= 2:
+            for i, lg in enumerate(logs):
+                fixed, g = glitches.repair_log(lg, plane)
+                if g:
+                    logs[i] = fixed
+                    glitch_json.append({"log": i, "path": names[i], "count": g.count,
+                                        "repeated": list(g.repeated),
+                                        "skipped": list(g.skipped)})
+                    notes.append(f"{names[i]}: {g.count} recorder "
+                                 f"glitch{'es' if g.count > 1 else ''} in the command "
+                                 f"({g.describe()}); the command was re-timed at them before "
+                                 f"the analysis (repeated samples dropped, skipped ones "
+                                 f"interpolated on the path)")
+    except BaseException:
+        if ahead is not None:
+            ahead.wait()
+        raise
+    if ahead is not None and not glitch_json:
+        sel = ahead.result()  # raises what _select raised, as it would here
+        notes.extend(ahead_notes)
+    else:
+        if ahead is not None:
+            ahead.wait()
+        sel = _select(logs, names, plane, path_kind, allow_partial_arc, notes)
     clock.lap("path")
     if sel.arcs:
         return _analyze_circle(logs, names, plane, sel, notes, clock, glitch_json,

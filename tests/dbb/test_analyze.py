@@ -308,3 +308,23 @@ def test_the_analysis_in_two_threads_equals_the_serial_one(monkeypatch):
     for ra, rb in zip(a.runs, b.runs):
         for name in ("radial_deviation_lsc_um", "model_um", "contour_error_um"):
             np.testing.assert_array_equal(getattr(ra, name), getattr(rb, name))
+
+
+def test_threaded_path_search_with_glitches_and_errors_equals_the_serial_one(monkeypatch):
+    """The path and windows taken ahead in a thread while the glitches are searched: a
+    log with recorder glitches (taken again from the repaired log) and a partial arc
+    (the error of the serial run, raised where it is) give what the serial run gives."""
+    from dbbkit.dbb import _threads
+
+    from .synth import ramped_revolution_log
+    log, _ = ramped_revolution_log(60.0, 2886.0, repeats=(2100, 4000), skips=(2101, 4350),
+                                   radius_error_mm=0.005, noise_mm=3e-4)
+    out, err = {}, {}
+    for force in (False, True):
+        monkeypatch.setattr(_threads, "FORCE", force)
+        out[force] = json.dumps(analyze(log, allow_partial_arc=True).to_json())
+        with pytest.raises(AnalysisError) as exc:
+            analyze(log)
+        err[force] = str(exc.value)
+    assert out[True] == out[False] and '"count": 4' in out[True]
+    assert err[True] == err[False] and "less than one revolution" in err[True]
