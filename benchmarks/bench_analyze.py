@@ -9,7 +9,10 @@
 2. **Whole process.** ``python -m dbbkit analyze LOG --json OUT`` in a fresh process
    (interpreter start and imports included) against the baseline, a bare Parquet read of
    the same file in a fresh process (``pyarrow.parquet.read_table``); best of three of
-   each, interleaved; wall and CPU seconds and their ratios (target: wall <= 2x). The run
+   each, interleaved; wall and CPU seconds and their ratios (target: wall <= 2x). Both
+   load every module as bytecode from a cache the warm-up runs fill (as an installed
+   package has it; the cost of compiling dbbkit's sources in every process, as a tree
+   without ``__pycache__`` under PYTHONDONTWRITEBYTECODE does, is printed apart). The run
    is split into interpreter start, imports (+ first-call warm-ups) and the analysis
    proper, and the heavy packages the process loaded are listed with their import cost.
 3. **Short logs, per core.** Full analyses per CPU second of 6 000-sample circle logs
@@ -270,8 +273,7 @@ t0 = time.perf_counter()
 from dbbkit.cli import main
 main(["analyze", sys.argv[1], "--json", sys.argv[2], "--force"])
 t1 = time.perf_counter()
-# what the one analysis of a CLI process loaded (before the second call, whose BLAS guard
-# imports scipy.linalg/optimize once numpy is loaded)
+# what the one analysis of a CLI process loaded
 heavy = [m for m in ("pandas", "scipy.optimize", "scipy.ndimage", "scipy.fft",
                      "scipy.spatial", "scipy.sparse", "scipy.linalg", "matplotlib", "numba",
                      "jinja2", "h5py", "pyarrow.dataset") if m in sys.modules]
@@ -281,13 +283,27 @@ print(json.dumps({"cold": t1 - t0, "warm": t2 - t1, "heavy": heavy}))
 """
 
 
-def _child_times(cmd: list[str]) -> tuple[float, float, str]:
+#: the children's bytecode cache, set by :func:`whole_process`: with it every module
+#: (dbbkit's, numpy's, pyarrow's) is compiled once, by the warm-up, and then loaded as
+#: bytecode, as an installed package is; without it a tree without ``__pycache__`` under
+#: PYTHONDONTWRITEBYTECODE compiles dbbkit's sources in every process
+_PYCACHE: dict[str, str] = {}
+
+
+def _child_env(bytecode: bool = True) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    if bytecode and _PYCACHE:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = _PYCACHE["dir"]
+    return env
+
+
+def _child_times(cmd: list[str], bytecode: bool = True) -> tuple[float, float, str]:
     """Wall and CPU seconds (user + sys, children) of one fresh process, and its stdout."""
     r0 = os.times()
     t0 = time.perf_counter()
     out = subprocess.run(cmd, capture_output=True, text=True, check=True,
-                         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve()
-                                                                 .parents[1])}).stdout
+                         env=_child_env(bytecode)).stdout
     wall = time.perf_counter() - t0
     r1 = os.times()
     cpu = (r1.children_user - r0.children_user) + (r1.children_system - r0.children_system)
@@ -302,8 +318,9 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
     bare_cmd = [sys.executable, "-c", "import sys, pyarrow.parquet as pq; "
                 "pq.read_table(sys.argv[1])", str(path)]
     empty_cmd = [sys.executable, "-c", "pass"]
+    _PYCACHE["dir"] = str(Path(tmp) / "pycache")
     _child_times(bare_cmd)
-    _child_times(analyze_cmd)  # warm-up (page cache)
+    _child_times(analyze_cmd)  # warm-up (page cache, bytecode of every module)
     runs: dict[str, list[tuple[float, float]]] = {"analyze": [], "bare": [], "empty": []}
     for _ in range(3):
         for name, cmd in (("analyze", analyze_cmd), ("bare", bare_cmd), ("empty", empty_cmd)):
@@ -327,6 +344,24 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
     print(f"  split: interpreter start {startup:.2f} s, imports + first-call warm-up "
           f"{imports:.2f} s, analysis (second run in the same process) {split['warm']:.2f} s")
     print(f"  heavy packages loaded: {', '.join(split['heavy']) or 'none'}")
+    # what compiling dbbkit's sources adds to every process when nothing caches bytecode
+    # (PYTHONDONTWRITEBYTECODE set, no __pycache__ in the tree: the development setup)
+    imp = [sys.executable, "-c", "import dbbkit.cli, dbbkit.dbb.analyze, "
+           "dbbkit.log.registry, dbbkit.report.text, dbbkit.log.formats.parquet"]
+    env_src = _child_env(False)
+    env_src["PYTHONDONTWRITEBYTECODE"] = "1"
+    src_cpu, pyc_cpu = [], []
+    for _ in range(3):
+        r0 = os.times()
+        subprocess.run(imp, check=True, env=env_src)
+        r1 = os.times()
+        src_cpu.append(r1.children_user + r1.children_system - r0.children_user
+                       - r0.children_system)
+        pyc_cpu.append(_child_times(imp)[1])
+    compile_cpu = max(0.0, min(src_cpu) - min(pyc_cpu))
+    print(f"  every module loads bytecode (a cache the warm-up filled, as an installed package "
+          f"has); compiling dbbkit's sources in every process instead (PYTHONDONTWRITEBYTECODE, "
+          f"no __pycache__) adds {compile_cpu:.2f} s CPU")
     costs = {}
     for mod in split["heavy"]:
         code = (f"import numpy, time; t = time.perf_counter(); import {mod}; "
@@ -342,7 +377,8 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
            "whole_process_cpu_ratio_vs_bare_read": round(ac / bc, 3),
            "interpreter_start_seconds": round(startup, 3),
            "imports_and_warmup_seconds": round(imports, 3),
-           "in_process_analysis_seconds": round(split["warm"], 3)}
+           "in_process_analysis_seconds": round(split["warm"], 3),
+           "source_compile_cpu_seconds": round(compile_cpu, 3)}
     fig.update({f"import_{m.replace('.', '_')}_seconds": round(c, 3) for m, c in costs.items()})
     return fig
 
