@@ -558,15 +558,19 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
     circles, arcs, directions = sel.circles, sel.arcs, list(sel.directions)
     ref = circles[0]
     feeds = [a.feed_mm_min for _, a in arcs.values()]
-    if per_sample:
-        windows = [(i, a.mask(logs[i].n_samples)) for d, (i, a) in
-                   ((d, arcs[d]) for d in directions)]
-        tracking, per_log = _tracking(logs, windows)
-    else:
+    # a second thread for the diagnosis (below) when a core is idle (dbb._threads)
+    parallel = _threads.spare_core(sum(arcs[d][1].n_samples for d in directions))
+
+    def take_tracking():
+        if per_sample:
+            windows = [(i, a.mask(logs[i].n_samples)) for d, (i, a) in
+                       ((d, arcs[d]) for d in directions)]
+            return _tracking(logs, windows)
         # only the evaluation windows are read (the same values: element by element)
-        tracking, per_log = _tracking_windows(
-            logs, [(arcs[d][0], slice(arcs[d][1].start, arcs[d][1].stop))
-                   for d in directions]), {}
+        return _tracking_windows(logs, [(arcs[d][0], slice(arcs[d][1].start, arcs[d][1].stop))
+                                        for d in directions]), {}
+    if not parallel:  # else taken while the diagnosis runs (the same values)
+        tracking, per_log = take_tracking()
     # contour error (= radial deviation from the nominal circle) and polar angle: per
     # log with per_sample, else over each evaluation window only (the values the
     # analysis reads, computed element by element as over the whole log)
@@ -610,7 +614,6 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
             feed_mm_min=a.feed_mm_min))
     md0 = logs[arcs[directions[0]][0]].metadata
     feedback = md0.feedback
-    parallel = _threads.spare_core(sum(arcs[d][1].n_samples for d in directions))
     diag_job = _threads.Job(diagnose, ddata, radius_mm=ref.radius_mm, feedback=feedback,
                             lead_mm=md0.lead_mm, axes=plane, parallel=parallel)
     try:
@@ -631,6 +634,9 @@ def _analyze_circle(logs, names, plane, sel: _Selection, notes, clock, glitch_js
         geometry = None
         if parallel:
             geometry = iso.interval_geometry(ang_win, ce_win, figs, bi)
+            clock.lap("iso230_4")
+            tracking, per_log = take_tracking()
+            clock.lap("metrics")
     except BaseException:
         diag_job.wait()
         raise
