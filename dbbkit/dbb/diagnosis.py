@@ -969,7 +969,12 @@ class _UniformGridDFT:
         out = np.empty(ks.size, complex)
         for ii in np.unique(i):
             sel = i == ii
-            out[sel] = self.e[j[sel]] @ (self.v[ii] * w)
+            js = j[sel]
+            if js[-1] - js[0] == js.size - 1 and np.all(np.diff(js) == 1):
+                rows = self.e[js[0]:js[-1] + 1]  # a run of rows: a view, not a copy
+            else:
+                rows = self.e[js]
+            out[sel] = rows @ (self.v[ii] * w)
         return out
 
 
