@@ -397,11 +397,11 @@ def test_offered_bytes_in_any_order_give_the_files_sha256(tmp_path, monkeypatch,
 
 
 @pytest.mark.parametrize("threaded", [False, True])
-@pytest.mark.parametrize("name", ["parquet", "mcap"])
+@pytest.mark.parametrize("name", ["mcap"])
 def test_the_hash_takes_the_bytes_the_reader_read(tmp_path, monkeypatch, name, threaded):
-    """Parquet and MCAP pass the bytes they read to the hash: it reads the file itself
-    only where the reader did not (MCAP's preview chunks and summary, gaps), so a read
-    reads the file about once."""
+    """MCAP passes the chunks it reads to the hash: it reads the file itself only where
+    the reader did not (summary, message indexes; no preview here), so a read reads the
+    file about once."""
     import hashlib
 
     from dbbkit.log import registry
@@ -426,31 +426,3 @@ def test_the_hash_takes_the_bytes_the_reader_read(tmp_path, monkeypatch, name, t
     assert log.sha256 == hashlib.sha256(p.read_bytes()).hexdigest()
     assert read_itself[0] < 0.05 * p.stat().st_size
     assert_same_log(circle_log(200_000), log)
-
-
-@pytest.mark.parametrize("cut", [0.1, 0.5, 0.999])
-@pytest.mark.parametrize("flip", [False, True])
-def test_a_damaged_parquet_gives_the_same_error_with_and_without_a_sink(tmp_path, cut, flip):
-    """The reader that offers its bytes words every error as the plain reader does."""
-    from dbbkit.log.formats import parquet
-
-    class Sink:
-        def offer(self, offset, data):
-            memoryview(data)
-    p = tmp_path / "x.parquet"
-    write_log(circle_log(5000), p)
-    raw = bytearray(p.read_bytes())
-    i = int(cut * len(raw))
-    if flip:
-        raw[i:i + 8] = b"\xff\x00" * 4
-    else:
-        raw = raw[:i]
-    p.write_bytes(bytes(raw))
-    errors = []
-    for sink in (None, Sink()):
-        try:
-            parquet.read(p, sink=sink)
-            errors.append(None)
-        except DbbkitError as exc:
-            errors.append(str(exc))
-    assert errors[0] == errors[1]

@@ -10,9 +10,7 @@ the ``dbbkit`` key is read if its columns carry canonical names.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -42,16 +40,13 @@ def sniff(head: bytes, path: Path) -> bool:
     return head.startswith(MAGIC)
 
 
-def read(path: Path, *, sink: Any = None) -> ServoLog:
+def read(path: Path) -> ServoLog:
     """Read a Parquet log written by dbbkit (or any with canonical column names).
 
     Parameters
     ----------
     path : Path
         The file.
-    sink : object, optional
-        Receives every byte range Arrow reads, ``sink.offer(offset, data)`` as it is read
-        (the registry's SHA-256 of the file, :attr:`LogFormat.offers_bytes`).
 
     Returns
     -------
@@ -65,35 +60,12 @@ def read(path: Path, *, sink: Any = None) -> ServoLog:
         Corrupt or truncated file, bad ``dbbkit`` metadata, an unknown, repeated,
         non-numeric or null-holding column (the message names the field).
     """
-    if sink is not None:
-        try:
-            return _read(path, sink)
-        except (LogParseError, OSError, ValueError, TypeError, AttributeError,
-                BufferError):
-            # read the file again by path: a damaged file gets the very error message
-            # of a read without a sink (Arrow names its input source in some messages)
-            pass
-    return _read(path, None)
-
-
-def _read(path: Path, sink: Any) -> ServoLog:
-    """:func:`read`, with Arrow reading through :class:`_OfferingFile` when ``sink`` is
-    given (each column chunk in one read, so that it is read and hashed once)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-    fh = None
     try:
-        if sink is None:
-            # column chunks streamed in 1 MiB reads (no pre-buffering of the compressed
-            # file)
-            pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
-        else:
-            fh = open(path, "rb", buffering=0)
-            pf = pq.ParquetFile(pa.PythonFile(_OfferingFile(fh, sink), mode="r"),
-                                pre_buffer=False, buffer_size=_STREAM_BYTES)
+        # column chunks streamed in 1 MiB reads (no pre-buffering of the compressed file)
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
     except (pa.ArrowException, OSError, ValueError) as exc:
-        if fh is not None:
-            fh.close()
         raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
     try:
         try:
@@ -105,8 +77,6 @@ def _read(path: Path, sink: Any) -> ServoLog:
         columns = _read_columns(pf, schema, path)
     finally:
         pf.close()
-        if fh is not None:
-            fh.close()
     metadata = Metadata.from_mapping(info.get("metadata", {}), path=str(path))
     units = info.get("units", {})
     if not isinstance(units, dict):
@@ -116,62 +86,6 @@ def _read(path: Path, sink: Any) -> ServoLog:
                     source_format="parquet", source_path=str(path),
                     header={k.decode("utf-8", "replace"): v.decode("utf-8", "replace")
                             for k, v in kv.items()})
-
-
-#: read size [bytes] in which :class:`_OfferingFile` reads a range and offers it: the
-#: hash takes each piece while it is in the CPU's cache
-_PIECE_BYTES = 1 << 20
-_STREAM_BYTES = 1 << 20
-
-
-class _OfferingFile:
-    """A read-only file object for ``pyarrow.PythonFile`` that passes every range it
-    reads to ``sink.offer`` (offset, bytes). Reads go to fresh Arrow buffers that nothing
-    writes after the read (Arrow may keep them, the hash reads them)."""
-
-    def __init__(self, fh: Any, sink: Any) -> None:
-        self._fd = fh.fileno()
-        self._size = os.fstat(self._fd).st_size
-        self._sink = sink
-        self._pos = 0
-        self.closed = False
-
-    def readable(self) -> bool:
-        return True
-
-    def seekable(self) -> bool:
-        return True
-
-    def writable(self) -> bool:
-        return False
-
-    def tell(self) -> int:
-        return self._pos
-
-    def seek(self, offset: int, whence: int = 0) -> int:
-        base = (0, self._pos, self._size)[whence]
-        self._pos = base + offset
-        return self._pos
-
-    def close(self) -> None:
-        self.closed = True
-
-    def read(self, n: int = -1) -> Any:
-        import pyarrow as pa
-        n = max(0, self._size - self._pos if n is None or n < 0 else n)
-        buf = pa.allocate_buffer(n)
-        view = memoryview(buf)
-        got = 0
-        while got < n:
-            piece = view[got:min(n, got + _PIECE_BYTES)]
-            k = os.preadv(self._fd, [piece], self._pos + got)
-            if k:
-                self._sink.offer(self._pos + got, piece[:k])
-            got += k
-            if k < len(piece):
-                break
-        self._pos += got
-        return buf if got == n else buf.slice(0, got)
 
 
 def _info(kv: dict, path: Path) -> dict:
@@ -251,5 +165,4 @@ def write(log: ServoLog, path: Path, *, compression: str = "lz4") -> None:
 
 #: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
 FORMAT = LogFormat("parquet", (".parquet", ".pq"), sniff, read, write,
-                   "Parquet: canonical float64 columns, metadata as JSON key-value metadata",
-                   offers_bytes=True)
+                   "Parquet: canonical float64 columns, metadata as JSON key-value metadata")

@@ -127,3 +127,29 @@ def test_several_row_groups_and_float32_are_joined_into_sealed_arrays(tmp_path):
         want = log[name].astype(np.float32).astype(np.float64) if name == "x_cur" else log[name]
         assert np.array_equal(back[name], want), name
         assert is_sealed(back[name]) and back[name].dtype == np.float64
+
+
+def test_columns_are_written_required_and_optional_ones_read_the_same(tmp_path):
+    """dbbkit writes ``required`` columns (no definition levels); pandas reads them, and
+    a file with ``optional`` columns (as dbbkit wrote before) gives the same log."""
+    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    log = circle_log(3000)
+    p = tmp_path / "req.parquet"
+    write_log(log, p)
+    schema = pq.ParquetFile(p).schema
+    assert all(schema.column(i).max_definition_level == 0 for i in range(len(schema)))
+    frame = pd.read_parquet(p)
+    for name, arr in log.columns.items():
+        assert frame[name].to_numpy().tobytes() == arr.tobytes()
+    old = tmp_path / "opt.parquet"
+    table = pq.read_table(p)
+    optional = pa.schema([pa.field(f.name, f.type, nullable=True) for f in table.schema],
+                         metadata=table.schema.metadata)
+    pq.write_table(table.cast(optional), old, compression="lz4", use_dictionary=False)
+    assert pq.ParquetFile(old).schema.column(0).max_definition_level == 1
+    back, back_old = read_log(p), read_log(old)
+    assert_same_log(log, back)
+    assert_same_log(back, back_old)
+    assert dict(back.header) == dict(back_old.header)
