@@ -207,7 +207,6 @@ def trace(path: Path, rounds: int) -> None:
                              (w1 - w0) - (c1 - c0) - (q1 - q0))
         return run
     registry._FileHash._run = traced("hash", registry._FileHash._run)
-    registry._FileHash._run_shared = traced("hash", registry._FileHash._run_shared)
     registry._parse = traced("parse", registry._parse)
     registry.validate_log = traced("validate", registry.validate_log)
     read_log(path), pd.read_parquet(path)

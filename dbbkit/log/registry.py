@@ -15,7 +15,6 @@ import hashlib
 import importlib
 import os
 import threading
-from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -153,11 +152,10 @@ OVERLAP_BYTES = 4 << 20
 #: the page cache and the hash, is reused (no fresh pages per block), and is large enough
 #: that the thread takes the interpreter lock only about 80 times for 80 MB
 HASH_BLOCK_BYTES = 1 << 20
-#: offered bytes the hash may hold at most, waiting in the thread's queue or ahead of the
-#: hash (a footer read before the data): a few chunks or pages, still in the CPU's
-#: cache, and at most 1/32 of the file (:data:`MIN_HELD_BYTES` at least), so that they add
-#: little to the memory of a read. Beyond it the oldest are dropped and the hash reads
-#: those bytes itself later.
+#: offered bytes the hash may keep ahead of its position (a chunk another of the
+#: reader's threads read first): a few chunks, and at most 1/32 of the file
+#: (:data:`MIN_HELD_BYTES` at least), so that they add little to the memory of a read;
+#: beyond it the hash reads up to them itself
 MAX_HELD_BYTES = 4 << 20
 MIN_HELD_BYTES = 1 << 18
 #: a gap of at most this many bytes before offered bytes (records the reader skipped,
@@ -199,13 +197,13 @@ def _running_threads() -> int | None:
 class _FileHash:
     """The head of a file for sniffing and the SHA-256 of all its bytes, from one opening.
 
-    :meth:`start` chooses how the bytes after the head are hashed: all at once (a small
-    file, or no idle core), or in a thread that runs while the caller parses; for a
-    reader that offers the bytes it reads (:attr:`LogFormat.offers_bytes`), the hash
-    takes those bytes from :meth:`offer` while they are still in the CPU's cache and reads
-    itself only what the reader did not read (the file is then read once, not twice).
-    The hash always runs over the file's bytes in file order. :meth:`hexdigest` waits for
-    it, :meth:`cancel` stops it.
+    :meth:`start` chooses how the bytes after the head are hashed: in a thread that
+    reads them while the caller parses (a large file, a core idle), or at once. In the
+    latter case a reader that offers the bytes it reads (:attr:`LogFormat.offers_bytes`)
+    has them hashed from :meth:`offer`, in its own threads, while they are still in the
+    CPU's cache; the hash then reads only what the reader did not read. The hash always
+    runs over the file's bytes in file order. :meth:`hexdigest` waits for it (and hashes
+    what is left), :meth:`cancel` stops it.
     """
 
     def __init__(self, p: Path) -> None:
@@ -226,12 +224,8 @@ class _FileHash:
         self._pos = len(self.head)  # bytes hashed so far, from the start of the file
         self._parked: dict[int, memoryview] = {}  # offered bytes ahead of the hash
         self._parked_bytes = 0
-        self._queue: deque = deque()  # (offset, bytes) offered, not yet hashed
-        self._queued_bytes = 0
-        self._ready = threading.Condition()
-        self._lock = threading.Lock()
-        self._done = False
         self._held = min(MAX_HELD_BYTES, max(MIN_HELD_BYTES, self._size // 32))
+        self._lock = threading.Lock()
 
     def start(self, offers: bool = False) -> None:
         """Start hashing the bytes after the head.
@@ -241,14 +235,17 @@ class _FileHash:
         offers : bool
             The reader will pass the bytes it reads to :meth:`offer`.
         """
-        self._shared = offers
         big = (len(self.head) == SNIFF_BYTES and self._size >= OVERLAP_BYTES
                and _core_free())
         if big:
-            self._thread = threading.Thread(target=self._run_shared if offers else self._run,
-                                            daemon=True, name="dbbkit-sha256")
+            # a thread of its own reads the file: coupled to the reader's offers it made
+            # MCAP reads slower (1.2x, the threads waiting on each other and the lock)
+            self._thread = threading.Thread(target=self._run, daemon=True,
+                                            name="dbbkit-sha256")
             self._thread.start()
-        elif not offers:
+        elif offers:
+            self._shared = True
+        else:
             self._run()
             self._raise()
 
@@ -260,60 +257,34 @@ class _FileHash:
         except OSError as exc:
             self._error = exc
 
-    def _run_shared(self) -> None:
-        """(Thread) hash the offered bytes in order, reading the gaps, then the rest."""
-        try:
-            with self._fh:
-                while True:
-                    with self._ready:
-                        while not self._queue and not self._done:
-                            self._ready.wait()
-                        if self._stop or not self._queue:
-                            break
-                        offset, data = self._queue.popleft()
-                        self._queued_bytes -= len(data)
-                    self._consume(offset, data)
-                if not self._stop:
-                    self._hash_rest()
-        except OSError as exc:
-            self._error = exc
-
     def offer(self, offset: int, data: Any) -> None:
         """Bytes the reader read from the file, for the hash (in any order, may overlap).
+
+        Hashed at once in the caller's thread when they continue the hash (after a small
+        gap the hash reads itself); ignored while a hash thread reads the file.
 
         Parameters
         ----------
         offset : int
             Their position in the file [bytes].
         data : bytes-like
-            The bytes; not modified, and not kept once hashed (bytes ahead of the hash
-            are copied or dropped).
+            The bytes; not modified afterwards, and not kept once hashed.
         """
         if not self._shared or self._stop:
             return
-        if self._thread is None:
-            with self._lock:  # readers may offer from several threads
-                try:
-                    self._consume(offset, memoryview(data))
-                except OSError as exc:
-                    self._error = self._error or exc
-            return
-        with self._ready:
-            self._queue.append((offset, data))
-            self._queued_bytes += len(data)
-            # the hash fell behind (a busy core): let it read the oldest bytes itself
-            # later rather than keep them all in memory
-            while self._queue and self._queued_bytes + self._parked_bytes > self._held:
-                self._queued_bytes -= len(self._queue.popleft()[1])
-            self._ready.notify()
+        with self._lock:  # readers may offer from several threads
+            try:
+                self._consume(offset, data)
+            except OSError as exc:
+                self._error = self._error or exc
 
     def _consume(self, offset: int, data: Any) -> None:
         """Hash the part of ``data`` (at file ``offset``) that continues the hash.
 
         After a small gap (records the reader skipped, such as MCAP message indexes) the
-        hash reads the gap itself. Bytes further ahead (a footer read before the data, a
-        chunk another thread read first) wait while the held-bytes budget allows; else
-        the hash reads up to them itself."""
+        hash reads the gap itself. Bytes further ahead (a chunk another thread read
+        first) wait while the held-bytes budget allows; else the hash reads up to them
+        itself."""
         data = memoryview(data).cast("B")
         end = offset + len(data)
         if end <= self._pos:
@@ -336,10 +307,12 @@ class _FileHash:
         self._unpark()
 
     def _unpark(self) -> None:
-        """Hash the parked bytes that now continue the hash."""
+        """Hash the parked bytes that now continue the hash (after a small gap, read)."""
         while self._parked:
             offset = min(self._parked)
-            if offset > self._pos:
+            if offset - self._pos > GAP_READ_BYTES:
+                return
+            if offset > self._pos and not self._hash_until(offset):
                 return
             data = self._parked.pop(offset)
             self._parked_bytes -= len(data)
@@ -380,19 +353,24 @@ class _FileHash:
             raise DbbkitError(f"cannot read: {self._error.strerror}", path=self.path)
 
     def hexdigest(self) -> str:
-        """The hex SHA-256 of the file's bytes (waits for the hashing thread)."""
+        """The hex SHA-256 of the file's bytes (waits for the hashing thread).
+
+        Returns
+        -------
+        str
+            64 hex digits.
+        """
         if self._thread is not None:
-            with self._ready:
-                self._done = True
-                self._ready.notify()
             self._thread.join()
             self._thread = None
         elif self._shared and self._error is None:
-            try:
-                with self._fh:
-                    self._hash_rest()
-            except OSError as exc:
-                self._error = exc
+            with self._lock:
+                try:
+                    with self._fh:
+                        self._hash_rest()
+                except OSError as exc:
+                    self._error = exc
+            self._shared = False
         self._raise()
         return self._sha.hexdigest()
 
@@ -400,9 +378,6 @@ class _FileHash:
         """Stop hashing (the read failed) and wait for the thread to end."""
         self._stop = True
         if self._thread is not None:
-            with self._ready:
-                self._done = True
-                self._ready.notify()
             self._thread.join()
             self._thread = None
         self._fh.close()
@@ -431,10 +406,10 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
     ServoLog
         With ``sha256`` set to the SHA-256 of the file's bytes, hashed from the same
         opening that reads the head for sniffing (a file of :data:`OVERLAP_BYTES` or more
-        in a second thread while it is parsed and validated, when a core is idle; for a
-        format that offers the bytes it reads, :attr:`LogFormat.offers_bytes`, from
-        those bytes, so the file is read once), so no part of the program hashes it
-        again.
+        in a second thread while it is parsed and validated, when a core is idle;
+        otherwise, for a format that offers the bytes it reads,
+        :attr:`LogFormat.offers_bytes`, from those bytes, so the file is read once), so
+        no part of the program hashes it again.
 
     Raises
     ------

@@ -397,16 +397,16 @@ def test_offered_bytes_in_any_order_give_the_files_sha256(tmp_path, monkeypatch,
 
 
 @pytest.mark.parametrize("threaded", [False, True])
-@pytest.mark.parametrize("name", ["mcap"])
-def test_the_hash_takes_the_bytes_the_reader_read(tmp_path, monkeypatch, name, threaded):
-    """MCAP passes the chunks it reads to the hash: it reads the file itself only where
-    the reader did not (summary, message indexes; no preview here), so a read reads the
-    file about once."""
+def test_the_hash_takes_the_bytes_the_mcap_reader_read(tmp_path, monkeypatch, threaded):
+    """Hashed in the reader's threads (no core idle), MCAP passes the chunks it reads to
+    the hash, which reads the file itself only where the reader did not (summary,
+    message indexes; no preview here): the file is read about once. A hash thread of its
+    own (a core idle) reads the whole file itself. The digest is the same."""
     import hashlib
 
     from dbbkit.log import registry
-    p = tmp_path / f"big{formats()[name].suffixes[0]}"
-    write_log(circle_log(200_000), p, format=name, **({"preview_hz": 0} if name == "mcap" else {}))
+    p = tmp_path / "big.mcap"
+    write_log(circle_log(200_000), p, preview_hz=0)
     read_itself = [0]
     real = registry._FileHash._hash_until
 
@@ -419,10 +419,13 @@ def test_the_hash_takes_the_bytes_the_reader_read(tmp_path, monkeypatch, name, t
     monkeypatch.setattr(registry._FileHash, "_hash_until", counted)
     monkeypatch.setattr(registry, "_core_free", lambda: threaded)
     monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
-    # the thread cannot fall behind by more than the budget in this test: a large budget
-    monkeypatch.setattr(registry, "MIN_HELD_BYTES", p.stat().st_size)
-    monkeypatch.setattr(registry, "MAX_HELD_BYTES", p.stat().st_size)
+    # room for a chunk that another thread read first (a large file has it: 1/32)
+    monkeypatch.setattr(registry, "MIN_HELD_BYTES", 4 << 20)
     log = read_log(p)
     assert log.sha256 == hashlib.sha256(p.read_bytes()).hexdigest()
-    assert read_itself[0] < 0.05 * p.stat().st_size
+    if threaded:
+        assert read_itself[0] == p.stat().st_size - SNIFF_BYTES
+    else:
+        assert read_itself[0] < 0.05 * p.stat().st_size
     assert_same_log(circle_log(200_000), log)
+    assert _hash_threads() == []
