@@ -42,6 +42,7 @@ bound, and the found centre attains it).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -646,6 +647,7 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     sig: dict[str, np.ndarray] = {}
     projs: dict[str, np.ndarray] = {}
     blk_ext: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    kept: dict[str, list[np.ndarray] | None] = {}
     # the resampling draws (one generator, in the directions' order) in a thread of its
     # own while this one takes the observed geometry, when a core is idle (dbb._threads)
     parallel = _threads.spare_core(n_tot)
@@ -667,11 +669,14 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
     # replicate's products with the design (the LSC coefficients); a long arc in two
     # halves of blocks (their products summed at the end), which two threads take
     # when a core is idle: the same values either way
+    # (a short arc keeps its blocks for pass 2: no second gather; by the size alone)
+    keep = {d: noise[d].shape[0] * noise[d].shape[1] <= KEEP_ELEMENTS for d in dirs}
     parts = [(d, j0, j1) for d in dirs for j0, j1 in _pass1_spans(noise[d].shape)]
-    other = _threads.Job(lambda: [_pass1(noise[d], sig[d], xs[d], j0, j1)
+    other = _threads.Job(lambda: [_pass1(noise[d], sig[d], xs[d], j0, j1, keep[d])
                                   for d, j0, j1 in parts[1::2]], parallel=parallel)
     try:
-        mine = [_pass1(noise[d], sig[d], xs[d], j0, j1) for d, j0, j1 in parts[0::2]]
+        mine = [_pass1(noise[d], sig[d], xs[d], j0, j1, keep[d])
+                for d, j0, j1 in parts[0::2]]
     except BaseException:
         other.wait()
         raise
@@ -685,6 +690,7 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         projs[d] = proj
         blk_ext[d] = (np.column_stack([lo for res in mine_d for lo in res[2]]),
                       np.column_stack([hi for res in mine_d for hi in res[1]]))
+        kept[d] = [blk for res in mine_d for blk in res[3]] if keep[d] else None
     joint = geo.coef_obs is not None
     if joint:
         gram_j = grams[dirs[0]] + grams[dirs[1]]
@@ -698,7 +704,7 @@ def figure_intervals(angle_rad: dict[str, np.ndarray], radial_um: dict[str, np.n
         x = xs[d]
         coef = np.linalg.solve(grams[d], projs[d].T).T  # (b, 3)
         coefs = [coef, coef_rep.T] if joint else [coef]
-        zones = _residual_extremes(noise[d], sig[d], x, *blk_ext[d], coefs)
+        zones = _residual_extremes(noise[d], sig[d], x, *blk_ext[d], coefs, kept=kept[d])
         (zlo, zhi) = zones[0]
         if joint:
             np.minimum(jlo, zones[1][0], out=jlo)
@@ -766,37 +772,49 @@ def _pass1_spans(shape: tuple[int, int]) -> list[tuple[int, int]]:
     return [(0, mid), (mid, n)]
 
 
-def _pass1(noise, signal: np.ndarray, x: np.ndarray, start: int, stop: int
-           ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+#: a replicate set of at most this many samples in all keeps its blocks from pass 1 to
+#: pass 2 of :func:`figure_intervals` (8 bytes each)
+KEEP_ELEMENTS = 1 << 19
+
+
+def _pass1(noise, signal: np.ndarray, x: np.ndarray, start: int, stop: int,
+           keep: bool = False
+           ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
     """Pass 1 of :func:`figure_intervals` over samples ``start:stop``: the replicates'
-    products with the design ``(b, 3)`` and each block's maxima and minima."""
+    products with the design ``(b, 3)``, each block's maxima and minima, and with
+    ``keep`` the blocks themselves (signal + noise)."""
     b = noise.shape[0]
     proj = np.zeros((b, 3))
-    hi, lo = [], []
-    for j0, j1, blk in _replicate_blocks(noise, signal, start, stop):
+    hi, lo, blocks = [], [], []
+    for j0, j1, blk in _replicate_blocks(noise, signal, start, stop, fresh=keep):
         proj += blk @ x[:, j0:j1].T
         hi.append(blk.max(axis=1))
         lo.append(blk.min(axis=1))
-    return proj, hi, lo
+        if keep:
+            blocks.append(blk)
+    return proj, hi, lo, blocks
 
 
-def _replicate_blocks(noise, signal: np.ndarray, start: int = 0, stop: int | None = None):
+def _replicate_blocks(noise, signal: np.ndarray, start: int = 0, stop: int | None = None,
+                      *, fresh: bool = False):
     """``(start, stop, signal + noise)`` of every replicate over consecutive sample blocks
     of :func:`_block_width` from ``start`` to ``stop`` (one buffer, reused: it stays in
-    the processor's cache)."""
+    the processor's cache; a new array per block with ``fresh``)."""
     b, n = noise.shape
     n = n if stop is None else stop
     width = _block_width(b)
-    buf = np.empty((b, max(0, min(width, n - start))))
+    buf = None if fresh else np.empty((b, max(0, min(width, n - start))))
     for j0 in range(start, n, width):
         j1 = min(n, j0 + width)
-        blk = noise.block(j0, j1, out=buf if j1 - j0 == buf.shape[1] else None)
+        blk = noise.block(j0, j1, out=buf if buf is not None and j1 - j0 == buf.shape[1]
+                          else None)
         blk += signal[j0:j1]
         yield j0, j1, blk
 
 
 def _residual_extremes(noise, signal: np.ndarray, x: np.ndarray, blk_min: np.ndarray,
-                       blk_max: np.ndarray, coefs: list[np.ndarray]
+                       blk_max: np.ndarray, coefs: list[np.ndarray], *,
+                       kept: list[np.ndarray] | None = None
                        ) -> list[tuple[np.ndarray, np.ndarray]]:
     """(min, max) per replicate of ``signal + noise - coef @ x`` for each ``coef`` (b x 3).
 
@@ -806,10 +824,21 @@ def _residual_extremes(noise, signal: np.ndarray, x: np.ndarray, blk_min: np.nda
     there lies between ``blk_max - fit_hi`` and ``blk_max - fit_lo``; a block whose upper
     bound is below the largest lower bound of the replicate (less a rounding margin)
     cannot hold the maximum (the minimum likewise). The blocks left are recomputed in
-    full, sample by sample, as a full pass would.
+    full, sample by sample, as a full pass would. Given the blocks pass 1 kept
+    (``kept``, a short arc), every block is taken from them, no bound needed.
     """
     b, n = noise.shape
     width = _block_width(b)
+    out = [(np.full(b, np.inf), np.full(b, -np.inf)) for _ in coefs]
+    if kept is not None:
+        for j, blk in enumerate(kept):
+            xb = x[:, j * width:j * width + blk.shape[1]]
+            for c, (lo, hi) in zip(coefs, out):
+                t = c @ xb
+                np.subtract(blk, t, out=t)
+                np.minimum(lo, t.min(axis=1), out=lo)
+                np.maximum(hi, t.max(axis=1), out=hi)
+        return out
     starts = np.arange(0, n, width)
     ranges = [(np.minimum.reduceat(x[i], starts), np.maximum.reduceat(x[i], starts))
               for i in (1, 2)]
@@ -827,7 +856,6 @@ def _residual_extremes(noise, signal: np.ndarray, x: np.ndarray, blk_min: np.nda
         need |= blk_max - f_lo >= top - margin
         bottom = (blk_min - f_lo).min(axis=1, keepdims=True)  # the minimum at most this
         need |= blk_min - f_hi <= bottom + margin
-    out = [(np.full(b, np.inf), np.full(b, -np.inf)) for _ in coefs]
     for j in np.flatnonzero(need.any(axis=0)):
         rows = np.flatnonzero(need[:, j])
         j0, j1 = int(starts[j]), int(min(n, starts[j] + width))
@@ -842,6 +870,28 @@ def _residual_extremes(noise, signal: np.ndarray, x: np.ndarray, blk_min: np.nda
     return out
 
 
+#: the interval's quantiles, as :func:`numpy.percentile` forms them from 2.5 and 97.5
+_QUANTILES = tuple(float(q) for q in np.true_divide(np.array([2.5, 97.5]), 100))
+
+
 def _pct(x: np.ndarray) -> dict:
-    lo, hi = np.percentile(x, [2.5, 97.5])
-    return {"ci95": [float(lo), float(hi)]}
+    """The 2.5 and 97.5 % points of ``x``: :func:`numpy.percentile`'s (method ``linear``)
+    value for value, from one sort of the few replicates (numpy's own call costs more
+    than the sort; NaNs and arrays of fewer than two values go to numpy)."""
+    x = np.asarray(x, float).ravel()
+    n = x.size
+    if n < 2 or not np.isfinite(x).all():
+        lo, hi = np.percentile(x, [2.5, 97.5])
+        return {"ci95": [float(lo), float(hi)]}
+    s = np.sort(x)
+    out = []
+    for q in _QUANTILES:
+        v = (n - 1) * q  # numpy's virtual index, its floor and weight, and its lerp
+        if v >= n - 1:
+            out.append(float(s[-1]))
+            continue
+        i = math.floor(v)
+        a, b, g = float(s[i]), float(s[i + 1]), v - i
+        diff = b - a
+        out.append(b - diff * (1 - g) if g >= 0.5 else a + diff * g)
+    return {"ci95": out}

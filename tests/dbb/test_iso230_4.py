@@ -194,13 +194,16 @@ def _intervals_by_brute_force(ang, rad, res, model, figs, bi, b, seed=0):
 
 @pytest.mark.parametrize("ar", [False, True])
 @pytest.mark.parametrize("block", [None, 97])
-def test_figure_intervals_equal_the_brute_force_bootstrap(ar, block, monkeypatch):
+@pytest.mark.parametrize("keep", [True, False])
+def test_figure_intervals_equal_the_brute_force_bootstrap(ar, block, keep, monkeypatch):
     """The blocked, pruned passes give the intervals of the spelt-out bootstrap (white and
-    AR noise; small blocks, so that the pruning of pass 2 is exercised)."""
+    AR noise; small blocks, so that the pruning of pass 2 is exercised; pass 2 on the
+    blocks pass 1 kept, and on blocks gathered again)."""
     from dbbkit.dbb import iso230_4 as iso
     from dbbkit.dbb.noise import allpole_filter, fit_ar
     if block:
         monkeypatch.setattr(iso, "BLOCK_ELEMENTS", block * 16)
+    monkeypatch.setattr(iso, "KEEP_ELEMENTS", 1 << 30 if keep else 0)
     rng = np.random.default_rng(11)
     ang, rad, res, pts = {}, {}, {}, {}
     for d, sign, n in (("ccw", 1, 5000), ("cw", -1, 4400)):
@@ -288,3 +291,45 @@ def test_figure_intervals_in_two_threads_equal_the_serial_ones(ar, monkeypatch):
         monkeypatch.setattr(_threads, "FORCE", force)
         out[force] = iso.figure_intervals(ang, rad, res, model, figs, bi, replicates=24)
     assert out[True] == out[False]
+
+
+def test_pass_two_on_kept_blocks_equals_pass_two_on_gathered_ones(monkeypatch):
+    """A short arc's pass 2 on the blocks pass 1 kept gives the intervals of the pruned
+    pass 2 over blocks gathered again (every bound is exact: the same zones)."""
+    from dbbkit.dbb import iso230_4 as iso
+    from dbbkit.dbb.noise import fit_ar
+    rng = np.random.default_rng(2)
+    ang, rad, res, pts = {}, {}, {}, {}
+    for d, sign, n in (("ccw", 1, 4000), ("cw", -1, 3900)):
+        th = sign * np.arange(n) * 2 * np.pi / n + 0.2
+        e = rng.normal(0, 0.3, n)
+        r = 1.0 * np.cos(3 * th) + e
+        x, y = (50 + r * 1e-3) * np.cos(th), (50 + r * 1e-3) * np.sin(th)
+        ang[d], rad[d], res[d], pts[d] = (np.mod(np.arctan2(y, x), 2 * np.pi),
+                                          (np.hypot(x, y) - 50) * 1e3, e, (x, y))
+    model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
+    figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
+    bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)
+    monkeypatch.setattr(iso, "BLOCK_ELEMENTS", 64 * 32)
+    out = {}
+    for keep in (True, False):
+        monkeypatch.setattr(iso, "KEEP_ELEMENTS", 1 << 30 if keep else 0)
+        out[keep] = iso.figure_intervals(ang, rad, res, model, figs, bi, replicates=32)
+    for key in ("G_lsc_um", "G_mz_um", "F_max_um", "F_min_um"):
+        for d in ("ccw", "cw"):
+            assert out[True][key][d]["ci95"] == pytest.approx(out[False][key][d]["ci95"],
+                                                               rel=1e-13, abs=1e-13)
+    for key in ("G_b_um", "H_um", "D_um"):
+        assert out[True][key]["ci95"] == pytest.approx(out[False][key]["ci95"], rel=1e-13,
+                                                       abs=1e-13)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False, width=64), min_size=1, max_size=70))
+def test_interval_percentiles_are_numpys_value_for_value(values):
+    from dbbkit.dbb.iso230_4 import _pct
+    x = np.array(values)
+    want = [float(v) for v in np.percentile(x, [2.5, 97.5])]
+    assert _pct(x)["ci95"] == want
+    assert _pct(np.append(x, np.nan))["ci95"] == pytest.approx(
+        [float(v) for v in np.percentile(np.append(x, np.nan), [2.5, 97.5])], nan_ok=True)
