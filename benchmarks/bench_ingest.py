@@ -176,6 +176,24 @@ def sha256_only(path: Path) -> str:
     return digest.hexdigest()
 
 
+def sha256_in_cache_mb_per_s(total_mb: float = 64.0, repeat: int = 5) -> float:
+    """Speed [MB/s] of SHA-256 on bytes already in the CPU's cache (one 1 MiB block
+    hashed over and over, best of ``repeat``): the ceiling of any hash of a file, to
+    compare with the hash of the file (which copies the bytes out of the page cache
+    first) and with ``openssl speed -evp sha256``."""
+    import hashlib
+    block = np.random.default_rng(1).bytes(1 << 20)
+    rounds = max(1, int(total_mb))
+    best = float("inf")
+    for _ in range(repeat):
+        digest = hashlib.sha256()
+        t0 = time.perf_counter()
+        for _ in range(rounds):
+            digest.update(block)
+        best = min(best, time.perf_counter() - t0)
+    return rounds * len(block) / 1e6 / best
+
+
 def _schedstat() -> tuple[float, float, float]:
     """(wall, on-CPU, run-queue wait) of the calling thread [ms] (Linux schedstat)."""
     with open("/proc/thread-self/schedstat") as fh:
@@ -329,6 +347,10 @@ def main(argv=None) -> int:
           f"apart from the SHA-256")
     print(f"{'SHA-256 of the file':<20} {n / sha_s:14,.0f} rows/s ({pandas_s / sha_s:.2f}x pandas; "
           f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing when a core is free")
+    in_cache = sha256_in_cache_mb_per_s()
+    print(f"{'SHA-256 in cache':<20} {in_cache:14,.0f} MB/s: the same hash on bytes already in the "
+          f"CPU's cache (the ceiling; the file's hash also copies them out of the page cache)")
+    figures["sha256_in_cache_mb_per_s"] = round(in_cache, 1)
     bound = max(sha_cpu, nohash_cpu)
     print(f"{'CPU budget':<20} SHA-256 {sha_cpu * 1e3:.1f} ms CPU, parse + validation "
           f"{nohash_cpu * 1e3:.1f} ms CPU (fastest rounds), pandas {pandas_s * 1e3:.1f} ms wall: "
