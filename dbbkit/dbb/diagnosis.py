@@ -797,15 +797,16 @@ def _spikes(d: DirectionData, sm: np.ndarray, w: int, deg_per_sample: float, spa
         seg = sm[i:min(n, i + span)]
         if seg.size < 2:
             continue
-        j = int(np.argmax(np.abs(seg)))
+        a_seg = np.abs(seg)
+        j = int(np.argmax(a_seg))
         h = float(seg[j])
         half = abs(h) / 2
-        lo = j
-        while lo > 0 and abs(seg[lo - 1]) >= half:
-            lo -= 1
-        hi = j
-        while hi < seg.size - 1 and abs(seg[hi + 1]) >= half:
-            hi += 1
+        # the run of samples at or above half height around the peak: from the last one
+        # below it before the peak to the first one below it after
+        below = np.flatnonzero(a_seg[:j] < half)
+        lo = int(below[-1]) + 1 if below.size else 0
+        below = np.flatnonzero(a_seg[j + 1:] < half)
+        hi = j + int(below[0]) if below.size else seg.size - 1
         sig = abs(h) > thr
         a = float(np.degrees(np.mod(d.angle_rad[i], 2 * np.pi)))
         step = np.radians(1.0) * d.sign
@@ -814,10 +815,9 @@ def _spikes(d: DirectionData, sm: np.ndarray, w: int, deg_per_sample: float, spa
                          quadrant=q, height_um=h, width_deg=(hi - lo + 1) * deg_per_sample,
                          significant=bool(sig)))
         if sig:
-            end = hi
             floor_ = max(2 * sigma_sm, 0.05 * abs(h))
-            while end < seg.size - 1 and abs(seg[end + 1]) >= floor_:
-                end += 1
+            below = np.flatnonzero(a_seg[hi + 1:] < floor_)  # the tail down to the floor
+            end = hi + int(below[0]) if below.size else seg.size - 1
             # the tail below the floor still biases the fit: exclude half as much again
             margin = max(1, int(round(0.5 / deg_per_sample)))
             mask[max(0, i - margin):min(n, i + int(1.5 * (end + 1)) + margin)] = True

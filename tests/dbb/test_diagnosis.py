@@ -529,3 +529,47 @@ def test_block_mean_is_the_reshaped_mean():
             if m < n:
                 want = np.concatenate([want, [x[m:].mean()]])
             assert np.array_equal(dg._block_mean(x, k), want)
+
+
+def test_spike_widths_and_masks_are_the_sample_walk():
+    """The half-height run and the excluded tail of each reversal spike equal the walk
+    sample by sample from the peak (random smoothed residuals, peaks at the edges)."""
+    from dbbkit.dbb import diagnosis as dg
+    rng = np.random.default_rng(12)
+    n = 3000
+    ang = np.mod(np.linspace(0.3, 0.3 + 2 * np.pi, n), 2 * np.pi)
+    d = dg.DirectionData("ccw", np.arange(n) * 1e-3, ang, ang, np.zeros(n),
+                         50 * np.cos(ang), 50 * np.sin(ang), 3000.0)
+    dps = 360.0 / n
+    for trial in range(20):
+        sm = np.cumsum(rng.normal(0, 0.2, n)) * 0.05 + rng.normal(0, 0.1, n)
+        for _, i in dg._reversals(d):
+            sm[i:i + 40] += rng.choice([-1, 1]) * rng.uniform(0, 3) * np.exp(-np.arange(40) / 8)
+        span = int(rng.integers(2, 200))
+        thr, sig_sm = float(rng.uniform(0.1, 1.0)), float(rng.uniform(0.05, 0.5))
+        got, mask = dg._spikes(d, sm, 3, dps, span, thr, sig_sm)
+        want_mask = np.zeros(n, bool)
+        k = 0
+        for _, i in dg._reversals(d):
+            seg = sm[i:min(n, i + span)]
+            if seg.size < 2:
+                continue
+            j = int(np.argmax(np.abs(seg)))
+            half = abs(seg[j]) / 2
+            lo = j
+            while lo > 0 and abs(seg[lo - 1]) >= half:
+                lo -= 1
+            hi = j
+            while hi < seg.size - 1 and abs(seg[hi + 1]) >= half:
+                hi += 1
+            assert got[k].width_deg == (hi - lo + 1) * dps
+            if abs(seg[j]) > thr:
+                end = hi
+                floor_ = max(2 * sig_sm, 0.05 * abs(seg[j]))
+                while end < seg.size - 1 and abs(seg[end + 1]) >= floor_:
+                    end += 1
+                margin = max(1, int(round(0.5 / dps)))
+                want_mask[max(0, i - margin):min(n, i + int(1.5 * (end + 1)) + margin)] = True
+            k += 1
+        assert k == len(got)
+        assert np.array_equal(mask, want_mask)
