@@ -18,12 +18,11 @@ shared mutable state), so the results are the same bits either way; the tests ru
 """
 from __future__ import annotations
 
-import os
 import threading
 from collections.abc import Callable
 from typing import Any
 
-from dbbkit import _blas
+from dbbkit import _blas, _cores
 
 #: samples (all evaluation windows together) from which a second thread pays
 MIN_SAMPLES = 200_000
@@ -51,18 +50,7 @@ def spare_core(samples: int) -> bool:
         return FORCE
     if samples < MIN_SAMPLES or not _blas.one_blas_thread():
         return False
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # no affinity on this platform
-        cores = os.cpu_count() or 1
-    if cores < 2:
-        return False
-    try:
-        with open("/proc/loadavg", "rb") as fh:
-            running = int(fh.read().split()[3].split(b"/")[0])
-    except (OSError, ValueError, IndexError):
-        return False
-    return running < (os.cpu_count() or cores)
+    return _cores.idle_core(_cores.running_threads(), unknown=False)
 
 
 class Job:

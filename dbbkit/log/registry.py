@@ -18,6 +18,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from dbbkit import _cores
 from dbbkit._io import atomic_path
 from dbbkit.errors import DbbkitError, LogParseError, UnknownFormatError, UsageError
 from dbbkit.log.logformat import SNIFF_BYTES, LogFormat
@@ -164,34 +165,13 @@ GAP_READ_BYTES = 1 << 16
 
 
 def _core_free() -> bool:
-    """True when a second thread of this process would find a core of its own now: the
-    CPU affinity allows two or more cores and fewer threads are running on the machine at
-    this instant than it has cores (the caller counts as one).
-
-    The instant count (``/proc/loadavg``, field 4) and not the 1-minute load average: a
-    read lasts about 60 ms and the other jobs of a shared machine (test runs, benchmarks)
-    last seconds, so what runs now predicts the next 60 ms; the average still remembers a
-    minute ago. A busy core gives the thread nothing: the kernel shares CPU time between
-    sessions (autogroup), not threads, so a second thread only adds the hand-overs of the
-    interpreter lock (11 % slower at load 7-8 on 2 cores, measured)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # no affinity on this platform
-        cores = os.cpu_count() or 1
-    if cores < 2:
-        return False
-    running = _running_threads()
-    return running is None or running < (os.cpu_count() or cores)
+    """True when a second thread of this process would find a core of its own now
+    (:func:`dbbkit._cores.idle_core`; where the running threads cannot be read, the hash
+    takes a thread)."""
+    return _cores.idle_core(_running_threads(), unknown=True)
 
 
-def _running_threads() -> int | None:
-    """The threads running or runnable on the machine at this instant, the caller
-    included (Linux ``/proc/loadavg``), or None where that is not readable."""
-    try:
-        with open("/proc/loadavg", "rb") as fh:
-            return int(fh.read().split()[3].split(b"/")[0])
-    except (OSError, ValueError, IndexError):
-        return None
+_running_threads = _cores.running_threads
 
 
 class _FileHash:

@@ -270,21 +270,11 @@ def test_figure_intervals_in_two_threads_equal_the_serial_ones(ar, monkeypatch):
     bits as one thread (small blocks, so that the arcs are split)."""
     from dbbkit.dbb import _threads
     from dbbkit.dbb import iso230_4 as iso
-    from dbbkit.dbb.noise import allpole_filter, fit_ar
+    from dbbkit.dbb.noise import allpole_filter
     monkeypatch.setattr(iso, "BLOCK_ELEMENTS", 97 * 16)
-    rng = np.random.default_rng(5)
-    ang, rad, res, pts = {}, {}, {}, {}
-    for d, sign, n in (("ccw", 1, 6000), ("cw", -1, 5100)):
-        th = sign * np.arange(n) * 2 * np.pi / n + 0.1
-        w = rng.normal(0, 0.3, n)
-        e = allpole_filter([1.0, -0.7], w) if ar else w
-        r = 1.5 * np.cos(2 * th) + e
-        x, y = (50 + r * 1e-3) * np.cos(th), (50 + r * 1e-3) * np.sin(th)
-        ang[d], rad[d], res[d], pts[d] = (np.mod(np.arctan2(y, x), 2 * np.pi),
-                                          (np.hypot(x, y) - 50) * 1e3, e, (x, y))
-    model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
-    figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
-    bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)
+    ang, rad, res, model, figs, bi = _noisy_pair(
+        np.random.default_rng(5), (6000, 5100), 0.1, 1.5, 2,
+        (lambda w: allpole_filter([1.0, -0.7], w)) if ar else (lambda w: w))
     assert len(iso._pass1_spans((24, 6000))) == 2
     out = {}
     for force in (False, True):
@@ -297,19 +287,8 @@ def test_pass_two_on_kept_blocks_equals_pass_two_on_gathered_ones(monkeypatch):
     """A short arc's pass 2 on the blocks pass 1 kept gives the intervals of the pruned
     pass 2 over blocks gathered again (every bound is exact: the same zones)."""
     from dbbkit.dbb import iso230_4 as iso
-    from dbbkit.dbb.noise import fit_ar
-    rng = np.random.default_rng(2)
-    ang, rad, res, pts = {}, {}, {}, {}
-    for d, sign, n in (("ccw", 1, 4000), ("cw", -1, 3900)):
-        th = sign * np.arange(n) * 2 * np.pi / n + 0.2
-        e = rng.normal(0, 0.3, n)
-        r = 1.0 * np.cos(3 * th) + e
-        x, y = (50 + r * 1e-3) * np.cos(th), (50 + r * 1e-3) * np.sin(th)
-        ang[d], rad[d], res[d], pts[d] = (np.mod(np.arctan2(y, x), 2 * np.pi),
-                                          (np.hypot(x, y) - 50) * 1e3, e, (x, y))
-    model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
-    figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
-    bi = iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)
+    ang, rad, res, model, figs, bi = _noisy_pair(np.random.default_rng(2), (4000, 3900),
+                                                 0.2, 1.0, 3, lambda w: w)
     monkeypatch.setattr(iso, "BLOCK_ELEMENTS", 64 * 32)
     out = {}
     for keep in (True, False):
@@ -333,3 +312,22 @@ def test_interval_percentiles_are_numpys_value_for_value(values):
     assert _pct(x)["ci95"] == want
     assert _pct(np.append(x, np.nan))["ci95"] == pytest.approx(
         [float(v) for v in np.percentile(np.append(x, np.nan), [2.5, 97.5])], nan_ok=True)
+
+
+def _noisy_pair(rng, sizes, phase, amp_um, lobes, colour):
+    """A CCW and a CW R50 circle with a ``lobes``-lobed form error of ``amp_um`` plus noise
+    (white, 0.3 um, through ``colour``): angles, radii, residuals, their AR model and the
+    ISO 230-4 figures the intervals take."""
+    from dbbkit.dbb import iso230_4 as iso
+    from dbbkit.dbb.noise import fit_ar
+    ang, rad, res, pts = {}, {}, {}, {}
+    for (d, sign), n in zip((("ccw", 1), ("cw", -1)), sizes):
+        th = sign * np.arange(n) * 2 * np.pi / n + phase
+        e = colour(rng.normal(0, 0.3, n))
+        r = amp_um * np.cos(lobes * th) + e
+        x, y = (50 + r * 1e-3) * np.cos(th), (50 + r * 1e-3) * np.sin(th)
+        ang[d], rad[d], res[d], pts[d] = (np.mod(np.arctan2(y, x), 2 * np.pi),
+                                          (np.hypot(x, y) - 50) * 1e3, e, (x, y))
+    model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
+    figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
+    return ang, rad, res, model, figs, iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)

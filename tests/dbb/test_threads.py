@@ -1,4 +1,5 @@
 """dbb._threads: when a second thread runs, and that its calls behave as serial ones."""
+import os
 import threading
 
 import pytest
@@ -33,10 +34,10 @@ def test_a_busy_machine_gets_no_thread(monkeypatch):
             return io.BytesIO(b"0.1 0.2 0.3 1/300 123\n")
         return real_open(path, *a, **k)
     monkeypatch.setattr("builtins.open", idle_open)
-    monkeypatch.setattr(_threads.os, "cpu_count", lambda: 2)
-    monkeypatch.setattr(_threads.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     assert _threads.spare_core(10 * _threads.MIN_SAMPLES)
-    monkeypatch.setattr(_threads.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert not _threads.spare_core(10 * _threads.MIN_SAMPLES)
 
 
