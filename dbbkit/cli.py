@@ -584,8 +584,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from dbbkit._blas import single_threaded_blas_for_process
+    from dbbkit._pages import no_hugepage_advice
     try:
-        with single_threaded_blas_for_process():  # small matrices: threads only spin
+        # small matrices: BLAS threads only spin; large arrays touched once: huge pages
+        # only stall (dbbkit._pages)
+        with single_threaded_blas_for_process(), no_hugepage_advice():
             return int(args.func(args))
     except DbbkitError as exc:
         if args.debug:
