@@ -168,25 +168,19 @@ def _cpu_stages(log, sink: dict[str, float]) -> None:
     if clock is None:  # (the stage clock moved: wall seconds then)
         an.analyze_details([log], timings=sink)
         return
+
+    class CpuClock(clock):
+        """The analysis' stage clock on process CPU time."""
+
+        def __init__(self, sink):
+            super().__init__(sink)
+            self._now = time.process_time
+            self.t = self._now()
     try:
-        an._Clock = _CpuClock
+        an._Clock = CpuClock
         an.analyze_details([log], timings=sink)
     finally:
         an._Clock = clock
-
-
-class _CpuClock:
-    """``dbbkit.dbb.analyze._Clock`` on process CPU time."""
-
-    def __init__(self, sink):
-        self.sink = sink
-        self.t = time.process_time()
-
-    def lap(self, stage: str) -> None:
-        if self.sink is not None:
-            now = time.process_time()
-            self.sink[stage] = self.sink.get(stage, 0.0) + now - self.t
-            self.t = now
 
 
 def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
