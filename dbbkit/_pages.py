@@ -10,6 +10,16 @@ development machine (a virtual machine with fragmented memory), the same command
 1.4-2.5 s of system time with the advice and 0.3-0.4 s without it, at the same user
 time (1.6-2.0 s); wall time fell from 2.7-3.3 s to 1.5-1.7 s. A user who sets
 ``NUMPY_MADVISE_HUGEPAGE`` keeps numpy's behaviour under their own setting.
+
+Without the advice the same arrays are faulted in 4 KiB pages, and glibc's allocator hands
+most of them back to the kernel when they are freed: an array of 128 KiB or more is
+``mmap``-ed on its own, and a freed block at the top of the heap is returned once it
+exceeds 128 KiB. The next array of that size is then faulted in, page by page, and zeroed
+by the kernel again: ~137 000 minor faults for that analysis against ~16 000 for a bare
+read of its log. :func:`reuse_freed_memory` tells glibc (``mallopt``) to serve arrays up
+to 32 MiB from the heap and to keep freed memory for the next one; the command then
+faults ~58 000 pages, its system time halves (0.21-0.25 s to 0.10-0.13 s) and its user
+time stays the same, with the same JSON.
 """
 from __future__ import annotations
 
@@ -18,6 +28,16 @@ import os
 from collections.abc import Iterator
 
 _ENV = "NUMPY_MADVISE_HUGEPAGE"
+#: glibc's ``mallopt`` parameters (malloc.h) and their defaults
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_DEFAULT_THRESHOLD = 128 * 1024
+#: arrays up to this size come from the heap (glibc's largest mmap threshold on 64 bits)
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+#: freed memory kept at the top of the heap before any is returned to the kernel
+TRIM_THRESHOLD_BYTES = 1024 * 1024 * 1024
+#: a user's own allocator settings, which :func:`reuse_freed_memory` leaves alone
+_MALLOC_ENV = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_",
+               "MALLOC_MMAP_MAX_", "GLIBC_TUNABLES")
 
 
 def _multiarray():
@@ -53,3 +73,47 @@ def no_hugepage_advice() -> Iterator[None]:
     finally:
         os.environ.pop(_ENV, None)
         ma._set_madvise_hugepage(before)
+
+
+def _mallopt():
+    """glibc's ``mallopt`` (None on another C library or when it cannot be loaded)."""
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION"):
+            return None
+        import ctypes
+        fn = ctypes.CDLL(None).mallopt
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not glibc
+        return None
+    fn.argtypes = (ctypes.c_int, ctypes.c_int)
+    fn.restype = ctypes.c_int
+    return fn
+
+
+@contextlib.contextmanager
+def reuse_freed_memory() -> Iterator[None]:
+    """Within the block, glibc keeps freed arrays of up to 32 MiB for the next ones
+    instead of handing them back to the kernel (module docstring).
+
+    Sets ``M_MMAP_THRESHOLD`` to :data:`MMAP_THRESHOLD_BYTES` and ``M_TRIM_THRESHOLD`` to
+    :data:`TRIM_THRESHOLD_BYTES` with ``mallopt``. Nothing changes when the user set one
+    of glibc's malloc variables (``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``,
+    ``MALLOC_TOP_PAD_``, ``MALLOC_MMAP_MAX_``, ``GLIBC_TUNABLES``) or the C library is
+    not glibc. On leaving, both thresholds return to glibc's default of 128 KiB (glibc
+    then keeps that fixed value instead of adapting its mmap threshold to the sizes
+    freed). Worker processes forked inside the block inherit the setting.
+
+    Yields
+    ------
+    None
+    """
+    fn = None if any(k in os.environ for k in _MALLOC_ENV) else _mallopt()
+    if fn is None:
+        yield
+        return
+    fn(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+    fn(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    try:
+        yield
+    finally:
+        fn(_M_MMAP_THRESHOLD, _DEFAULT_THRESHOLD)
+        fn(_M_TRIM_THRESHOLD, _DEFAULT_THRESHOLD)

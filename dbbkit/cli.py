@@ -584,11 +584,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from dbbkit._blas import single_threaded_blas_for_process
-    from dbbkit._pages import no_hugepage_advice
+    from dbbkit._pages import no_hugepage_advice, reuse_freed_memory
     try:
         # small matrices: BLAS threads only spin; large arrays touched once: huge pages
-        # only stall (dbbkit._pages)
-        with single_threaded_blas_for_process(), no_hugepage_advice():
+        # only stall, and freed ones are better kept for the next (dbbkit._pages)
+        with single_threaded_blas_for_process(), no_hugepage_advice(), reuse_freed_memory():
             return int(args.func(args))
     except DbbkitError as exc:
         if args.debug:

@@ -53,3 +53,91 @@ def test_the_command_line_runs_without_advice(monkeypatch):
     monkeypatch.setattr(cli, "build_parser", Parser)
     assert cli.main(["anything"]) == 0
     assert seen == [False]
+
+
+# ---- glibc keeps freed arrays for the next ones ------------------------------------------------
+def _faults_touching_a_fresh_array(n_bytes: int) -> int:
+    """Minor page faults of allocating an array of ``n_bytes`` and writing all of it."""
+    import resource
+
+    import numpy as np
+    np.empty(n_bytes // 8).fill(1.0)  # one array of that size allocated and freed first
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    a = np.empty(n_bytes // 8)
+    a.fill(2.0)
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    del a
+    return after - before
+
+
+def _clear_malloc_env(monkeypatch):
+    for k in _pages._MALLOC_ENV:
+        monkeypatch.delenv(k, raising=False)
+
+
+def test_freed_arrays_are_reused_inside_the_block_and_not_after(monkeypatch):
+    """Measured by the kernel's own count: a 16 MiB array written right after one of that
+    size was freed faults in (nearly) no page inside the block, and each of its 4096
+    pages after it (glibc's fixed default threshold, 128 KiB, maps it afresh); 4 KiB
+    pages, as the command line has them (no huge-page advice)."""
+    _clear_malloc_env(monkeypatch)
+    old = ma._set_madvise_hugepage(False)
+    try:
+        _reuse_measured()
+    finally:
+        ma._set_madvise_hugepage(old)
+
+
+def _reuse_measured():
+    n = 16 * 1024 * 1024
+    pages = n // 4096
+    if _pages._mallopt() is None:  # another C library: the block changes nothing
+        with _pages.reuse_freed_memory():
+            pass
+        return
+    with _pages.reuse_freed_memory():
+        inside = _faults_touching_a_fresh_array(n)
+    after = _faults_touching_a_fresh_array(n)
+    assert inside < pages // 20
+    assert after >= pages * 9 // 10
+
+
+@pytest.mark.parametrize("var", _pages._MALLOC_ENV)
+def test_a_users_allocator_setting_is_kept(monkeypatch, var):
+    _clear_malloc_env(monkeypatch)
+    monkeypatch.setenv(var, "65536" if var != "GLIBC_TUNABLES" else "glibc.malloc.trim_threshold=65536")
+    calls = []
+    monkeypatch.setattr(_pages, "_mallopt", lambda: lambda *a: calls.append(a))
+    with _pages.reuse_freed_memory():
+        pass
+    assert calls == []
+
+
+def test_the_thresholds_are_set_inside_and_glibcs_defaults_after(monkeypatch):
+    _clear_malloc_env(monkeypatch)
+    calls = []
+    monkeypatch.setattr(_pages, "_mallopt", lambda: lambda *a: calls.append(a) or 1)
+    with pytest.raises(KeyError):
+        with _pages.reuse_freed_memory():
+            assert calls == [(-3, 32 << 20), (-1, 1 << 30)]
+            raise KeyError("restored on an error too")
+    assert calls[2:] == [(-3, 128 << 10), (-1, 128 << 10)]
+
+
+def test_the_command_line_reuses_freed_memory(monkeypatch):
+    import argparse
+
+    from dbbkit import cli
+    _clear_malloc_env(monkeypatch)
+    calls = []
+    monkeypatch.setattr(_pages, "_mallopt", lambda: lambda *a: calls.append(a) or 1)
+    seen = []
+
+    class Parser:
+        def parse_args(self, argv):
+            return argparse.Namespace(func=lambda args: seen.append(list(calls)) or 0,
+                                      debug=False)
+    monkeypatch.setattr(cli, "build_parser", Parser)
+    assert cli.main(["anything"]) == 0
+    assert seen == [[(-3, 32 << 20), (-1, 1 << 30)]]
+    assert len(calls) == 4
