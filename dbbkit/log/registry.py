@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import mmap
 import os
 import threading
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any
 from dbbkit import _cores
 from dbbkit._io import atomic_path
 from dbbkit.errors import DbbkitError, LogParseError, UnknownFormatError, UsageError
+from dbbkit.log import _filemap
 from dbbkit.log.logformat import SNIFF_BYTES, LogFormat
 from dbbkit.log.model import ServoLog
 from dbbkit.log.validate import validate_log
@@ -153,6 +155,10 @@ OVERLAP_BYTES = 4 << 20
 #: the page cache and the hash, is reused (no fresh pages per block), and is large enough
 #: that the thread takes the interpreter lock only about 80 times for 80 MB
 HASH_BLOCK_BYTES = 1 << 20
+#: window of the file the hash maps at a time [bytes] (:mod:`dbbkit.log._filemap`): its
+#: pages are populated, hashed in place (no copy out of the page cache) and unmapped, so
+#: the resident set grows by one window at most
+HASH_MAP_BYTES = 8 << 20
 #: offered bytes the hash may keep ahead of its position (a chunk another of the
 #: reader's threads read first): a few chunks, and at most 1/32 of the file
 #: (:data:`MIN_HELD_BYTES` at least), so that they add little to the memory of a read;
@@ -196,7 +202,8 @@ class _FileHash:
         self._fh = _open(p)
         try:
             self.head = self._fh.read(SNIFF_BYTES)
-            self._size = os.fstat(self._fh.fileno()).st_size
+            self._stat = os.fstat(self._fh.fileno())
+            self._size = self._stat.st_size
         except OSError as exc:
             self._fh.close()
             raise DbbkitError(f"cannot read: {exc.strerror}", path=p) from None
@@ -206,6 +213,17 @@ class _FileHash:
         self._parked_bytes = 0
         self._held = min(MAX_HELD_BYTES, max(MIN_HELD_BYTES, self._size // 32))
         self._lock = threading.Lock()
+        self._map = None
+
+    def map(self):
+        """A read-only memory map of the whole file from this opening, for a reader that
+        parses from it (:attr:`LogFormat.maps_file`), so that the parse and the hash read
+        the same pages of the same file; None where it cannot be mapped safely
+        (:func:`dbbkit.log._filemap.map_file`). Unmapped by :meth:`hexdigest` or
+        :meth:`cancel`."""
+        if self._map is None:
+            self._map = _filemap.map_file(self._fh.fileno(), self._size)
+        return self._map
 
     def start(self, offers: bool = False) -> None:
         """Start hashing the bytes after the head.
@@ -232,8 +250,7 @@ class _FileHash:
     def _run(self) -> None:
         """Hash the rest of the file, reading it here."""
         try:
-            with self._fh:
-                self._hash_until(None)
+            self._hash_until(None)
         except OSError as exc:
             self._error = exc
 
@@ -303,6 +320,8 @@ class _FileHash:
     def _hash_until(self, stop: int | None) -> bool:
         """Read and hash the file from the hash's position to ``stop`` (None: the end);
         False when the file ended first."""
+        if stop is None and self._size - self._pos >= HASH_BLOCK_BYTES:
+            self._hash_mapped()
         # a gap gets a block of its size, dropped after it (no memory held meanwhile)
         need = HASH_BLOCK_BYTES if stop is None else min(HASH_BLOCK_BYTES, stop - self._pos)
         block = memoryview(bytearray(need))
@@ -317,6 +336,29 @@ class _FileHash:
             self._sha.update(block[:n])
             self._pos += n
         return True
+
+    def _hash_mapped(self) -> None:
+        """Hash the file from the hash's position to its size at the opening, in place in
+        the page cache, one populated window (:data:`HASH_MAP_BYTES`) at a time; stops
+        where a window cannot be mapped or populated (the caller reads from there and
+        meets the error, or the end, as a read does)."""
+        fd = self._fh.fileno()
+        while self._pos < self._size and not self._stop:
+            start = self._pos - self._pos % mmap.ALLOCATIONGRANULARITY
+            n = min(start + HASH_MAP_BYTES, self._size) - start
+            win = _filemap.map_file(fd, n, start)
+            if win is None:
+                return
+            try:
+                try:
+                    _filemap.populate(win, 0, n)
+                except OSError:
+                    return
+                with memoryview(win) as mv:
+                    self._sha.update(mv[self._pos - start:])
+                self._pos = start + n
+            finally:
+                win.close()
 
     def _hash_rest(self) -> None:
         """Hash what no offer covered: the parked bytes and the gaps, to the end."""
@@ -335,24 +377,51 @@ class _FileHash:
     def hexdigest(self) -> str:
         """The hex SHA-256 of the file's bytes (waits for the hashing thread).
 
+        Called after the parse: the file must not have changed since the opening (its
+        size and modification time, from this opening: any write moves the latter), so
+        that the digest is of the bytes the log was parsed from.
+
         Returns
         -------
         str
             64 hex digits.
+
+        Raises
+        ------
+        DbbkitError
+            The file cannot be read, or it changed while it was read.
         """
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
-        elif self._shared and self._error is None:
-            with self._lock:
-                try:
-                    with self._fh:
+        try:
+            if self._thread is not None:
+                self._thread.join()
+                self._thread = None
+            elif self._shared and self._error is None:
+                with self._lock:
+                    try:
                         self._hash_rest()
-                except OSError as exc:
-                    self._error = exc
-            self._shared = False
-        self._raise()
+                    except OSError as exc:
+                        self._error = exc
+                self._shared = False
+            self._raise()
+            self._parked.clear()
+            try:
+                now = os.fstat(self._fh.fileno())
+            except OSError as exc:
+                raise DbbkitError(f"cannot read: {exc.strerror}", path=self.path) from None
+            if (now.st_size, now.st_mtime_ns) != (self._stat.st_size, self._stat.st_mtime_ns):
+                raise DbbkitError("the file changed while it was read (another program "
+                                  "writes it); read it again once it is complete",
+                                  path=self.path)
+        finally:
+            self._close()
         return self._sha.hexdigest()
+
+    def _close(self) -> None:
+        """Unmap the reader's map and close the file."""
+        self._parked.clear()
+        _filemap.close(self._map)
+        self._map = None
+        self._fh.close()
 
     def cancel(self) -> None:
         """Stop hashing (the read failed) and wait for the thread to end."""
@@ -360,7 +429,7 @@ class _FileHash:
         if self._thread is not None:
             self._thread.join()
             self._thread = None
-        self._fh.close()
+        self._close()
 
 
 def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
@@ -389,7 +458,10 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
         in a second thread while it is parsed and validated, when a core is idle;
         otherwise, for a format that offers the bytes it reads,
         :attr:`LogFormat.offers_bytes`, from those bytes, so the file is read once), so
-        no part of the program hashes it again.
+        no part of the program hashes it again. A format that parses from a memory map
+        (:attr:`LogFormat.maps_file`) gets one of the same opening, so the parse and the
+        hash read the same pages; a file that changed during the read (its size or
+        modification time) is an error.
 
     Raises
     ------
@@ -420,6 +492,8 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
             fmt = _sniff(digest.head, p)
         if fmt.offers_bytes:
             options["sink"] = digest
+        if fmt.maps_file:
+            options["mapped"] = digest.map()
         digest.start(offers=fmt.offers_bytes)
         log = _parse(fmt, p, options)
         if validate:

@@ -429,3 +429,105 @@ def test_the_hash_takes_the_bytes_the_mcap_reader_read(tmp_path, monkeypatch, th
         assert read_itself[0] < 0.05 * p.stat().st_size
     assert_same_log(circle_log(200_000), log)
     assert _hash_threads() == []
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(size=st.integers(0, 400_000), threaded=st.booleans(),
+       window=st.sampled_from([1 << 16, 3 << 16, 1 << 20]), block=st.sampled_from([1, 4096, 1 << 16]))
+def test_the_hash_of_mapped_windows_is_the_files_sha256(tmp_path, monkeypatch, size, threaded,
+                                                        window, block):
+    """The hash maps the file window by window (its pages populated first) and reads
+    with ``read`` only what is left; the digest is hashlib's of the bytes."""
+    import hashlib
+
+    from dbbkit.log import registry
+    data = np.random.default_rng(size).bytes(size)
+    p = tmp_path / "f.bin"
+    p.write_bytes(data)
+    monkeypatch.setattr(registry, "_core_free", lambda: threaded)
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    monkeypatch.setattr(registry, "HASH_MAP_BYTES", window)
+    monkeypatch.setattr(registry, "HASH_BLOCK_BYTES", block)
+    mapped = [0]
+    real = registry._filemap.map_file
+    monkeypatch.setattr(registry._filemap, "map_file",
+                        lambda *a: mapped.__setitem__(0, mapped[0] + 1) or real(*a))
+    digest = registry._FileHash(p)
+    digest.start()
+    assert digest.hexdigest() == hashlib.sha256(data).hexdigest()
+    assert bool(mapped[0]) == (size - min(size, SNIFF_BYTES) >= block)
+    assert _hash_threads() == []
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+@pytest.mark.parametrize("change", ["cut", "append", "rewrite"])
+def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, threaded, change):
+    """Another program cuts, extends or rewrites the file after read_log opened it: the
+    hash and the parse may have seen different bytes, so the read is refused (no log
+    with a digest of other bytes, and a cut file is no crash: a parse error or this).
+
+    With a hash thread the change comes once the thread is done: a file cut in the
+    milliseconds while a mapped region of it is being read ends the process (SIGBUS),
+    as with any reader of a memory map (:mod:`dbbkit.log._filemap`)."""
+    import os
+
+    from dbbkit.log import registry
+    monkeypatch.setattr(registry, "_core_free", lambda: threaded)
+    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
+    p = tmp_path / "c.parquet"
+    write_log(circle_log(200_000), p)
+    data = p.read_bytes()
+    real = registry._parse
+
+    def meddle(fmt, path, options):
+        for t in _hash_threads():
+            t.join()
+        if change == "cut":
+            os.truncate(path, len(data) // 3)
+        elif change == "append":
+            with open(path, "ab") as fh:
+                fh.write(b"more")
+        else:
+            with open(path, "r+b") as fh:  # the same bytes again: only the times move
+                fh.seek(len(data) // 2)
+                fh.write(data[len(data) // 2:len(data) // 2 + 16])
+        return real(fmt, path, options)
+    monkeypatch.setattr(registry, "_parse", meddle)
+    match = "changed while it was read|corrupt or truncated" if change == "cut" else "changed"
+    with pytest.raises(DbbkitError, match=match) as info:
+        read_log(p)
+    assert info.value.path == str(p)
+    assert _hash_threads() == []
+
+
+def test_a_mapping_reader_gets_a_map_of_the_hashed_opening(tmp_path, monkeypatch):
+    """A reader with ``maps_file`` parses from a map of the file the hash reads (the
+    same opening: a file put in its place by rename after the opening is not read)."""
+    import hashlib
+    import os
+
+    from dbbkit.log import registry
+    p = tmp_path / "a.parquet"
+    write_log(circle_log(20_000), p)
+    other = tmp_path / "b.parquet"
+    write_log(circle_log(30_000, seed=3), other)
+    want = p.read_bytes()
+    seen = {}
+    fmt = formats()["parquet"]
+    real = fmt.read
+
+    def spy(path, **options):
+        seen["mapped"] = bytes(options["mapped"])
+        return real(path, **options)
+    monkeypatch.setitem(registry.FORMATS, "parquet",
+                        registry.LogFormat(**{**fmt.__dict__, "read": spy}))
+    real_start = registry._FileHash.start
+
+    def start_then_replace(self, offers=False):
+        os.replace(other, p)  # after the opening: the map and the hash keep the old file
+        return real_start(self, offers)
+    monkeypatch.setattr(registry._FileHash, "start", start_then_replace)
+    log = read_log(p)
+    assert seen["mapped"] == want
+    assert log.sha256 == hashlib.sha256(want).hexdigest()
+    assert log.n_samples == 20_000

@@ -5,6 +5,7 @@ import json
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dbbkit import read_log, write_log
 from dbbkit.errors import LogParseError
@@ -153,3 +154,132 @@ def test_columns_are_written_required_and_optional_ones_read_the_same(tmp_path):
     assert_same_log(log, back)
     assert_same_log(back, back_old)
     assert dict(back.header) == dict(back_old.header)
+
+
+def _mapped_read(p, sink=None):
+    """The reader on a map of ``p`` (as read_log gives it), and the map."""
+    import os
+
+    from dbbkit.log import _filemap
+    from dbbkit.log.formats import parquet
+    fd = os.open(p, os.O_RDONLY)
+    try:
+        mm = _filemap.map_file(fd, os.path.getsize(p))
+        assert mm is not None
+        try:
+            return parquet._read(p, mm, sink)
+        finally:
+            _filemap.close(mm)
+    finally:
+        os.close(fd)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(log=random_logs(max_rows=200), groups=st.sampled_from([None, 1, 7, 50]),
+       codec=st.sampled_from(["lz4", "none", "zstd", "snappy"]), dictionary=st.booleans())
+def test_a_read_from_the_map_is_the_read_by_path(tmp_path, log, groups, codec, dictionary):
+    """Decoded in place from a map of the file (its pages populated and released chunk
+    by chunk), the log is the one a read by path gives, for any row groups, codec and
+    dictionary pages; the bytes offered to the hash are the file's at their offsets."""
+    import pyarrow.parquet as pq
+
+    from dbbkit.log.formats import parquet
+    p = tmp_path / "m.parquet"
+    write_log(log, p, force=True)
+    if groups or codec != "lz4" or dictionary:
+        table = pq.read_table(p)
+        pq.write_table(table, p, row_group_size=groups, compression=codec,
+                       use_dictionary=dictionary)
+    data = p.read_bytes()
+    offered = []
+
+    class Sink:
+        def offer(self, offset, chunk):
+            offered.append((offset, bytes(chunk)))
+    by_path = parquet._read(p, None, None)
+    mapped = _mapped_read(p, Sink())
+    assert_same_log(by_path, mapped)
+    assert dict(by_path.header) == dict(mapped.header)
+    meta = pq.ParquetFile(p).metadata
+    chunks = meta.num_row_groups * meta.num_columns
+    assert len(offered) == chunks
+    for offset, chunk in offered:
+        assert chunk == data[offset:offset + len(chunk)] and chunk
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cut=st.integers(0, 4000), flip=st.integers(0, 4000), byte=st.integers(1, 255))
+def test_a_damaged_file_raises_on_the_map_what_it_raises_by_path(tmp_path, cut, flip, byte):
+    """On the map an Arrow message would name a buffer instead of the file: any failure
+    there is read again by path, so the error (or the log) is the one a read by path
+    gives."""
+    from dbbkit.log.formats import parquet
+    p = tmp_path / "d.parquet"
+    write_log(circle_log(300), p, force=True)
+    data = bytearray(p.read_bytes())
+    data[flip % len(data)] ^= byte
+    p.write_bytes(bytes(data[:max(1, len(data) - cut)]))
+
+    def outcome(fn):
+        try:
+            return fn()
+        except LogParseError as exc:
+            return ("error", str(exc), exc.field)
+
+    import os
+
+    from dbbkit.log import _filemap
+    fd = os.open(p, os.O_RDONLY)
+    try:
+        mm = _filemap.map_file(fd, os.path.getsize(p))
+        on_map = outcome(lambda: parquet.read(p, mapped=mm))
+        _filemap.close(mm)
+    finally:
+        os.close(fd)
+    by_path = outcome(lambda: parquet.read(p))
+    if isinstance(by_path, tuple):
+        assert on_map == by_path
+    else:
+        assert_same_log(by_path, on_map)
+
+
+def test_a_mapped_read_releases_each_chunk_and_hashes_from_them(tmp_path, monkeypatch):
+    """read_log hands the reader its map; each column chunk's pages are populated before
+    and released after it is decoded (the resident set holds one chunk of the file at a
+    time); with no core idle the hash takes the chunks and reads only the rest."""
+    import hashlib
+
+    import pyarrow.parquet as pq
+
+    from dbbkit.log import _filemap, registry
+    p = tmp_path / "r.parquet"
+    write_log(circle_log(100_000), p)
+    size = p.stat().st_size
+    released, populated = [], []
+    real_rel, real_pop = _filemap.release, _filemap.populate
+    monkeypatch.setattr(_filemap, "release", lambda mm, o, n: released.append((o, n)) or
+                        real_rel(mm, o, n))
+    monkeypatch.setattr(_filemap, "populate", lambda mm, o, n: populated.append((o, n)) or
+                        real_pop(mm, o, n))
+    monkeypatch.setattr(registry, "_core_free", lambda: False)
+    read_itself = [0]
+    real_until = registry._FileHash._hash_until
+
+    def counted(self, stop):
+        pos = self._pos
+        try:
+            return real_until(self, stop)
+        finally:
+            read_itself[0] += self._pos - pos
+    monkeypatch.setattr(registry._FileHash, "_hash_until", counted)
+    log = read_log(p)
+    assert log.sha256 == hashlib.sha256(p.read_bytes()).hexdigest()
+    meta = pq.ParquetFile(p).metadata
+    chunks = sorted((meta.row_group(0).column(i).data_page_offset,
+                     meta.row_group(0).column(i).total_compressed_size)
+                    for i in range(meta.num_columns))
+    assert sorted(released) == chunks
+    assert set(chunks) <= set(populated)
+    assert read_itself[0] < size - sum(n for _, n in chunks) + 1  # the footer, not the chunks
