@@ -164,16 +164,17 @@ def paired_ratio(walls: dict, key: str, base: str = "pandas") -> float:
 
 
 def sha256_only(path: Path) -> str:
-    """The SHA-256 of a file as read_log computes it (same blocks), nothing else."""
-    import hashlib
-
-    from dbbkit.log.registry import HASH_BLOCK_BYTES
-    digest = hashlib.sha256()
-    block = memoryview(bytearray(HASH_BLOCK_BYTES))
-    with open(path, "rb") as fh:
-        while n := fh.readinto(block):
-            digest.update(block[:n])
-    return digest.hexdigest()
+    """The SHA-256 of a file as read_log computes it (the same code: populated map
+    windows hashed in place, or reads where the system cannot populate pages), nothing
+    else."""
+    from dbbkit.log.registry import _FileHash
+    digest = _FileHash(path)
+    try:
+        digest.start()
+        return digest.hexdigest()
+    except BaseException:
+        digest.cancel()
+        raise
 
 
 def sha256_in_cache_mb_per_s(total_mb: float = 64.0, repeat: int = 5) -> float:
@@ -349,7 +350,7 @@ def main(argv=None) -> int:
           f"{parquet_mb / sha_s:,.0f} MB/s): the hash alone, which read_log overlaps with parsing when a core is free")
     in_cache = sha256_in_cache_mb_per_s()
     print(f"{'SHA-256 in cache':<20} {in_cache:14,.0f} MB/s: the same hash on bytes already in the "
-          f"CPU's cache (the ceiling; the file's hash also copies them out of the page cache)")
+          f"CPU's cache (the ceiling; the file's hash reads them from the page cache)")
     figures["sha256_in_cache_mb_per_s"] = round(in_cache, 1)
     bound = max(sha_cpu, nohash_cpu)
     print(f"{'CPU budget':<20} SHA-256 {sha_cpu * 1e3:.1f} ms CPU, parse + validation "
