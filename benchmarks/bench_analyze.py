@@ -17,7 +17,9 @@
    proper, and the heavy packages the process loaded are listed with their import cost.
 3. **Short logs, per core.** Full analyses per CPU second of 6 000-sample circle logs
    (R 50 mm at F 4000, 1 kHz, combined injected errors, noise and a 1 µm encoder
-   quantum; what a replay or a fleet batch analyses), one job, one BLAS thread, against
+   quantum; what a replay or a fleet batch analyses), one job, one BLAS thread, glibc
+   keeping freed arrays for the next ones as every ``dbbkit`` command does
+   (``dbbkit._pages.reuse_freed_memory``), against
    the baseline of a bare Parquet read of the same logs (target: >= 50 per s). The 16
    recorded ``*_P-VFF.pmc`` logs of ``sample_logs/`` (~17k samples) are timed as well,
    against a bare Parquet read of the same logs. The short logs' CPU time is also split
@@ -192,10 +194,11 @@ def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
 
     from dbbkit import read_log, write_log
     from dbbkit._blas import single_threaded_blas
+    from dbbkit._pages import reuse_freed_memory  # as every dbbkit command runs
     from dbbkit.dbb.analyze import analyze
     out: dict[str, float] = {}
     logs = short_circle_logs()
-    with tempfile.TemporaryDirectory() as tmp, single_threaded_blas():
+    with tempfile.TemporaryDirectory() as tmp, single_threaded_blas(), reuse_freed_memory():
         files = []
         for i, lg in enumerate(logs):
             files.append(Path(tmp) / f"short{i}.parquet")
@@ -238,7 +241,7 @@ def short_logs(sample_dir: str = "sample_logs") -> dict[str, float]:
         print(f"recorded short logs skipped: no *_P-VFF.pmc in {sample_dir}")
         return out
     recorded = [read_log(p) for p in paths]
-    with tempfile.TemporaryDirectory() as tmp, single_threaded_blas():
+    with tempfile.TemporaryDirectory() as tmp, single_threaded_blas(), reuse_freed_memory():
         rec_files = []
         for i, lg in enumerate(recorded):
             rec_files.append(Path(tmp) / f"recorded{i}.parquet")
