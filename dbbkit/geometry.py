@@ -45,6 +45,7 @@ import numpy as np
 from dbbkit.errors import AnalysisError
 from dbbkit.log.model import ServoLog
 from dbbkit.log.testkey import PLANE_AXES
+from dbbkit.metrics import median
 
 __all__ = [
     "CirclePath", "LinePath", "PolylinePath", "CommandedPath", "fit_circle_lsq", "circle_from_points",
@@ -366,7 +367,7 @@ def _polyline_distance(px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.nd
     ax, ay, bx, by = vx[:-1], vy[:-1], vx[1:], vy[1:]
     seg_len = np.hypot(bx - ax, by - ay)
     m = seg_len.size
-    h = float(np.median(seg_len)) if m else 0.0
+    h = float(median(seg_len)) if m else 0.0
     h = max(h, 1e-12)
     # index points: each segment split into pieces no longer than h; the piece midpoints
     pieces = np.maximum(1, np.ceil(seg_len / h).astype(np.int64))
@@ -504,7 +505,7 @@ def robust_circle_fit(x_mm, y_mm) -> tuple[float, float, float, float]:
         cx, cy, r = fit_circle_lsq(u[keep], v[keep])
         res = np.abs(np.hypot(u - cx, v - cy) - r)
         tol = on_circle_tolerance_mm(r)
-        new = res <= max(tol, 3.0 * float(np.median(res)))
+        new = res <= max(tol, 3.0 * float(median(res)))
         if new.sum() < 3 or np.array_equal(new, keep):
             break
         keep = new

@@ -21,7 +21,7 @@ from dbbkit.errors import AnalysisError
 MM_TO_UM = 1000.0
 
 __all__ = ["MM_TO_UM", "tracking_error_um", "max_abs", "rms", "max_abs_um", "rms_um",
-           "max_rms_um", "peak_to_valley"]
+           "max_rms_um", "peak_to_valley", "median"]
 
 
 def tracking_error_um(cmd_mm: np.ndarray, fb_mm: np.ndarray) -> np.ndarray:
@@ -186,3 +186,50 @@ def max_rms_um(values_um: np.ndarray, window: np.ndarray | None = None) -> dict[
     v = _windowed(values_um, window)
     m = float(np.max(np.abs(v)))  # once for both (rms scales by it)
     return {"max": m, "rms": _rms_scaled(v, m)}
+
+
+def median(values: np.ndarray, axis: int | None = None):
+    """``numpy.median(values, axis=axis)``, value for value, without its first-call cost.
+
+    numpy's median checks its result for NaN through ``numpy.ma.isMaskedArray``, which
+    imports :mod:`numpy.ma` on first use (~9 ms of a command's start-up). This is the same
+    computation -- a partition at the middle order statistics (and the last position, for
+    NaN), the mean of the one or two middle values, NaN where the data hold a NaN --
+    for plain (not masked) arrays.
+
+    Parameters
+    ----------
+    values : array_like
+        The data (any unit; the result has the same unit).
+    axis : int, optional
+        Axis along which the median is taken; None: over every element.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        What :func:`numpy.median` returns for the same arguments (a numpy scalar for
+        ``axis=None``).
+    """
+    a = np.asarray(values)
+    size = a.size if axis is None else a.shape[axis]
+    half = size // 2
+    kth = [half - 1, half] if size % 2 == 0 else [(size - 1) // 2]
+    nans = np.issubdtype(a.dtype, np.inexact) or a.dtype.kind in "Mm"
+    if nans:
+        kth.append(-1)
+    part = np.partition(a, kth, axis=axis)
+    if part.shape == ():
+        return part.item()
+    axis = 0 if axis is None else axis
+    index = [slice(None)] * part.ndim
+    mid = part.shape[axis] // 2
+    index[axis] = slice(mid, mid + 1) if part.shape[axis] % 2 == 1 else slice(mid - 1, mid + 1)
+    out = np.mean(part[tuple(index)], axis=axis)
+    if nans and size > 0:
+        last = part.take(-1, axis=axis)
+        bad = np.isnan(last)
+        if bad.any():
+            if isinstance(out, np.generic):
+                return last
+            np.copyto(out, last, where=bad)
+    return out

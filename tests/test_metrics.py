@@ -32,3 +32,52 @@ def test_bad_windows_raise():
         rms_um(np.ones(3), np.zeros(3, bool))
     with pytest.raises(AnalysisError, match="window mask"):
         rms_um(np.ones(3), np.ones(2, bool))
+
+
+# ---- median: numpy's, without importing numpy.ma -------------------------------------------
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from dbbkit.metrics import median
+
+
+def _same(a, b) -> bool:
+    return (type(a) is type(b) and np.shape(a) == np.shape(b)
+            and np.array_equal(a, b, equal_nan=True))
+
+
+@settings(max_examples=300, deadline=None)
+@given(hnp.arrays(np.float64, st.integers(1, 60),
+                  elements=st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                                     st.sampled_from([0.0, -0.0, 1.0, 1.0 + 2e-16])),))
+def test_median_is_numpys_value_for_value(x):
+    assert _same(median(x), np.median(x))
+    assert _same(float(median(x)), float(np.median(x)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 7), st.integers(1, 9)),
+                  elements=st.floats(-1e6, 1e6) | st.just(np.nan)), st.sampled_from([0, 1, None]))
+def test_median_along_an_axis_is_numpys(x, axis):
+    assert _same(median(x, axis=axis), np.median(x, axis=axis))
+
+
+@given(hnp.arrays(np.int64, st.integers(1, 40), elements=st.integers(-2**40, 2**40)))
+def test_median_of_integers_is_numpys(x):
+    assert _same(median(x), np.median(x))
+
+
+def test_median_leaves_numpy_ma_unimported():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
+    code = ("import sys, numpy as np; from dbbkit.metrics import median; "
+            "median(np.array([3.0, np.nan, 1.0])); median(np.arange(12.0).reshape(3, 4), axis=1); "
+            "assert 'numpy.ma' not in sys.modules, 'numpy.ma imported'; "
+            "np.median(np.arange(3.0)); assert 'numpy.ma' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)

@@ -29,6 +29,7 @@ import numpy as np
 
 from dbbkit.errors import AnalysisError
 from dbbkit.geometry import on_circle_tolerance_mm
+from dbbkit.metrics import median
 
 TWO_PI = 2.0 * np.pi
 MIN_ARC_SAMPLES = 36
@@ -161,7 +162,7 @@ def _median(x: np.ndarray) -> float:
     x = np.asarray(x, float)
     n = x.size
     if n < 1 << 14 or not np.isfinite(x.sum()):  # (a finite sum has no NaN)
-        return float(np.median(x))
+        return float(median(x))
     k0, k1 = (n - 1) // 2, n // 2  # the middle order statistics (equal for odd n)
     sub = np.sort(x[::n // 2048])
     m = sub.size
@@ -170,7 +171,7 @@ def _median(x: np.ndarray) -> float:
     below = int(np.count_nonzero(x < lo_v))
     inside = x[(x >= lo_v) & (x <= hi_v)]
     if not (below <= k0 and k1 < below + inside.size):
-        return float(np.median(x))
+        return float(median(x))
     part = np.partition(inside, [k0 - below, k1 - below])
     if k0 == k1:
         return float(part[k0 - below])
@@ -211,10 +212,10 @@ def plateau_speed(speed: np.ndarray, tolerance: float = FEED_TOLERANCE) -> float
     j = np.searchsorted(s, s * (1 + tolerance) / (1 - tolerance), side="right")
     counts = j - np.arange(s.size)
     i = int(np.argmax(counts))
-    v = float(np.median(s[i:j[i]]))
+    v = float(median(s[i:j[i]]))
     lo = int(np.searchsorted(s, v * (1 - tolerance), side="left"))
     hi = int(np.searchsorted(s, v * (1 + tolerance), side="right"))
-    return float(np.median(s[lo:hi])) if hi > lo else v
+    return float(median(s[lo:hi])) if hi > lo else v
 
 
 def find_evaluation_arcs(t_s: np.ndarray, u_cmd_mm: np.ndarray, v_cmd_mm: np.ndarray,

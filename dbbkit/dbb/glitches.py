@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dbbkit.log.model import ServoLog
+from dbbkit.metrics import median
 
 NEIGHBOURS = 4
 REGULAR_REL = 0.10
@@ -115,7 +116,7 @@ def _neighbour_median(x: np.ndarray, k: int, rows: np.ndarray | None = None
     win = sliding_window_view(x, 2 * k + 1)  # rows centred on k .. n-k-1
     at = np.arange(k, n - k) if rows is None else np.asarray(rows, dtype=np.int64)
     nb = np.delete(win[at - k], k, axis=1)
-    m = np.median(nb, axis=1)
+    m = median(nb, axis=1)
     med[at] = m
     close[at] = np.count_nonzero(np.abs(nb - m[:, None]) <= REGULAR_REL * m[:, None], axis=1)
     return med, close

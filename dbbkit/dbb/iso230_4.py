@@ -147,7 +147,7 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
             rev = r[a:e][::-1]
             ext.append(e - 1 - int(np.argmax(rev)))
             ext.append(e - 1 - int(np.argmin(rev)))
-        return np.unique(np.concatenate([top, np.asarray(ext, dtype=top.dtype)]))
+        return _unique(np.concatenate([top, np.asarray(ext, dtype=top.dtype)]))
     # unordered points: sorted by bin
     order = np.argsort(b, kind="stable")
     rr, bb = r[order], b[order]
@@ -159,7 +159,17 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
     lo_v = np.minimum.reduceat(rr, starts)
     i_hi = np.maximum.reduceat(np.where(rr == hi_v[seg], idx, -1), starts)
     i_lo = np.maximum.reduceat(np.where(rr == lo_v[seg], idx, -1), starts)
-    return np.unique(np.concatenate([top, order[np.concatenate([i_hi, i_lo])]]))
+    return _unique(np.concatenate([top, order[np.concatenate([i_hi, i_lo])]]))
+
+
+def _unique(idx: np.ndarray) -> np.ndarray:
+    """``numpy.unique`` of an integer array (its sorted distinct values), without the
+    import of :mod:`numpy.ma` that ``numpy.unique`` makes on first use."""
+    s = np.sort(idx)
+    keep = np.empty(s.size, bool)
+    keep[:1] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    return s[keep]
 
 
 def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: int = 500,
@@ -340,7 +350,7 @@ def minimum_zone(x_mm: np.ndarray, y_mm: np.ndarray, start_center_mm: tuple[floa
         r_v = r_near[bad]
         excess = np.maximum(r_v - hi, lo - r_v)
         worst = viol[np.argsort(-excess)[:add]]
-        cand = np.union1d(cand, worst)
+        cand = _unique(np.concatenate([cand, worst]))
     raise AnalysisError("minimum-zone centre did not converge")  # pragma: no cover
 
 

@@ -331,3 +331,12 @@ def _noisy_pair(rng, sizes, phase, amp_um, lobes, colour):
     model = fit_ar([(res[d], np.ones(res[d].size, bool)) for d in res])
     figs = {d: iso.direction_figures(d, *pts[d], (0.0, 0.0), 50.0) for d in pts}
     return ang, rad, res, model, figs, iso.bidirectional_figures(pts["ccw"], pts["cw"], 50.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(-2**62, 2**62) | st.integers(0, 30), max_size=80))
+def test_unique_is_numpys(values):
+    from dbbkit.dbb.iso230_4 import _unique
+    a = np.asarray(values, dtype=np.int64)
+    got, want = _unique(a), np.unique(a)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
