@@ -581,25 +581,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         0 on success, 1 for a regression, 2 for bad input.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
     from dbbkit._blas import single_threaded_blas_for_process
     from dbbkit._pages import no_hugepage_advice, reuse_freed_memory
-    try:
-        # small matrices: BLAS threads only spin; large arrays touched once: huge pages
-        # only stall, and freed ones are better kept for the next (dbbkit._pages)
-        with single_threaded_blas_for_process(), no_hugepage_advice(), reuse_freed_memory():
-            return int(args.func(args))
-    except DbbkitError as exc:
-        if args.debug:
-            raise
-        print(f"dbbkit: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:
-        return 0
-    except KeyboardInterrupt:
-        print("dbbkit: interrupted", file=sys.stderr)
-        return 130
+    # small matrices: BLAS threads only spin (limited before the parser loads numpy: the
+    # thread variables then suffice, no threadpoolctl); large arrays touched once: huge
+    # pages only stall, and freed ones are better kept for the next (dbbkit._pages)
+    with single_threaded_blas_for_process():
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        try:
+            with no_hugepage_advice(), reuse_freed_memory():
+                return int(args.func(args))
+        except DbbkitError as exc:
+            if args.debug:
+                raise
+            print(f"dbbkit: error: {exc}", file=sys.stderr)
+            return 2
+        except BrokenPipeError:
+            return 0
+        except KeyboardInterrupt:
+            print("dbbkit: interrupted", file=sys.stderr)
+            return 130
 
 
 if __name__ == "__main__":

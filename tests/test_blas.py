@@ -73,3 +73,35 @@ def test_one_blas_thread_is_known_inside_the_contexts_only():
             assert _blas.one_blas_thread()
         assert _blas.one_blas_thread()
     assert not _blas.one_blas_thread()
+
+
+CLI_SCRIPT = """
+import sys
+import argparse
+from dbbkit import cli
+assert "numpy" not in sys.modules
+seen = []
+def command(args):
+    seen.append("threadpoolctl" in sys.modules)  # before the check below imports it
+    from threadpoolctl import threadpool_info
+    seen.append(sorted({i["num_threads"] for i in threadpool_info()}))
+    return 0
+build = cli.build_parser
+class Parser:
+    def parse_args(self, argv):
+        build()  # the real parser loads numpy (and its BLAS)
+        assert "numpy" in sys.modules
+        return argparse.Namespace(func=command, debug=False)
+cli.build_parser = Parser
+assert cli.main(["anything"]) == 0
+print(seen)
+"""
+
+
+def test_the_command_line_limits_blas_before_numpy_loads_without_threadpoolctl():
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    out = subprocess.run([sys.executable, "-c", CLI_SCRIPT], env=env, capture_output=True,
+                         text=True, check=True).stdout.strip()
+    assert out == "[False, [1]]"
