@@ -2,7 +2,10 @@
 
 The built-in formats are a static table, :data:`BUILTIN` (format name -> module, in
 sniffing order); each module of :mod:`dbbkit.log.formats` defines one ``FORMAT`` and never
-imports this registry.
+imports this registry. A module is imported when a file needs it: sniffing stops at the
+first format that recognises the file, and a format given by name imports only its own,
+so reading an MCAP file imports no other reader (the MATLAB and ballbar readers, last in
+the table, cost about 10 ms of start-up); :func:`formats` imports them all.
 :func:`read_log` sniffs the file's content (not only its suffix) to choose the
 format, parses it, validates it (:mod:`dbbkit.log.validate`) and returns a
 :class:`~dbbkit.log.model.ServoLog`. Any unexpected exception raised by a
@@ -45,6 +48,8 @@ BUILTIN: tuple[tuple[str, str], ...] = (
 #: :func:`formats`), then those added with :func:`register`.
 FORMATS: dict[str, LogFormat] = {}
 _EXTRA: dict[str, LogFormat] = {}
+#: the built-in formats whose modules are imported so far (by :func:`_builtin`)
+_LOADED: dict[str, LogFormat] = {}
 
 
 def register(fmt: LogFormat) -> LogFormat:
@@ -65,6 +70,17 @@ def register(fmt: LogFormat) -> LogFormat:
     return fmt
 
 
+def _builtin(name: str, module: str) -> LogFormat:
+    """The built-in format ``name`` of :data:`BUILTIN`, its module imported on first use."""
+    fmt = _LOADED.get(name)
+    if fmt is None:
+        fmt = importlib.import_module(module).FORMAT
+        if fmt.name != name:
+            raise RuntimeError(f"{module}.FORMAT is named {fmt.name!r}, table says {name!r}")
+        _LOADED[name] = fmt
+    return fmt
+
+
 def formats() -> dict[str, LogFormat]:
     """The known formats, by name, in sniffing order.
 
@@ -75,15 +91,31 @@ def formats() -> dict[str, LogFormat]:
         plugins.
     """
     if not FORMATS:
-        table: dict[str, LogFormat] = {}
-        for name, module in BUILTIN:
-            fmt = importlib.import_module(module).FORMAT
-            if fmt.name != name:
-                raise RuntimeError(f"{module}.FORMAT is named {fmt.name!r}, table says {name!r}")
-            table[name] = fmt
+        table: dict[str, LogFormat] = {name: _builtin(name, module) for name, module in BUILTIN}
         table.update(_EXTRA)
         FORMATS.update(table)
     return FORMATS
+
+
+def _in_order():
+    """The formats in sniffing order, as :func:`formats` lists them, each built-in module
+    imported only when the walk reaches it (a caller that stops at the first match
+    imports no format after it)."""
+    if FORMATS:
+        yield from list(FORMATS.values())
+        return
+    for name, module in BUILTIN:
+        yield _EXTRA[name] if name in _EXTRA else _builtin(name, module)
+    builtin = {name for name, _ in BUILTIN}
+    yield from [fmt for name, fmt in _EXTRA.items() if name not in builtin]
+
+
+def _lookup(name: str) -> LogFormat | None:
+    """The format named ``name`` (as ``formats().get(name)``), importing only its module."""
+    if FORMATS or name in _EXTRA:
+        return formats().get(name)
+    module = dict(BUILTIN).get(name)
+    return None if module is None else _builtin(name, module)
 
 
 def sniff_format(path: str | os.PathLike) -> LogFormat:
@@ -110,8 +142,7 @@ def sniff_format(path: str | os.PathLike) -> LogFormat:
 
 def _sniff(head: bytes, p: Path) -> LogFormat:
     """The format whose ``sniff`` accepts ``head`` (see :func:`sniff_format`)."""
-    fmts = formats()
-    for fmt in fmts.values():
+    for fmt in _in_order():
         if fmt.needs_map or fmt.read is None:
             continue
         try:
@@ -121,6 +152,7 @@ def _sniff(head: bytes, p: Path) -> LogFormat:
             continue
     if not head:
         raise UnknownFormatError("file is empty", path=p)
+    fmts = formats()
     names = ", ".join(f.name for f in fmts.values() if f.read is not None and not f.needs_map)
     raise UnknownFormatError(f"unknown log format (recognised: {names}; for another layout "
                              f"pass a column map with --map)", path=p)
@@ -470,19 +502,18 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
         file and, where known, the line or field.
     """
     p = Path(path)
-    fmts = formats()
     options: dict[str, Any] = {}
     if map is not None:
-        fmt = fmts.get("mapped")
+        fmt = _lookup("mapped")
         if fmt is None:
             raise UnknownFormatError("no column-map reader is registered", path=p)
         options = {"map_path": Path(map)}
     elif format is not None:
-        if format not in fmts or fmts[format].read is None:
-            readable = ", ".join(n for n, f in fmts.items() if f.read is not None)
+        fmt = _lookup(format)
+        if fmt is None or fmt.read is None:
+            readable = ", ".join(n for n, f in formats().items() if f.read is not None)
             raise UsageError(f"unknown format '{format}'; readable formats: {readable}",
                              field="format")
-        fmt = fmts[format]
         if fmt.needs_map:
             raise UsageError(f"format '{format}' reads only through a column map; pass "
                              f"map= (--map MAP.toml)", field="map")
@@ -540,19 +571,19 @@ def format_for_output(path: str | os.PathLike, format: str | None = None) -> Log
     UsageError
         The name is not a writable format, or the suffix belongs to none.
     """
-    fmts = formats()
     p = Path(path)
     if format is not None:
-        fmt = fmts.get(format)
+        fmt = _lookup(format)
         if fmt is None or fmt.write is None:
-            writable = ", ".join(n for n, f in fmts.items() if f.write is not None)
+            writable = ", ".join(n for n, f in formats().items() if f.write is not None)
             raise UsageError(f"cannot write format '{format}'; writable formats: {writable}",
                              field="format")
         return fmt
     suffix = p.suffix.lower()
-    for fmt in fmts.values():
+    for fmt in _in_order():
         if fmt.write is not None and suffix in fmt.suffixes:
             return fmt
+    fmts = formats()
     writable = ", ".join(f"{f.suffixes[0]} ({n})" for n, f in fmts.items() if f.write is not None)
     raise UsageError(f"cannot tell the output format from suffix '{suffix}'; use one of "
                      f"{writable}", path=p)

@@ -531,3 +531,90 @@ def test_a_mapping_reader_gets_a_map_of_the_hashed_opening(tmp_path, monkeypatch
     assert seen["mapped"] == want
     assert log.sha256 == hashlib.sha256(want).hexdigest()
     assert log.n_samples == 20_000
+
+
+_HEAVY = ("h5py", "mcap", "scipy", "scipy.io", "pandas", "pyarrow", "lz4", "google.protobuf",
+          "zstandard", "dbbkit.log.ballbar", "dbbkit.log.formats._matfile")
+
+
+def _modules_after(code: str, *args: str) -> set[str]:
+    """The modules a fresh interpreter holds after running ``code``."""
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", code + "\nimport sys, json; "
+                          "print(json.dumps(sorted(sys.modules)))", *args],
+                         capture_output=True, text=True, check=True).stdout
+    import json
+    return set(json.loads(out.strip().splitlines()[-1]))
+
+
+def test_the_command_line_imports_no_reader_before_it_needs_one():
+    loaded = _modules_after("import dbbkit.cli")
+    assert not loaded & set(_HEAVY)
+    assert not {m for m in loaded if m.startswith("dbbkit.log.formats.")}
+
+
+@pytest.mark.parametrize("name", SNIFFED)
+def test_a_read_imports_only_the_formats_sniffed_before_its_own(samples, name):
+    """Sniffing stops at the first format that recognises the file: the formats after it
+    in the table (the MATLAB and ballbar readers last) are not imported; a format given
+    by name imports only its own module."""
+    from dbbkit.log.registry import BUILTIN
+    order = [n for n, _ in BUILTIN]
+    loaded = _modules_after("import sys; from dbbkit import read_log; read_log(sys.argv[1])",
+                            str(samples[name]))
+    for other, module in BUILTIN:
+        assert (module in loaded) == (order.index(other) <= order.index(name)), other
+    assert not loaded & {"h5py", "scipy", "dbbkit.log.ballbar", "dbbkit.log.formats._matfile"}
+    by_name = _modules_after("import sys; from dbbkit import read_log; "
+                             f"read_log(sys.argv[1], format={name!r})", str(samples[name]))
+    own = _modules_after(f"import {dict(BUILTIN)[name]}")  # its module and what it imports
+    assert {m for _, m in BUILTIN if m in by_name} == {m for _, m in BUILTIN if m in own}
+
+
+def test_lazy_lookups_agree_with_the_full_table(samples, tmp_path, monkeypatch):
+    """With no module imported yet, sniffing, names and suffixes give what the full
+    table gives, the same errors included; a plugin replaces the built-in of its name in
+    place and is sniffed after the built-in ones otherwise."""
+    from dbbkit.log import registry
+    full = dict(formats())
+    for key in list(samples):
+        if samples[key].suffix in (".toml",):
+            continue
+        monkeypatch.setattr(registry, "FORMATS", {})
+        monkeypatch.setattr(registry, "_LOADED", {})
+        try:
+            lazy = sniff_format(samples[key]).name
+        except UnknownFormatError as exc:
+            lazy = str(exc)
+        try:
+            eager = sniff_format(samples[key]).name
+        except UnknownFormatError as exc:
+            eager = str(exc)
+        assert lazy == eager
+    for name in list(full) + ["nope"]:
+        monkeypatch.setattr(registry, "FORMATS", {})
+        assert registry._lookup(name) is full.get(name)
+    for suffix in [s for f in full.values() for s in f.suffixes] + [".xyz"]:
+        got = []
+        for _ in range(2):
+            monkeypatch.setattr(registry, "FORMATS", {})
+            try:
+                got.append(registry.format_for_output(tmp_path / f"o{suffix}").name)
+            except UsageError as exc:
+                got.append(str(exc))
+            formats()
+        assert got[0] == got[1]
+    monkeypatch.setattr(registry, "FORMATS", {})
+    with pytest.raises(UsageError, match="unknown format 'nope'; readable formats: mcap"):
+        read_log(samples["mcap"], format="nope")
+    plugin = registry.LogFormat("parquet", (".parquet",), lambda h, p: False, None, None, "x")
+    extra = registry.LogFormat("zz", (".zz",), lambda h, p: h.startswith(b"ZZ"), None, None,
+                               "y")
+    monkeypatch.setattr(registry, "_EXTRA", {"parquet": plugin, "zz": extra})
+    monkeypatch.setattr(registry, "FORMATS", {})
+    lazy = [f.name for f in registry._in_order()]
+    monkeypatch.setattr(registry, "FORMATS", {})
+    assert lazy == list(formats()) and formats()["parquet"] is plugin
+    monkeypatch.setattr(registry, "FORMATS", {})
+    assert list(formats())[-1] == "zz"
