@@ -239,6 +239,38 @@ def test_analysis_failure_is_a_bad_input_not_a_crash(folder, tmp_path):
     assert res.errors[0]["message"].startswith("day1/r5/c_f2000_ccw.csv: less than")
 
 
+def dies_on_2000_cw(logs):
+    """Injected analysis whose worker process dies (SIGBUS, as a mapped file cut shorter
+    gives) on one file; module level: picklable."""
+    if logs[0].metadata.feed_mm_min == 2000 and logs[0].metadata.direction == "cw":
+        import faulthandler
+        import os
+        import signal
+        faulthandler.disable()  # no dump of the worker's stack in the test's output
+        os.kill(os.getpid(), signal.SIGBUS)
+    return exact_analysis(logs)
+
+
+@pytest.mark.parametrize("extra", [0, 9])
+def test_a_worker_that_dies_costs_its_own_file_only(folder, tmp_path, extra):
+    """A file whose worker process dies is a bad input of its own: every other file is
+    analysed, with the numbers of a run without it; chunks of several files (extra logs)
+    and chunks of one."""
+    r5 = folder / "day1" / "r5"
+    for i in range(extra):
+        write_log(circle_log(feed=1500.0, seed=10 + i), r5 / f"more_{i}_ccw.csv")
+    res = run(folder, tmp_path / "out", analysis=dies_on_2000_cw, jobs=2, pairs=False)
+    assert res.exit_code == 2
+    assert [(e["entry"], e["stage"], e["type"]) for e in res.errors] == \
+        [("day1/r5/c_f2000_cw.csv", "analyze", "WorkerDied")]
+    assert res.errors[0]["message"].startswith("day1/r5/c_f2000_cw.csv: the worker process")
+    (r5 / "c_f2000_cw.csv").unlink()
+    ref = run(folder, tmp_path / "ref", jobs=1, pairs=False)
+    got = {e["id"]: e["metrics"] for e in res.entries if e["id"] != "day1/r5/c_f2000_cw.csv"}
+    assert got == {e["id"]: e["metrics"] for e in ref.entries}
+    assert len(got) == 3 + extra
+
+
 # ---- baselines --------------------------------------------------------------------------------
 def test_baseline_round_trip(folder, tmp_path):
     base = tmp_path / "baseline.json"

@@ -7,7 +7,8 @@ page to write, or None; an optional ``analysis`` holds a result computed
 elsewhere, so only the report is rendered). :func:`run_task` reads the files, hashes them, analyses them with the
 analysis function and returns a plain, JSON-ready *record*; every failure is
 caught and becomes the record's ``error`` (stage ``read`` or ``analyze``), so
-one bad file never stops the others; a per-log report that cannot be rendered
+one bad file never stops the others (a file whose worker process dies too:
+:func:`run_local`); a per-log report that cannot be rendered
 is a ``report_error`` (a warning: the numbers stand without the page).
 
 Local runs use :class:`concurrent.futures.ProcessPoolExecutor` with a per-worker
@@ -27,6 +28,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -329,6 +331,16 @@ def run_local(tasks: Sequence[dict[str, Any]], *, jobs: int, analysis: AnalysisF
     ------
     dict
         A record per task (results pickled back from the workers hold the result objects).
+
+    Notes
+    -----
+    A worker process that dies (a crash, a ``SIGBUS`` from a memory-mapped file cut
+    shorter while it was read, the system ending it for memory) breaks the pool and loses
+    the records of every chunk not yet returned. Those tasks run again on a fresh pool of
+    one worker, one task per submission, in order; if it breaks too, the first task lost
+    is the one that was running: its record is an error of its own (type ``WorkerDied``,
+    stage ``analyze``, :data:`WORKER_DIED`) and the rest go back to a pool of full width.
+    So one file that kills its worker costs that file only.
     """
     if jobs == 1 or len(tasks) <= 1:
         _init_worker(analysis)
@@ -342,19 +354,63 @@ def run_local(tasks: Sequence[dict[str, Any]], *, jobs: int, analysis: AnalysisF
         ctx = multiprocessing.get_context("fork")
     except ValueError:  # not on POSIX
         ctx = multiprocessing.get_context("spawn")
+    pending = chunks(tasks, chunk_size(len(tasks), workers))
+    while pending:
+        lost = yield from _run_pool(pending, workers, ctx, analysis)
+        if not lost:
+            return
+        # A worker died: the culprit is one of the tasks whose chunks did not come back.
+        # Those run again on one worker, one task per submission, in order: if the pool
+        # breaks again, the first task lost is the one that was running.
+        lost = yield from _run_pool([[t] for c in lost for t in c], 1, ctx, analysis)
+        if not lost:
+            return
+        yield _worker_died(lost[0][0])
+        rest = [c[0] for c in lost[1:]]  # back to a pool of full width
+        pending = chunks(rest, chunk_size(len(rest), workers)) if rest else []
+
+
+#: what a record says of a task whose worker process ended while it ran
+WORKER_DIED = ("the worker process ended abnormally while reading or analysing this file "
+               "(a crash, a signal such as SIGBUS from a file cut shorter while it was "
+               "read, or the system ending it for lack of memory); the other files were "
+               "analysed")
+
+
+def _worker_died(task: dict[str, Any]) -> dict[str, Any]:
+    """The record of a task whose worker process died (stage ``analyze``)."""
+    rel0 = "+".join(f["rel"] for f in task["files"])
+    return {"id": task["id"], "kind": task["kind"], "paths": [f["rel"] for f in task["files"]],
+            "sha256": [], "bytes": [], "formats": [], "samples": [], "metadata": [],
+            "warnings": [], "analysis": None, "report": None, "seconds": 0.0,
+            "error": {"stage": "analyze", "type": "WorkerDied",
+                      "message": f"{rel0}: {WORKER_DIED}"}}
+
+
+def _run_pool(pending: list[list[dict[str, Any]]], workers: int, ctx,
+              analysis: AnalysisFn | None):
+    """Run the chunks on a fresh pool, yielding each record; return the chunks whose
+    records were lost because a worker process died (the pool is then broken), else []."""
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                                initargs=(analysis,))
+    lost: list[list[dict[str, Any]]] = []
     try:
-        futures = {pool.submit(run_chunk, c) for c in chunks(tasks, chunk_size(len(tasks),
-                                                                                workers))}
-        while futures:
-            done, futures = wait(futures, return_when=FIRST_COMPLETED)
-            for fut in done:
-                yield from fut.result()
+        futures = {pool.submit(run_chunk, c): i for i, c in enumerate(pending)}
+        waiting = set(futures)
+        while waiting:
+            done, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=futures.__getitem__):
+                try:
+                    records = fut.result()
+                except BrokenProcessPool:
+                    lost.append(futures[fut])
+                    continue
+                yield from records
     except BaseException:
         pool.shutdown(wait=True, cancel_futures=True)
         raise
-    pool.shutdown(wait=True)
+    pool.shutdown(wait=True, cancel_futures=True)
+    return [pending[i] for i in sorted(lost)]
 
 
 def _with_bytes(task: dict[str, Any]) -> dict[str, Any]:
