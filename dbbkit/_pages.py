@@ -19,7 +19,9 @@ by the kernel again: ~137 000 minor faults for that analysis against ~16 000 for
 read of its log. :func:`reuse_freed_memory` tells glibc (``mallopt``) to serve arrays up
 to 32 MiB from the heap and to keep freed memory for the next one; the command then
 faults ~58 000 pages, its system time halves (0.21-0.25 s to 0.10-0.13 s) and its user
-time stays the same, with the same JSON.
+time stays the same, with the same JSON. The analysis' second thread (:mod:`dbbkit.dbb._threads`)
+would get an allocator arena of its own, which keeps its own freed memory apart: with
+one arena for every thread the threaded command faults ~64 000 pages instead of ~80 000.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from collections.abc import Iterator
 
 _ENV = "NUMPY_MADVISE_HUGEPAGE"
 #: glibc's ``mallopt`` parameters (malloc.h) and their defaults
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD, _M_ARENA_MAX = -1, -3, -8
 _DEFAULT_THRESHOLD = 128 * 1024
 #: arrays up to this size come from the heap (glibc's largest mmap threshold on 64 bits)
 MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
@@ -37,7 +39,7 @@ MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
 TRIM_THRESHOLD_BYTES = 1024 * 1024 * 1024
 #: a user's own allocator settings, which :func:`reuse_freed_memory` leaves alone
 _MALLOC_ENV = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_",
-               "MALLOC_MMAP_MAX_", "GLIBC_TUNABLES")
+               "MALLOC_MMAP_MAX_", "MALLOC_ARENA_MAX", "GLIBC_TUNABLES")
 
 
 def _multiarray():
@@ -95,12 +97,15 @@ def reuse_freed_memory() -> Iterator[None]:
     instead of handing them back to the kernel (module docstring).
 
     Sets ``M_MMAP_THRESHOLD`` to :data:`MMAP_THRESHOLD_BYTES` and ``M_TRIM_THRESHOLD`` to
-    :data:`TRIM_THRESHOLD_BYTES` with ``mallopt``. Nothing changes when the user set one
-    of glibc's malloc variables (``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``,
-    ``MALLOC_TOP_PAD_``, ``MALLOC_MMAP_MAX_``, ``GLIBC_TUNABLES``) or the C library is
-    not glibc. On leaving, both thresholds return to glibc's default of 128 KiB (glibc
-    then keeps that fixed value instead of adapting its mmap threshold to the sizes
-    freed). Worker processes forked inside the block inherit the setting.
+    :data:`TRIM_THRESHOLD_BYTES` with ``mallopt``, and ``M_ARENA_MAX`` to 1 (threads
+    started from then on share the main arena and its freed memory). Nothing changes
+    when the user set one of glibc's malloc variables (``MALLOC_MMAP_THRESHOLD_``,
+    ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_``, ``MALLOC_MMAP_MAX_``,
+    ``MALLOC_ARENA_MAX``, ``GLIBC_TUNABLES``) or the C library is not glibc. On leaving,
+    both thresholds return to glibc's default of 128 KiB (glibc then keeps that fixed
+    value instead of adapting its mmap threshold to the sizes freed); the arena limit
+    stays, as glibc fixes it when it first needs a new arena. Worker processes forked
+    inside the block inherit the setting.
 
     Yields
     ------
@@ -112,6 +117,7 @@ def reuse_freed_memory() -> Iterator[None]:
         return
     fn(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
     fn(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    fn(_M_ARENA_MAX, 1)
     try:
         yield
     finally:

@@ -119,9 +119,9 @@ def test_the_thresholds_are_set_inside_and_glibcs_defaults_after(monkeypatch):
     monkeypatch.setattr(_pages, "_mallopt", lambda: lambda *a: calls.append(a) or 1)
     with pytest.raises(KeyError):
         with _pages.reuse_freed_memory():
-            assert calls == [(-3, 32 << 20), (-1, 1 << 30)]
+            assert calls == [(-3, 32 << 20), (-1, 1 << 30), (-8, 1)]
             raise KeyError("restored on an error too")
-    assert calls[2:] == [(-3, 128 << 10), (-1, 128 << 10)]
+    assert calls[3:] == [(-3, 128 << 10), (-1, 128 << 10)]
 
 
 def test_the_command_line_reuses_freed_memory(monkeypatch):
@@ -139,5 +139,48 @@ def test_the_command_line_reuses_freed_memory(monkeypatch):
                                       debug=False)
     monkeypatch.setattr(cli, "build_parser", Parser)
     assert cli.main(["anything"]) == 0
-    assert seen == [[(-3, 32 << 20), (-1, 1 << 30)]]
-    assert len(calls) == 4
+    assert seen == [[(-3, 32 << 20), (-1, 1 << 30), (-8, 1)]]
+    assert len(calls) == 5
+
+
+ARENA_SCRIPT = """
+import resource, sys, threading
+import numpy as np
+from dbbkit import _pages
+ma = _pages._multiarray()
+ma._set_madvise_hugepage(False)
+n = 16 * 1024 * 1024 // 8
+def freed_by_a_thread():
+    t = threading.Thread(target=lambda: np.empty(n).fill(1.0))  # allocated, written, freed
+    t.start()
+    t.join()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    np.empty(n).fill(2.0)
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+if sys.argv[1] == "block":
+    with _pages.reuse_freed_memory():
+        print(freed_by_a_thread())
+else:
+    print(freed_by_a_thread())
+"""
+
+
+@pytest.mark.parametrize("mode", ["block", "plain"])
+def test_memory_a_thread_freed_is_reused_by_the_main_thread_inside_the_block(mode):
+    """In a fresh process (glibc fixes its arena limit once): the 4096 pages of a 16 MiB
+    array a thread wrote and freed are not faulted in again for the main thread's next
+    array inside the block (one arena), and they are outside it."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    if _pages._mallopt() is None:  # another C library: nothing to measure
+        return
+    root = str(Path(__file__).resolve().parents[1])
+    env = {k: v for k, v in os.environ.items() if k not in _pages._MALLOC_ENV}
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
+    faults = int(subprocess.run([sys.executable, "-c", ARENA_SCRIPT, mode], env=env,
+                                capture_output=True, text=True, check=True).stdout)
+    if mode == "block":
+        assert faults < 4096 // 20
+    else:
+        assert faults >= 4096 * 9 // 10
