@@ -978,8 +978,7 @@ def closed_loop_batch(runs, *, threads=None):
     for sp in specs[1:]:
         for name, i in _SHARED.items():
             x, y = first[i], sp[i]
-            same = (x is None and y is None) or (x is not None and y is not None and
-                                                 np.array_equal(x, y))
+            same = x is y or (x is not None and y is not None and np.array_equal(x, y))
             if not same:
                 raise ValueError(f"closed_loop_batch: every run must share {name}")
         if sp[1].shape != first[1].shape:
