@@ -246,6 +246,7 @@ class _FileHash:
         self._held = min(MAX_HELD_BYTES, max(MIN_HELD_BYTES, self._size // 32))
         self._lock = threading.Lock()
         self._map = None
+        self._in_place = False  # hash the rest from map windows (the hash thread)
 
     def map(self):
         """A read-only memory map of the whole file from this opening, for a reader that
@@ -269,7 +270,11 @@ class _FileHash:
                and _core_free())
         if big:
             # a thread of its own reads the file: coupled to the reader's offers it made
-            # MCAP reads slower (1.2x, the threads waiting on each other and the lock)
+            # MCAP reads slower (1.2x, the threads waiting on each other and the lock).
+            # It hashes the pages in place: with a core idle that was 11 % faster than
+            # read() into a reused buffer (load 1.2); on a busy machine, where no thread
+            # is started, in place was 2-15 % slower (load 2-10), so there the hash reads
+            self._in_place = True
             self._thread = threading.Thread(target=self._run, daemon=True,
                                             name="dbbkit-sha256")
             self._thread.start()
@@ -352,7 +357,7 @@ class _FileHash:
     def _hash_until(self, stop: int | None) -> bool:
         """Read and hash the file from the hash's position to ``stop`` (None: the end);
         False when the file ended first."""
-        if stop is None and self._size - self._pos >= HASH_BLOCK_BYTES:
+        if stop is None and self._in_place and self._size - self._pos >= HASH_BLOCK_BYTES:
             self._hash_mapped()
         # a gap gets a block of its size, dropped after it (no memory held meanwhile)
         need = HASH_BLOCK_BYTES if stop is None else min(HASH_BLOCK_BYTES, stop - self._pos)

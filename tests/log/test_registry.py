@@ -436,8 +436,9 @@ def test_the_hash_takes_the_bytes_the_mcap_reader_read(tmp_path, monkeypatch, th
        window=st.sampled_from([1 << 16, 3 << 16, 1 << 20]), block=st.sampled_from([1, 4096, 1 << 16]))
 def test_the_hash_of_mapped_windows_is_the_files_sha256(tmp_path, monkeypatch, size, threaded,
                                                         window, block):
-    """The hash maps the file window by window (its pages populated first) and reads
-    with ``read`` only what is left; the digest is hashlib's of the bytes."""
+    """The hash thread maps the file window by window (its pages populated first) and
+    reads with ``read`` only what is left (without a thread the hash reads); the digest
+    is hashlib's of the bytes."""
     import hashlib
 
     from dbbkit.log import registry
@@ -455,7 +456,8 @@ def test_the_hash_of_mapped_windows_is_the_files_sha256(tmp_path, monkeypatch, s
     digest = registry._FileHash(p)
     digest.start()
     assert digest.hexdigest() == hashlib.sha256(data).hexdigest()
-    assert bool(mapped[0]) == (size - min(size, SNIFF_BYTES) >= block)
+    big = size >= SNIFF_BYTES and threaded  # a hash thread (OVERLAP_BYTES is 1)
+    assert bool(mapped[0]) == (big and size - SNIFF_BYTES >= block)
     assert _hash_threads() == []
 
 
