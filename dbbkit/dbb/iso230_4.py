@@ -140,8 +140,18 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
     starts = np.concatenate([[0], np.flatnonzero(np.diff(b)) + 1])
     if starts.size <= 4 * nb:
         # the last sample of each run at its run's largest and at its smallest radius
-        # (what the reductions below give), a run at a time
+        # (what the reductions below give): on a short arc by reductions over the runs,
+        # else a run at a time (fewer passes over a long arc)
         ends = np.append(starts[1:], n)
+        if n <= _SHORT_ARC:
+            hi_v = np.maximum.reduceat(r, starts)
+            lo_v = np.minimum.reduceat(r, starts)
+            if not (np.isnan(hi_v).any() or np.isnan(lo_v).any()):  # (argmax picks a NaN)
+                seg = np.repeat(np.arange(starts.size), ends - starts)
+                idx = np.arange(n, dtype=top.dtype)
+                i_hi = np.maximum.reduceat(np.where(r == hi_v[seg], idx, -1), starts)
+                i_lo = np.maximum.reduceat(np.where(r == lo_v[seg], idx, -1), starts)
+                return _unique(np.concatenate([top, i_hi, i_lo]))
         ext = []
         for a, e in zip(starts.tolist(), ends.tolist()):
             rev = r[a:e][::-1]
@@ -160,6 +170,30 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
     i_hi = np.maximum.reduceat(np.where(rr == hi_v[seg], idx, -1), starts)
     i_lo = np.maximum.reduceat(np.where(rr == lo_v[seg], idx, -1), starts)
     return _unique(np.concatenate([top, order[np.concatenate([i_hi, i_lo])]]))
+
+
+#: arcs of at most this many points take :func:`_candidates`' bins by reductions
+_SHORT_ARC = 50_000
+
+try:  # the gufunc behind numpy.linalg.solve for one right-hand side
+    from numpy.linalg import _umath_linalg
+    _SOLVE1 = _umath_linalg.solve1
+except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
+    _SOLVE1 = None
+
+
+def _solve(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``numpy.linalg.solve(m, v)`` of a float64 square matrix and vector: the same LAPACK
+    call (``gesv``, numpy's own gufunc) without the wrapper's type checks, which cost more
+    than a 4 x 4 solve (the simplex of :func:`_zone_lp` solves two per pivot). Raises
+    :class:`numpy.linalg.LinAlgError` for a singular matrix, as numpy does."""
+    if _SOLVE1 is None:  # pragma: no cover
+        return np.linalg.solve(m, v)
+    with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
+        try:
+            return _SOLVE1(m, v, signature="dd->d")
+        except FloatingPointError:
+            raise np.linalg.LinAlgError("Singular matrix") from None
 
 
 def _unique(idx: np.ndarray) -> np.ndarray:
@@ -203,7 +237,7 @@ def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: 
         for it in range(max_pivots):
             bmat = a[:, basis]
             try:
-                y = np.linalg.solve(bmat.T, c_all[basis])
+                y = _solve(bmat.T, c_all[basis])
                 red = c_all[:ncols] - y @ a[:, :ncols]
             except np.linalg.LinAlgError:
                 return None
@@ -218,7 +252,7 @@ def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: 
                     break
                 e = int(neg[0])
             try:
-                dirn = np.linalg.solve(bmat, a[:, e])
+                dirn = _solve(bmat, a[:, e])
             except np.linalg.LinAlgError:
                 return None
             ratios = np.full(4, np.inf)

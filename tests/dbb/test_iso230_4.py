@@ -340,3 +340,51 @@ def test_unique_is_numpys(values):
     a = np.asarray(values, dtype=np.int64)
     got, want = _unique(a), np.unique(a)
     assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_solve_is_numpys_solve_and_raises_on_a_singular_matrix(seed):
+    from dbbkit.dbb.iso230_4 import _solve
+    rng = np.random.default_rng(seed)
+    m = rng.standard_normal((4, 4)) * 10.0 ** rng.integers(-3, 4)
+    v = rng.standard_normal(4)
+    for mat in (m, m.T, m[:, ::-1]):  # contiguous and strided views, as the simplex passes
+        assert np.array_equal(_solve(mat, v), np.linalg.solve(mat, v))
+    m[:, 3] = 0.0  # exactly singular: LAPACK finds a zero pivot
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.solve(m, v)
+    with pytest.raises(np.linalg.LinAlgError):
+        _solve(m, v)
+
+
+def _candidates_run_by_run(x, y, cx, cy, r, bins, extremes):
+    """_candidates' ordered-arc branch taken run by run (its loop, the reference)."""
+    import dbbkit.dbb.iso230_4 as iso_mod
+    old = iso_mod._SHORT_ARC
+    iso_mod._SHORT_ARC = -1  # every arc takes the loop over the runs
+    try:
+        return iso_mod._candidates(x, y, cx, cy, r, bins, extremes)
+    finally:
+        iso_mod._SHORT_ARC = old
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(30, 3000), st.floats(30.0, 360.0),
+       st.booleans())
+def test_candidates_by_reductions_equal_the_run_by_run_ones(seed, n, sweep_deg, ties):
+    """On arcs (samples in angular order), with ties of the radius (quantised values) and
+    with a NaN radius: the same candidate indexes as the loop over the runs."""
+    from dbbkit.dbb.iso230_4 import _candidates
+    rng = np.random.default_rng(seed)
+    t = np.radians(rng.uniform(0, 360) + np.linspace(0.0, sweep_deg, n))
+    rad = 50.0 + rng.standard_normal(n) * 1e-3
+    if ties:
+        rad = np.round(rad, 3)  # many equal radii in a run
+    x, y = rad * np.cos(t), rad * np.sin(t)
+    r = np.hypot(x, y)
+    assert np.array_equal(_candidates(x, y, 0.0, 0.0, r, 36, 24),
+                          _candidates_run_by_run(x, y, 0.0, 0.0, r, 36, 24))
+    r[n // 2] = np.nan
+    assert np.array_equal(_candidates(x, y, 0.0, 0.0, r, 36, 24),
+                          _candidates_run_by_run(x, y, 0.0, 0.0, r, 36, 24))
