@@ -56,50 +56,9 @@ def test_the_command_line_runs_without_advice(monkeypatch):
 
 
 # ---- glibc keeps freed arrays for the next ones ------------------------------------------------
-def _faults_touching_a_fresh_array(n_bytes: int) -> int:
-    """Minor page faults of allocating an array of ``n_bytes`` and writing all of it."""
-    import resource
-
-    import numpy as np
-    np.empty(n_bytes // 8).fill(1.0)  # one array of that size allocated and freed first
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    a = np.empty(n_bytes // 8)
-    a.fill(2.0)
-    after = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    del a
-    return after - before
-
-
 def _clear_malloc_env(monkeypatch):
     for k in _pages._MALLOC_ENV:
         monkeypatch.delenv(k, raising=False)
-
-
-def test_freed_arrays_are_reused_inside_the_block_and_not_after(monkeypatch):
-    """Measured by the kernel's own count: a 16 MiB array written right after one of that
-    size was freed faults in (nearly) no page inside the block, and each of its 4096
-    pages after it (glibc's fixed default threshold, 128 KiB, maps it afresh); 4 KiB
-    pages, as the command line has them (no huge-page advice)."""
-    _clear_malloc_env(monkeypatch)
-    old = ma._set_madvise_hugepage(False)
-    try:
-        _reuse_measured()
-    finally:
-        ma._set_madvise_hugepage(old)
-
-
-def _reuse_measured():
-    n = 16 * 1024 * 1024
-    pages = n // 4096
-    if _pages._mallopt() is None:  # another C library: the block changes nothing
-        with _pages.reuse_freed_memory():
-            pass
-        return
-    with _pages.reuse_freed_memory():
-        inside = _faults_touching_a_fresh_array(n)
-    after = _faults_touching_a_fresh_array(n)
-    assert inside < pages // 20
-    assert after >= pages * 9 // 10
 
 
 @pytest.mark.parametrize("var", _pages._MALLOC_ENV)
@@ -151,9 +110,12 @@ ma = _pages._multiarray()
 ma._set_madvise_hugepage(False)
 n = 16 * 1024 * 1024 // 8
 def freed_by_a_thread():
-    t = threading.Thread(target=lambda: np.empty(n).fill(1.0))  # allocated, written, freed
-    t.start()
-    t.join()
+    if sys.argv[2] == "thread":
+        t = threading.Thread(target=lambda: np.empty(n).fill(1.0))  # allocated, written, freed
+        t.start()
+        t.join()
+    else:
+        np.empty(n).fill(1.0)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     np.empty(n).fill(2.0)
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
@@ -165,11 +127,14 @@ else:
 """
 
 
+@pytest.mark.parametrize("who", ["main", "thread"])
 @pytest.mark.parametrize("mode", ["block", "plain"])
-def test_memory_a_thread_freed_is_reused_by_the_main_thread_inside_the_block(mode):
-    """In a fresh process (glibc fixes its arena limit once): the 4096 pages of a 16 MiB
-    array a thread wrote and freed are not faulted in again for the main thread's next
-    array inside the block (one arena), and they are outside it."""
+def test_freed_memory_is_reused_inside_the_block(mode, who):
+    """Measured by the kernel's own count, in a fresh process (a known heap; glibc fixes its
+    arena limit once), with 4 KiB pages as the command line has them: the 4096 pages of a
+    16 MiB array that the main thread or another thread wrote and freed are not faulted in
+    again for the main thread's next array inside the block (the heap kept, one arena), and
+    they are without it (glibc's defaults map the array afresh)."""
     import subprocess
     import sys
     from pathlib import Path
@@ -178,7 +143,7 @@ def test_memory_a_thread_freed_is_reused_by_the_main_thread_inside_the_block(mod
     root = str(Path(__file__).resolve().parents[1])
     env = {k: v for k, v in os.environ.items() if k not in _pages._MALLOC_ENV}
     env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
-    faults = int(subprocess.run([sys.executable, "-c", ARENA_SCRIPT, mode], env=env,
+    faults = int(subprocess.run([sys.executable, "-c", ARENA_SCRIPT, mode, who], env=env,
                                 capture_output=True, text=True, check=True).stdout)
     if mode == "block":
         assert faults < 4096 // 20
