@@ -1,8 +1,8 @@
 """Read-only memory maps of an open file, with every page faulted in before it is used.
 
 Reading a file through a memory map skips the copy out of the page cache that ``read``
-makes (the SHA-256 of a read and Arrow's Parquet decoding both read the page-cache pages
-in place). A plain map has a hazard a ``read`` has not: a page that cannot be read (an
+makes (Arrow's Parquet decoding reads the page-cache pages in place, and the SHA-256
+takes the chunks it decoded). A plain map has a hazard a ``read`` has not: a page that cannot be read (an
 I/O error, or a file cut shorter by another program meanwhile) is a ``SIGBUS`` on first
 access, which ends the process. So no byte of a map is touched before its pages are
 populated with ``madvise(MADV_POPULATE_READ)`` (Linux 5.14 and later), which fails with

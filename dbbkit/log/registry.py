@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import mmap
 import os
 import threading
 from pathlib import Path
@@ -187,10 +186,6 @@ OVERLAP_BYTES = 4 << 20
 #: the page cache and the hash, is reused (no fresh pages per block), and is large enough
 #: that the thread takes the interpreter lock only about 80 times for 80 MB
 HASH_BLOCK_BYTES = 1 << 20
-#: window of the file the hash maps at a time [bytes] (:mod:`dbbkit.log._filemap`): its
-#: pages are populated, hashed in place (no copy out of the page cache) and unmapped, so
-#: the resident set grows by one window at most
-HASH_MAP_BYTES = 8 << 20
 #: offered bytes the hash may keep ahead of its position (a chunk another of the
 #: reader's threads read first): a few chunks, and at most 1/32 of the file
 #: (:data:`MIN_HELD_BYTES` at least), so that they add little to the memory of a read;
@@ -246,7 +241,6 @@ class _FileHash:
         self._held = min(MAX_HELD_BYTES, max(MIN_HELD_BYTES, self._size // 32))
         self._lock = threading.Lock()
         self._map = None
-        self._in_place = False  # hash the rest from map windows (the hash thread)
 
     def map(self):
         """A read-only memory map of the whole file from this opening, for a reader that
@@ -271,10 +265,8 @@ class _FileHash:
         if big:
             # a thread of its own reads the file: coupled to the reader's offers it made
             # MCAP reads slower (1.2x, the threads waiting on each other and the lock).
-            # It hashes the pages in place: with a core idle that was 11 % faster than
-            # read() into a reused buffer (load 1.2); on a busy machine, where no thread
-            # is started, in place was 2-15 % slower (load 2-10), so there the hash reads
-            self._in_place = True
+            # It reads: hashing populated map windows in place was no faster (CPU median
+            # 61.8 and 67.0 against 62.6 and 62.3 ms in two runs at load 1.0)
             self._thread = threading.Thread(target=self._run, daemon=True,
                                             name="dbbkit-sha256")
             self._thread.start()
@@ -357,8 +349,6 @@ class _FileHash:
     def _hash_until(self, stop: int | None) -> bool:
         """Read and hash the file from the hash's position to ``stop`` (None: the end);
         False when the file ended first."""
-        if stop is None and self._in_place and self._size - self._pos >= HASH_BLOCK_BYTES:
-            self._hash_mapped()
         # a gap gets a block of its size, dropped after it (no memory held meanwhile)
         need = HASH_BLOCK_BYTES if stop is None else min(HASH_BLOCK_BYTES, stop - self._pos)
         block = memoryview(bytearray(need))
@@ -373,29 +363,6 @@ class _FileHash:
             self._sha.update(block[:n])
             self._pos += n
         return True
-
-    def _hash_mapped(self) -> None:
-        """Hash the file from the hash's position to its size at the opening, in place in
-        the page cache, one populated window (:data:`HASH_MAP_BYTES`) at a time; stops
-        where a window cannot be mapped or populated (the caller reads from there and
-        meets the error, or the end, as a read does)."""
-        fd = self._fh.fileno()
-        while self._pos < self._size and not self._stop:
-            start = self._pos - self._pos % mmap.ALLOCATIONGRANULARITY
-            n = min(start + HASH_MAP_BYTES, self._size) - start
-            win = _filemap.map_file(fd, n, start)
-            if win is None:
-                return
-            try:
-                try:
-                    _filemap.populate(win, 0, n)
-                except OSError:
-                    return
-                with memoryview(win) as mv:
-                    self._sha.update(mv[self._pos - start:])
-                self._pos = start + n
-            finally:
-                win.close()
 
     def _hash_rest(self) -> None:
         """Hash what no offer covered: the parked bytes and the gaps, to the end."""

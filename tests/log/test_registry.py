@@ -431,36 +431,6 @@ def test_the_hash_takes_the_bytes_the_mcap_reader_read(tmp_path, monkeypatch, th
     assert _hash_threads() == []
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(size=st.integers(0, 400_000), threaded=st.booleans(),
-       window=st.sampled_from([1 << 16, 3 << 16, 1 << 20]), block=st.sampled_from([1, 4096, 1 << 16]))
-def test_the_hash_of_mapped_windows_is_the_files_sha256(tmp_path, monkeypatch, size, threaded,
-                                                        window, block):
-    """The hash thread maps the file window by window (its pages populated first) and
-    reads with ``read`` only what is left (without a thread the hash reads); the digest
-    is hashlib's of the bytes."""
-    import hashlib
-
-    from dbbkit.log import registry
-    data = np.random.default_rng(size).bytes(size)
-    p = tmp_path / "f.bin"
-    p.write_bytes(data)
-    monkeypatch.setattr(registry, "_core_free", lambda: threaded)
-    monkeypatch.setattr(registry, "OVERLAP_BYTES", 1)
-    monkeypatch.setattr(registry, "HASH_MAP_BYTES", window)
-    monkeypatch.setattr(registry, "HASH_BLOCK_BYTES", block)
-    mapped = [0]
-    real = registry._filemap.map_file
-    monkeypatch.setattr(registry._filemap, "map_file",
-                        lambda *a: mapped.__setitem__(0, mapped[0] + 1) or real(*a))
-    digest = registry._FileHash(p)
-    digest.start()
-    assert digest.hexdigest() == hashlib.sha256(data).hexdigest()
-    big = size >= SNIFF_BYTES and threaded  # a hash thread (OVERLAP_BYTES is 1)
-    assert bool(mapped[0]) == (big and size - SNIFF_BYTES >= block)
-    assert _hash_threads() == []
-
-
 @pytest.mark.parametrize("threaded", [False, True])
 @pytest.mark.parametrize("change", ["cut", "append", "rewrite"])
 def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, threaded, change):
@@ -468,9 +438,9 @@ def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, thre
     hash and the parse may have seen different bytes, so the read is refused (no log
     with a digest of other bytes, and a cut file is no crash: a parse error or this).
 
-    With a hash thread the change comes once the thread is done: a file cut in the
-    milliseconds while a mapped region of it is being read ends the process (SIGBUS),
-    as with any reader of a memory map (:mod:`dbbkit.log._filemap`)."""
+    The change comes before the parse touches the map: a file cut in the milliseconds
+    while a mapped region of it is being decoded ends the process (SIGBUS), as with any
+    reader of a memory map (:mod:`dbbkit.log._filemap`)."""
     import os
 
     from dbbkit.log import registry
@@ -482,8 +452,6 @@ def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, thre
     real = registry._parse
 
     def meddle(fmt, path, options):
-        for t in _hash_threads():
-            t.join()
         if change == "cut":
             os.truncate(path, len(data) // 3)
         elif change == "append":
