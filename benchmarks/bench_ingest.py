@@ -164,9 +164,8 @@ def paired_ratio(walls: dict, key: str, base: str = "pandas") -> float:
 
 
 def sha256_only(path: Path) -> str:
-    """The SHA-256 of a file as read_log computes it (the same code: populated map
-    windows hashed in place, or reads where the system cannot populate pages), nothing
-    else."""
+    """The SHA-256 of a file as read_log's hash thread computes it (the same code, 1 MiB
+    reads into a reused block), nothing else."""
     from dbbkit.log.registry import _FileHash
     digest = _FileHash(path)
     try:
