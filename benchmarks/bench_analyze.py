@@ -9,7 +9,10 @@
 2. **Whole process.** ``python -m dbbkit analyze LOG --json OUT`` in a fresh process
    (interpreter start and imports included) against the baseline, a bare Parquet read of
    the same file in a fresh process (``pyarrow.parquet.read_table``); best of three of
-   each, interleaved; wall and CPU seconds and their ratios (target: wall <= 2x). Both
+   each, interleaved; wall and CPU seconds and their ratios (target: wall <= 2x).
+   ``read_table`` goes through ``pyarrow.dataset``, which imports pandas (about 0.3 s of
+   that baseline), so the ratio to a leaner read, ``ParquetFile(...).read()`` of the same
+   columns without either import, is printed too (``whole_process_*_vs_lean_read``). All
    load every module as bytecode from a cache the warm-up runs fill (as an installed
    package has it; the cost of compiling dbbkit's sources in every process, as a tree
    without ``__pycache__`` under PYTHONDONTWRITEBYTECODE does, is printed apart). The run
@@ -314,13 +317,19 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
                    str(out_json), "--force"]
     bare_cmd = [sys.executable, "-c", "import sys, pyarrow.parquet as pq; "
                 "pq.read_table(sys.argv[1])", str(path)]
+    # read_table goes through pyarrow.dataset, which imports pandas (~0.3 s of the bare
+    # read); ParquetFile.read decodes the same columns without either: the leaner baseline
+    lean_cmd = [sys.executable, "-c", "import sys, pyarrow.parquet as pq; "
+                "pq.ParquetFile(sys.argv[1]).read()", str(path)]
     empty_cmd = [sys.executable, "-c", "pass"]
     _PYCACHE["dir"] = str(Path(tmp) / "pycache")
     _child_times(bare_cmd)
     _child_times(analyze_cmd)  # warm-up (page cache, bytecode of every module)
-    runs: dict[str, list[tuple[float, float]]] = {"analyze": [], "bare": [], "empty": []}
+    runs: dict[str, list[tuple[float, float]]] = {"analyze": [], "bare": [], "lean": [],
+                                                  "empty": []}
     for _ in range(3):
-        for name, cmd in (("analyze", analyze_cmd), ("bare", bare_cmd), ("empty", empty_cmd)):
+        for name, cmd in (("analyze", analyze_cmd), ("bare", bare_cmd), ("lean", lean_cmd),
+                          ("empty", empty_cmd)):
             w, c, _ = _child_times(cmd)
             runs[name].append((w, c))
     best = {k: (min(w for w, _ in v), min(c for _, c in v)) for k, v in runs.items()}
@@ -328,6 +337,7 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
     split = json.loads(txt.strip().splitlines()[-1])
     aw, ac = best["analyze"]
     bw, bc = best["bare"]
+    lw, lc = best["lean"]
     ew = best["empty"][0]
     startup = ew
     imports = max(0.0, split["cold"] - split["warm"])
@@ -338,6 +348,10 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
           f"(python -c 'pyarrow.parquet.read_table(...)')")
     print(f"  ratio to the bare read    {aw / bw:6.2f}x wall {ac / bc:6.2f}x CPU   "
           f"(target <= 2x: {'ok' if aw / bw <= 2 else 'MISS'})")
+    print(f"  leaner baseline           {lw:6.2f} s wall  {lc:6.2f} s CPU   "
+          f"(python -c 'pyarrow.parquet.ParquetFile(...).read()': no pyarrow.dataset, "
+          f"no pandas import)")
+    print(f"  ratio to the leaner read  {aw / lw:6.2f}x wall {ac / lc:6.2f}x CPU")
     print(f"  split: interpreter start {startup:.2f} s, imports + first-call warm-up "
           f"{imports:.2f} s, analysis (second run in the same process) {split['warm']:.2f} s")
     print(f"  heavy packages loaded: {', '.join(split['heavy']) or 'none'}")
@@ -372,6 +386,10 @@ def whole_process(path: Path, tmp: str) -> dict[str, float]:
            "bare_read_process_cpu_seconds": round(bc, 3),
            "whole_process_ratio_vs_bare_read": round(aw / bw, 3),
            "whole_process_cpu_ratio_vs_bare_read": round(ac / bc, 3),
+           "lean_read_process_seconds": round(lw, 3),
+           "lean_read_process_cpu_seconds": round(lc, 3),
+           "whole_process_ratio_vs_lean_read": round(aw / lw, 3),
+           "whole_process_cpu_ratio_vs_lean_read": round(ac / lc, 3),
            "interpreter_start_seconds": round(startup, 3),
            "imports_and_warmup_seconds": round(imports, 3),
            "in_process_analysis_seconds": round(split["warm"], 3),

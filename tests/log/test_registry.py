@@ -511,9 +511,11 @@ def _modules_after(code: str, *args: str) -> set[str]:
     """The modules a fresh interpreter holds after running ``code``."""
     import subprocess
     import sys
-    out = subprocess.run([sys.executable, "-c", code + "\nimport sys, json; "
+    run = subprocess.run([sys.executable, "-c", code + "\nimport sys, json; "
                           "print(json.dumps(sorted(sys.modules)))", *args],
-                         capture_output=True, text=True, check=True).stdout
+                         capture_output=True, text=True)
+    assert run.returncode == 0, f"exit {run.returncode}; stderr: {run.stderr[-2000:]}"
+    out = run.stdout
     import json
     return set(json.loads(out.strip().splitlines()[-1]))
 
