@@ -43,12 +43,6 @@ class LogFormat:
         file offset [bytes] (any order, overlaps allowed; ``data`` is not modified
         afterwards), so that the file's SHA-256 is computed from them instead of a
         second read of the file.
-    maps_file : bool
-        ``read`` takes the keyword ``mapped``: a read-only memory map of the whole file
-        from the registry's opening (the one the SHA-256 reads), or None where the file
-        cannot be mapped safely (:mod:`dbbkit.log._filemap`); a reader populates each
-        region before touching it and parses in place, so the parse and the hash read
-        the same pages.
     """
 
     name: str
@@ -59,4 +53,3 @@ class LogFormat:
     description: str
     needs_map: bool = False
     offers_bytes: bool = False
-    maps_file: bool = False

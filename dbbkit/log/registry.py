@@ -24,7 +24,6 @@ from typing import Any
 from dbbkit import _cores
 from dbbkit._io import atomic_path
 from dbbkit.errors import DbbkitError, LogParseError, UnknownFormatError, UsageError
-from dbbkit.log import _filemap
 from dbbkit.log.logformat import SNIFF_BYTES, LogFormat
 from dbbkit.log.model import ServoLog
 from dbbkit.log.validate import validate_log
@@ -240,17 +239,6 @@ class _FileHash:
         self._parked_bytes = 0
         self._held = min(MAX_HELD_BYTES, max(MIN_HELD_BYTES, self._size // 32))
         self._lock = threading.Lock()
-        self._map = None
-
-    def map(self):
-        """A read-only memory map of the whole file from this opening, for a reader that
-        parses from it (:attr:`LogFormat.maps_file`), so that the parse and the hash read
-        the same pages of the same file; None where it cannot be mapped safely
-        (:func:`dbbkit.log._filemap.map_file`). Unmapped by :meth:`hexdigest` or
-        :meth:`cancel`."""
-        if self._map is None:
-            self._map = _filemap.map_file(self._fh.fileno(), self._size)
-        return self._map
 
     def start(self, offers: bool = False) -> None:
         """Start hashing the bytes after the head.
@@ -264,9 +252,7 @@ class _FileHash:
                and _core_free())
         if big:
             # a thread of its own reads the file: coupled to the reader's offers it made
-            # MCAP reads slower (1.2x, the threads waiting on each other and the lock).
-            # It reads: hashing populated map windows in place was no faster (CPU median
-            # 61.8 and 67.0 against 62.6 and 62.3 ms in two runs at load 1.0)
+            # MCAP reads slower (1.2x, the threads waiting on each other and the lock)
             self._thread = threading.Thread(target=self._run, daemon=True,
                                             name="dbbkit-sha256")
             self._thread.start()
@@ -407,7 +393,6 @@ class _FileHash:
                         self._error = exc
                 self._shared = False
             self._raise()
-            self._parked.clear()
             try:
                 now = os.fstat(self._fh.fileno())
             except OSError as exc:
@@ -417,15 +402,9 @@ class _FileHash:
                                   "writes it); read it again once it is complete",
                                   path=self.path)
         finally:
-            self._close()
+            self._parked.clear()
+            self._fh.close()
         return self._sha.hexdigest()
-
-    def _close(self) -> None:
-        """Unmap the reader's map and close the file."""
-        self._parked.clear()
-        _filemap.close(self._map)
-        self._map = None
-        self._fh.close()
 
     def cancel(self) -> None:
         """Stop hashing (the read failed) and wait for the thread to end."""
@@ -433,7 +412,7 @@ class _FileHash:
         if self._thread is not None:
             self._thread.join()
             self._thread = None
-        self._close()
+        self._fh.close()
 
 
 def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
@@ -462,10 +441,9 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
         in a second thread while it is parsed and validated, when a core is idle;
         otherwise, for a format that offers the bytes it reads,
         :attr:`LogFormat.offers_bytes`, from those bytes, so the file is read once), so
-        no part of the program hashes it again. A format that parses from a memory map
-        (:attr:`LogFormat.maps_file`) gets one of the same opening, so the parse and the
-        hash read the same pages; a file that changed during the read (its size or
-        modification time) is an error.
+        no part of the program hashes it again. A file whose size or modification time
+        moved before the read ended is an error (the hash and the parse may have seen
+        different bytes).
 
     Raises
     ------
@@ -495,8 +473,6 @@ def read_log(path: str | os.PathLike, map: str | os.PathLike | None = None, *,
             fmt = _sniff(digest.head, p)
         if fmt.offers_bytes:
             options["sink"] = digest
-        if fmt.maps_file:
-            options["mapped"] = digest.map()
         digest.start(offers=fmt.offers_bytes)
         log = _parse(fmt, p, options)
         if validate:

@@ -436,11 +436,7 @@ def test_the_hash_takes_the_bytes_the_mcap_reader_read(tmp_path, monkeypatch, th
 def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, threaded, change):
     """Another program cuts, extends or rewrites the file after read_log opened it: the
     hash and the parse may have seen different bytes, so the read is refused (no log
-    with a digest of other bytes, and a cut file is no crash: a parse error or this).
-
-    The change comes before the parse touches the map: a file cut in the milliseconds
-    while a mapped region of it is being decoded ends the process (SIGBUS), as with any
-    reader of a memory map (:mod:`dbbkit.log._filemap`)."""
+    with a digest of other bytes, and a cut file is no crash: a parse error or this)."""
     import os
 
     from dbbkit.log import registry
@@ -452,6 +448,8 @@ def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, thre
     real = registry._parse
 
     def meddle(fmt, path, options):
+        for t in _hash_threads():
+            t.join()
         if change == "cut":
             os.truncate(path, len(data) // 3)
         elif change == "append":
@@ -468,39 +466,6 @@ def test_a_file_changed_while_it_is_read_is_an_error(tmp_path, monkeypatch, thre
         read_log(p)
     assert info.value.path == str(p)
     assert _hash_threads() == []
-
-
-def test_a_mapping_reader_gets_a_map_of_the_hashed_opening(tmp_path, monkeypatch):
-    """A reader with ``maps_file`` parses from a map of the file the hash reads (the
-    same opening: a file put in its place by rename after the opening is not read)."""
-    import hashlib
-    import os
-
-    from dbbkit.log import registry
-    p = tmp_path / "a.parquet"
-    write_log(circle_log(20_000), p)
-    other = tmp_path / "b.parquet"
-    write_log(circle_log(30_000, seed=3), other)
-    want = p.read_bytes()
-    seen = {}
-    fmt = formats()["parquet"]
-    real = fmt.read
-
-    def spy(path, **options):
-        seen["mapped"] = bytes(options["mapped"])
-        return real(path, **options)
-    monkeypatch.setitem(registry.FORMATS, "parquet",
-                        registry.LogFormat(**{**fmt.__dict__, "read": spy}))
-    real_start = registry._FileHash.start
-
-    def start_then_replace(self, offers=False):
-        os.replace(other, p)  # after the opening: the map and the hash keep the old file
-        return real_start(self, offers)
-    monkeypatch.setattr(registry._FileHash, "start", start_then_replace)
-    log = read_log(p)
-    assert seen["mapped"] == want
-    assert log.sha256 == hashlib.sha256(want).hexdigest()
-    assert log.n_samples == 20_000
 
 
 _HEAVY = ("h5py", "mcap", "scipy", "scipy.io", "pandas", "pyarrow", "lz4", "google.protobuf",

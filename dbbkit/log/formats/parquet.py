@@ -10,21 +10,16 @@ the ``dbbkit`` key is read if its columns carry canonical names.
 from __future__ import annotations
 
 import json
-import struct
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from dbbkit.errors import LogParseError
-from dbbkit.log import _filemap
 from dbbkit.log.formats._arrow import sealed_column
 from dbbkit.log.logformat import LogFormat
 from dbbkit.log.model import CANONICAL_COLUMNS, Metadata, ServoLog
 
 MAGIC = b"PAR1"
-#: the end of a file Arrow reads first for the footer [bytes] (its default)
-FOOTER_READ_BYTES = 64 << 10
 KEY = b"dbbkit"
 
 
@@ -45,22 +40,13 @@ def sniff(head: bytes, path: Path) -> bool:
     return head.startswith(MAGIC)
 
 
-def read(path: Path, *, sink: Any = None, mapped: Any = None) -> ServoLog:
+def read(path: Path) -> ServoLog:
     """Read a Parquet log written by dbbkit (or any with canonical column names).
 
     Parameters
     ----------
     path : Path
         The file.
-    sink : object, optional
-        Receives the bytes of each column chunk once decoded, ``sink.offer(offset,
-        data)`` (the registry's SHA-256 of the file, :attr:`LogFormat.offers_bytes`),
-        when the file is read from ``mapped``.
-    mapped : mmap.mmap, optional
-        A read-only map of the whole file (:attr:`LogFormat.maps_file`): Arrow decodes
-        each column chunk in place (no copy into read buffers), its pages populated just
-        before and released just after (:mod:`dbbkit.log._filemap`). Any failure on the
-        map is read again from ``path``, which raises the error a read by path raises.
 
     Returns
     -------
@@ -74,27 +60,11 @@ def read(path: Path, *, sink: Any = None, mapped: Any = None) -> ServoLog:
         Corrupt or truncated file, bad ``dbbkit`` metadata, an unknown, repeated,
         non-numeric or null-holding column (the message names the field).
     """
-    if mapped is not None:
-        try:
-            return _read(path, mapped, sink)
-        except Exception:  # the same error, or the log, from a read by path
-            pass
-    return _read(path, None, None)
-
-
-def _read(path: Path, mapped: Any, sink: Any) -> ServoLog:
-    """:func:`read` from ``mapped`` when given, else by path."""
     import pyarrow as pa
     import pyarrow.parquet as pq
-    if mapped is not None:
-        _populate_footer(mapped)
-        source = pa.BufferReader(pa.py_buffer(mapped))
-        chunk = None  # column chunks are zero-copy slices of the map
-    else:
-        source, chunk = path, 1 << 20  # column chunks streamed in 1 MiB reads
     try:
-        # no pre-buffering of the compressed file
-        pf = pq.ParquetFile(source, pre_buffer=False, **({"buffer_size": chunk} if chunk else {}))
+        # column chunks streamed in 1 MiB reads (no pre-buffering of the compressed file)
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 20)
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
     try:
@@ -104,10 +74,9 @@ def _read(path: Path, mapped: Any, sink: Any) -> ServoLog:
             raise LogParseError(f"corrupt or truncated Parquet ({exc})", path=path) from None
         kv = schema.metadata or {}
         info = _info(kv, path)
-        columns = _read_columns(pf, schema, path, mapped, sink)
+        columns = _read_columns(pf, schema, path)
     finally:
         pf.close()
-        del pf, source
     metadata = Metadata.from_mapping(info.get("metadata", {}), path=str(path))
     units = info.get("units", {})
     if not isinstance(units, dict):
@@ -117,32 +86,6 @@ def _read(path: Path, mapped: Any, sink: Any) -> ServoLog:
                     source_format="parquet", source_path=str(path),
                     header={k.decode("utf-8", "replace"): v.decode("utf-8", "replace")
                             for k, v in kv.items()})
-
-
-def _populate_footer(mapped: Any) -> None:
-    """Populate the end of the map, which Arrow reads first: its first read of the
-    footer (the last 64 KiB), then the whole footer (file metadata) the last 8 bytes
-    announce."""
-    size = len(mapped)
-    _filemap.populate(mapped, size - FOOTER_READ_BYTES, FOOTER_READ_BYTES)
-    if size >= 8:
-        (footer,) = struct.unpack_from("<I", mapped, size - 8)
-        _filemap.populate(mapped, size - 8 - footer, footer + 8)
-
-
-def _chunk_ranges(pf, index: int, mapped: Any) -> list[tuple[int, int]]:
-    """(offset, bytes) in the file of column ``index``'s chunk in every row group (within
-    the map ``mapped``)."""
-    md = pf.metadata
-    out = []
-    for rg in range(md.num_row_groups):
-        cc = md.row_group(rg).column(index)
-        start = cc.data_page_offset
-        if cc.dictionary_page_offset is not None and 0 < cc.dictionary_page_offset < start:
-            start = cc.dictionary_page_offset
-        if 0 <= start < len(mapped):  # (a corrupt offset: Arrow reports it)
-            out.append((start, min(cc.total_compressed_size, len(mapped) - start)))
-    return out
 
 
 def _info(kv: dict, path: Path) -> dict:
@@ -160,11 +103,8 @@ def _info(kv: dict, path: Path) -> dict:
     return info
 
 
-def _read_columns(pf, schema, path: Path, mapped: Any = None,
-                  sink: Any = None) -> dict[str, np.ndarray]:
-    """``{name: sealed float64 array}`` of the open ``ParquetFile`` ``pf`` (on ``mapped``:
-    each chunk's pages populated before and released after it is decoded, and offered to
-    ``sink``)."""
+def _read_columns(pf, schema, path: Path) -> dict[str, np.ndarray]:
+    """``{name: sealed float64 array}`` of the open ``ParquetFile`` ``pf``."""
     import pyarrow as pa
     names = [n for n in schema.names if not n.startswith("__index_level_")]  # pandas index
     for name in names:
@@ -178,11 +118,7 @@ def _read_columns(pf, schema, path: Path, mapped: Any = None,
         if not pa.types.is_floating(typ) and not pa.types.is_integer(typ):
             raise LogParseError(f"column must be numeric, got {typ}", path=path, field=name)
     columns: dict[str, np.ndarray] = {}
-    index = {n: i for i, n in enumerate(pf.schema_arrow.names)}
     for name in names:
-        ranges = _chunk_ranges(pf, index[name], mapped) if mapped is not None else ()
-        for offset, size in ranges:
-            _filemap.populate(mapped, offset, size)
         # one column at a time in this thread: the memory of a read peaks near the decoded
         # arrays plus one column's pages, and read_log hashes the file meanwhile in another
         try:
@@ -196,11 +132,6 @@ def _read_columns(pf, schema, path: Path, mapped: Any = None,
         # the signal is the Arrow buffer itself (sealed read-only view, no copy)
         columns[name] = sealed_column(col, name)
         del col
-        for offset, size in ranges:
-            if sink is not None:
-                with memoryview(mapped) as mv:
-                    sink.offer(offset, mv[offset:offset + size])
-            _filemap.release(mapped, offset, size)
     return columns
 
 
@@ -234,5 +165,4 @@ def write(log: ServoLog, path: Path, *, compression: str = "lz4") -> None:
 
 #: this module's entry in the registry's table (:data:`dbbkit.log.registry.BUILTIN`)
 FORMAT = LogFormat("parquet", (".parquet", ".pq"), sniff, read, write,
-                   "Parquet: canonical float64 columns, metadata as JSON key-value metadata",
-                   offers_bytes=True, maps_file=True)
+                   "Parquet: canonical float64 columns, metadata as JSON key-value metadata")
