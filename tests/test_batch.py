@@ -240,8 +240,8 @@ def test_analysis_failure_is_a_bad_input_not_a_crash(folder, tmp_path):
 
 
 def dies_on_2000_cw(logs):
-    """Injected analysis whose worker process dies (SIGBUS, as a mapped file cut shorter
-    gives) on one file; module level: picklable."""
+    """Injected analysis whose worker process dies (a SIGBUS, as compiled code touching a
+    mapped page that is gone gets) on one file; module level: picklable."""
     if logs[0].metadata.feed_mm_min == 2000 and logs[0].metadata.direction == "cw":
         import faulthandler
         import os

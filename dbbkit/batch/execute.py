@@ -334,8 +334,8 @@ def run_local(tasks: Sequence[dict[str, Any]], *, jobs: int, analysis: AnalysisF
 
     Notes
     -----
-    A worker process that dies (a crash, a ``SIGBUS`` from a memory-mapped file cut
-    shorter while it was read, the system ending it for memory) breaks the pool and loses
+    A worker process that dies (a crash of compiled code, a signal, the system ending it
+    for lack of memory) breaks the pool and loses
     the records of every chunk not yet returned. Those tasks run again on a fresh pool of
     one worker, one task per submission, in order; if it breaks too, the first task lost
     is the one that was running: its record is an error of its own (type ``WorkerDied``,
@@ -372,9 +372,8 @@ def run_local(tasks: Sequence[dict[str, Any]], *, jobs: int, analysis: AnalysisF
 
 #: what a record says of a task whose worker process ended while it ran
 WORKER_DIED = ("the worker process ended abnormally while reading or analysing this file "
-               "(a crash, a signal such as SIGBUS from a file cut shorter while it was "
-               "read, or the system ending it for lack of memory); the other files were "
-               "analysed")
+               "(a crash of compiled code, a signal, or the system ending it for lack of "
+               "memory); the other files were analysed")
 
 
 def _worker_died(task: dict[str, Any]) -> dict[str, Any]:
