@@ -19,10 +19,16 @@ print(loaded, threads, apis)
 """
 
 
-def test_numpy_loaded_first_one_thread_everywhere_and_no_scipy_import():
+def _child_env() -> dict[str, str]:
+    """This process' environment without the BLAS thread variables, dbbkit importable."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    return env
+
+
+def test_numpy_loaded_first_one_thread_everywhere_and_no_scipy_import():
+    env = _child_env()
     out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
                          text=True, check=True).stdout.split(maxsplit=1)
     assert out[0] == "False"  # the limit itself imported no scipy
@@ -43,19 +49,15 @@ print(any(m.startswith("scipy") for m in sys.modules))
 
 
 def test_a_second_call_in_the_same_process_imports_no_scipy_either():
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    env = _child_env()
     out = subprocess.run([sys.executable, "-c", SECOND_CALL], env=env, capture_output=True,
                          text=True, check=True).stdout.split()
     assert out == ["False"]
 
 
 def test_a_thread_count_the_user_set_is_kept():
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env = _child_env()
     env["OMP_NUM_THREADS"] = "2"
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
     script = ("import os\nfrom dbbkit._blas import single_threaded_blas_for_process\n"
               "with single_threaded_blas_for_process():\n    pass\n"
               "print(os.environ['OMP_NUM_THREADS'], os.environ['OPENBLAS_NUM_THREADS'])")
@@ -99,9 +101,7 @@ print(seen)
 
 
 def test_the_command_line_limits_blas_before_numpy_loads_without_threadpoolctl():
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    env = _child_env()
     out = subprocess.run([sys.executable, "-c", CLI_SCRIPT], env=env, capture_output=True,
                          text=True, check=True).stdout.strip()
     assert out == "[False, [1]]"
