@@ -144,13 +144,8 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
         # else a run at a time (fewer passes over a long arc)
         ends = np.append(starts[1:], n)
         if n <= _SHORT_ARC:
-            hi_v = np.maximum.reduceat(r, starts)
-            lo_v = np.minimum.reduceat(r, starts)
+            hi_v, lo_v, i_hi, i_lo = _last_extremes(r, starts, ends)
             if not (np.isnan(hi_v).any() or np.isnan(lo_v).any()):  # (argmax picks a NaN)
-                seg = np.repeat(np.arange(starts.size), ends - starts)
-                idx = np.arange(n, dtype=top.dtype)
-                i_hi = np.maximum.reduceat(np.where(r == hi_v[seg], idx, -1), starts)
-                i_lo = np.maximum.reduceat(np.where(r == lo_v[seg], idx, -1), starts)
                 return _unique(np.concatenate([top, i_hi, i_lo]))
         ext = []
         for a, e in zip(starts.tolist(), ends.tolist()):
@@ -162,14 +157,21 @@ def _candidates(x: np.ndarray, y: np.ndarray, cx: float, cy: float, r: np.ndarra
     order = np.argsort(b, kind="stable")
     rr, bb = r[order], b[order]
     starts = np.concatenate([[0], np.flatnonzero(np.diff(bb)) + 1])
-    lengths = np.diff(np.concatenate([starts, [rr.size]]))
-    seg = np.repeat(np.arange(starts.size), lengths)
-    idx = np.arange(rr.size)
-    hi_v = np.maximum.reduceat(rr, starts)
-    lo_v = np.minimum.reduceat(rr, starts)
-    i_hi = np.maximum.reduceat(np.where(rr == hi_v[seg], idx, -1), starts)
-    i_lo = np.maximum.reduceat(np.where(rr == lo_v[seg], idx, -1), starts)
+    _, _, i_hi, i_lo = _last_extremes(rr, starts, np.append(starts[1:], rr.size))
     return _unique(np.concatenate([top, order[np.concatenate([i_hi, i_lo])]]))
+
+
+def _last_extremes(r: np.ndarray, starts: np.ndarray, ends: np.ndarray):
+    """Per run ``r[starts[k]:ends[k]]`` (consecutive, non-empty, covering ``r``): its
+    largest and smallest value and the index of the last sample at each, by reductions
+    over the runs (no loop)."""
+    hi_v = np.maximum.reduceat(r, starts)
+    lo_v = np.minimum.reduceat(r, starts)
+    seg = np.repeat(np.arange(starts.size), ends - starts)
+    idx = np.arange(r.size)
+    i_hi = np.maximum.reduceat(np.where(r == hi_v[seg], idx, -1), starts)
+    i_lo = np.maximum.reduceat(np.where(r == lo_v[seg], idx, -1), starts)
+    return hi_v, lo_v, i_hi, i_lo
 
 
 #: arcs of at most this many points take :func:`_candidates`' bins by reductions

@@ -388,3 +388,26 @@ def test_candidates_by_reductions_equal_the_run_by_run_ones(seed, n, sweep_deg, 
     r[n // 2] = np.nan
     assert np.array_equal(_candidates(x, y, 0.0, 0.0, r, 36, 24),
                           _candidates_run_by_run(x, y, 0.0, 0.0, r, 36, 24))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_candidates_of_unordered_points_are_each_bins_last_extremes(seed):
+    """Points in no angular order: per bin, the last point (in the input's order) at the
+    bin's largest and at its smallest radius, written out bin by bin, plus the overall
+    extremes; quantised radii give ties."""
+    from dbbkit.dbb.iso230_4 import _candidates
+    rng = np.random.default_rng(seed)
+    n = 3000
+    th = rng.uniform(-np.pi, np.pi, n)
+    r0 = 50 + np.round(rng.normal(0, 2e-3, n), 3)
+    x, y = r0 * np.cos(th), r0 * np.sin(th)
+    r = np.hypot(x, y)
+    got = _candidates(x, y, 0.0, 0.0, r, 36, 24)
+    b = np.clip(((np.arctan2(y, x) + np.pi) / (2 * np.pi) * 36).astype(np.int64), 0, 35)
+    order_r = np.argpartition(r, (23, n - 24))
+    want = set(order_r[:24].tolist()) | set(order_r[n - 24:].tolist())
+    for k in np.unique(b):
+        members = np.flatnonzero(b == k)
+        want.add(int(members[r[members] == r[members].max()][-1]))
+        want.add(int(members[r[members] == r[members].min()][-1]))
+    assert got.tolist() == sorted(want)
