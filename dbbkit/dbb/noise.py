@@ -266,11 +266,14 @@ class NoiseModel:
         idx = rng.integers(0, w.size, size=(replicates, total), dtype=idx_dtype)
         if not self.order:
             return ReplicateNoise(w, idx, burn, None)
-        # filtered a few replicates at a time
-        out = np.empty((replicates, n))
+        # filtered a few replicates at a time, the innovations gathered straight into the
+        # filter's buffer; when one pass takes them all, the burn-in is cut by a view
         step = max(1, CHUNK_SAMPLES * 4 // total)
+        if step >= replicates:
+            return ReplicateNoise(w, None, 0, _allpole_rows(self.filter_a, w, take=idx)[:, burn:])
+        out = np.empty((replicates, n))
         for r0 in range(0, replicates, step):
-            draw = _allpole_rows(self.filter_a, w[idx[r0:r0 + step]])
+            draw = _allpole_rows(self.filter_a, w, take=idx[r0:r0 + step])
             out[r0:r0 + step] = draw[:, burn:]
         return ReplicateNoise(w, None, 0, out)
 
@@ -511,11 +514,15 @@ def allpole_filter(a: np.ndarray, x: np.ndarray, *, axis: int = 0) -> np.ndarray
     return np.moveaxis(_allpole_rows(a, rows).reshape(xm.shape), -1, axis)
 
 
-def _allpole_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+def _allpole_rows(a: np.ndarray, rows: np.ndarray, *, take: np.ndarray | None = None
+                  ) -> np.ndarray:
     """:func:`allpole_filter` of each row of the 2-D ``rows`` (time along the rows), a
-    few rows at a time (each pass then stays in the processor's cache)."""
+    few rows at a time (each pass then stays in the processor's cache).
+
+    ``take``: the rows are ``rows[take]`` instead (``rows`` 1-D, ``take`` 2-D indices in
+    range), gathered a chunk at a time into the filter's own buffer (no gathered copy)."""
     p = a.size - 1
-    m, n = rows.shape
+    m, n = rows.shape if take is None else take.shape
     an = a / a[0]
     blk = max(p, min(max(BLOCK_PER_ORDER * p, 16), n))  # block length (>= p)
     nb = -(-n // blk)
@@ -538,12 +545,15 @@ def _allpole_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     out = np.empty((m, nb * blk))
     rstep = max(1, CHUNK_SAMPLES // (nb * blk))  # rows at a time, and blocks at a time
     for r0 in range(0, m, rstep):
-        xr = rows[r0:r0 + rstep]
+        xr = rows[r0:r0 + rstep] if take is None else take[r0:r0 + rstep]
         mr = xr.shape[0]
         y = out[r0:r0 + mr]
         if nb * blk != n:
             y[:, n:] = 0.0
-        y[:, :n] = xr
+        if take is None:
+            y[:, :n] = xr
+        else:
+            np.take(rows, xr, out=y[:, :n], mode="clip")  # (in range: clip never acts)
         yb = y.reshape(mr, nb, blk)
         tstep = max(1, CHUNK_SAMPLES // (mr * blk))
         s_in = np.zeros((mr, p))  # the state entering the first block of the chunk

@@ -130,3 +130,18 @@ def test_replicate_noise_blocks_are_the_simulated_replicates(phi):
     assert np.array_equal(src.rows_block(rows, 2990, 3001), ref[rows, 2990:])
     cols = np.array([5, 0, 3000, 17])
     assert np.array_equal(src.columns(cols), ref[:, cols])
+
+
+def test_allpole_rows_gathers_the_rows_it_is_given_by_index():
+    """``take`` filters ``rows[take]`` gathered into the filter's own buffer: the same values
+    as filtering the gathered rows, which match scipy's ``lfilter``."""
+    from dbbkit.dbb import noise
+    rng = np.random.default_rng(12)
+    w = rng.normal(size=900)
+    a = np.array([1.0, -1.2, 0.5, -0.1])
+    for shape in ((1, 7), (5, 1000), (37, 2500)):
+        idx = rng.integers(0, w.size, size=shape, dtype=np.int32)
+        got = noise._allpole_rows(a, w, take=idx)
+        assert np.array_equal(got, noise._allpole_rows(a, w[idx]))
+        ref = lfilter([1.0], a, w[idx], axis=1)
+        assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
