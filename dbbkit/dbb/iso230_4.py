@@ -230,9 +230,14 @@ def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: 
     a[:, n:] = np.eye(4)                                           # artificials
     cost = np.concatenate([-dev_um, dev_um, np.zeros(4)])
     basis = np.arange(n, n + 4)
-    x_b = np.array([0.0, 0.0, 0.0, 1.0])
+    # the basis and the basic values also as Python lists: the ratio test and the update
+    # below work on four numbers each, where numpy's per-call cost dominates (the same
+    # float operations, one at a time)
+    basis_l = basis.tolist()
+    x_b = [0.0, 0.0, 0.0, 1.0]
     scale = max(1.0, float(np.abs(dev_um).max()))
     y = np.zeros(4)
+    inf = math.inf
     for phase in (1, 2):
         c_all = np.concatenate([np.zeros(n), np.ones(4)]) if phase == 1 else cost
         ncols = n + 4 if phase == 1 else n  # artificials never re-enter in phase 2
@@ -243,7 +248,9 @@ def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: 
                 red = c_all[:ncols] - y @ a[:, :ncols]
             except np.linalg.LinAlgError:
                 return None
-            red[basis[basis < ncols]] = 0.0
+            for j in basis_l:
+                if j < ncols:
+                    red[j] = 0.0
             if it < 100:
                 e = int(np.argmin(red))
                 if red[e] >= -tol * scale:
@@ -254,27 +261,28 @@ def _zone_lp(ux: np.ndarray, uy: np.ndarray, dev_um: np.ndarray, *, max_pivots: 
                     break
                 e = int(neg[0])
             try:
-                dirn = _solve(bmat, a[:, e])
+                dirn = _solve(bmat, a[:, e]).tolist()
             except np.linalg.LinAlgError:
                 return None
-            ratios = np.full(4, np.inf)
-            pos = dirn > 1e-12
-            ratios[pos] = x_b[pos] / dirn[pos]
+            ratios = [x_b[i] / dirn[i] if dirn[i] > 1e-12 else inf for i in range(4)]
             if phase == 2:  # an artificial left in the basis at zero must stay at zero
-                ratios[(basis >= n) & (np.abs(dirn) > 1e-12)] = 0.0
-            if not np.isfinite(ratios).any():
+                for i in range(4):
+                    if basis_l[i] >= n and abs(dirn[i]) > 1e-12:
+                        ratios[i] = 0.0
+            if not any(map(math.isfinite, ratios)):
                 return None  # unbounded: impossible for a zone (>= 0); numerical trouble
-            step = float(ratios.min())
-            ties = np.flatnonzero(ratios <= step + 1e-15)
-            leave = int(ties[np.argmin(basis[ties])])
-            x_b = x_b - step * dirn
+            step = min(ratios)
+            # the tie of the smallest variable index leaves (Bland)
+            leave = min((i for i in range(4) if ratios[i] <= step + 1e-15),
+                        key=basis_l.__getitem__)
+            x_b = [x_b[i] - step * dirn[i] for i in range(4)]
             x_b[leave] = step
-            basis[leave] = e
+            basis[leave] = basis_l[leave] = e
         else:
             return None
-        if phase == 1 and float(x_b[basis >= n].sum()) > 1e-9:
+        if phase == 1 and sum(x_b[i] for i in range(4) if basis_l[i] >= n) > 1e-9:
             return None
-    if float(x_b.min()) < -1e-9:
+    if min(x_b) < -1e-9:
         return None
     # the multipliers are the primal solution (dx, dy, c, -w)
     return float(y[0]), float(y[1])
