@@ -561,16 +561,20 @@ def _allpole_rows(a: np.ndarray, rows: np.ndarray, *, take: np.ndarray | None = 
             c = yb[:, b0:b0 + tstep]
             k = c.shape[1]
             c[...] = (c.reshape(mr * k, blk) @ toep_t).reshape(mr, k, blk)  # zero-state
-            st = np.empty((mr, k, p))
-            st[:, 0] = s_in
-            st[:, 1:] = c[:, :k - 1, blk - p:][:, :, ::-1]
+            # the states block-major (block, row, state): each doubling step is then one
+            # product of a contiguous slab (rows of p values, the same row products as
+            # per signal row)
+            st = np.empty((k, mr, p))
+            st[0] = s_in
+            st[1:] = c[:, :k - 1, blk - p:][:, :, ::-1].transpose(1, 0, 2)
+            st2 = st.reshape(k * mr, p)
             shift = 1
             for power_t in powers:
                 if shift >= k:
                     break
-                st[:, shift:] += st[:, :k - shift] @ power_t
+                st2[shift * mr:] += st2[:(k - shift) * mr] @ power_t
                 shift *= 2
-            c += (st.reshape(mr * k, p) @ g.T).reshape(mr, k, blk)
+            c += (st.transpose(1, 0, 2).reshape(mr * k, p) @ g.T).reshape(mr, k, blk)
             s_in = c[:, -1, blk - p:][:, ::-1]
     return out[:, :n]
 
