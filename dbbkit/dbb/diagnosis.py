@@ -277,8 +277,9 @@ def _signs(d: DirectionData, trans: dict[str, tuple[float, float]] | None = None
     th = d.angle_rad
     s = d.sign
     psi = s * th  # increasing along the travel in both directions
+    cos_t, sin_t = _cos_sin(d)
     out = []
-    for axis, sigma in (("x", -s * np.sign(np.sin(th))), ("y", s * np.sign(np.cos(th)))):
+    for axis, sigma in (("x", -s * np.sign(sin_t)), ("y", s * np.sign(cos_t))):
         delay, width = (trans or {}).get(axis, (0.0, 0.0))
         if delay == 0.0 and width == 0.0:
             out.append(sigma)
@@ -2120,8 +2121,8 @@ def _refine_wavelength(data: list[DirectionData], both: bool, cfg: dict,
     r0 = y - q0 @ (q0.T @ y)
     pos = np.concatenate([(sd.u_cmd_mm if axis == "x" else sd.v_cmd_mm)[~excl[sd.direction]]
                           for sd in small])
-    proj = np.concatenate([(np.cos(sd.angle_rad) if axis == "x" else np.sin(sd.angle_rad))
-                           [~excl[sd.direction]] for sd in small])
+    proj = np.concatenate([_cos_sin(sd)[0 if axis == "x" else 1][~excl[sd.direction]]
+                           for sd in small])
 
     two_pi_pos = 2 * np.pi * pos  # (the same products as in the phase below)
     c = np.empty((pos.size, 2))
