@@ -5,6 +5,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.signal import lfilter, lfilter_zi  # noqa: F401
 
 from dbbkit.sim import kernel
@@ -483,3 +485,72 @@ def test_batch_runs_with_their_own_references(monkeypatch):
         out = _single(args)
         np.testing.assert_allclose(fb[d], out[0], rtol=0, atol=1e-12 * np.abs(out[0]).max())
     np.testing.assert_array_equal(fb[0], _single(runs[0])[0])
+
+
+# ---- random plants and gains: the two-axis loop against the first generic kernel ------------
+@pytest.fixture(scope="module")
+def full_two_axis_base():
+    with pytest.MonkeyPatch.context() as mp:
+        return _full_two_axis_run(mp)
+
+
+def _friction(draw, base_row):
+    """A Karnopp row ``c_pos, b_pos, c_neg, b_neg`` the two-axis loop writes without
+    branches: Coulomb from none to 3x the machine's (``c_neg`` may even be positive, up to
+    ``c_pos``), viscous from negative (``1 + h0 b`` stays near 1) to 4x."""
+    c_pos = 0.0 if draw(st.booleans()) and draw(st.booleans()) else (
+        base_row[0] * draw(st.floats(0.0, 3.0)))
+    if draw(st.booleans()):
+        c_neg = draw(st.floats(-3.0 * abs(base_row[2]), c_pos))
+    else:
+        c_neg = base_row[2] * draw(st.floats(0.0, 3.0))
+    b_pos = base_row[1] * draw(st.floats(-1.0, 4.0))
+    b_neg = base_row[3] * draw(st.floats(-1.0, 4.0))
+    return [c_pos, b_pos, c_neg, b_neg]
+
+
+@st.composite
+def _random_run(draw, base):
+    """The full controller's inputs with drawn gains, CCC gain, plant friction, drive gain,
+    feedback quantum and start offset (the reference, ZPETC command and geometry kept)."""
+    a = list(base)
+    a[2] = base[2] * np.array([draw(st.floats(0.6, 1.4)) for _ in range(2)])       # kp
+    a[6] = base[6] * draw(st.floats(0.0, 2.0))                                      # CCC
+    a[20] = np.array([_friction(draw, base[20][i]) for i in range(2)])              # fric
+    a[18] = base[18] * np.array([[draw(st.floats(0.9, 1.1))] for _ in range(2)])    # gn
+    a[26] = np.full(2, draw(st.sampled_from([0.0, 5e-4, 1e-3])))                    # quantum
+    a[27] = base[27] + np.array([draw(st.floats(-1e-3, 1e-3)) for _ in range(2)])   # x0
+    return tuple(a)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_two_axis_kernel_equals_generic_kernel_on_random_plants(full_two_axis_base, data):
+    """On drawn plants and gains (friction from none to 3x, asymmetric, negative viscous;
+    other gains; with and without quantisation) the two-axis loop (branch-free Karnopp,
+    four-lane sums, dead-time skipping) gives the first generic kernel's numbers to 1e-12
+    of each signal's largest value, and a batch of the run gives its own call's bits.
+    With ``c_neg > c_pos`` drawn on one axis (outside the branch-free form) the loop that
+    tests the cases in order runs, and equals the first kernel too."""
+    from kernel_v1 import closed_loop_v1
+
+    args = data.draw(_random_run(full_two_axis_base))
+    outside = data.draw(st.booleans())
+    if outside:
+        a = list(args)
+        a[20] = np.array(args[20])
+        axis = data.draw(st.integers(0, 1))
+        a[20][axis, 2] = a[20][axis, 0] + data.draw(st.floats(0.01, 1.0))
+        args = tuple(a)
+    assert kernel._two_axis(kernel.specialise(*args)) is not outside
+    new = _single(args)
+    old = [np.zeros_like(x) for x in new]
+    closed_loop_v1(*args, *old)
+    assert all(np.isfinite(x).all() for x in old) and np.abs(old[1]).max() > 1.0
+    for a, b in zip(new, old):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+    if not outside:
+        fb, vmax, cmax = kernel.closed_loop_batch([args, full_two_axis_base])
+        np.testing.assert_array_equal(fb[0], new[0])
+        np.testing.assert_array_equal(vmax[0], np.abs(new[1]).max(axis=1))
+        np.testing.assert_array_equal(cmax[0], np.abs(new[3]).max(axis=1))
