@@ -537,11 +537,11 @@ def test_two_axis_kernel_equals_generic_kernel_on_random_plants(full_two_axis_ba
     args = data.draw(_random_run(full_two_axis_base))
     outside = data.draw(st.booleans())
     if outside:
-        a = list(args)
-        a[20] = np.array(args[20])
+        changed = list(args)
+        changed[20] = np.array(args[20])
         axis = data.draw(st.integers(0, 1))
-        a[20][axis, 2] = a[20][axis, 0] + data.draw(st.floats(0.01, 1.0))
-        args = tuple(a)
+        changed[20][axis, 2] = changed[20][axis, 0] + data.draw(st.floats(0.01, 1.0))
+        args = tuple(changed)
     assert kernel._two_axis(kernel.specialise(*args)) is not outside
     new = _single(args)
     old = [np.zeros_like(x) for x in new]
@@ -550,7 +550,4 @@ def test_two_axis_kernel_equals_generic_kernel_on_random_plants(full_two_axis_ba
     for a, b in zip(new, old):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
     if not outside:
-        fb, vmax, cmax = kernel.closed_loop_batch([args, full_two_axis_base])
-        np.testing.assert_array_equal(fb[0], new[0])
-        np.testing.assert_array_equal(vmax[0], np.abs(new[1]).max(axis=1))
-        np.testing.assert_array_equal(cmax[0], np.abs(new[3]).max(axis=1))
+        _assert_bits([args, full_two_axis_base])
